@@ -1,0 +1,83 @@
+"""The FMI adapter shared by every controller FMU (interface: docs/controller-interface.md).
+
+Timing: the output i_valve has direct feedthrough. After the inputs of the sample at t are
+set, getting i_valve returns the law's current for those inputs (computed lazily, once per
+change of inputs); doStep(t, Tc) commits that sample (integrators, filters) and the current is
+meant to be held over [t, t + Tc). doStep must be called with h = Tc.
+"""
+from controller_fmu.controller_interface import COMMON_PARAMETERS, INPUTS, OUTPUT, SampledController
+from slave_support.adapter import SpecSlave
+from slave_support.specs import validate_values
+
+_INPUT_NAMES = tuple(spec.name for spec in INPUTS)
+
+
+class ControllerSlave(SpecSlave):
+    """Subclasses set LAW, a control-law class of the controller_interface shape."""
+
+    LAW = None
+    DIRECT_FEEDTHROUGH = True
+    DISCRETE_OUTPUTS = True
+
+    @classmethod
+    def variables_for(cls, law):
+        return INPUTS + (OUTPUT,) + law.OUTPUTS + COMMON_PARAMETERS + law.PARAMETERS
+
+    def __init__(self, **kwargs):
+        self.controller = None
+        self.outputs_stale = True
+        super().__init__(**kwargs)
+        self._output_names = (OUTPUT.name,) + tuple(spec.name for spec in self.LAW.OUTPUTS)
+        self._law_parameter_names = tuple(spec.name for spec in self.LAW.PARAMETERS)
+
+    def getter_for(self, spec):
+        if spec.causality != "output":
+            return super().getter_for(spec)
+        values, name = self.values, spec.name
+
+        def get():
+            if self.outputs_stale and self.controller is not None:
+                self._refresh_outputs()
+            return values[name]
+
+        return get
+
+    def set_value(self, name, value):
+        super().set_value(name, value)
+        self.outputs_stale = True
+
+    def _inputs(self):
+        v = self.values
+        return (v["theta_ref"], v["omega_ref"], v["alpha_ref"], v["jerk_ref"]), v["theta"], v["omega"], v["p1"], v["p2"]
+
+    def _refresh_outputs(self):
+        ref, theta, omega, p1, p2 = self._inputs()
+        i, extras = self.controller.command(ref, theta, omega, p1, p2)
+        self.values[OUTPUT.name] = i
+        self.values.update(extras)
+        self.outputs_stale = False
+
+    def start(self):
+        v = self.values
+        validate_values(COMMON_PARAMETERS, v)
+        params = {name: v[name] for name in self._law_parameter_names}
+        self.controller = SampledController(self.LAW(params, v["Tc"]), v["i_max"], v["omega_source"])
+        self._refresh_outputs()
+
+    def step(self, current_time, step_size):
+        Tc = self.values["Tc"]
+        if abs(step_size - Tc) > 1e-9 * Tc:
+            self.report_error(f"doStep with step size {step_size!r} s rejected: this controller samples at Tc = {Tc!r} s")
+            return False
+        ref, theta, omega, p1, p2 = self._inputs()
+        self.controller.advance(ref, theta, omega, p1, p2)
+        self.outputs_stale = True
+        return True
+
+    def internal_state(self):
+        return list(self.controller.state) if self.controller is not None else None
+
+    def restore_internal_state(self, state):
+        if state is not None:
+            self.controller.state = tuple(state)
+        self.outputs_stale = True

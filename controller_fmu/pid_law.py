@@ -1,0 +1,109 @@
+"""A position PID for the arm, the baseline the seed paper argues against (docs/controller.md).
+
+Pure Python, standard library only (it runs inside the controller FMU). Same interface as
+sliding_mode_law.SlidingModeController (controller_interface.py): compute(ref, meas) changes
+nothing, advance(ref, meas, i_applied) commits one sample, `state` is a tuple of floats.
+
+Law, one sample k every Tc seconds, e = theta_ref - theta (rad):
+    i_p = Kp e
+    i_i = Ki * Tc * sum_{j<k} e_j  (+ anti-windup correction), kept in mA
+    i_d = Kd * d_k, d_k = a d_{k-1} + (1 - a) (y_k - y_{k-1}) / Tc, a = tau_d / (tau_d + Tc)
+          (first-order filtered backward difference; y = e, or y = -theta when
+          derivative_on = measurement, which avoids the derivative kick at a reference step)
+    i_ff = Kff * omega_ref (optional velocity feed-forward; 0 by default)
+    i = i_p + i_i + i_d + i_ff   (saturated to +-i_max by controller_interface.SampledController)
+Anti-windup uses the applied (saturated) current that advance() receives:
+    back_calculation: i_i += Ki Tc e + (Tc / Tt) (i_applied - i)
+    clamping: the integral is not advanced while saturated and e would drive further into it
+    none: i_i += Ki Tc e
+"""
+from slave_support.specs import ParameterError, VariableSpec, validate_values
+
+ANTI_WINDUP = ("back_calculation", "clamping", "none")
+DERIVATIVE_ON = ("measurement", "error")
+
+# Defaults: the tuning for the nominal plant at beta_e = 15e9 (bench/tune_controllers.py,
+# docs/controller.md); the beta_e = 1.5e9 tuning is recorded in docs/controller.md.
+GAINS = (
+    VariableSpec("Kp", "parameter", "mA/rad", 1000.0, "Proportional gain on e = theta_ref - theta"),
+    VariableSpec("Ki", "parameter", "mA/(rad.s)", 1000.0, "Integral gain", "nonnegative"),
+    VariableSpec("Kd", "parameter", "mA.s/rad", 0.0, "Derivative gain (on the filtered derivative)", "nonnegative"),
+    VariableSpec("tau_d", "parameter", "s", 0.01, "Time constant of the first-order derivative filter", "nonnegative"),
+    VariableSpec("derivative_on", "parameter", "", "measurement", "Differentiate the error (error) or -theta (measurement, no kick at reference steps)", "choice", DERIVATIVE_ON),
+    VariableSpec("Kff", "parameter", "mA.s/rad", 0.0, "Velocity feed-forward gain on omega_ref", "nonnegative"),
+    VariableSpec("anti_windup", "parameter", "", "back_calculation", "Anti-windup: back_calculation (tracking time Tt), clamping (conditional integration) or none", "choice", ANTI_WINDUP),
+    VariableSpec("Tt", "parameter", "s", 0.05, "Tracking time constant of the back-calculation anti-windup (>= Tc)", "positive"),
+)
+
+
+def default_parameters() -> dict:
+    return {spec.name: spec.start for spec in GAINS}
+
+
+def validate_parameters(params: dict, Tc: float) -> None:
+    validate_values(GAINS, params)
+    if params["anti_windup"] == "back_calculation" and params["Tt"] < Tc:
+        raise ParameterError("Tt", params["Tt"], f"must not be below the sample period Tc = {Tc!r} s (the discrete tracking loop would overshoot)")
+
+
+class PIDController:
+    """Discrete PID with filtered derivative, anti-windup and optional velocity feed-forward.
+
+    state = (i_i mA: integral part in force for the next sample, d rad/s: filtered derivative
+    at the last sample, y_prev rad: differentiated signal at the last sample, samples taken).
+    """
+
+    PARAMETERS = GAINS
+    OUTPUTS = (
+        VariableSpec("e1", "output", "rad", 0.0, "Angle error theta - theta_ref (same sign convention as the SMC)", display_unit="deg"),
+        VariableSpec("i_p", "output", "mA", 0.0, "Proportional part of the current"),
+        VariableSpec("i_i", "output", "mA", 0.0, "Integral part of the current"),
+        VariableSpec("i_d", "output", "mA", 0.0, "Derivative part of the current"),
+        VariableSpec("i_ff", "output", "mA", 0.0, "Velocity feed-forward part of the current"),
+    )
+
+    def __init__(self, params: dict, Tc: float):
+        full = default_parameters()
+        full.update({k: v for k, v in params.items() if k in full})
+        validate_parameters(full, Tc)
+        self.params = full
+        self.Tc = Tc
+        self.a = full["tau_d"] / (full["tau_d"] + Tc)
+        self.on_error = full["derivative_on"] == "error"
+        self.state = (0.0, 0.0, 0.0, 0.0)
+
+    def _evaluate(self, ref, meas):
+        p = self.params
+        i_int, d_prev, y_prev, samples = self.state
+        e = ref[0] - meas[0]
+        y = e if self.on_error else -meas[0]
+        if samples == 0.0:
+            d = 0.0  # no previous sample: no derivative yet
+        else:
+            d = self.a * d_prev + (1.0 - self.a) * (y - y_prev) / self.Tc
+        i_p = p["Kp"] * e
+        i_d = p["Kd"] * d
+        i_ff = p["Kff"] * ref[1]
+        i = i_p + i_int + i_d + i_ff
+        outputs = {"e1": -e, "i_p": i_p, "i_i": i_int, "i_d": i_d, "i_ff": i_ff}
+        return i, e, y, d, outputs
+
+    def compute(self, ref, meas):
+        i, _, _, _, outputs = self._evaluate(ref, meas)
+        return i, outputs
+
+    def advance(self, ref, meas, i_applied):
+        p = self.params
+        i, e, y, d, _ = self._evaluate(ref, meas)
+        i_int = self.state[0]
+        step = p["Ki"] * self.Tc * e
+        mode = p["anti_windup"]
+        if mode == "back_calculation":
+            i_int += step + self.Tc / p["Tt"] * (i_applied - i)
+        elif mode == "clamping":
+            saturated = i_applied != i
+            if not (saturated and (i - i_applied) * step > 0.0):
+                i_int += step
+        else:
+            i_int += step
+        self.state = (i_int, d, y, self.state[3] + 1.0)

@@ -1,0 +1,209 @@
+"""The seed paper's sliding-mode controller (section III), derived anew in docs/controller.md.
+
+Pure Python, standard library only. The law is a function of the measurements, the reference,
+the controller's own model of the plant (the "hat" parameters, separate from the plant's) and
+its own state (the two error integrals); it returns the current and the new state.
+
+Readings of the printed equations (see docs/controller.md):
+- (17) is read s = de_c/dt + lambda * e_c, as the proof of the theorem (eq. 24) requires;
+- (22) x3d = (C1 alpha_d + C2 cos theta_d + f_c C1 gamma) / (A1 dy/dtheta(theta_d));
+- (27a) is re-derived from ds/dt = 0 on the nominal model, valve lag neglected (x_v = K_I I).
+"""
+import math
+
+from plant_fmu import arm_model
+from slave_support.specs import ParameterError, VariableSpec, validate_values
+
+SWITCHING = ("sign", "sat", "tanh")
+INTEGRATOR_INIT = ("surface", "zero")
+VALVE_MODELS = ("static", "first_order", "first_order_end")
+
+# The controller's own model of the plant: the plant's parameters it needs, same names and nominal values.
+MODEL_PARAMETER_NAMES = ("L", "l", "l0", "alpha", "m", "M", "g", "Ps", "Pr", "beta_e", "A1", "A2",
+                         "V0", "L0", "theta_mid_stroke", "Clm", "kq", "K_I")
+MODEL_PARAMETERS = tuple(
+    spec._replace(description="Controller model: " + spec.description[0].lower() + spec.description[1:])
+    for spec in arm_model.PARAMETERS if spec.name in MODEL_PARAMETER_NAMES)
+
+GAINS = (
+    VariableSpec("w1", "parameter", "", 60.0, "Weight of the angle error e1 in e_c (eq. 18)", "nonnegative"),
+    VariableSpec("w2", "parameter", "1/s", 900.0, "Weight of the integral of e1 in e_c (eq. 18)", "nonnegative"),
+    VariableSpec("w3", "parameter", "1/Pa", 8.5e-6, "Weight of the integral of the load-pressure error e3 in e_c (eq. 18)", "positive"),
+    VariableSpec("lam", "parameter", "1/s", 60.0, "Sliding surface slope lambda: s = de_c/dt + lambda e_c", "positive"),
+    VariableSpec("K", "parameter", "1/s", 1e4, "Switching gain K (eq. 27b), in units of ds/dt", "nonnegative"),
+    VariableSpec("phi", "parameter", "", 50.0, "Boundary-layer width of the sat and tanh switching functions, in units of s", "positive"),
+    VariableSpec("switching", "parameter", "", "sat", "Switching function: sign (as printed), sat (boundary layer phi) or tanh", "choice", SWITCHING),
+    VariableSpec("f_c", "parameter", "", 0.0, "Friction-compensation fraction f_c in [0, 1] of eq. (22)", "nonnegative"),
+    VariableSpec("gamma", "parameter", "rad/s2", 0.0, "Bound gamma on the friction disturbance d = T_f/C1 (eq. 22)", "nonnegative"),
+    VariableSpec("integrator_init", "parameter", "", "surface", "Start of the error integrals: surface (integral of e3 set so that s(0) = 0) or zero", "choice", INTEGRATOR_INIT),
+    VariableSpec("valve_model", "parameter", "", "static", "Valve model in the law: static (paper: x_v = K_I I), first_order (spool lag tau_v compensated: mean spool over the period on target) or first_order_end (spool at the end of the period on target)", "choice", VALVE_MODELS),
+    VariableSpec("valve_comp", "parameter", "", 1.0, "Fraction in [0, 1] of the first_order/first_order_end valve-lag compensation applied (0 = static)", "nonnegative"),
+    VariableSpec("tau_v", "parameter", "s", 0.0025, "Controller model: servo valve time constant (used when valve_model = first_order)", "positive"),
+)
+
+# Keeps the orifice square roots real when a measured pressure leaves [Pr, Ps].
+_MIN_ORIFICE_DP = 1e3  # Pa
+
+
+def default_parameters() -> dict:
+    return {spec.name: spec.start for spec in MODEL_PARAMETERS + GAINS}
+
+
+def validate_parameters(params: dict) -> None:
+    validate_values(MODEL_PARAMETERS + GAINS, params)
+    if not params["Ps"] > params["Pr"]:
+        raise ParameterError("Ps", params["Ps"], f"must exceed Pr = {params['Pr']!r}")
+    if params["f_c"] > 1.0:
+        raise ParameterError("f_c", params["f_c"], "must lie in [0, 1]")
+    if params["valve_comp"] > 1.0:
+        raise ParameterError("valve_comp", params["valve_comp"], "must lie in [0, 1]")
+
+
+def make_law(params: dict, Tc: float):
+    """Return law(ref, meas, integrals, x_spool_est, first_sample) -> (i_valve_mA, integrals, outputs).
+
+    ref = (theta_d, omega_d, alpha_d, jerk_d); meas = (theta, omega, p1, p2);
+    integrals = (int_e1 in rad.s, int_e3 in Pa.s). The returned integrals are those in force for
+    this sample (changed only by the 'surface' start on the first sample); the caller advances
+    them by e * Tc after the sample, which makes the integrals forward-Euler sums of the samples.
+    x_spool_est (m) is the controller's own estimate of the spool position at this sample (see
+    spool_estimate_after), used by valve_model = first_order; Tc (s) is the sample period.
+    """
+    validate_parameters(params)
+    C1, C2 = arm_model.inertia_and_gravity(params)
+    A1, A2 = params["A1"], params["A2"]
+    ratio = A2 / A1
+    beta, Clm, V0, L0 = params["beta_e"], params["Clm"], params["V0"], params["L0"]
+    Ps, Pr = params["Ps"], params["Pr"]
+    flow_gain = beta * params["kq"] * params["K_I"]  # times g/V: load-pressure rate (Pa/s) per mA
+    w1, w2, w3, lam, K, phi = (params[k] for k in ("w1", "w2", "w3", "lam", "K", "phi"))
+    switching = params["switching"]
+    friction_offset = params["f_c"] * C1 * params["gamma"]
+    y_min = arm_model.retracted_length(params)
+    surface_start = params["integrator_init"] == "surface"
+    K_I = params["K_I"]
+    lag_decay = math.exp(-Tc / params["tau_v"])
+    # The spool over one period, x(t) = x0 e^(-t/tau) + K_I I (1 - e^(-t/tau)), is on target either
+    # on average over the period (first_order) or at its end (first_order_end): with m the weight
+    # of x0 in that figure, K_I I = (x_target - m x0) / (1 - m). valve_comp blends with static.
+    if params["valve_model"] == "first_order":
+        m = params["tau_v"] / Tc * (1.0 - lag_decay)
+    elif params["valve_model"] == "first_order_end":
+        m = lag_decay
+    else:
+        m = 0.0
+    c = params["valve_comp"]
+    lag_gain = 1.0 + c * (1.0 / (1.0 - m) - 1.0)
+    lag_memory = c * m / (1.0 - m) / lag_gain  # so that lag_gain * lag_memory = c m / (1 - m)
+    sqrt, cos, sin = math.sqrt, math.cos, math.sin
+
+    if switching == "sign":
+        def sw(s):
+            return (s > 0.0) - (s < 0.0)
+    elif switching == "sat":
+        def sw(s):
+            r = s / phi
+            return 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+    else:
+        def sw(s):
+            return math.tanh(s / phi)
+
+    def law(ref, meas, integrals, x_spool_est, first_sample):
+        theta_d, omega_d, alpha_d, jerk_d = ref
+        theta, omega, p1, p2 = meas
+        int_e1, int_e3 = integrals
+        # Geometry at the measured angle (for the plant model) and at the reference (for x3d).
+        J = arm_model.cylinder_lever(params, theta)
+        x = arm_model.cylinder_length(params, theta) - y_min
+        xc = min(max(x, 0.0), L0)
+        V1 = V0 + A1 * xc
+        V2 = V0 + A2 * (L0 - xc)
+        J_d = arm_model.cylinder_lever(params, theta_d)
+        dJ_d = arm_model.cylinder_lever_derivative(params, theta_d)
+        # Desired load pressure, eq. (22), and its exact time derivative along the reference.
+        num = C1 * alpha_d + C2 * cos(theta_d) + friction_offset
+        den = A1 * J_d
+        p_load_ref = num / den
+        num_dot = C1 * jerk_d - C2 * sin(theta_d) * omega_d
+        den_dot = A1 * dJ_d * omega_d
+        p_load_ref_dot = (num_dot * den - num * den_dot) / (den * den)
+        # Errors (eq. 19) and their derivatives.
+        e1 = theta - theta_d
+        e1_dot = omega - omega_d
+        p_load = p1 - ratio * p2
+        e3 = p_load - p_load_ref
+        if first_sample and surface_start:
+            int_e3 = -(w1 * e1_dot + w2 * e1 + w3 * e3 + lam * (w1 * e1 + w2 * int_e1)) / (lam * w3)
+        e_c_dot = w1 * e1_dot + w2 * e1 + w3 * e3
+        e_c = w1 * e1 + w2 * int_e1 + w3 * int_e3
+        s = e_c_dot + lam * e_c
+        # Nominal drift of the arm acceleration and of the load-pressure rate (valve closed).
+        accel = (-C2 * cos(theta) + A1 * J * p1 - A2 * J * p2) / C1
+        leak = Clm * (p1 - p2)
+        p1_rate = beta / V1 * (-A1 * J * omega - leak)
+        p2_rate = beta / V2 * (A2 * J * omega + leak)
+        drift = (w1 * (accel - alpha_d) + w2 * e1_dot + w3 * ((p1_rate - ratio * p2_rate) - p_load_ref_dot)
+                 + lam * e_c_dot)
+        # ds/dt = drift + w3 * b * I, with b of eq. (21) depending on the flow direction.
+        v_eq = -drift / w3
+        v_sw = -K * sw(s) / w3
+        v = v_eq + v_sw
+        if v >= 0.0:
+            g1 = sqrt(max(Ps - p1, _MIN_ORIFICE_DP))
+            g2 = sqrt(max(p2 - Pr, _MIN_ORIFICE_DP))
+        else:
+            g1 = sqrt(max(p1 - Pr, _MIN_ORIFICE_DP))
+            g2 = sqrt(max(Ps - p2, _MIN_ORIFICE_DP))
+        b = flow_gain * (g1 / V1 + ratio * g2 / V2)
+        # first_order: choose I so that the lagging spool's mean position over the period is the
+        # one the static law wants; the part of that mean already set by the spool's present
+        # position is credited to i_eq.
+        i_eq = lag_gain * (v_eq / b - lag_memory * x_spool_est / K_I)
+        i_sw = lag_gain * v_sw / b
+        outputs = {"s": s, "e1": e1, "e3": e3, "i_eq": i_eq, "i_sw": i_sw, "p_load_ref": p_load_ref}
+        return i_eq + i_sw, (int_e1, int_e3), outputs
+
+    return law
+
+
+def spool_estimate_after(params: dict, Tc: float, x_spool_est: float, i_valve: float) -> float:
+    """The controller's spool-position estimate (m) one period Tc (s) after applying i_valve (mA)."""
+    decay = math.exp(-Tc / params["tau_v"])
+    return x_spool_est * decay + params["K_I"] * i_valve * (1.0 - decay)
+
+
+class SlidingModeController:
+    """The law with its own state, in the shape every controller module here offers.
+
+    compute(ref, meas) -> (i_valve_mA before saturation, analysis outputs) changes nothing;
+    advance(ref, meas, i_applied) commits one sample: the error integrals and the spool estimate.
+    state is a tuple of floats (int_e1 rad.s, int_e3 Pa.s, spool estimate m, samples taken).
+    """
+
+    PARAMETERS = MODEL_PARAMETERS + GAINS
+    OUTPUTS = (
+        VariableSpec("s", "output", "", 0.0, "Sliding function s = de_c/dt + lambda e_c"),
+        VariableSpec("e1", "output", "rad", 0.0, "Angle error theta - theta_ref", display_unit="deg"),
+        VariableSpec("e3", "output", "Pa", 0.0, "Load-pressure error p_load - p_load_ref"),
+        VariableSpec("i_eq", "output", "mA", 0.0, "Equivalent control I_eq (before saturation)"),
+        VariableSpec("i_sw", "output", "mA", 0.0, "Switching control I_sw (before saturation)"),
+        VariableSpec("p_load_ref", "output", "Pa", 0.0, "Desired load pressure x3d of eq. (22)"),
+    )
+
+    def __init__(self, params: dict, Tc: float):
+        self.params = dict(params)
+        self.Tc = Tc
+        self.law = make_law(self.params, Tc)
+        self.state = (0.0, 0.0, 0.0, 0.0)
+
+    def compute(self, ref, meas):
+        int_e1, int_e3, x_spool_est, samples = self.state
+        i, _, outputs = self.law(ref, meas, (int_e1, int_e3), x_spool_est, samples == 0.0)
+        return i, outputs
+
+    def advance(self, ref, meas, i_applied):
+        int_e1, int_e3, x_spool_est, samples = self.state
+        _, (int_e1, int_e3), outputs = self.law(ref, meas, (int_e1, int_e3), x_spool_est, samples == 0.0)
+        Tc = self.Tc
+        self.state = (int_e1 + outputs["e1"] * Tc, int_e3 + outputs["e3"] * Tc,
+                      spool_estimate_after(self.params, Tc, x_spool_est, i_applied), samples + 1.0)

@@ -1,0 +1,97 @@
+"""Builds every hydroarm FMU: pythonfmu packs the slave script and our pure modules, the slave's
+own to_xml writes the complete modelDescription, and the native shim replaces pythonfmu's binary.
+
+Isolation: a Python host imports every FMU's code into one sys.modules. If the FMUs' packed
+modules kept their repository names (plant_fmu, ...), an FMU would silently run whichever copy
+the process imported first: another FMU's, or the host's installed hydroarm of another version.
+So each FMU gets its own copy of the packages under a private top-level package whose name
+carries the model identifier and a hash of the sources, with the imports rewritten to it.
+"""
+import hashlib
+import re
+import shutil
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+from typing import NamedTuple
+
+from pythonfmu.builder import FmuBuilder
+
+from fmu_build.native_shim import install_native_shim
+
+REPO = Path(__file__).resolve().parent.parent
+# Packed into every FMU's resources: the slaves import only these and the standard library.
+PACKAGES = ("slave_support", "plant_fmu", "controller_fmu")
+_IMPORT = re.compile(r"^(\s*)(from|import)\s+(" + "|".join(PACKAGES) + r")\b", re.MULTILINE)
+
+
+class FmuRecipe(NamedTuple):
+    model_identifier: str  # = the slave class name = the .fmu file stem
+    script: Path
+
+
+RECIPES = (
+    FmuRecipe("HydraulicArm", REPO / "plant_fmu" / "hydraulic_arm_slave.py"),
+    FmuRecipe("SlidingModeController", REPO / "controller_fmu" / "sliding_mode_controller_slave.py"),
+    FmuRecipe("PIDController", REPO / "controller_fmu" / "pid_controller_slave.py"),
+    FmuRecipe("Trajectory", REPO / "controller_fmu" / "trajectory_slave.py"),
+)
+
+
+def _sources(recipe: FmuRecipe):
+    files = [recipe.script]
+    for package in PACKAGES:
+        files += sorted((REPO / package).glob("*.py"))
+    return files
+
+
+def vendor_package_name(recipe: FmuRecipe) -> str:
+    """Private top-level package of one FMU build: model identifier + hash of every source."""
+    digest = hashlib.sha256()
+    for path in _sources(recipe):
+        digest.update(path.relative_to(REPO).as_posix().encode())
+        digest.update(path.read_bytes())
+    return f"_hydroarm_{recipe.model_identifier}_{digest.hexdigest()[:10]}"
+
+
+def rewrite_imports(source: str, vendor: str) -> str:
+    """Point 'from plant_fmu ...' / 'import plant_fmu' (and the other packages) at the vendor package."""
+    return _IMPORT.sub(lambda m: f"{m.group(1)}{m.group(2)} {vendor}.{m.group(3)}", source)
+
+
+def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
+    """Build one FMU into out_dir; returns its path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dest = out_dir / f"{recipe.model_identifier}.fmu"
+    vendor = vendor_package_name(recipe)
+    with tempfile.TemporaryDirectory(prefix="hydroarm_build_") as staging:
+        staging = Path(staging)
+        vendor_dir = staging / vendor
+        vendor_dir.mkdir()
+        (vendor_dir / "__init__.py").write_text('"""hydroarm code packed for one FMU build."""\n')
+        for package in PACKAGES:
+            (vendor_dir / package).mkdir()
+            for path in sorted((REPO / package).glob("*.py")):
+                (vendor_dir / package / path.name).write_text(rewrite_imports(path.read_text(), vendor))
+        script = staging / recipe.script.name
+        script.write_text(rewrite_imports(recipe.script.read_text(), vendor))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                FmuBuilder.build_FMU(script, dest=dest, project_files=[vendor_dir])
+        finally:
+            # pythonfmu imports the script to write the modelDescription; forget it and the
+            # vendor package so that a later build in this process reads the sources anew.
+            for name in [n for n in sys.modules if n == script.stem or n == vendor or n.startswith(vendor + ".")]:
+                del sys.modules[name]
+            while str(staging) in sys.path:
+                sys.path.remove(str(staging))
+    install_native_shim(dest, recipe.model_identifier)
+    return dest
+
+
+def build_all(out_dir: Path) -> list:
+    """Build every FMU of the project into out_dir; returns their paths."""
+    return [build_fmu(recipe, Path(out_dir)) for recipe in RECIPES]

@@ -1,0 +1,182 @@
+"""The `hydroarm` command line: build, simulate, compare, validate, info (and more, see --help).
+
+Errors are printed in plain words with a non-zero exit status and no traceback.
+"""
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from orchestrator.scenario import ALGORITHMS, COMPONENTS, ScenarioError, parse_value
+from orchestrator.simulation import RunError, SystemError_
+
+EXIT_USAGE = 2
+EXIT_FAILED = 1
+
+
+class CliError(Exception):
+    """A user-facing error: printed without traceback."""
+
+
+def parse_sets(items) -> dict:
+    """--set component.name=value ... -> {component: {name: value}} (SI; 'deg' suffix for angles)."""
+    overrides = {}
+    for item in items or []:
+        key, eq, text = item.partition("=")
+        comp, dot, name = key.partition(".")
+        if not eq or not dot or not name:
+            raise CliError(f"--set {item!r}: expected component.name=value, e.g. plant.M=33")
+        if comp not in COMPONENTS:
+            raise CliError(f"--set {item!r}: unknown component {comp!r} (components: {', '.join(COMPONENTS)})")
+        text = text.strip()
+        value = text
+        if text.endswith("deg"):
+            value = parse_value(key, text.replace("deg", " deg"))
+        else:
+            for convert in (int, float):
+                try:
+                    value = convert(text)
+                    break
+                except ValueError:
+                    pass
+            if text in ("true", "false"):
+                value = text == "true"
+        overrides.setdefault(comp, {})[name] = value
+    return overrides
+
+
+def _fmus_arg(args) -> dict:
+    return {"controller": getattr(args, "controller", None), "plant": getattr(args, "plant", None),
+            "trajectory": getattr(args, "trajectory_fmu", None)}
+
+
+def cmd_build(args):
+    from fmu_build.builder import build_all
+
+    for path in build_all(Path(args.out)):
+        print(f"built {path}")
+
+
+def _run_and_write(scenario, args, fmus, out_dir):
+    from orchestrator.metrics import compute_metrics
+    from orchestrator.progress import ProgressBar
+    from orchestrator.results import write_run_folder
+    from orchestrator.simulation import simulate
+
+    run = simulate(scenario, fmus=fmus, overrides=parse_sets(args.set), algorithm=args.algorithm,
+                   stop_time=args.stop_time, fmu_dir=args.fmu_dir, progress=ProgressBar(f"{Path(str(scenario)).stem}"))
+    metrics = compute_metrics(run.result, run.scenario.settle_time) if len(run.result) else {}
+    folder = write_run_folder(run, metrics, out_dir)
+    return run, metrics, folder
+
+
+def cmd_simulate(args):
+    scenario = args.scenario
+    out = Path(args.out) if args.out else Path("runs") / Path(scenario).stem
+    run, metrics, folder = _run_and_write(scenario, args, _fmus_arg(args), out)
+    print(f"run folder: {folder}")
+    for key in ("max_abs_error_deg", "max_abs_error_after_settle_deg", "rms_error_deg", "settling_time_s",
+                "max_abs_current", "current_total_variation_per_s"):
+        if key in metrics:
+            print(f"  {key:34s} {metrics[key]}")
+    if not run.complete:
+        raise CliError(f"{run.message} (results up to that point are in {folder}, marked INCOMPLETE)")
+
+
+def cmd_compare(args):
+    from orchestrator.compare import compare
+
+    table = compare(args.scenarios, args.controller, out_dir=Path(args.out), overrides=parse_sets(args.set),
+                    algorithm=args.algorithm, stop_time=args.stop_time, fmu_dir=args.fmu_dir, plant=args.plant)
+    print(table)
+    print(f"comparison written to {args.out}")
+
+
+def cmd_validate(args):
+    from orchestrator.validation import validate_fmu
+
+    bad = 0
+    for path in args.fmus:
+        problems = validate_fmu(path)
+        if problems:
+            bad += 1
+            print(f"{path}: {len(problems)} problem(s)")
+            for problem in problems:
+                print(f"  - {problem}")
+        else:
+            print(f"{path}: no problems found")
+    if bad:
+        raise CliError(f"{bad} of {len(args.fmus)} FMU(s) failed validation")
+
+
+def cmd_info(args):
+    from fmpy import fmu_info
+
+    path = Path(args.fmu)
+    if not path.is_file():
+        raise CliError(f"FMU not found: {path}")
+    try:
+        print(fmu_info(str(path), causalities=["input", "output", "parameter"]))
+    except Exception as error:  # fmpy raises plain exceptions for unreadable archives
+        raise CliError(f"{path}: not a readable FMU ({error})") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hydroarm", description="Co-simulation of an electro-hydraulic single-arm robot and its controllers (FMI 2.0).")
+    parser.add_argument("-v", "--verbose", action="store_true", help="show FMU log messages (info level)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("build", help="build every FMU", description="Build HydraulicArm, SlidingModeController, PIDController and Trajectory FMUs.")
+    p.add_argument("--out", default="fmus", help="output folder (default: fmus)")
+    p.set_defaults(func=cmd_build)
+
+    def run_options(p):
+        p.add_argument("--plant", help="plant FMU (default: HydraulicArm.fmu in the FMU folder)")
+        p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter (SI; angles may end in 'deg'); repeatable")
+        p.add_argument("--algorithm", choices=ALGORITHMS, help="master algorithm (default: the scenario's, else gauss-seidel)")
+        p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
+        p.add_argument("--fmu-dir", help="folder with the default FMUs (default: ./fmus or $HYDROARM_FMU_DIR)")
+
+    p = sub.add_parser("simulate", help="run one scenario", description="Run one scenario and write its run folder (results.csv, metrics.json, manifest.json, plots).")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--controller", help="controller FMU (default: SlidingModeController.fmu)")
+    p.add_argument("--trajectory-fmu", help="trajectory FMU (default: Trajectory.fmu)")
+    run_options(p)
+    p.add_argument("--out", help="run folder (default: runs/<scenario name>)")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("compare", help="run several controllers on scenarios and tabulate", description="Run every controller FMU on every scenario; print and write a table (markdown, CSV) and overlaid plots.")
+    p.add_argument("scenarios", nargs="+", help="scenario TOML files")
+    p.add_argument("--controller", action="append", required=True, help="controller FMU; give two or more")
+    run_options(p)
+    p.add_argument("--out", default="runs/compare", help="output folder (default: runs/compare)")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("validate", help="validate FMUs", description="fmpy's validation plus hydroarm's own checks (units, ModelStructure, a short simulation).")
+    p.add_argument("fmus", nargs="+", help="FMU files")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("info", help="show an FMU's variables", description="Show an FMU's model information and variables, like 'fmpy info'.")
+    p.add_argument("fmu", help="FMU file")
+    p.set_defaults(func=cmd_info)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
+    try:
+        args.func(args)
+    except (CliError, ScenarioError, SystemError_, RunError) as error:
+        print(f"hydroarm {args.command}: error: {error}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f"hydroarm {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

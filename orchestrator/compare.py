@@ -1,0 +1,54 @@
+"""Swap and compare: several controller FMUs on the same scenarios; one table row per
+(controller, scenario), written as markdown and CSV, with overlaid plots per scenario."""
+import csv
+from pathlib import Path
+
+from orchestrator.metrics import compute_metrics
+from orchestrator.plots import plot_runs
+from orchestrator.results import write_run_folder
+from orchestrator.scenario import load_scenario
+from orchestrator.simulation import simulate
+
+TABLE_METRICS = ("max_abs_error_after_settle_deg", "max_abs_error_deg", "iae_deg_s", "rms_error_deg",
+                 "settling_time_s", "max_abs_current", "current_total_variation_per_s")
+
+
+def _fmt(value):
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def compare(scenarios, controllers, out_dir: Path, overrides=None, algorithm=None, stop_time=None,
+            fmu_dir=None, plant=None) -> str:
+    """Run each controller FMU on each scenario; returns the markdown table (also written)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for scenario_path in scenarios:
+        name = load_scenario(scenario_path).name
+        overlay = {}
+        for controller in controllers:
+            label = Path(controller).stem
+            run = simulate(scenario_path, fmus={"controller": controller, "plant": plant}, overrides=overrides,
+                           algorithm=algorithm, stop_time=stop_time, fmu_dir=fmu_dir)
+            metrics = compute_metrics(run.result, run.scenario.settle_time)
+            write_run_folder(run, metrics, out_dir / f"{name}__{label}")
+            overlay[label] = run.result
+            rows.append({"scenario": name, "controller": label, "complete": run.complete,
+                         **{k: metrics[k] for k in TABLE_METRICS}})
+        scenario_dir = out_dir / f"{name}__overlay"
+        scenario_dir.mkdir(exist_ok=True)
+        plot_runs(overlay, scenario_dir, title=name)
+    header = ["scenario", "controller", "complete", *TABLE_METRICS]
+    with open(out_dir / "compare.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=header)
+        writer.writeheader()
+        writer.writerows(rows)
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_fmt(row[h]) for h in header) + " |" for row in rows]
+    table = "\n".join(lines)
+    (out_dir / "compare.md").write_text(table + "\n")
+    return table

@@ -1,0 +1,176 @@
+"""Scenario files: TOML (read with tomllib) describing one closed-loop run; see docs/scenarios.md.
+
+Every key is checked: an unknown key or a wrong type is rejected with an error naming it.
+Values of FMU variables may be numbers, booleans or strings; a string "<number> deg" is an
+angle in degrees and is converted to radians.
+"""
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+COMPONENTS = ("trajectory", "controller", "plant")
+ALGORITHMS = ("gauss-seidel", "jacobi")
+DISTURBANCES = ("none", "step", "pulse", "sine")
+_DEG = re.compile(r"^\s*([-+0-9.eE]+)\s*deg\s*$")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or value that cannot be used; the message names the key."""
+
+
+@dataclass
+class Disturbance:
+    """External torque on the arm (plant.tau_ext), N.m, as a function of time (s)."""
+
+    kind: str = "none"
+    start: float = 0.0  # s
+    duration: float = math.inf  # s (pulse)
+    magnitude: float = 0.0  # N.m
+    frequency: float = 0.0  # Hz (sine)
+
+    def torque(self, t: float) -> float:
+        if self.kind == "none" or t < self.start:
+            return 0.0
+        if self.kind == "step":
+            return self.magnitude
+        if self.kind == "pulse":
+            return self.magnitude if t < self.start + self.duration else 0.0
+        return self.magnitude * math.sin(2.0 * math.pi * self.frequency * (t - self.start))
+
+
+@dataclass
+class Scenario:
+    name: str = "scenario"
+    description: str = ""
+    stop_time: float = 10.0  # s
+    step: float = 0.005  # s, the macro step = the controller period
+    algorithm: str = "gauss-seidel"
+    settle_time: float = 0.5  # s, metrics "after settle" start here
+    fmus: dict = field(default_factory=dict)  # component -> FMU path (absolute after loading)
+    parameters: dict = field(default_factory=lambda: {c: {} for c in COMPONENTS})  # component -> {name: value}
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    connections: list = field(default_factory=list)  # [("controller.i_valve", "plant.i_valve"), ...]
+    source: str = ""  # path of the file it was read from
+
+    def to_dict(self) -> dict:
+        """Plain data for the manifest (paths as strings)."""
+        return {
+            "name": self.name, "description": self.description, "stop_time": self.stop_time,
+            "step": self.step, "algorithm": self.algorithm, "settle_time": self.settle_time,
+            "fmus": {k: str(v) for k, v in self.fmus.items()},
+            "parameters": self.parameters,
+            "disturbance": {k: v for k, v in vars(self.disturbance).items() if not (isinstance(v, float) and math.isinf(v))},
+            "connections": [list(c) for c in self.connections], "source": self.source,
+        }
+
+
+def parse_value(key: str, value):
+    """A scenario or --set value: number, bool, string; '<x> deg' becomes radians."""
+    if isinstance(value, bool) or isinstance(value, (int, float)):
+        return value
+    if isinstance(value, str):
+        match = _DEG.match(value)
+        if match:
+            try:
+                return float(match.group(1)) * math.pi / 180.0
+            except ValueError:
+                raise ScenarioError(f"{key}: {value!r} is not a number of degrees") from None
+        return value
+    raise ScenarioError(f"{key}: expected a number, boolean or string, got {type(value).__name__}")
+
+
+def _expect(table: dict, key: str, kinds, where: str):
+    value = table[key]
+    if isinstance(value, bool) and bool not in kinds:
+        raise ScenarioError(f"{where}.{key}: expected {' or '.join(k.__name__ for k in kinds)}, got bool")
+    if not isinstance(value, kinds):
+        raise ScenarioError(f"{where}.{key}: expected {' or '.join(k.__name__ for k in kinds)}, got {type(value).__name__}")
+    return value
+
+
+def _check_keys(table: dict, allowed, where: str):
+    for key in table:
+        if key not in allowed:
+            raise ScenarioError(f"unknown key {where + '.' if where else ''}{key} (allowed: {', '.join(allowed)})")
+
+
+def scenario_from_dict(data: dict, base_dir: Path = Path("."), source: str = "") -> Scenario:
+    _check_keys(data, ("run", "fmus", "disturbance", "connections") + COMPONENTS, "")
+    sc = Scenario(source=source)
+    run = data.get("run", {})
+    if not isinstance(run, dict):
+        raise ScenarioError("run: expected a table")
+    _check_keys(run, ("name", "description", "stop_time", "step", "algorithm", "settle_time"), "run")
+    for key in ("name", "description", "algorithm"):
+        if key in run:
+            setattr(sc, key, _expect(run, key, (str,), "run"))
+    for key in ("stop_time", "step", "settle_time"):
+        if key in run:
+            value = float(_expect(run, key, (int, float), "run"))
+            if not (math.isfinite(value) and (value > 0 or key == "settle_time" and value >= 0)):
+                raise ScenarioError(f"run.{key}: {value!r} must be a positive finite number")
+            setattr(sc, key, value)
+    if sc.algorithm not in ALGORITHMS:
+        raise ScenarioError(f"run.algorithm: {sc.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+    fmus = data.get("fmus", {})
+    if not isinstance(fmus, dict):
+        raise ScenarioError("fmus: expected a table")
+    _check_keys(fmus, COMPONENTS, "fmus")
+    for comp in fmus:
+        path = Path(_expect(fmus, comp, (str,), "fmus"))
+        sc.fmus[comp] = path if path.is_absolute() else (base_dir / path)
+    for comp in COMPONENTS:
+        table = data.get(comp, {})
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{comp}: expected a table of variable values")
+        sc.parameters[comp] = {k: parse_value(f"{comp}.{k}", v) for k, v in table.items()}
+    dist = data.get("disturbance", {})
+    if not isinstance(dist, dict):
+        raise ScenarioError("disturbance: expected a table")
+    _check_keys(dist, ("type", "start", "duration", "magnitude", "frequency"), "disturbance")
+    if "type" in dist:
+        sc.disturbance.kind = _expect(dist, "type", (str,), "disturbance")
+        if sc.disturbance.kind not in DISTURBANCES:
+            raise ScenarioError(f"disturbance.type: {sc.disturbance.kind!r} is not one of {', '.join(DISTURBANCES)}")
+    for key in ("start", "duration", "magnitude", "frequency"):
+        if key in dist:
+            setattr(sc.disturbance, key, float(_expect(dist, key, (int, float), "disturbance")))
+    conns = data.get("connections", [])
+    if not isinstance(conns, list):
+        raise ScenarioError("connections: expected an array of tables [[connections]]")
+    for n, conn in enumerate(conns):
+        where = f"connections[{n}]"
+        if not isinstance(conn, dict):
+            raise ScenarioError(f"{where}: expected a table with 'from' and 'to'")
+        _check_keys(conn, ("from", "to"), where)
+        for key in ("from", "to"):
+            if key not in conn:
+                raise ScenarioError(f"{where}.{key}: missing")
+            text = _expect(conn, key, (str,), where)
+            comp, _, var = text.partition(".")
+            if comp not in COMPONENTS or not var:
+                raise ScenarioError(f"{where}.{key}: {text!r} must be component.variable with component one of {', '.join(COMPONENTS)}")
+        sc.connections.append((conn["from"], conn["to"]))
+    if sc.step > sc.stop_time:
+        raise ScenarioError(f"run.step: {sc.step!r} s is longer than run.stop_time {sc.stop_time!r} s")
+    return sc
+
+
+def load_scenario(path) -> Scenario:
+    """Read and check a scenario file; raises ScenarioError naming the file and the key."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(f"{path}: not valid TOML: {error}") from None
+    try:
+        scenario = scenario_from_dict(data, path.parent, str(path))
+    except ScenarioError as error:
+        raise ScenarioError(f"{path}: {error}") from None
+    if scenario.name == "scenario":
+        scenario.name = path.stem
+    return scenario

@@ -1,0 +1,234 @@
+"""The system: FMU components (known only through their modelDescription.xml) and connections.
+
+Each FMU file is extracted once per process (keyed by its sha256) and reused; an instance is
+created per run. FMU log messages go to Python logging ("hydroarm.fmu.<instance>").
+"""
+import ctypes
+import hashlib
+import logging
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy import calloc, free
+from fmpy.logging import addLoggerProxy
+
+_LOG_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING, 3: logging.ERROR, 4: logging.CRITICAL, 5: logging.INFO}
+_EXTRACTED = {}  # sha256 -> unzip directory, shared by every run in this process
+
+
+class SystemError_(ValueError):
+    """The FMUs or connections cannot form a runnable system; the message says which and why."""
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def extracted_fmu(path: Path):
+    """(unzip directory, model description, sha256) of an FMU, extracted once per process."""
+    path = Path(path)
+    if not path.is_file():
+        raise SystemError_(f"FMU not found: {path}")
+    sha = file_sha256(path)
+    if sha not in _EXTRACTED:
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as error:  # fmpy raises plain Exceptions for broken archives/XML
+            raise SystemError_(f"{path}: not a readable FMU ({error})") from None
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise SystemError_(f"{path}: not an FMI 2.0 co-simulation FMU")
+        unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="hydroarm_fmu_"))
+        _EXTRACTED[sha] = (unzip_dir, md)
+    unzip_dir, md = _EXTRACTED[sha]
+    return unzip_dir, md, sha
+
+
+def forget_extracted():
+    """Remove every extracted FMU of this process (tests and long-lived workers)."""
+    for unzip_dir, _ in _EXTRACTED.values():
+        shutil.rmtree(unzip_dir, ignore_errors=True)
+    _EXTRACTED.clear()
+
+
+@dataclass
+class Component:
+    """One FMU instance in the system, with its variables by name."""
+
+    name: str
+    path: Path
+    unzip_dir: str
+    model_description: object
+    sha256: str
+    variables: dict = field(default_factory=dict)  # name -> fmpy ScalarVariable
+    slave: object = None
+    last_error: str = ""
+    _callbacks: object = None
+
+    @classmethod
+    def load(cls, name: str, path: Path) -> "Component":
+        unzip_dir, md, sha = extracted_fmu(path)
+        return cls(name, Path(path), unzip_dir, md, sha, {v.name: v for v in md.modelVariables})
+
+    @property
+    def direct_feedthrough(self) -> bool:
+        """True if any output depends on an input at the same instant (per ModelStructure)."""
+        return any(u.dependencies is None or len(u.dependencies) > 0 for u in self.model_description.outputs)
+
+    @property
+    def outputs(self):
+        return [v for v in self.model_description.modelVariables if v.causality == "output"]
+
+    @property
+    def inputs(self):
+        return [v for v in self.model_description.modelVariables if v.causality == "input"]
+
+    def variable(self, name: str, role: str = "variable"):
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise SystemError_(f"{self.name} ({self.path.name}) has no {role} named {name!r}") from None
+
+    def instantiate(self, instance_name: str):
+        logger = logging.getLogger(f"hydroarm.fmu.{instance_name}")
+
+        def log_message(_env, _instance, status, _category, message):
+            text = message.decode("utf-8", "replace")
+            if status >= 3:
+                self.last_error = text
+            logger.log(_LOG_LEVELS.get(status, logging.INFO), "%s", text)
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(log_message)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))
+        self._callbacks = callbacks  # keep the ctypes callbacks alive as long as the instance
+        md = self.model_description
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        self.slave.instantiate(callbacks=callbacks, loggingOn=True)
+
+    def set_start_values(self, values: dict):
+        """Set parameters/inputs by name before initialization (types checked against the XML)."""
+        for name, value in values.items():
+            var = self.variable(name, "parameter or input")
+            if var.causality not in ("parameter", "input"):
+                raise SystemError_(f"{self.name}.{name} is an {var.causality}, not a parameter or input: it cannot be set")
+            vr = [var.valueReference]
+            if var.type == "Real":
+                if isinstance(value, (bool, str)):
+                    raise SystemError_(f"{self.name}.{name} is Real; got {value!r}")
+                self.slave.setReal(vr, [float(value)])
+            elif var.type == "Integer":
+                if isinstance(value, bool) or not float(value).is_integer():
+                    raise SystemError_(f"{self.name}.{name} is Integer; got {value!r}")
+                self.slave.setInteger(vr, [int(value)])
+            elif var.type == "Boolean":
+                if not isinstance(value, bool):
+                    raise SystemError_(f"{self.name}.{name} is Boolean; got {value!r}")
+                self.slave.setBoolean(vr, [value])
+            elif var.type == "String":
+                if not isinstance(value, str):
+                    raise SystemError_(f"{self.name}.{name} is String; got {value!r}")
+                self.slave.setString(vr, [value])
+
+    def start_values(self) -> dict:
+        """Every parameter's value as the FMU reports it now (for the manifest)."""
+        out = {}
+        for var in self.model_description.modelVariables:
+            if var.causality != "parameter":
+                continue
+            vr = [var.valueReference]
+            if var.type == "Real":
+                out[var.name] = self.slave.getReal(vr)[0]
+            elif var.type == "Integer":
+                out[var.name] = self.slave.getInteger(vr)[0]
+            elif var.type == "Boolean":
+                out[var.name] = bool(self.slave.getBoolean(vr)[0])
+            elif var.type == "String":
+                out[var.name] = self.slave.getString(vr)[0].decode("utf-8")
+        return out
+
+    def free(self):
+        if self.slave is not None:
+            try:
+                self.slave.terminate()
+            except Exception:  # an FMU in error state may refuse; freeing still must happen
+                pass
+            self.slave.freeInstance()
+            self.slave = None
+
+
+class RealPort:
+    """Preallocated ctypes buffers for reading or writing a fixed list of Real variables fast."""
+
+    def __init__(self, component: Component, names):
+        self.component = component
+        self.names = list(names)
+        n = len(self.names)
+        self.vrs = (ctypes.c_uint * n)(*[component.variable(name).valueReference for name in self.names])
+        self.buffer = (ctypes.c_double * n)()
+        self.array = np.ctypeslib.as_array(self.buffer)
+        self.n = n
+
+    def read(self):
+        slave = self.component.slave
+        slave.fmi2GetReal(slave.component, self.vrs, self.n, self.buffer)
+        return self.array
+
+    def write(self):
+        slave = self.component.slave
+        slave.fmi2SetReal(slave.component, self.vrs, self.n, self.buffer)
+
+
+def default_connections(components: dict, explicit) -> list:
+    """Connections (source 'comp.var', target 'comp.var'): the explicit ones, then every input
+    not explicitly fed matched by name to the one output of that name elsewhere in the system."""
+    connections = list(explicit)
+    fed = {target for _, target in connections}
+    for comp in components.values():
+        for var in comp.inputs:
+            target = f"{comp.name}.{var.name}"
+            if target in fed:
+                continue
+            sources = [f"{other.name}.{var.name}" for other in components.values()
+                       if other is not comp and var.name in other.variables and other.variables[var.name].causality == "output"]
+            if len(sources) > 1:
+                raise SystemError_(f"input {target} matches outputs {', '.join(sources)}: add an explicit [[connections]] entry")
+            if sources:
+                connections.append((sources[0], target))
+    return connections
+
+
+def check_connections(components: dict, connections) -> None:
+    """Raise SystemError_ for an unknown name, a causality or type mismatch, or a doubly fed input."""
+    fed = set()
+    for source, target in connections:
+        s_comp, _, s_var = source.partition(".")
+        t_comp, _, t_var = target.partition(".")
+        for comp_name, text in ((s_comp, source), (t_comp, target)):
+            if comp_name not in components:
+                raise SystemError_(f"connection {source} -> {target}: no component {comp_name!r} in {text!r}")
+        src = components[s_comp].variable(s_var, "output")
+        dst = components[t_comp].variable(t_var, "input")
+        if src.causality != "output":
+            raise SystemError_(f"connection {source} -> {target}: {source} is an {src.causality}, not an output")
+        if dst.causality != "input":
+            raise SystemError_(f"connection {source} -> {target}: {target} is an {dst.causality}, not an input")
+        if src.type != dst.type:
+            raise SystemError_(f"connection {source} -> {target}: type mismatch ({src.type} -> {dst.type})")
+        if src.type != "Real":
+            raise SystemError_(f"connection {source} -> {target}: only Real connections are supported, not {src.type}")
+        if target in fed:
+            raise SystemError_(f"input {target} is fed by more than one connection")
+        fed.add(target)

@@ -1,0 +1,63 @@
+"""Advancing the arm's state over one communication step, with a selectable integrator.
+
+Pure Python, standard library only; used by the FMU adapter and by the monolithic benchmark loop.
+"""
+from plant_fmu import arm_model
+from plant_fmu.ode_solvers import dopri5, rk4
+
+SOLVERS = ("dopri5", "rk4")
+
+# Absolute-tolerance floors per state (theta rad, omega rad/s, p1 Pa, p2 Pa, x_spool m): the
+# local error of each state is held below rtol * (floor + |value|).
+ERROR_FLOORS = (1.0, 1.0, 1e6, 1e6, 1e-3)
+
+
+class ArmIntegrator:
+    """The arm's continuous state and the integrator that moves it between communication points.
+
+    solver "dopri5" (default) is adaptive Dormand-Prince 5(4) with relative tolerance `rtol`;
+    "rk4" is the paper's classical Runge-Kutta with `rk4_substeps` equal steps per communication step.
+    """
+
+    def __init__(self, params: dict, solver: str = "dopri5", rtol: float = 1e-8, rk4_substeps: int = 1):
+        arm_model.validate_parameters(params)
+        if solver not in SOLVERS:
+            raise ValueError(f"solver = {solver!r}: must be one of {', '.join(SOLVERS)}")
+        self.params = dict(params)
+        self.solver = solver
+        self.rtol = rtol
+        self.rk4_substeps = rk4_substeps
+        self.derivatives = arm_model.make_derivatives(self.params)
+        self.state = arm_model.initial_state(self.params)
+        self.h_next = 1e-4  # s, first internal step guess; adapted from then on
+        self.internal_steps = 0
+        self.rejected_steps = 0
+        self._floor = self.params["p_vapor"]
+
+    def _clamp(self, state):
+        if state[2] >= self._floor and state[3] >= self._floor:
+            return state
+        return arm_model.clamp_to_floor(self.params, state)
+
+    def advance(self, h: float, i_valve: float, tau_ext: float) -> tuple:
+        """Integrate over h seconds with the inputs held constant; returns the new state."""
+        deriv = self.derivatives
+
+        def f(state):
+            return deriv(state, i_valve, tau_ext)
+
+        if self.solver == "dopri5":
+            self.state, self.h_next, accepted, rejected = dopri5(
+                f, self.state, h, self.rtol, ERROR_FLOORS, self.h_next, post_step=self._clamp)
+            self.internal_steps += accepted
+            self.rejected_steps += rejected
+        else:
+            self.state = rk4(f, self.state, h, self.rk4_substeps, post_step=self._clamp)
+            self.internal_steps += self.rk4_substeps
+        return self.state
+
+    def outputs(self, i_valve: float, tau_ext: float) -> dict:
+        """Every derived quantity at the current state, plus the state itself, by name."""
+        _, details = self.derivatives(self.state, i_valve, tau_ext, details=True)
+        details.update(zip(arm_model.STATE_NAMES, self.state))
+        return details

@@ -1,0 +1,216 @@
+"""Equations of the electro-hydraulic single arm (seed paper, eqs. 1-12), pure Python.
+
+Standard library only: this module runs inside the FMU, in whatever interpreter the host starts.
+All quantities SI, pressures gauge (Pa, relative to atmosphere), angles in rad measured from the
+horizontal, valve current in mA (so that the paper's K_I = 5e-4 m/mA gives spool strokes of a few
+mm). Every modelling choice is derived and justified in docs/model.md.
+
+State vector, in this order: theta (rad), omega (rad/s), p1 (Pa), p2 (Pa), x_spool (m).
+"""
+import math
+
+from slave_support.specs import ParameterError, VariableSpec, validate_values
+
+DEG = math.pi / 180.0
+
+PARAMETERS = (
+    VariableSpec("L", "parameter", "m", 2.0, "Arm length, pivot to payload", "positive"),
+    VariableSpec("l", "parameter", "m", 0.98, "Pivot to cylinder rod joint on the arm", "positive"),
+    VariableSpec("l0", "parameter", "m", 0.85, "Pivot to cylinder base joint", "positive"),
+    VariableSpec("alpha", "parameter", "rad", 100.0 * DEG, "Angle between base joint line and arm at theta = 0", display_unit="deg"),
+    VariableSpec("m", "parameter", "kg", 20.0, "Mass of the arm (uniform rod)", "positive"),
+    VariableSpec("M", "parameter", "kg", 22.0, "Payload mass at the arm tip", "nonnegative"),
+    VariableSpec("g", "parameter", "m/s2", 9.81, "Gravitational acceleration", "nonnegative"),
+    VariableSpec("b1", "parameter", "N.m", 2.0, "Coulomb friction torque", "nonnegative"),
+    VariableSpec("b2", "parameter", "N.m.s/rad", 3.0, "Viscous friction coefficient (paper prints -3; see docs/model.md)"),
+    VariableSpec("omega_coulomb", "parameter", "rad/s", 1e-3, "Velocity scale of the tanh regularisation of sign(omega) in the Coulomb friction", "positive"),
+    VariableSpec("Ps", "parameter", "Pa", 315e5, "Supply pressure"),
+    VariableSpec("Pr", "parameter", "Pa", 0.0, "Tank (return) pressure"),
+    VariableSpec("p_vapor", "parameter", "Pa", -1e5, "Cavitation floor: no chamber pressure goes below it (gauge; -1e5 is near vacuum)"),
+    VariableSpec("beta_e", "parameter", "Pa", 15e9, "Effective bulk modulus of the oil (paper prints 15e9; 1.5e9 is typical)", "positive"),
+    VariableSpec("A1", "parameter", "m2", 0.002, "Piston area, head side", "positive"),
+    VariableSpec("A2", "parameter", "m2", 0.001, "Annulus area, rod side", "positive"),
+    VariableSpec("V0", "parameter", "m3", 5e-4, "Dead volume of each chamber", "positive"),
+    VariableSpec("L0", "parameter", "m", 1.0, "Cylinder stroke", "positive"),
+    VariableSpec("theta_mid_stroke", "parameter", "rad", 22.5 * DEG, "Arm angle at which the piston is at mid-stroke (places the stroke on the geometry)", display_unit="deg"),
+    VariableSpec("Clm", "parameter", "m3/(s.Pa)", 2e-12, "Internal leakage coefficient of the cylinder", "nonnegative"),
+    VariableSpec("kq", "parameter", "m2/(s.Pa0.5)", 1.5370e-5, "Flow gain of the servo valve: Q = kq sqrt(dp) x_spool", "positive"),
+    VariableSpec("p_laminar", "parameter", "Pa", 1e4, "Pressure drop below which the orifice flow is taken linear in dp (regularises sqrt at dp = 0)", "positive"),
+    VariableSpec("K_I", "parameter", "m/mA", 5e-4, "Servo valve gain: spool displacement per valve current", "positive"),
+    VariableSpec("tau_v", "parameter", "s", 0.0025, "Servo valve time constant", "positive"),
+    VariableSpec("k_stop", "parameter", "N/m", 1e8, "Stiffness of the piston end stops", "positive"),
+    VariableSpec("c_stop", "parameter", "N.s/m", 1e5, "Damping of the piston end stops", "nonnegative"),
+)
+
+INITIAL_STATE = (
+    VariableSpec("theta0", "parameter", "rad", 15.0 * DEG, "Initial arm angle", display_unit="deg"),
+    VariableSpec("omega0", "parameter", "rad/s", 0.0, "Initial arm angular velocity"),
+    VariableSpec("p1_0", "parameter", "Pa", 200e5, "Initial head-side chamber pressure"),
+    VariableSpec("p2_0", "parameter", "Pa", 300e5, "Initial rod-side chamber pressure"),
+    VariableSpec("x_spool0", "parameter", "m", 0.0, "Initial spool displacement"),
+)
+
+STATE_NAMES = ("theta", "omega", "p1", "p2", "x_spool")
+
+
+def default_parameters() -> dict:
+    """The paper's nominal parameters (with b2 = +3 N.m.s/rad) and initial state, by name."""
+    return {spec.name: spec.start for spec in PARAMETERS + INITIAL_STATE}
+
+
+def cylinder_length(params: dict, theta: float) -> float:
+    """Joint-to-joint cylinder length y (m) at arm angle theta (rad), eq. (6)."""
+    l, l0 = params["l"], params["l0"]
+    return math.sqrt(l * l + l0 * l0 - 2.0 * l * l0 * math.cos(theta + params["alpha"]))
+
+
+def cylinder_lever(params: dict, theta: float) -> float:
+    """dy/dtheta (m/rad): the lever arm of the cylinder force about the pivot."""
+    ll0 = params["l"] * params["l0"]
+    return ll0 * math.sin(theta + params["alpha"]) / cylinder_length(params, theta)
+
+
+def cylinder_lever_derivative(params: dict, theta: float) -> float:
+    """d2y/dtheta2 (m/rad2), needed by the controller's derivative of the desired load pressure."""
+    ll0 = params["l"] * params["l0"]
+    y = cylinder_length(params, theta)
+    lever = ll0 * math.sin(theta + params["alpha"]) / y
+    return (ll0 * math.cos(theta + params["alpha"]) - lever * lever) / y
+
+
+def retracted_length(params: dict) -> float:
+    """Cylinder length y (m) at piston position x = 0: the stroke is centred on theta_mid_stroke."""
+    return cylinder_length(params, params["theta_mid_stroke"]) - 0.5 * params["L0"]
+
+
+def piston_position(params: dict, theta: float) -> float:
+    """Piston displacement x (m) from the retracted end; x = y - y_retracted (not clamped)."""
+    return cylinder_length(params, theta) - retracted_length(params)
+
+
+def chamber_volumes(params: dict, x: float) -> tuple:
+    """(V1, V2) in m3, eq. (12); x is clamped to the stroke so that no volume falls below V0."""
+    xc = min(max(x, 0.0), params["L0"])
+    return params["V0"] + params["A1"] * xc, params["V0"] + params["A2"] * (params["L0"] - xc)
+
+
+def inertia_and_gravity(params: dict) -> tuple:
+    """(C1 in kg.m2, C2 in N.m) of eq. (15): arm inertia and gravity torque amplitude."""
+    L = params["L"]
+    return (params["M"] + params["m"] / 3.0) * L * L, (params["M"] + params["m"] / 2.0) * params["g"] * L
+
+
+def validate_parameters(params: dict) -> None:
+    """Raise ParameterError naming the first non-physical parameter or initial state."""
+    validate_values(PARAMETERS + INITIAL_STATE, params)
+    if not params["Ps"] > params["Pr"]:
+        raise ParameterError("Ps", params["Ps"], f"supply pressure must exceed tank pressure Pr = {params['Pr']!r}")
+    if not params["p_vapor"] <= params["Pr"]:
+        raise ParameterError("p_vapor", params["p_vapor"], f"cavitation floor must not exceed tank pressure Pr = {params['Pr']!r}")
+    y_min = retracted_length(params)
+    if not y_min > 0:
+        raise ParameterError("theta_mid_stroke", params["theta_mid_stroke"], f"places the retracted cylinder length at {y_min!r} m, which is not positive")
+    x0 = piston_position(params, params["theta0"])
+    if not 0.0 <= x0 <= params["L0"]:
+        raise ParameterError("theta0", params["theta0"], f"puts the piston at x = {x0:.6g} m, outside the stroke [0, {params['L0']!r}] m")
+    for name in ("p1_0", "p2_0"):
+        if params[name] < params["p_vapor"]:
+            raise ParameterError(name, params[name], f"is below the cavitation floor p_vapor = {params['p_vapor']!r} Pa")
+
+
+def make_derivatives(params: dict):
+    """Return f(state, i_valve_mA, tau_ext_Nm, details=False) -> d(state)/dt for the ODE integrators.
+
+    The constants are bound once as closure locals because f is the innermost loop of every run.
+    With details=True f returns (derivatives, dict of the intermediate quantities) instead.
+    """
+    l, l0, alpha = params["l"], params["l0"], params["alpha"]
+    ll0_2 = 2.0 * l * l0
+    ll0 = l * l0
+    ysq = l * l + l0 * l0
+    C1, C2 = inertia_and_gravity(params)
+    inv_C1 = 1.0 / C1
+    b1, b2, w_coulomb = params["b1"], params["b2"], params["omega_coulomb"]
+    Ps, Pr, p_vapor = params["Ps"], params["Pr"], params["p_vapor"]
+    beta, A1, A2, V0, L0 = params["beta_e"], params["A1"], params["A2"], params["V0"], params["L0"]
+    Clm, kq, K_I, inv_tau_v = params["Clm"], params["kq"], params["K_I"], 1.0 / params["tau_v"]
+    p_lam = params["p_laminar"]
+    inv_sqrt_p_lam = 1.0 / math.sqrt(p_lam)
+    k_stop, c_stop = params["k_stop"], params["c_stop"]
+    y_min = retracted_length(params)
+    sqrt, cos, sin, tanh = math.sqrt, math.cos, math.sin, math.tanh
+
+    def orifice(dp):
+        # Signed square root (turbulent orifice, eq. 11), linear below p_laminar so that the flow
+        # stays finite-slope at dp = 0 and reverses, rather than becoming NaN, when dp < 0.
+        if dp >= p_lam:
+            return sqrt(dp)
+        if dp <= -p_lam:
+            return -sqrt(-dp)
+        return dp * inv_sqrt_p_lam
+
+    def derivatives(state, i_valve, tau_ext, details=False):
+        theta, omega, p1, p2, xv = state
+        phase = theta + alpha
+        y = sqrt(ysq - ll0_2 * cos(phase))
+        lever = ll0 * sin(phase) / y
+        x = y - y_min
+        y_dot = lever * omega
+        # End stops: a stiff spring-damper pushing the piston back into the stroke; the chamber
+        # volumes use the clamped position so they never fall below the dead volume V0.
+        if x < 0.0:
+            f_stop = -k_stop * x - c_stop * y_dot
+            f_stop = f_stop if f_stop > 0.0 else 0.0
+            xc = 0.0
+        elif x > L0:
+            f_stop = -k_stop * (x - L0) - c_stop * y_dot
+            f_stop = f_stop if f_stop < 0.0 else 0.0
+            xc = L0
+        else:
+            f_stop = 0.0
+            xc = x
+        V1 = V0 + A1 * xc
+        V2 = V0 + A2 * (L0 - xc)
+        if xv >= 0.0:
+            q1 = kq * orifice(Ps - p1) * xv
+            q2 = kq * orifice(p2 - Pr) * xv
+        else:
+            q1 = kq * orifice(p1 - Pr) * xv
+            q2 = kq * orifice(Ps - p2) * xv
+        force = p1 * A1 - p2 * A2
+        friction = b1 * tanh(omega / w_coulomb) + b2 * omega
+        omega_dot = ((force + f_stop) * lever - C2 * cos(theta) - friction + tau_ext) * inv_C1
+        leak = Clm * (p1 - p2)
+        # Continuity, eq. (12); the piston velocity is zero while it sits on an end stop.
+        v_piston = y_dot if xc == x else 0.0
+        p1_dot = beta / V1 * (q1 - A1 * v_piston - leak)
+        p2_dot = beta / V2 * (A2 * v_piston - q2 + leak)
+        # Cavitation floor: the pressure stops at p_vapor while the chamber would expand further.
+        if p1 <= p_vapor and p1_dot < 0.0:
+            p1_dot = 0.0
+        if p2 <= p_vapor and p2_dot < 0.0:
+            p2_dot = 0.0
+        xv_dot = (K_I * i_valve - xv) * inv_tau_v
+        rates = (omega, omega_dot, p1_dot, p2_dot, xv_dot)
+        if not details:
+            return rates
+        return rates, {
+            "y_cyl": y, "x_cyl": x, "lever": lever, "q1": q1, "q2": q2, "force": force,
+            "p_load": p1 - A2 / A1 * p2, "V1": V1, "V2": V2, "friction": friction, "f_stop": f_stop,
+        }
+
+    return derivatives
+
+
+def initial_state(params: dict) -> tuple:
+    """State vector at t = 0 from the initial-state parameters."""
+    return (params["theta0"], params["omega0"], params["p1_0"], params["p2_0"], params["x_spool0"])
+
+
+def clamp_to_floor(params: dict, state: tuple) -> tuple:
+    """Keep the pressures at or above the cavitation floor after an integration step."""
+    theta, omega, p1, p2, xv = state
+    floor = params["p_vapor"]
+    if p1 >= floor and p2 >= floor:
+        return state
+    return (theta, omega, max(p1, floor), max(p2, floor), xv)

@@ -1,0 +1,198 @@
+"""The FMI plumbing every hydroarm slave shares: variables from VariableSpecs, validation that
+ends in fmi2Error (through our native shim, see fmu_build/native_shim.py), FMU state, and a
+complete modelDescription (units, ModelStructure with dependencies, InitialUnknowns).
+
+Standard library and pythonfmu only: packed into every FMU's resources.
+
+Error protocol: a slave never raises on purpose (pythonfmu turns any exception into fmi2Fatal).
+It logs the reason with status fmi2Error, keeps its previous values, and returns False from
+do_step; the shim then returns fmi2Error for that call.
+"""
+import math
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Integer, Real, String
+
+from slave_support.specs import UNIT_DEFINITIONS, VariableSpec, check_value
+
+_CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
+              "output": Fmi2Causality.output, "local": Fmi2Causality.local}
+_FMI_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+class SpecSlave(Fmi2Slave):
+    """Base class: subclasses set VARIABLES (VariableSpecs, in value-reference order) and
+    DIRECT_FEEDTHROUGH (True when outputs depend on inputs at the same instant), and implement
+    start() (after initialization, parameters validated), step(t, h) and internal_state()."""
+
+    VARIABLES = ()
+    TUNABLE = frozenset()  # parameter names that may change after initialization
+    DIRECT_FEEDTHROUGH = False
+    DISCRETE_OUTPUTS = False
+    STOP_TIME = 10.0  # s, DefaultExperiment
+    STEP_SIZE = 0.005  # s, DefaultExperiment
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.author = "hydroarm"
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=self.STOP_TIME, step_size=self.STEP_SIZE)
+        self.values = {spec.name: spec.start for spec in self.VARIABLES}
+        self.specs = {spec.name: spec for spec in self.VARIABLES}
+        self.failed = None  # reason (str) once the instance cannot go on
+        self.initialized = False
+        self.tunables_changed = False
+        for spec in self.VARIABLES:
+            self.register_variable(self._make_variable(spec), nested=False)
+
+    # --- variables -------------------------------------------------------------------------
+    def _make_variable(self, spec: VariableSpec):
+        name = spec.name
+        if isinstance(spec.start, str):
+            kind = String
+        elif isinstance(spec.start, int) and not isinstance(spec.start, bool):
+            kind = Integer
+        else:
+            kind = Real
+        if spec.causality == "parameter":
+            variability = Fmi2Variability.tunable if name in self.TUNABLE else Fmi2Variability.fixed
+        elif kind is Real and not (spec.causality == "output" and self.DISCRETE_OUTPUTS):
+            variability = Fmi2Variability.continuous
+        else:
+            variability = Fmi2Variability.discrete
+        setter = None
+        if spec.causality in ("parameter", "input"):
+            def setter(value, name=name):
+                self.set_value(name, value)
+        return kind(name, causality=_CAUSALITY[spec.causality], variability=variability,
+                    description=spec.description, getter=self.getter_for(spec), setter=setter)
+
+    def getter_for(self, spec: VariableSpec):
+        """The getter pythonfmu calls for this variable; subclasses may compute outputs lazily."""
+        values = self.values
+        name = spec.name
+        return lambda: values[name]
+
+    def set_value(self, name: str, value) -> None:
+        """Setter of every input and parameter: rejects a bad value and keeps the old one."""
+        spec = self.specs[name]
+        if spec.causality == "input":
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                self.report_error(f"input {name} = {value!r} rejected: must be finite; keeping {self.values[name]!r}")
+                return
+        elif self.initialized:
+            if name not in self.TUNABLE:
+                self.report_error(f"parameter {name} is fixed after initialization; {value!r} rejected")
+                return
+            reason = check_value(spec, value)
+            if reason:
+                self.report_error(f"parameter {name} = {value!r} rejected: {reason}; keeping {self.values[name]!r}")
+                return
+            self.tunables_changed = True
+        self.values[name] = value
+
+    def report_error(self, message: str) -> None:
+        self.log(message, Fmi2Status.error)
+
+    # --- FMI life cycle --------------------------------------------------------------------
+    def exit_initialization_mode(self):
+        try:
+            self.start()
+        except ValueError as error:  # ParameterError and friends: the model's own validation
+            self.failed = str(error)
+            self.report_error(f"initialization failed: {error}")
+            return False
+        self.initialized = True
+        self.failed = None
+        return True
+
+    def do_step(self, current_time, step_size):
+        if self.failed is not None:
+            self.report_error(f"doStep refused: {self.failed}")
+            return False
+        if not self.initialized:
+            self.report_error("doStep called before a successful initialization")
+            return False
+        try:
+            return self.step(current_time, step_size)
+        except ValueError as error:
+            self.failed = str(error)
+            self.report_error(f"doStep at t = {current_time!r} s failed: {error}")
+            return False
+
+    def start(self):
+        raise NotImplementedError
+
+    def step(self, current_time: float, step_size: float) -> bool:
+        raise NotImplementedError
+
+    def internal_state(self):
+        """Everything beyond the variables that a rollback must restore (JSON-serialisable)."""
+        return None
+
+    def restore_internal_state(self, state) -> None:
+        pass
+
+    def _get_fmu_state(self):
+        return {"values": dict(self.values), "internal": self.internal_state(),
+                "failed": self.failed, "initialized": self.initialized}
+
+    def _set_fmu_state(self, state):
+        self.values.update(state["values"])
+        self.failed = state["failed"]
+        self.initialized = state["initialized"]
+        self.restore_internal_state(state["internal"])
+
+    # --- modelDescription -------------------------------------------------------------------
+    def to_xml(self, model_options=dict()):
+        root = super().to_xml(model_options)
+        cosim = root.find("CoSimulation")
+        cosim.set("canGetAndSetFMUstate", "true")
+        cosim.set("canSerializeFMUstate", "true")
+        cosim.set("canHandleVariableCommunicationStepSize", "false" if self.DISCRETE_OUTPUTS else "true")
+        units_used = set()
+        variables = root.find("ModelVariables")
+        indices = {}
+        for index, element in enumerate(variables, start=1):
+            spec = self.specs[element.get("name")]
+            indices[spec.name] = index
+            real = element.find("Real")
+            if real is not None:
+                unit = spec.unit or "1"  # dimensionless
+                real.set("unit", unit)
+                units_used.add(unit)
+                if spec.display_unit:
+                    real.set("displayUnit", spec.display_unit)
+        units = Element("UnitDefinitions")
+        for name in sorted(units_used):
+            exponents, factor = UNIT_DEFINITIONS[name]
+            unit = SubElement(units, "Unit", name=name)
+            if exponents is not None:
+                base = {k: str(v) for k, v in exponents.items() if k in _FMI_BASE_UNITS}
+                if factor != 1.0:
+                    base["factor"] = repr(factor)
+                SubElement(unit, "BaseUnit", base)
+            if name == "rad":
+                SubElement(unit, "DisplayUnit", name="deg", factor=repr(180.0 / math.pi))
+        root.insert(list(root).index(cosim) + 1, units)
+        structure = root.find("ModelStructure")
+        for child in list(structure):
+            structure.remove(child)
+        inputs = [str(indices[s.name]) for s in self.VARIABLES if s.causality == "input"]
+        outputs = [s for s in self.VARIABLES if s.causality == "output"]
+        if outputs:
+            node = SubElement(structure, "Outputs")
+            for spec in outputs:
+                deps = inputs if self.DIRECT_FEEDTHROUGH else []
+                attrs = {"index": str(indices[spec.name]), "dependencies": " ".join(deps)}
+                if deps:
+                    attrs["dependenciesKind"] = " ".join("dependent" for _ in deps)
+                SubElement(node, "Unknown", attrs)
+            # Outputs are calculated at initialization from the parameters (and, with direct
+            # feedthrough, the inputs): no dependencies attribute means "depends on all knowns".
+            initial = SubElement(structure, "InitialUnknowns")
+            for spec in outputs:
+                SubElement(initial, "Unknown", index=str(indices[spec.name]))
+        return root
