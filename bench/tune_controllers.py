@@ -1,28 +1,43 @@
 """Tuning and comparison of the SMC and PID laws on the monolithic loop (docs/controller.md).
 
-Regenerates the numbers of docs/controller.md:  python -m bench.tune_controllers table
-Other sub-commands: smc-explore, pid-search [beta], robustness, reference-tv.
+Regenerates the numbers of docs/controller.md (same equations as the FMUs, no FMI):
+    python -m bench.tune_controllers table          # SMC vs PID, sine and step, beta_e 15e9 and 1.5e9
+    python -m bench.tune_controllers robustness     # SMC with plant/controller mismatch
+    python -m bench.tune_controllers reference-tv   # TV/s of the current the reference itself needs
+    python -m bench.tune_controllers smc-search [beta_e]   # the SMC grid search
+    python -m bench.tune_controllers pid-search [beta_e]   # the PID grid search
 """
+import itertools
 import math
 import sys
-import time
+from multiprocessing import Pool
 
 import numpy as np
 
 from orchestrator.monolithic import simulate_monolithic
+from plant_fmu import arm_model
+from controller_fmu import trajectory_shapes
 
 DEG = math.pi / 180.0
-TOL = 0.02 * DEG  # the paper's error band
+TOL = 0.02 * DEG  # the paper's error band, rad
 SCENARIOS = {"sine": (10.0, {"shape": "sine"}), "step": (5.0, {"shape": "step"})}
+# w3 = A1 J(22.5 deg) / C1 (nominal), so that k w3 = 1 and (w1, w2) = (2 zeta wn, wn^2): see docs/controller.md.
+W3 = 7.6e-6
+# PID gains tuned at beta_e = 1.5e9 (the defaults in pid_law.py are the 15e9 tuning).
+PID_SOFT_OIL = {"Kp": 180.0, "Ki": 1800.0, "Kd": 0.0, "tau_d": 0.01}
+
+
+def smc_gains(wn, zeta, lam, K, phi, **extra):
+    return dict(w1=2.0 * zeta * wn, w2=wn * wn, w3=W3, lam=lam, K=K, phi=phi, **extra)
 
 
 def metrics(r, t_skip=0.5):
-    """Metrics of one run: errors in degrees, currents in mA."""
+    """Metrics of one run: errors in deg, IAE in deg.s, settling time into +-0.02 deg in s,
+    total variation of the current per second (whole run and after 2 s) and max |i| in mA."""
     t = r["time"]
     e = r["theta"] - r["theta_ref"]
-    after = t > t_skip
     Tc = t[1] - t[0]
-    outside = np.nonzero(np.abs(e) > TOL)[0]
+    outside = np.nonzero(~(np.abs(e) <= TOL))[0]
     if len(outside) == 0:
         settle = 0.0
     elif outside[-1] == len(t) - 1:
@@ -30,14 +45,15 @@ def metrics(r, t_skip=0.5):
     else:
         settle = t[outside[-1] + 1]
     i = r["i_valve"]
+    late = t >= 2.0
     return {
-        "max_err_after": float(np.max(np.abs(e[after])) / DEG),
-        "max_err_2s": float(np.max(np.abs(e[t > 2.0])) / DEG) if t[-1] > 2.0 else math.nan,
-        "iae": float(np.sum(np.abs(e)) * Tc / DEG),  # deg.s
+        "max_err_after": float(np.max(np.abs(e[t > t_skip])) / DEG),
+        "max_err_2s": float(np.max(np.abs(e[late])) / DEG) if late.any() else math.nan,
+        "iae": float(np.sum(np.abs(e)) * Tc / DEG),
         "settle": float(settle),
         "tv_per_s": float(np.sum(np.abs(np.diff(i))) / (t[-1] - t[0])),
+        "tv_per_s_2s": float(np.sum(np.abs(np.diff(i[late]))) / (t[-1] - 2.0)) if late.sum() > 1 else math.nan,
         "max_i": float(np.max(np.abs(i))),
-        "finite": bool(np.all(np.isfinite(e))),
     }
 
 
@@ -47,7 +63,152 @@ def run(shape, law="smc", controller=None, plant=None, Tc=0.005, stop=None, **kw
                                trajectory=traj, **kw)
 
 
+def fmt(m):
+    return ("err>0.5s %.4f deg, err>2s %.4f, IAE %.4f deg.s, settle %.3f s, TV %.1f mA/s (after 2 s %.1f), max|i| %.1f mA"
+            % (m["max_err_after"], m["max_err_2s"], m["iae"], m["settle"], m["tv_per_s"], m["tv_per_s_2s"], m["max_i"]))
+
+
+def reference_current(plant=None, shape="sine", t_end=10.0, dt=2e-5, p2_start=None):
+    """The valve current (mA) that makes the nominal plant follow the reference exactly.
+
+    Along the reference, the arm equation gives the load pressure p_L(t) (friction included);
+    the continuity equations then give the spool position x_v that produces dp_L/dt, and the
+    rod-side pressure p2 follows its own continuity equation (integrated here, explicit
+    midpoint, from p2_start); the current is I = (x_v + tau_v dx_v/dt) / K_I, valve lag
+    included. Returns (t, I) on the grid dt.
+    """
+    p = arm_model.default_parameters()
+    p.update(plant or {})
+    traj = trajectory_shapes.default_parameters()
+    traj["shape"] = shape
+    ref = trajectory_shapes.make_reference(traj)
+    C1, C2 = arm_model.inertia_and_gravity(p)
+    A1, A2, beta, kq, Clm = p["A1"], p["A2"], p["beta_e"], p["kq"], p["Clm"]
+    ratio = A2 / A1
+    Ps, Pr, plam = p["Ps"], p["Pr"], p["p_laminar"]
+
+    def orifice(dp):
+        return math.sqrt(dp) if dp >= plam else (-math.sqrt(-dp) if dp <= -plam else dp / math.sqrt(plam))
+
+    def p_load(t):
+        th, om, al, _ = ref(t)
+        fr = p["b1"] * math.tanh(om / p["omega_coulomb"]) + p["b2"] * om
+        return (C1 * al + C2 * math.cos(th) + fr) / (A1 * arm_model.cylinder_lever(p, th))
+
+    def spool_and_p2dot(t, p2):
+        th, om, _, _ = ref(t)
+        J = arm_model.cylinder_lever(p, th)
+        V1, V2 = arm_model.chamber_volumes(p, arm_model.piston_position(p, th))
+        pl = p_load(t)
+        pl_dot = (p_load(t + 1e-6) - p_load(t - 1e-6)) / 2e-6
+        p1 = pl + ratio * p2
+        leak = Clm * (p1 - p2)
+        drift = beta / V1 * (-A1 * J * om - leak) - ratio * beta / V2 * (A2 * J * om + leak)
+        need = pl_dot - drift  # = beta kq x_v (g1/V1 + ratio g2/V2)
+        if need >= 0.0:
+            g1, g2 = orifice(Ps - p1), orifice(p2 - Pr)
+        else:
+            g1, g2 = orifice(p1 - Pr), orifice(Ps - p2)
+        xv = need / (beta * kq * (g1 / V1 + ratio * g2 / V2))
+        p2dot = beta / V2 * (A2 * J * om - kq * g2 * xv + leak)
+        return xv, p2dot
+
+    n = int(round(t_end / dt))
+    t = np.arange(n + 1) * dt
+    xv = np.empty(n + 1)
+    p2 = 150e5 if p2_start is None else p2_start
+    for k in range(n + 1):
+        xv[k], d1 = spool_and_p2dot(t[k], p2)
+        if k < n:
+            _, d2 = spool_and_p2dot(t[k] + 0.5 * dt, p2 + 0.5 * dt * d1)
+            p2 += dt * d2
+    current = (xv + p["tau_v"] * np.gradient(xv, dt)) / p["K_I"]
+    return t, current
+
+
+def reference_tv(plant=None, t_from=0.5, t_end=10.0, sample=0.005):
+    """TV/s of the reference current sampled every `sample` s over [t_from, t_end]."""
+    t, i = reference_current(plant, t_end=t_end)
+    step = int(round(sample / (t[1] - t[0])))
+    ts, js = t[::step], i[::step]
+    keep = ts >= t_from
+    return float(np.sum(np.abs(np.diff(js[keep]))) / (t_end - t_from)), float(np.max(np.abs(js[keep])))
+
+
+def _job(args):
+    law, controller, plant, shapes = args
+    return [metrics(run(sh, law=law, controller=controller, plant=plant)) for sh in shapes]
+
+
+def search(law, grid, plant, shapes=("sine", "step")):
+    with Pool() as pool:
+        results = pool.map(_job, [(law, g, plant, shapes) for g in grid])
+    return list(zip(grid, results))
+
+
+def smc_search(beta):
+    grid = [smc_gains(wn, z, lam, K, K / kb, beta_e=beta)
+            for wn, z, lam, K, kb in itertools.product((20, 25, 30), (0.9, 1.0, 1.2), (100, 200, 300, 400), (1e4, 3e4), (50, 100, 200))]
+    rows = search("smc", grid, {"beta_e": beta})
+    # Rank by the worse of the two errors after 0.5 s; chattering runs (TV > 100 mA/s) excluded.
+    rows = [r for r in rows if all(m["tv_per_s"] < 100 and m["max_i"] < 200 for m in r[1])]
+    rows.sort(key=lambda r: max(m["max_err_after"] for m in r[1]))
+    for g, (ms, mt) in rows[:15]:
+        print({k: g[k] for k in ("w1", "w2", "lam", "K", "phi")}, "| sine", fmt(ms), "| step", fmt(mt))
+
+
+def pid_search(beta):
+    grid = [dict(Kp=kp, Ki=kp * ri, Kd=kd, tau_d=0.01)
+            for kp, ri, kd in itertools.product((300, 450, 600, 700), (4, 8, 12, 16, 24), (0, 2))]
+    rows = search("pid", grid, {"beta_e": beta})
+    # Feasible: no saturation, no chattering (TV < 100 mA/s), settles on the step (stable).
+    rows = [r for r in rows if all(m["max_i"] < 199.0 and m["tv_per_s"] < 100 for m in r[1]) and math.isfinite(r[1][1]["settle"])]
+    rows.sort(key=lambda r: r[1][0]["iae"] + r[1][1]["iae"])  # total IAE of sine and step
+    for g, (ms, mt) in rows[:10]:
+        print(g, "| sine", fmt(ms), "| step", fmt(mt))
+
+
+def table():
+    print("| law | beta_e | scenario | max err after 0.5 s (deg) | max err after 2 s (deg) | IAE (deg.s) | settling into 0.02 deg (s) | TV of i (mA/s) | max abs(i) (mA) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for beta in (15e9, 1.5e9):
+        for law in ("smc", "pid"):
+            controller = {"beta_e": beta} if law == "smc" else (PID_SOFT_OIL if beta == 1.5e9 else {})
+            for shape in ("sine", "step"):
+                m = metrics(run(shape, law=law, controller=controller, plant={"beta_e": beta}))
+                print("| %s | %.3g | %s | %.4f | %.4f | %.4f | %.3f | %.1f | %.1f |" % (
+                    law.upper(), beta, shape, m["max_err_after"], m["max_err_2s"], m["iae"], m["settle"], m["tv_per_s"], m["max_i"]))
+
+
+ROBUSTNESS = {
+    "nominal (15e9)": ({}, {}),
+    "beta_e 1.5e9, controller 1.5e9": ({"beta_e": 1.5e9}, {"beta_e": 1.5e9}),
+    "plant M +50%": ({"M": 33.0}, {}),
+    "plant beta_e -30%": ({"beta_e": 10.5e9}, {}),
+    "plant b1, b2 x3": ({"b1": 6.0, "b2": 9.0}, {}),
+}
+
+
+def robustness():
+    for name, (plant, controller) in ROBUSTNESS.items():
+        for shape in ("sine", "step"):
+            print(name, shape, fmt(metrics(run(shape, plant=plant, controller=controller))))
+
+
 if __name__ == "__main__":
-    t0 = time.time()
-    r = run("sine", stop=2.0)
-    print(metrics(r), time.time() - t0)
+    cmd = sys.argv[1] if len(sys.argv) > 1 else "table"
+    beta_arg = float(sys.argv[2]) if len(sys.argv) > 2 else 15e9
+    if cmd == "table":
+        table()
+    elif cmd == "robustness":
+        robustness()
+    elif cmd == "reference-tv":
+        for beta in (15e9, 1.5e9):
+            tv, imax = reference_tv({"beta_e": beta})
+            print("beta_e %.3g: reference current TV %.2f mA/s over [0.5, 10] s, max |i| %.1f mA" % (beta, tv, imax))
+    elif cmd == "smc-search":
+        smc_search(beta_arg)
+    elif cmd == "pid-search":
+        pid_search(beta_arg)
+    else:
+        raise SystemExit(__doc__)

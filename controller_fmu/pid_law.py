@@ -25,8 +25,8 @@ DERIVATIVE_ON = ("measurement", "error")
 # Defaults: the tuning for the nominal plant at beta_e = 15e9 (bench/tune_controllers.py,
 # docs/controller.md); the beta_e = 1.5e9 tuning is recorded in docs/controller.md.
 GAINS = (
-    VariableSpec("Kp", "parameter", "mA/rad", 1000.0, "Proportional gain on e = theta_ref - theta"),
-    VariableSpec("Ki", "parameter", "mA/(rad.s)", 1000.0, "Integral gain", "nonnegative"),
+    VariableSpec("Kp", "parameter", "mA/rad", 700.0, "Proportional gain on e = theta_ref - theta"),
+    VariableSpec("Ki", "parameter", "mA/(rad.s)", 5600.0, "Integral gain", "nonnegative"),
     VariableSpec("Kd", "parameter", "mA.s/rad", 0.0, "Derivative gain (on the filtered derivative)", "nonnegative"),
     VariableSpec("tau_d", "parameter", "s", 0.01, "Time constant of the first-order derivative filter", "nonnegative"),
     VariableSpec("derivative_on", "parameter", "", "measurement", "Differentiate the error (error) or -theta (measurement, no kick at reference steps)", "choice", DERIVATIVE_ON),

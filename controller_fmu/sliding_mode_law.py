@@ -26,12 +26,12 @@ MODEL_PARAMETERS = tuple(
     for spec in arm_model.PARAMETERS if spec.name in MODEL_PARAMETER_NAMES)
 
 GAINS = (
-    VariableSpec("w1", "parameter", "", 60.0, "Weight of the angle error e1 in e_c (eq. 18)", "nonnegative"),
-    VariableSpec("w2", "parameter", "1/s", 900.0, "Weight of the integral of e1 in e_c (eq. 18)", "nonnegative"),
-    VariableSpec("w3", "parameter", "1/Pa", 8.5e-6, "Weight of the integral of the load-pressure error e3 in e_c (eq. 18)", "positive"),
-    VariableSpec("lam", "parameter", "1/s", 60.0, "Sliding surface slope lambda: s = de_c/dt + lambda e_c", "positive"),
+    VariableSpec("w1", "parameter", "", 50.0, "Weight of the angle error e1 in e_c (eq. 18)", "nonnegative"),
+    VariableSpec("w2", "parameter", "1/s", 625.0, "Weight of the integral of e1 in e_c (eq. 18)", "nonnegative"),
+    VariableSpec("w3", "parameter", "1/Pa", 7.6e-6, "Weight of the integral of the load-pressure error e3 in e_c (eq. 18)", "positive"),
+    VariableSpec("lam", "parameter", "1/s", 200.0, "Sliding surface slope lambda: s = de_c/dt + lambda e_c", "positive"),
     VariableSpec("K", "parameter", "1/s", 1e4, "Switching gain K (eq. 27b), in units of ds/dt", "nonnegative"),
-    VariableSpec("phi", "parameter", "", 50.0, "Boundary-layer width of the sat and tanh switching functions, in units of s", "positive"),
+    VariableSpec("phi", "parameter", "", 100.0, "Boundary-layer width of the sat and tanh switching functions, in units of s", "positive"),
     VariableSpec("switching", "parameter", "", "sat", "Switching function: sign (as printed), sat (boundary layer phi) or tanh", "choice", SWITCHING),
     VariableSpec("f_c", "parameter", "", 0.0, "Friction-compensation fraction f_c in [0, 1] of eq. (22)", "nonnegative"),
     VariableSpec("gamma", "parameter", "rad/s2", 0.0, "Bound gamma on the friction disturbance d = T_f/C1 (eq. 22)", "nonnegative"),

@@ -121,6 +121,13 @@ def cmd_info(args):
         raise CliError(f"{path}: not a readable FMU ({error})") from None
 
 
+def _lazy(module: str, function: str):
+    """Import a command's module only when it runs (keeps `hydroarm --help` fast)."""
+    import importlib
+
+    return getattr(importlib.import_module(module), function)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hydroarm", description="Co-simulation of an electro-hydraulic single-arm robot and its controllers (FMI 2.0).")
     parser.add_argument("-v", "--verbose", action="store_true", help="show FMU log messages (info level)")
@@ -152,6 +159,35 @@ def build_parser() -> argparse.ArgumentParser:
     run_options(p)
     p.add_argument("--out", default="runs/compare", help="output folder (default: runs/compare)")
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("sweep", help="Monte Carlo / grid campaign on Dask", description="Run a campaign of samples (Monte Carlo and/or full-factorial grid) for one or more controllers on dask.distributed; writes samples.csv, summary tables, plots and a manifest.")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--controller", action="append", required=True, help="controller FMU; repeatable (every controller sees the same samples)")
+    p.add_argument("--samples", type=int, default=0, help="number of Monte Carlo samples (default 0: grid only)")
+    p.add_argument("--vary", action="append", metavar="COMPONENT.NAME=DIST(A,B)", help="random parameter: uniform(lo,hi) or normal(mean,std); repeatable")
+    p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="grid parameter values; repeatable (full factorial)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same samples and metrics)")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://HOST:PORT (default: a LocalCluster, one worker process per core)")
+    p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
+    run_options(p)
+    p.add_argument("--out", default="runs/sweep", help="output folder (default: runs/sweep)")
+    p.set_defaults(func=lambda args: _lazy("orchestrator.campaign", "run_sweep_command")(args))
+
+    p = sub.add_parser("export-ssp", help="write the closed loop as an SSP 1.0 package", description="Write an SSP 1.0 package (.ssp) of the closed loop: the three FMUs, connections and the scenario's parameter values.")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--controller", help="controller FMU (default: SlidingModeController.fmu)")
+    p.add_argument("--trajectory-fmu", help="trajectory FMU (default: Trajectory.fmu)")
+    run_options(p)
+    p.add_argument("--out", required=True, help="output .ssp file")
+    p.set_defaults(func=lambda args: _lazy("orchestrator.ssp", "export_ssp_command")(args))
+
+    p = sub.add_parser("export-fmu", help="write the closed loop as one FMU", description="Write a single co-simulation FMU (container) of trajectory, controller and plant with the scenario's values.")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--controller", help="controller FMU (default: SlidingModeController.fmu)")
+    p.add_argument("--trajectory-fmu", help="trajectory FMU (default: Trajectory.fmu)")
+    run_options(p)
+    p.add_argument("--out", required=True, help="output .fmu file")
+    p.set_defaults(func=lambda args: _lazy("orchestrator.container", "export_fmu_command")(args))
 
     p = sub.add_parser("validate", help="validate FMUs", description="fmpy's validation plus hydroarm's own checks (units, ModelStructure, a short simulation).")
     p.add_argument("fmus", nargs="+", help="FMU files")

@@ -56,7 +56,14 @@ def package_versions() -> dict:
 
 def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None) -> Scenario:
     """The scenario (object or path) with command-line choices applied and FMU paths resolved."""
-    sc = load_scenario(scenario) if not isinstance(scenario, Scenario) else scenario
+    if isinstance(scenario, Scenario):
+        sc = scenario
+    elif str(scenario).endswith(".ssp"):
+        from orchestrator.ssp import load_ssp_scenario
+
+        sc = load_ssp_scenario(scenario)
+    else:
+        sc = load_scenario(scenario)
     fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
     for comp in COMPONENTS:
         if fmus and fmus.get(comp):

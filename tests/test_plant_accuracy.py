@@ -1,0 +1,70 @@
+"""The plant's default integrator against a tight scipy solution of the same equations, in closed
+loop with the paper's controller (the pure law stands in for the controller FMU), 5 ms period."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from controller_fmu import sliding_mode_law, trajectory_shapes
+from controller_fmu.controller_interface import SampledController
+from plant_fmu import arm_model
+from plant_fmu.arm_integration import ArmIntegrator
+
+TC = 0.005
+ATOL = np.array([1e-12, 1e-11, 1e-3, 1e-3, 1e-15])
+
+
+def closed_loop(advance, state0, stop_time):
+    law = sliding_mode_law.SlidingModeController(sliding_mode_law.default_parameters(), TC)
+    ctrl = SampledController(law, 200.0, "measured")
+    ref = trajectory_shapes.make_reference(trajectory_shapes.default_parameters())  # the paper's sine
+    state = state0
+    thetas = [state[0]]
+    for k in range(int(round(stop_time / TC))):
+        r = ref(k * TC)
+        i, _ = ctrl.command(r, *state[:4])
+        ctrl.advance(r, *state[:4])
+        state = advance(state, i)
+        thetas.append(state[0])
+    return np.array(thetas)
+
+
+def scipy_reference(params, stop_time, method="LSODA"):
+    f = arm_model.make_derivatives(params)
+
+    def advance(state, i):
+        sol = solve_ivp(lambda t, y: f(tuple(y), i, 0.0), (0.0, TC), state, method=method, rtol=1e-10, atol=ATOL)
+        assert sol.success
+        return tuple(sol.y[:, -1])
+
+    return closed_loop(advance, arm_model.initial_state(params), stop_time)
+
+
+def ours(params, stop_time, **solver):
+    arm = ArmIntegrator(params, **solver)
+
+    def advance(state, i):
+        arm.state = state
+        return arm.advance(TC, i, 0.0)
+
+    return closed_loop(advance, arm.state, stop_time)
+
+
+@pytest.mark.parametrize("stop_time", [pytest.param(2.0, id="2s"), pytest.param(10.0, id="10s", marks=pytest.mark.slow)])
+def test_default_solver_within_1e6_rad_of_scipy(stop_time):
+    params = arm_model.default_parameters()
+    reference = scipy_reference(params, stop_time)
+    default = ours(params, stop_time)
+    error = np.max(np.abs(default - reference))
+    assert error < 1e-6, f"max |theta - theta_scipy| = {error:.3g} rad"
+
+
+def test_paper_rk4_is_measurably_worse():
+    """The paper's plain RK4 at the 5 ms period: reported in docs/model.md; it must differ."""
+    params = arm_model.default_parameters()
+    reference = scipy_reference(params, 1.0)
+    with np.errstate(all="ignore"):
+        rk4 = ours(params, 1.0, solver="rk4")
+    error = np.nanmax(np.abs(rk4 - reference)) if np.all(np.isfinite(rk4)) else math.inf
+    assert error > 1e-6
