@@ -40,17 +40,18 @@ RECIPES = (
 
 
 def _sources(recipe: FmuRecipe):
-    files = [recipe.script]
+    """(label, path) of every source packed into the FMU."""
+    files = [(recipe.script.name, recipe.script)]
     for package in PACKAGES:
-        files += sorted((REPO / package).glob("*.py"))
+        files += [(f"{package}/{path.name}", path) for path in sorted((REPO / package).glob("*.py"))]
     return files
 
 
 def vendor_package_name(recipe: FmuRecipe) -> str:
     """Private top-level package of one FMU build: model identifier + hash of every source."""
     digest = hashlib.sha256()
-    for path in _sources(recipe):
-        digest.update(path.relative_to(REPO).as_posix().encode())
+    for label, path in _sources(recipe):
+        digest.update(label.encode())
         digest.update(path.read_bytes())
     return f"_hydroarm_{recipe.model_identifier}_{digest.hexdigest()[:10]}"
 

@@ -80,6 +80,15 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     # Gauss-Seidel reads a direct-feedthrough component's outputs again once its inputs are set.
     order = [(c, out_ports[c.name], in_ports.get(c.name), links[c.name], gauss_seidel and c.direct_feedthrough)
              for c in components]
+    # The read at the top of the step is needed only for outputs that something uses before the
+    # reread: an earlier component in the order (or the component itself) fed by them. Skipping
+    # the others saves, for the controller, a second evaluation of its law per step.
+    early_reads = []
+    for position, (c, out_port, _, _, reread) in enumerate(order):
+        earlier = {other.name for other in components[: position + 1]}
+        consumers = {target.partition(".")[0] for source, target in connections if source.partition(".")[0] == c.name}
+        if not reread or consumers & earlier:
+            early_reads.append(out_port)
     slaves = [(c, c.slave) for c in components]
     k = 0
     try:
@@ -87,7 +96,7 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
             t = start_time + k * step
             for port, index, fn in drivers:
                 port.array[index] = fn(t)
-            for _, out_port, _, _, _ in order:
+            for out_port in early_reads:
                 out_port.read()
             for comp, out_port, in_port, comp_links, reread in order:
                 if in_port is not None:

@@ -110,7 +110,7 @@ def cmd_validate(args):
 
 
 def cmd_info(args):
-    from fmpy import fmu_info
+    from fmpy.util import fmu_info
 
     path = Path(args.fmu)
     if not path.is_file():

@@ -1,13 +1,15 @@
 """Scenario files: TOML (read with tomllib) describing one closed-loop run; see docs/scenarios.md.
 
 Every key is checked: an unknown key or a wrong type is rejected with an error naming it.
+A sub-table [controller.<modelIdentifier>] holds values applied only when that FMU is the
+controller, so that one scenario can serve controllers with different parameters.
 Values of FMU variables may be numbers, booleans or strings; a string "<number> deg" is an
 angle in degrees and is converted to radians.
 """
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 COMPONENTS = ("trajectory", "controller", "plant")
@@ -50,6 +52,8 @@ class Scenario:
     settle_time: float = 0.5  # s, metrics "after settle" start here
     fmus: dict = field(default_factory=dict)  # component -> FMU path (absolute after loading)
     parameters: dict = field(default_factory=lambda: {c: {} for c in COMPONENTS})  # component -> {name: value}
+    # component -> {modelIdentifier: {name: value}}: applied only when that FMU fills the slot
+    model_parameters: dict = field(default_factory=lambda: {c: {} for c in COMPONENTS})
     disturbance: Disturbance = field(default_factory=Disturbance)
     connections: list = field(default_factory=list)  # [("controller.i_valve", "plant.i_valve"), ...]
     source: str = ""  # path of the file it was read from
@@ -61,7 +65,9 @@ class Scenario:
             "step": self.step, "algorithm": self.algorithm, "settle_time": self.settle_time,
             "fmus": {k: str(v) for k, v in self.fmus.items()},
             "parameters": self.parameters,
-            "disturbance": {k: v for k, v in vars(self.disturbance).items() if not (isinstance(v, float) and math.isinf(v))},
+            "model_parameters": self.model_parameters,
+            "disturbance": {f.name: getattr(self.disturbance, f.name) for f in fields(Disturbance)
+                            if not math.isinf(getattr(self.disturbance, f.name) if f.name != "kind" else 0.0)},
             "connections": [list(c) for c in self.connections], "source": self.source,
         }
 
@@ -71,13 +77,13 @@ def parse_value(key: str, value):
     if isinstance(value, bool) or isinstance(value, (int, float)):
         return value
     if isinstance(value, str):
+        if not value.rstrip().endswith("deg"):
+            return value
         match = _DEG.match(value)
-        if match:
-            try:
-                return float(match.group(1)) * math.pi / 180.0
-            except ValueError:
-                raise ScenarioError(f"{key}: {value!r} is not a number of degrees") from None
-        return value
+        try:
+            return float(match.group(1)) * math.pi / 180.0
+        except (AttributeError, ValueError):
+            raise ScenarioError(f"{key}: {value!r} is not a number of degrees") from None
     raise ScenarioError(f"{key}: expected a number, boolean or string, got {type(value).__name__}")
 
 
@@ -125,7 +131,11 @@ def scenario_from_dict(data: dict, base_dir: Path = Path("."), source: str = "")
         table = data.get(comp, {})
         if not isinstance(table, dict):
             raise ScenarioError(f"{comp}: expected a table of variable values")
-        sc.parameters[comp] = {k: parse_value(f"{comp}.{k}", v) for k, v in table.items()}
+        for key, value in table.items():
+            if isinstance(value, dict):  # [controller.PIDController]: for that model only
+                sc.model_parameters[comp][key] = {k: parse_value(f"{comp}.{key}.{k}", v) for k, v in value.items()}
+            else:
+                sc.parameters[comp][key] = parse_value(f"{comp}.{key}", value)
     dist = data.get("disturbance", {})
     if not isinstance(dist, dict):
         raise ScenarioError("disturbance: expected a table")

@@ -14,7 +14,8 @@ from fmpy.fmi1 import FMICallException
 
 from orchestrator.algorithm import run_fixed_step
 from orchestrator.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario
-from orchestrator.system import Component, SystemError_, check_connections, default_connections
+from orchestrator.system import (Component, SystemError_, check_all_inputs_fed, check_connections,
+                                 default_connections)
 
 DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
 REPO_FMU_DIR = Path(__file__).resolve().parent.parent / "fmus"
@@ -102,7 +103,11 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
         drivers.append(("plant", "tau_ext", sc.disturbance.torque))
     elif sc.disturbance.kind != "none":
         raise ScenarioError("disturbance given but plant.tau_ext is missing or already connected")
-    values = {comp: dict(sc.parameters[comp]) for comp in COMPONENTS}
+    check_all_inputs_fed(components, connections, [f"{comp}.{var}" for comp, var, _ in drivers])
+    values = {}
+    for comp in COMPONENTS:
+        model = components[comp].model_description.coSimulation.modelIdentifier
+        values[comp] = {**sc.parameters[comp], **sc.model_parameters[comp].get(model, {})}
     controller_vars = components["controller"].variables
     if "Tc" in controller_vars:
         Tc = values["controller"].setdefault("Tc", sc.step)

@@ -232,3 +232,13 @@ def check_connections(components: dict, connections) -> None:
         if target in fed:
             raise SystemError_(f"input {target} is fed by more than one connection")
         fed.add(target)
+
+
+def check_all_inputs_fed(components: dict, connections, driven=()) -> None:
+    """Every input must be fed by a connection or by the master (driven: 'comp.var' names); an
+    FMU in the wrong slot or with other variable names shows up here, before the run."""
+    fed = {target for _, target in connections} | set(driven)
+    missing = [f"{c.name}.{v.name}" for c in components.values() for v in c.inputs if f"{c.name}.{v.name}" not in fed]
+    if missing:
+        raise SystemError_(f"input(s) not connected: {', '.join(missing)}; no output of that name elsewhere. "
+                           "Check that each FMU is in its slot, or map names with [[connections]]")

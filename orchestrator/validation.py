@@ -31,7 +31,7 @@ def smoke_test_problems(path: Path) -> list:
     except SystemError_ as error:
         return [str(error)]
     md = comp.model_description
-    step = (md.defaultExperiment.stepSize if md.defaultExperiment and md.defaultExperiment.stepSize else None) or 1e-3
+    step = float(md.defaultExperiment.stepSize) if md.defaultExperiment and md.defaultExperiment.stepSize else 1e-3
     try:
         comp.instantiate("validate")
         comp.slave.setupExperiment(startTime=0.0)

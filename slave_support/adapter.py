@@ -46,6 +46,29 @@ class SpecSlave(Fmi2Slave):
         self.tunables_changed = False
         for spec in self.VARIABLES:
             self.register_variable(self._make_variable(spec), nested=False)
+        # vr -> getter / setter of the Real variables, for get_real and set_real below.
+        self._real_getters = {vr: var.getter for vr, var in self.vars.items() if isinstance(var, Real)}
+        self._real_setters = {vr: var.setter for vr, var in self.vars.items()
+                              if isinstance(var, Real) and var.setter is not None}
+
+    # --- FMI access to Reals: the hot path of every communication step ----------------------
+    # pythonfmu's get_real/set_real check each variable's type on every call; these look the
+    # getters/setters up in tables built once, and fall back to pythonfmu (and its TypeError)
+    # for a reference that is not a settable Real.
+    def get_real(self, vrs):
+        getters = self._real_getters
+        try:
+            return [float(getters[vr]()) for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        setters = self._real_setters
+        if all(vr in setters for vr in vrs):
+            for vr, value in zip(vrs, values):
+                setters[vr](value)
+        else:
+            super().set_real(vrs, values)
 
     # --- variables -------------------------------------------------------------------------
     def _make_variable(self, spec: VariableSpec):

@@ -1,0 +1,133 @@
+"""The closed loop as one co-simulation FMU (`hydroarm export-fmu`), built with
+fmu-manipulation-toolbox's FMU Container (fmu_manipulation_toolbox.assembly.AssemblyNode).
+
+The container embeds Trajectory, the controller and HydraulicArm with:
+- the connections the orchestrator would make (system.default_connections);
+- the scenario's values as start values of the embedded FMUs (controller.Tc = the step);
+- every Real output of every embedded FMU exposed as '<component>.<name>' (the orchestrator's
+  result columns), and every unconnected input as '<component>.<name>' (plant.tau_ext);
+- internal step = the scenario's step; DefaultExperiment stepSize = the step.
+
+Timing: the container's default (non-sequential) schedule gives each embedded FMU the
+outputs of the previous step, i.e. the orchestrator's jacobi; see docs/interop.md for the
+measured agreement. Pass sequential=True for the container's sequential schedule (each FMU
+steps with the outputs just computed by the ones before it), which is not the orchestrator's
+gauss-seidel either.
+"""
+import logging
+import math
+import shutil
+import tempfile
+from pathlib import Path
+
+from orchestrator.scenario import COMPONENTS, Scenario, ScenarioError
+from orchestrator.ssp import scenario_values, typed_value
+from orchestrator.system import Component, check_connections, default_connections
+
+_FILES = {"trajectory": "Trajectory.fmu", "controller": "Controller.fmu", "plant": "HydraulicArm.fmu"}
+
+
+class ContainerError(RuntimeError):
+    """fmu-manipulation-toolbox is missing or refused to build the container."""
+
+
+def export_fmu(sc: Scenario, out, sequential: bool = False) -> Path:
+    """Write the resolved scenario (FMU paths known) as one container FMU; returns its path."""
+    try:
+        from fmu_manipulation_toolbox.assembly import AssemblyNode
+    except ImportError as error:
+        raise ContainerError(f"fmu-manipulation-toolbox is not installed ({error}); "
+                             "pip install 'hydroarm[interop]'") from None
+    out = Path(out)
+    if out.suffix != ".fmu":
+        raise ScenarioError(f"--out {out}: the file name must end in .fmu")
+    if sc.disturbance.kind != "none":
+        raise ScenarioError(f"disturbance {sc.disturbance.kind!r}: not carried into the container; remove the "
+                            "[disturbance] table and drive the exposed input plant.tau_ext from the host instead")
+    components = {comp: Component.load(comp, Path(sc.fmus[comp])) for comp in COMPONENTS}
+    connections = default_connections(components, sc.connections)
+    check_connections(components, connections)
+    values = scenario_values(sc, components)
+    typed = {comp: {name: typed_value(components[comp], name, v) for name, v in values[comp].items()}
+             for comp in COMPONENTS}
+    identifier = out.stem
+    if not identifier.isidentifier():
+        raise ScenarioError(f"--out {out}: the file's stem {identifier!r} must be a C identifier (it becomes the modelIdentifier)")
+    with tempfile.TemporaryDirectory(prefix="hydroarm_container_") as work:
+        work = Path(work)
+        for comp in COMPONENTS:
+            shutil.copyfile(sc.fmus[comp], work / _FILES[comp])
+        node = AssemblyNode(f"{identifier}.fmu", step_size=sc.step, sequential=sequential, auto_link=False,
+                            auto_input=False, auto_output=False, auto_parameter=False)
+        for comp in COMPONENTS:
+            node.add_fmu(_FILES[comp])
+        fed = set()
+        for source, target in connections:
+            s_comp, _, s_var = source.partition(".")
+            t_comp, _, t_var = target.partition(".")
+            node.add_link(_FILES[s_comp], s_var, _FILES[t_comp], t_var)
+            fed.add(target)
+        for comp in COMPONENTS:
+            for var in components[comp].outputs:
+                if var.type == "Real":
+                    node.add_output(_FILES[comp], var.name, f"{comp}.{var.name}")
+            for var in components[comp].inputs:
+                if f"{comp}.{var.name}" not in fed:
+                    node.add_input(f"{comp}.{var.name}", _FILES[comp], var.name)
+            for name, (kind, text) in typed[comp].items():
+                node.add_start_value(_FILES[comp], name, text)
+        try:
+            node.make_fmu(work)
+        except Exception as error:  # the toolbox raises its own error classes and plain exceptions
+            raise ContainerError(f"fmu-manipulation-toolbox could not build the container: {error}") from None
+        built = work / f"{identifier}.fmu"
+        if not built.is_file():
+            raise ContainerError("fmu-manipulation-toolbox did not write the container (see its log above)")
+        _set_default_experiment(built, sc)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(built, out)
+    return out
+
+
+def _set_default_experiment(fmu: Path, sc: Scenario):
+    """Write DefaultExperiment (start 0, the scenario's stop time and step) into the container's XML."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as archive:
+        members = {info.filename: archive.read(info.filename) for info in archive.infolist()}
+    root = ET.fromstring(members["modelDescription.xml"])
+    experiment = root.find("DefaultExperiment")
+    if experiment is None:
+        experiment = ET.Element("DefaultExperiment")
+        # FMI 2.0 order: ... ModelStructure? no: DefaultExperiment comes before VendorAnnotations/ModelVariables
+        anchor = next((i for i, child in enumerate(root) if child.tag in ("VendorAnnotations", "ModelVariables")), len(root))
+        root.insert(anchor, experiment)
+    experiment.set("startTime", "0.0")
+    experiment.set("stopTime", repr(float(sc.stop_time)))
+    experiment.set("stepSize", repr(float(sc.step)))
+    members["modelDescription.xml"] = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    tmp = fmu.with_name(fmu.name + ".part")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    tmp.replace(fmu)
+
+
+def export_fmu_command(args):
+    from orchestrator.cli import CliError, parse_sets
+    from orchestrator.simulation import resolve_scenario
+
+    fmus = {"controller": args.controller, "plant": args.plant, "trajectory": args.trajectory_fmu}
+    sc = resolve_scenario(args.scenario, fmus, parse_sets(args.set), args.algorithm, args.stop_time, args.fmu_dir)
+    if sc.algorithm != "jacobi":
+        logging.getLogger("hydroarm").warning(
+            "the container's timing is the orchestrator's jacobi (one period of delay), not %s", sc.algorithm)
+    try:
+        path = export_fmu(sc, args.out)
+    except ContainerError as error:
+        raise CliError(str(error)) from None
+    print(f"wrote {path} (step {sc.step} s, stop time {sc.stop_time} s; outputs named component.variable)")
+
+
+__all__ = ["export_fmu", "export_fmu_command", "ContainerError"]

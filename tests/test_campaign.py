@@ -1,0 +1,184 @@
+"""Campaigns on dask.distributed (orchestrator/campaign.py): sampling, reproducibility, faults, CLI.
+
+Short runs (stop time 1 s of the step scenario) on 2 worker processes; one LocalCluster is
+shared through its scheduler address (the --scheduler path), one is started by the campaign.
+"""
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from orchestrator import campaign
+from orchestrator.campaign import (CampaignError, generate_samples, make_definition, parse_grid, parse_vary,
+                                   read_samples, run_campaign)
+from orchestrator.cli import main
+
+STOP = 1.0
+VARY = ["plant.M=uniform(22,33)", "plant.beta_e=normal(15e9,1.5e9)"]
+
+
+@pytest.fixture(scope="module")
+def controllers(fmu_dir):
+    return [str((fmu_dir / "SlidingModeController.fmu").resolve()), str((fmu_dir / "PIDController.fmu").resolve())]
+
+
+@pytest.fixture(scope="module")
+def common(fmu_dir, scenarios_dir):
+    return {"scenario": str(scenarios_dir / "step.toml"), "stop_time": STOP,
+            "plant": str((fmu_dir / "HydraulicArm.fmu").resolve()),
+            "trajectory": str((fmu_dir / "Trajectory.fmu").resolve())}
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    from distributed import LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                           scheduler_kwargs={"dashboard": False})
+    yield cluster.scheduler_address
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def first(tmp_path_factory, controllers, common):
+    """10 Monte Carlo samples x 2 controllers on a LocalCluster of 2 processes started by the campaign."""
+    out = tmp_path_factory.mktemp("sweep") / "first"
+    definition = make_definition(10, VARY, [], seed=7)
+    return run_campaign(common["scenario"], controllers, definition, out, stop_time=STOP, plant=common["plant"],
+                        trajectory=common["trajectory"], workers=2)
+
+
+def test_definition_parsing_and_combination():
+    vary = parse_vary(["plant.M=uniform(22, 33)", "plant.beta_e = normal(15e9,1.5e9)"])
+    assert [(v.key, v.dist, v.a, v.b) for v in vary] == [("plant.M", "uniform", 22.0, 33.0),
+                                                         ("plant.beta_e", "normal", 15e9, 1.5e9)]
+    assert parse_grid(["plant.b1=0,2,4"])[0].values == [0, 2, 4]
+    definition = make_definition(3, vary, parse_grid(["plant.b1=0,2", "plant.b2=1,3,5"]), seed=1)
+    samples = generate_samples(definition)
+    assert definition.size() == len(samples) == 3 * 2 * 3
+    assert [s[0] for s in samples] == list(range(18))
+    # each Monte Carlo draw is combined with every grid point
+    assert len({s[2]["plant.M"] for s in samples}) == 3
+    assert sorted({(s[2]["plant.b1"], s[2]["plant.b2"]) for s in samples if s[2]["plant.M"] == samples[0][2]["plant.M"]}) \
+        == [(0, 1), (0, 3), (0, 5), (2, 1), (2, 3), (2, 5)]
+    assert samples == generate_samples(make_definition(3, vary, definition.grid, seed=1))
+    assert samples != generate_samples(make_definition(3, vary, definition.grid, seed=2))
+    assert len(generate_samples(make_definition(0, [], ["plant.b1=0,2,4"]))) == 3
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("plant.M=gauss(1,2)", ["gauss", "uniform", "normal"]),
+    ("plant.M=uniform(33,22)", ["low < high"]),
+    ("plant.M=normal(22,-1)", ["std > 0"]),
+    ("plant.M=uniform(22)", ["two numbers"]),
+    ("pump.M=uniform(1,2)", ["unknown component 'pump'"]),
+    ("M=uniform(1,2)", ["component.name"]),
+])
+def test_bad_vary_specs(spec, words):
+    with pytest.raises(CampaignError) as info:
+        parse_vary([spec])
+    for word in words:
+        assert word in str(info.value)
+
+
+def test_non_finite_detection():
+    result = np.zeros(4, dtype=[("time", float), ("plant.theta", float)])
+    result["time"] = [0, 1, 2, 3]
+    assert campaign._non_finite(result) == ""
+    result["plant.theta"][2] = np.nan
+    assert "plant.theta" in campaign._non_finite(result) and "t = 2 s" in campaign._non_finite(result)
+
+
+def test_small_campaign(first):
+    out = first.out_dir
+    rows = read_samples(out / "samples.csv")
+    assert len(rows) == 20
+    assert [(r["sample"], r["controller"]) for r in rows] == [(i, c) for i in range(10) for c in ("SlidingModeController", "PIDController")]
+    assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows]
+    with open(out / "samples.csv") as handle:
+        header = next(csv.reader(handle))
+    assert header[:4] == ["sample", "controller", "plant.M", "plant.beta_e"]
+    assert set(campaign.METRIC_KEYS) <= set(header) and {"status", "error"} <= set(header)
+    # every controller saw the same samples
+    for i in range(10):
+        pair = [r for r in rows if r["sample"] == i]
+        assert pair[0]["plant.M"] == pair[1]["plant.M"] and pair[0]["plant.beta_e"] == pair[1]["plant.beta_e"]
+    assert all(22 <= r["plant.M"] <= 33 for r in rows)
+    # the workers extracted each FMU once and reused it (4 distinct FMUs at most per process)
+    assert {r["_pid"] for r in first.rows} and len({r["_pid"] for r in first.rows}) <= 2
+    assert max(r["_extracted"] for r in first.rows) <= 4
+    for name in ("summary.csv", "summary.md", "campaign_max_error.png", "campaign_scatter.png", "campaign_worst.png",
+                 "manifest.json"):
+        assert (out / name).is_file(), name
+    summary = list(csv.DictReader(open(out / "summary.csv")))
+    assert {(s["controller"], s["metric"]) for s in summary} == {(c, m) for c in ("SlidingModeController", "PIDController")
+                                                               for m in campaign.METRIC_KEYS}
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["seed"] == 7 and manifest["sweep"]["total_samples"] == 10
+    assert manifest["runs"] == {"total": 20, "done": 20, "ok": 20, "failed": 0, "incomplete": 0}
+    assert len(manifest["fmus"]["PIDController"]["plant"]["sha256"]) == 64
+    assert manifest["cluster"]["kind"] == "LocalCluster" and manifest["cluster"]["workers"] == 2
+    assert manifest["versions"]["distributed"]
+    # the worst case re-run on the client reproduces the worker's metric exactly
+    assert all(w["same_as_campaign"] for w in manifest["worst"].values())
+    assert (out / "worst_PIDController" / "results.csv").is_file()
+
+
+def test_same_seed_same_samples_csv(first, tmp_path, controllers, common, scheduler):
+    """The same seed on another cluster (an existing scheduler) gives the identical samples.csv."""
+    definition = make_definition(10, VARY, [], seed=7)
+    again = run_campaign(common["scenario"], controllers, definition, tmp_path / "again", stop_time=STOP,
+                         plant=common["plant"], trajectory=common["trajectory"], scheduler=scheduler, rerun_worst=False)
+    assert again.manifest["cluster"]["kind"] == "external"
+    assert (tmp_path / "again" / "samples.csv").read_bytes() == (first.out_dir / "samples.csv").read_bytes()
+
+
+def test_failing_samples_are_recorded_and_do_not_stop_the_campaign(tmp_path, controllers, common, scheduler):
+    definition = make_definition(4, ["plant.b1=uniform(-3,3)"], ["plant.m=20,-5"], seed=3)
+    result = run_campaign(common["scenario"], controllers[:1], definition, tmp_path / "faults", stop_time=STOP,
+                          plant=common["plant"], trajectory=common["trajectory"], scheduler=scheduler)
+    rows = read_samples(tmp_path / "faults" / "samples.csv")
+    assert len(rows) == 8
+    for row in rows:
+        bad_m, bad_b1 = row["plant.m"] < 0, row["plant.b1"] < 0
+        if bad_m or bad_b1:
+            assert row["status"] == "failed"
+            assert ("m = -5" in row["error"]) if bad_m else ("b1 = " in row["error"] and "negative" in row["error"])
+            assert row["max_abs_error_deg"] is None
+        else:
+            assert row["status"] == "ok", row["error"]
+            assert row["max_abs_error_deg"] > 0
+    assert any(r["status"] == "ok" for r in rows) and any(r["status"] == "failed" for r in rows)
+    assert result.manifest["runs"]["failed"] == sum(r["status"] == "failed" for r in rows)
+
+
+def test_cli_sweep_on_existing_scheduler(tmp_path, controllers, common, scheduler, capsys):
+    out = tmp_path / "cli"
+    code = main(["sweep", common["scenario"], "--controller", controllers[1], "--plant", common["plant"],
+                 "--grid", "plant.b2=1,5", "--set", "plant.M=30", "--stop-time", str(STOP), "--scheduler", scheduler,
+                 "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    rows = read_samples(out / "samples.csv")
+    assert [r["plant.b2"] for r in rows] == [1.0, 5.0] and all(r["status"] == "ok" for r in rows)
+    assert json.loads((out / "manifest.json").read_text())["scenario"]["parameters"]["plant"]["M"] == 30
+    assert "2 runs: 2 ok" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--samples", "5", "--vary", "plant.M=gauss(22,33)"], ["--vary", "plant.M=gauss(22,33)", "uniform(low,high)"]),
+    (["--samples", "5", "--vary", "plant.M=uniform(33,22)"], ["low < high"]),
+    (["--samples", "5"], ["--vary"]),
+    (["--vary", "plant.M=uniform(22,33)"], ["--samples"]),
+    (["--samples", "2", "--vary", "plant.Mass=uniform(22,33)"], ["no parameter or input named 'Mass'"]),
+    (["--grid", "plant.M=22,33", "--set", "plant.M=30"], ["both varied and fixed"]),
+])
+def test_cli_bad_definitions_exit_1_with_a_clear_message(extra, words, controllers, common, tmp_path, capsys):
+    code = main(["sweep", common["scenario"], "--controller", controllers[0], "--plant", common["plant"],
+                 "--out", str(tmp_path / "bad"), *extra])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.startswith("hydroarm sweep: error: ") and "Traceback" not in err
+    for word in words:
+        assert word in err
+    assert not (tmp_path / "bad").exists()  # nothing started, nothing written

@@ -1,0 +1,133 @@
+"""The hydroarm command line, its outputs and its error paths (plain message, exit 1, no traceback)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from orchestrator.cli import build_parser, main
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def faulty_plant(tmp_path_factory):
+    from fmu_build.builder import FmuRecipe, build_fmu
+
+    return build_fmu(FmuRecipe("FaultyArm", DATA / "faulty_arm_slave.py"), tmp_path_factory.mktemp("faulty"))
+
+
+def run_cli(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    return code, out, err
+
+
+@pytest.mark.parametrize("command", ["build", "simulate", "compare", "validate", "info", "sweep", "export-ssp", "export-fmu"])
+def test_every_command_has_help(command, capsys):
+    with pytest.raises(SystemExit) as info:
+        build_parser().parse_args([command, "--help"])
+    assert info.value.code == 0
+    assert command in capsys.readouterr().out
+
+
+def test_build_writes_every_fmu(tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "build", "--out", tmp_path)
+    assert code == 0
+    assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["HydraulicArm.fmu", "PIDController.fmu",
+                                                              "SlidingModeController.fmu", "Trajectory.fmu"]
+
+
+def test_simulate_writes_a_run_folder(fmu_dir, scenarios_dir, tmp_path, capsys):
+    out_dir = tmp_path / "run"
+    code, out, _ = run_cli(capsys, "simulate", scenarios_dir / "step.toml", "--fmu-dir", fmu_dir, "--stop-time", "1",
+                           "--set", "plant.M=25", "--set", "plant.theta0=16deg", "--algorithm", "jacobi", "--out", out_dir)
+    assert code == 0, out
+    manifest = json.loads((out_dir / "manifest.json").read_text())
+    assert manifest["parameters"]["plant"]["M"] == 25.0
+    assert manifest["parameters"]["plant"]["theta0"] == pytest.approx(0.27925268031909273)
+    assert manifest["algorithm"] == "jacobi"
+    assert (out_dir / "tracking.png").stat().st_size > 1000
+
+
+def test_simulate_with_pid_controller(fmu_dir, scenarios_dir, tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "simulate", scenarios_dir / "sine.toml", "--fmu-dir", fmu_dir, "--stop-time", "0.5",
+                           "--controller", fmu_dir / "PIDController.fmu", "--out", tmp_path / "pid")
+    assert code == 0
+    manifest = json.loads((tmp_path / "pid" / "manifest.json").read_text())
+    assert manifest["fmus"]["controller"]["modelIdentifier"] == "PIDController"
+
+
+@pytest.mark.parametrize("extra,message", [
+    (["--controller", "/nonexistent/C.fmu"], "FMU not found: /nonexistent/C.fmu"),
+    (["--set", "plant.Mass=3"], "no parameter or input named 'Mass'"),
+    (["--set", "robot.M=3"], "unknown component 'robot'"),
+    (["--set", "plantM3"], "expected component.name=value"),
+    (["--set", "plant.m=-2"], "m = -2"),
+])
+def test_simulate_errors_are_plain(fmu_dir, scenarios_dir, tmp_path, capsys, extra, message):
+    code, out, err = run_cli(capsys, "simulate", scenarios_dir / "sine.toml", "--fmu-dir", fmu_dir, "--out", tmp_path / "x", *extra)
+    assert code == 1
+    assert message in err
+
+
+def test_bad_scenario_file(tmp_path, capsys, fmu_dir):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[run]\nstop_time = 'long'\n")
+    code, _, err = run_cli(capsys, "simulate", bad, "--fmu-dir", fmu_dir)
+    assert code == 1 and "run.stop_time" in err
+    code, _, err = run_cli(capsys, "simulate", tmp_path / "missing.toml", "--fmu-dir", fmu_dir)
+    assert code == 1 and "scenario file not found" in err
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[run\n")
+    code, _, err = run_cli(capsys, "simulate", broken, "--fmu-dir", fmu_dir)
+    assert code == 1 and "not valid TOML" in err
+
+
+def test_fmu_failing_mid_run(fmu_dir, scenarios_dir, faulty_plant, tmp_path, capsys):
+    out_dir = tmp_path / "fail"
+    code, out, err = run_cli(capsys, "simulate", scenarios_dir / "sine.toml", "--fmu-dir", fmu_dir, "--plant", faulty_plant,
+                             "--out", out_dir)
+    assert code == 1
+    assert "injected failure" in err and "t = 0.2" in err
+    assert (out_dir / "INCOMPLETE").exists()
+    assert (out_dir / "results.csv").read_text().count("\n") == 1 + 41  # header + rows 0 .. 0.2 s
+
+
+def test_compare_table(fmu_dir, scenarios_dir, tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "compare", scenarios_dir / "sine.toml", scenarios_dir / "step.toml", "--fmu-dir", fmu_dir,
+                           "--controller", fmu_dir / "SlidingModeController.fmu", "--controller", fmu_dir / "PIDController.fmu",
+                           "--stop-time", "1", "--out", tmp_path / "cmp")
+    assert code == 0
+    table = (tmp_path / "cmp" / "compare.md").read_text()
+    assert table.count("| sine |") == 2 and table.count("| step |") == 2
+    assert "SlidingModeController" in out and "PIDController" in out
+    assert (tmp_path / "cmp" / "compare.csv").exists()
+    assert (tmp_path / "cmp" / "sine__overlay" / "tracking.png").exists()
+
+
+def test_validate_good_and_bad(fmu_dir, tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "validate", *sorted(fmu_dir.glob("*.fmu")))
+    assert code == 0 and out.count("no problems found") == 4
+    bogus = tmp_path / "bogus.fmu"
+    bogus.write_bytes(b"PK\x05\x06" + b"\0" * 18)
+    code, out, err = run_cli(capsys, "validate", bogus)
+    assert code == 1 and "problem" in out
+
+
+def test_info(fmu_dir, capsys, tmp_path):
+    code, out, _ = run_cli(capsys, "info", fmu_dir / "HydraulicArm.fmu")
+    assert code == 0 and "i_valve" in out and "beta_e" in out
+    code, _, err = run_cli(capsys, "info", tmp_path / "none.fmu")
+    assert code == 1 and "FMU not found" in err
+
+
+def test_console_script_runs(tmp_path):
+    exe = Path(sys.executable).parent / "hydroarm"
+    if not exe.exists():
+        pytest.skip("console script not installed in this environment")
+    proc = subprocess.run([str(exe), "simulate", "/nonexistent.toml"], capture_output=True, text=True)
+    assert proc.returncode == 1
+    assert "scenario file not found" in proc.stderr and "Traceback" not in proc.stderr

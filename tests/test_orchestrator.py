@@ -1,0 +1,208 @@
+"""The master: timing of both algorithms on a case known by hand, connections, scenarios,
+results, and the closed loop against the monolithic loop."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from orchestrator.algorithm import run_fixed_step
+from orchestrator.monolithic import simulate_monolithic
+from orchestrator.scenario import ScenarioError, load_scenario, scenario_from_dict
+from orchestrator.simulation import RunError, simulate
+from orchestrator.system import Component, SystemError_, check_connections, default_connections
+
+
+@pytest.fixture(scope="module")
+def timing_fmus(tmp_path_factory):
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent / "data"))
+    from timing_probe_slaves import SOURCES
+
+    from fmu_build.builder import FmuRecipe, build_fmu
+
+    src = tmp_path_factory.mktemp("timing_src")
+    out = tmp_path_factory.mktemp("timing_fmus")
+    paths = {}
+    for model, (module, code) in SOURCES.items():
+        script = src / f"{module}.py"
+        script.write_text(code)
+        paths[model] = build_fmu(FmuRecipe(model, script), out)
+    return paths
+
+
+def timing_chain(timing_fmus, algorithm):
+    comps = [Component.load(name, timing_fmus[model]) for name, model in
+             (("clock", "TimingClock"), ("echo", "TimingEcho"), ("sink", "TimingSink"))]
+    connections = default_connections({c.name: c for c in comps}, [("clock.y", "echo.u"), ("echo.y", "sink.u")])
+    check_connections({c.name: c for c in comps}, connections)
+    for c in comps:
+        c.instantiate(c.name)
+        c.slave.setupExperiment(startTime=0.0)
+        c.slave.enterInitializationMode()
+        c.slave.exitInitializationMode()
+    try:
+        return run_fixed_step(comps, connections, 0.05, 0.01, algorithm).result
+    finally:
+        for c in comps:
+            c.free()
+
+
+def test_gauss_seidel_timing_by_hand(timing_fmus):
+    """clock -> echo (feedthrough) -> sink: the sink holds over [t_k, t_k+1) the clock's t_k."""
+    r = timing_chain(timing_fmus, "gauss-seidel")
+    t = r["time"]
+    assert np.allclose(r["echo.y"], t)
+    assert r["sink.held"][0] == -1.0
+    assert np.allclose(r["sink.held"][1:], t[:-1])
+
+
+def test_jacobi_timing_by_hand(timing_fmus):
+    """Values cross each connection once per step: the echo's output lags one step, the sink two."""
+    r = timing_chain(timing_fmus, "jacobi")
+    t = r["time"]
+    assert np.allclose(r["echo.y"][1:], t[:-1])
+    assert np.allclose(r["sink.held"][2:], t[:-2])
+
+
+def test_cosimulation_equals_monolithic_loop(fmu_dir, scenarios_dir):
+    run = simulate(scenarios_dir / "sine.toml", stop_time=2.0, fmu_dir=fmu_dir)
+    mono = simulate_monolithic(2.0)
+    assert run.complete
+    assert np.max(np.abs(run.result["plant.theta"] - mono["theta"])) < 1e-12
+    assert np.max(np.abs(run.result["controller.i_valve"] - mono["i_valve"])) < 1e-9
+
+
+def test_jacobi_differs_by_a_delay(fmu_dir, scenarios_dir):
+    gs = simulate(scenarios_dir / "sine.toml", stop_time=1.0, fmu_dir=fmu_dir).result
+    ja = simulate(scenarios_dir / "sine.toml", stop_time=1.0, fmu_dir=fmu_dir, algorithm="jacobi").result
+    assert not np.allclose(gs["plant.theta"], ja["plant.theta"])
+
+
+def test_unknown_connection_names_fail_before_the_run(fmu_dir):
+    comps = {n: Component.load(n, fmu_dir / f) for n, f in
+             (("trajectory", "Trajectory.fmu"), ("controller", "PIDController.fmu"), ("plant", "HydraulicArm.fmu"))}
+    with pytest.raises(SystemError_, match="no output named 'nope'"):
+        check_connections(comps, [("plant.nope", "controller.theta")])
+    with pytest.raises(SystemError_, match="not an output"):
+        check_connections(comps, [("plant.M", "controller.theta")])
+    with pytest.raises(SystemError_, match="not an input"):
+        check_connections(comps, [("plant.theta", "controller.i_valve")])
+    with pytest.raises(SystemError_, match="more than one"):
+        check_connections(comps, [("plant.theta", "controller.theta"), ("trajectory.theta_ref", "controller.theta")])
+
+
+def test_explicit_mapping_serves_other_names(fmu_dir, scenarios_dir):
+    """Cross-wire theta_ref from the plant angle: the map must be used, so the error stays 0."""
+    sc = load_scenario(scenarios_dir / "sine.toml")
+    sc.connections = [("plant.theta", "controller.theta_ref")]
+    run = simulate(sc, stop_time=0.1, fmu_dir=fmu_dir)
+    assert np.all(run.result["controller.e1"] == 0.0)
+
+
+@pytest.mark.parametrize("data,message", [
+    ({"run": {"stop_tme": 1.0}}, "unknown key run.stop_tme"),
+    ({"run": {"stop_time": "ten"}}, "run.stop_time: expected"),
+    ({"run": {"algorithm": "newton"}}, "run.algorithm"),
+    ({"plants": {}}, "unknown key plants"),
+    ({"disturbance": {"type": "step", "magnitud": 1}}, "unknown key disturbance.magnitud"),
+    ({"connections": [{"from": "plant.theta"}]}, "connections\\[0\\].to: missing"),
+    ({"connections": [{"from": "robot.theta", "to": "plant.i_valve"}]}, "component.variable"),
+    ({"plant": {"theta0": "fifteen deg"}}, "plant.theta0"),
+])
+def test_bad_scenarios_name_the_key(data, message):
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_dict(data)
+
+
+def test_every_shipped_scenario_loads(scenarios_dir):
+    files = sorted(scenarios_dir.glob("*.toml"))
+    assert len(files) >= 8
+    for path in files:
+        load_scenario(path)
+
+
+def test_unknown_parameter_and_wrong_type_fail_before_the_run(fmu_dir, scenarios_dir):
+    with pytest.raises(SystemError_, match="no parameter or input named 'Mass'"):
+        simulate(scenarios_dir / "sine.toml", overrides={"plant": {"Mass": 3.0}}, fmu_dir=fmu_dir)
+    with pytest.raises(SystemError_, match="plant.M is Real"):
+        simulate(scenarios_dir / "sine.toml", overrides={"plant": {"M": "heavy"}}, fmu_dir=fmu_dir)
+    with pytest.raises(RunError, match="m = -1.0"):
+        simulate(scenarios_dir / "sine.toml", overrides={"plant": {"m": -1.0}}, fmu_dir=fmu_dir)
+
+
+def test_missing_fmu_is_a_clear_error(fmu_dir, scenarios_dir, tmp_path):
+    with pytest.raises(SystemError_, match="FMU not found"):
+        simulate(scenarios_dir / "sine.toml", fmus={"controller": tmp_path / "nope.fmu"}, fmu_dir=fmu_dir)
+    bogus = tmp_path / "bogus.fmu"
+    bogus.write_text("not a zip")
+    with pytest.raises(SystemError_, match="not a readable FMU"):
+        simulate(scenarios_dir / "sine.toml", fmus={"controller": bogus}, fmu_dir=fmu_dir)
+
+
+def test_mismatched_fmu_in_controller_slot_is_rejected(fmu_dir, scenarios_dir):
+    """The plant FMU where the controller should be: its inputs do not line up."""
+    with pytest.raises(SystemError_):
+        simulate(scenarios_dir / "sine.toml", fmus={"controller": fmu_dir / "HydraulicArm.fmu"}, fmu_dir=fmu_dir)
+
+
+def test_failure_mid_run_keeps_the_rows_and_is_marked_incomplete(fmu_dir, scenarios_dir, tmp_path):
+    from orchestrator.metrics import compute_metrics
+    from orchestrator.results import write_run_folder
+
+    # The disturbance torque becomes NaN after 0.1 s: the plant must refuse it with fmi2Error.
+    sc = load_scenario(scenarios_dir / "sine.toml")
+    sc.disturbance.torque = lambda t: math.nan if t > 0.1 else 0.0
+    run = simulate(sc, stop_time=1.0, fmu_dir=fmu_dir)
+    assert not run.complete
+    assert "tau_ext" in run.message
+    assert run.result["time"][-1] == pytest.approx(0.1)  # the last exchange before the NaN
+    folder = write_run_folder(run, compute_metrics(run.result, 0.5), tmp_path / "run")
+    assert (folder / "INCOMPLETE").exists()
+    assert json.loads((folder / "metrics.json").read_text())["complete"] is False
+
+
+def test_run_folder_contents(fmu_dir, scenarios_dir, tmp_path):
+    from orchestrator.metrics import compute_metrics
+    from orchestrator.results import write_run_folder
+
+    run = simulate(scenarios_dir / "step.toml", stop_time=1.0, fmu_dir=fmu_dir)
+    folder = write_run_folder(run, compute_metrics(run.result, 0.5), tmp_path / "step")
+    names = {p.name for p in folder.iterdir()}
+    assert {"results.csv", "metrics.json", "manifest.json", "tracking.png", "tracking_error.png",
+            "sliding_function.png", "control_input.png"} <= names
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["fmus"]["plant"]["sha256"] and manifest["fmus"]["plant"]["guid"]
+    assert manifest["parameters"]["plant"]["beta_e"] == 15e9
+    assert manifest["algorithm"] == "gauss-seidel"
+    metrics = json.loads((folder / "metrics.json").read_text())
+    for key in ("max_abs_error_deg", "max_abs_error_after_settle_deg", "settle_time_s", "rms_error_deg", "iae_deg_s",
+                "ise_deg2_s", "itae_deg_s2", "overshoot_deg", "settling_time_s", "control_effort",
+                "current_total_variation_per_s", "max_abs_current", "min_pressure_pa", "max_pressure_pa"):
+        assert key in metrics
+    from fmpy.util import read_csv
+    back = read_csv(str(folder / "results.csv"))
+    assert np.allclose(back["plant.theta"], run.result["plant.theta"])
+    assert not list(tmp_path.glob(".step.*"))  # no leftover temporary folder
+
+
+def test_metrics_by_hand():
+    from orchestrator.metrics import compute_metrics
+
+    t = np.linspace(0.0, 1.0, 101)
+    dtype = [(n, float) for n in ("time", "plant.theta", "trajectory.theta_ref", "controller.i_valve", "plant.p1", "plant.p2")]
+    r = np.zeros(101, dtype=dtype)
+    r["time"] = t
+    r["trajectory.theta_ref"] = math.radians(1.0)
+    r["plant.theta"] = np.where(t < 0.5, 0.0, math.radians(1.0))
+    r["controller.i_valve"] = np.where(t < 0.5, 2.0, 0.0)
+    r["plant.p1"], r["plant.p2"] = 1e6, 2e6
+    m = compute_metrics(r, settle_time=0.5)
+    assert m["max_abs_error_deg"] == pytest.approx(1.0)
+    assert m["max_abs_error_after_settle_deg"] == 0.0
+    assert m["settling_time_s"] == pytest.approx(0.5)
+    assert m["iae_deg_s"] == pytest.approx(0.495, abs=0.006)
+    assert m["current_total_variation_per_s"] == pytest.approx(2.0)
+    assert m["control_effort"] == pytest.approx(4 * 0.495, abs=0.03)
+    assert m["min_pressure_pa"] == 1e6 and m["max_pressure_pa"] == 2e6
