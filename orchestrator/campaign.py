@@ -17,6 +17,7 @@ import logging
 import math
 import os
 import re
+import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -614,6 +615,8 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     interrupted = False
     client = cluster = None
     cluster_info = {}
+    import distributed  # noqa: F401  (its import sets the 'distributed' log level; quieten it after)
+
     quiet = [(name, logging.getLogger(name).level) for name in ("distributed", "tornado")]
     if not logging.getLogger().isEnabledFor(logging.INFO):  # hydroarm -v shows the cluster's messages
         for name, _ in quiet:
@@ -622,6 +625,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     bar = CampaignProgress("sweep", total, stream=progress_stream)
     t0 = time.monotonic()
     t_submit = t_done = None
+    cluster = None
     try:
         from distributed import as_completed
 
@@ -652,27 +656,58 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        t_done = t_done or time.monotonic()
-        if client is not None:
-            if futures:
+        # Clean up and write what finished even if Ctrl-C is pressed again meanwhile.
+        sigint = _ignore_sigint()
+        try:
+            t_done = t_done or time.monotonic()
+            steps = []
+            if client is not None:
+                steps += [lambda: futures and client.cancel(list(futures), force=True), lambda: client.close(timeout=10)]
+            if cluster is not None:
+                steps.append(lambda: cluster.close(timeout=20))
+            for step in steps:
                 try:
-                    client.cancel(list(futures), force=True)
-                except Exception:
-                    pass
-            client.close()
-        if cluster is not None:
-            cluster.close()
-        for name, level in quiet:
-            logging.getLogger(name).setLevel(level)
-        rows.sort(key=lambda r: _sort_key(r, labels))
-        samples_file.rewrite(rows)
+                    step()
+                except BaseException as error:  # noqa: BLE001 - a dying cluster must not lose the rows
+                    logging.getLogger("hydroarm.campaign").debug("cluster cleanup: %r", error)
+            for name, level in quiet:
+                logging.getLogger(name).setLevel(level)
+            rows.sort(key=lambda r: _sort_key(r, labels))
+            samples_file.rewrite(rows)
+        finally:
+            _restore_sigint(sigint)
+    if interrupted:
+        sigint = _ignore_sigint()
+        try:
+            return _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total,
+                           cluster_info, t0, t_submit, t_done, True, False)
+        finally:
+            _restore_sigint(sigint)
+    return _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total,
+                   cluster_info, t0, t_submit, t_done, False, rerun_worst)
+
+
+def _ignore_sigint():
+    if threading.current_thread() is threading.main_thread():
+        return signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return None
+
+
+def _restore_sigint(previous):
+    if previous is not None:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total, cluster_info,
+            t0, t_submit, t_done, interrupted, rerun_worst):
+    """Summary, worst-case re-runs, plots and manifest; raises KeyboardInterrupt at the end if interrupted."""
     if interrupted:
         (out_dir / "INTERRUPTED").write_text(f"interrupted after {len(rows)} of {total} runs; samples.csv has those\n")
 
     summary = summarize(rows, labels)
     write_summary(summary, out_dir)
     worst_runs, worst_info = {}, {}
-    if rerun_worst and not interrupted:
+    if rerun_worst:
         from orchestrator.results import write_run_folder
 
         for label, path in zip(labels, controllers):

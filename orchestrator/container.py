@@ -24,7 +24,9 @@ from orchestrator.scenario import COMPONENTS, Scenario, ScenarioError
 from orchestrator.ssp import scenario_values, typed_value
 from orchestrator.system import Component, check_connections, default_connections
 
-_FILES = {"trajectory": "Trajectory.fmu", "controller": "Controller.fmu", "plant": "HydraulicArm.fmu"}
+# Embedded file names: the toolbox names the local copy of a linked output "<file stem, lowercased>.<port>",
+# which must not clash with the exposed outputs "<component>.<port>".
+_FILES = {"trajectory": "Embedded_Trajectory.fmu", "controller": "Embedded_Controller.fmu", "plant": "Embedded_Plant.fmu"}
 
 
 class ContainerError(RuntimeError):

@@ -1,0 +1,389 @@
+"""Performance benchmark of the hydroarm co-simulation: one table, printed (docs/performance.md).
+
+    python -m bench.benchmark            # full run, a few minutes
+    python -m bench.benchmark --quick    # smoke version (tiny stop times, 1 repetition), for CI
+
+Every figure is the median of `--repeat` runs (5 by default); a comparison is the median of the
+ratios of runs made side by side (the variants are interleaved within each repetition), so that
+a slow patch of a shared machine hits both sides of the ratio alike. Targets are reported, not
+asserted: the tests only check that the quick mode completes.
+"""
+import argparse
+import math
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.monolithic import simulate_monolithic
+from orchestrator.simulation import simulate
+from orchestrator.system import RealPort
+
+REPO = Path(__file__).resolve().parent.parent
+SCENARIO = REPO / "scenarios" / "sine.toml"
+STEP = 0.005  # s, the scenario's communication step
+COMPONENT_NAMES = ("trajectory", "controller", "plant")
+CLI = [sys.executable, "-c", "import sys; from orchestrator.cli import main; sys.exit(main())"]  # = `hydroarm`
+
+
+# --- timing helpers ----------------------------------------------------------------------------
+def wall(fn):
+    start = time.perf_counter()
+    value = fn()
+    return time.perf_counter() - start, value
+
+
+def interleaved(variants: dict, repeat: int) -> dict:
+    """{name: [wall times]}: every variant once per repetition, in turn."""
+    times = {name: [] for name in variants}
+    for _ in range(repeat):
+        for name, fn in variants.items():
+            times[name].append(wall(fn)[0])
+    return times
+
+
+def median_ratio(times: dict, num: str, den: str) -> float:
+    return statistics.median(a / b for a, b in zip(times[num], times[den]))
+
+
+def med(values) -> float:
+    return statistics.median(values)
+
+
+def fmt_s(seconds: float) -> str:
+    return f"{seconds * 1e3:.1f} ms" if seconds < 1.0 else f"{seconds:.2f} s"
+
+
+# --- the runs ----------------------------------------------------------------------------------
+def cosim(stop_time, plant=None, scenario=SCENARIO):
+    run = simulate(scenario, stop_time=stop_time, overrides={"plant": plant} if plant else None)
+    if not run.complete:
+        raise RuntimeError(run.message)
+    return run.result
+
+
+def mono(stop_time, plant=None):
+    plant = dict(plant or {})
+    solver = {key: plant.pop(key) for key in ("solver", "rtol", "rk4_substeps") if key in plant}
+    return simulate_monolithic(stop_time, Tc=STEP, **solver)
+
+
+class CallCounter:
+    """Counts the master's FMI calls of one run (RealPort reads/writes and doSteps), untimed."""
+
+    def __enter__(self):
+        self.counts = {"fmi2GetReal": 0, "fmi2SetReal": 0, "fmi2DoStep": 0}
+        self._read, self._write = RealPort.read, RealPort.write
+        counts, read, write = self.counts, self._read, self._write
+
+        def counted_read(port):
+            counts["fmi2GetReal"] += 1
+            return read(port)
+
+        def counted_write(port):
+            counts["fmi2SetReal"] += 1
+            return write(port)
+
+        RealPort.read, RealPort.write = counted_read, counted_write
+        return self
+
+    def __exit__(self, *exc):
+        RealPort.read, RealPort.write = self._read, self._write
+
+
+def fmi_calls_per_step(stop_time) -> dict:
+    """FMI calls per macro step: get/set counted over a run (per communication point), and one
+    doStep per component and step (the loop in orchestrator/algorithm.py)."""
+    with CallCounter() as counter:
+        result = cosim(stop_time)
+    per_row = {k: v / len(result) for k, v in counter.counts.items()}
+    per_row["fmi2DoStep"] = float(len(COMPONENT_NAMES))
+    return per_row
+
+
+# --- accuracy reference (as tests/test_plant_accuracy.py) ---------------------------------------
+def scipy_reference_theta(stop_time):
+    """theta at every sample: closed loop of the pure SMC law with scipy LSODA (rtol 1e-10) per period."""
+    from scipy.integrate import solve_ivp
+
+    from controller_fmu import sliding_mode_law, trajectory_shapes
+    from controller_fmu.controller_interface import SampledController
+    from plant_fmu import arm_model
+
+    params = arm_model.default_parameters()
+    f = arm_model.make_derivatives(params)
+    atol = np.array([1e-12, 1e-11, 1e-3, 1e-3, 1e-15])
+    ctrl = SampledController(sliding_mode_law.SlidingModeController(sliding_mode_law.default_parameters(), STEP),
+                             200.0, "measured")
+    ref = trajectory_shapes.make_reference(trajectory_shapes.default_parameters())
+    state = arm_model.initial_state(params)
+    thetas = [state[0]]
+    for k in range(int(round(stop_time / STEP))):
+        r = ref(k * STEP)
+        i, _ = ctrl.command(r, *state[:4])
+        ctrl.advance(r, *state[:4])
+        sol = solve_ivp(lambda t, y: f(tuple(y), i, 0.0), (0.0, STEP), state, method="LSODA", rtol=1e-10, atol=atol)
+        if not sol.success:
+            raise RuntimeError(f"scipy reference failed at t = {k * STEP} s: {sol.message}")
+        state = tuple(sol.y[:, -1])
+        thetas.append(state[0])
+    return np.array(thetas)
+
+
+def theta_error(result, reference) -> float:
+    theta = result["theta"] if "theta" in result.dtype.names else result["plant.theta"]
+    if len(theta) != len(reference) or not np.all(np.isfinite(theta)):
+        return math.inf
+    return float(np.max(np.abs(theta - reference)))
+
+
+# --- other engines (subprocesses: each engine with its own threads, logger and interpreter state) -
+ENGINE_SCRIPTS = {
+    "hydroarm": """
+        import time
+        start = time.perf_counter()
+        from orchestrator.simulation import simulate
+        run = simulate(SSP)
+        assert run.complete, run.message
+        elapsed = time.perf_counter() - start
+        print("RESULT", elapsed, run.result["plant.theta"][-1])
+    """,
+    "libcosimpy": """
+        import time
+        start = time.perf_counter()
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        log_output_level(CosimLogLevel.ERROR)
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimObserver import CosimObserver
+        execution = CosimExecution.from_ssp_file(ssp_path=SSP, step_size=int(round(STEP * 1e9)))
+        observer = CosimObserver.create_last_value()
+        execution.add_observer(observer)
+        assert execution.simulate_until(target_time=int(round(STOP * 1e9)))
+        elapsed = time.perf_counter() - start
+        plant = {s.name.decode(): s.index for s in execution.slave_infos()}["plant"]
+        vr = next(v.reference for v in execution.slave_variables(plant) if v.name.decode() == "theta")
+        print("RESULT", elapsed, observer.last_real_values(plant, [vr])[0])
+    """,
+    "ecospy": """
+        import time
+        start = time.perf_counter()
+        from ecospy import EcosSimulation
+        sim = EcosSimulation(ssp_path=SSP, step_size=STEP)
+        sim.init(parameter_set="scenario")
+        sim.step_until(STOP)
+        elapsed = time.perf_counter() - start
+        theta = sim.get_real("plant::theta")
+        sim.terminate()
+        print("RESULT", elapsed, theta)
+    """,
+}
+
+
+def run_engine(name, ssp, stop_time):
+    """(wall s from load to the end of the run, final theta), or raises RuntimeError with the reason."""
+    code = f"SSP = {str(ssp)!r}\nSTEP = {STEP!r}\nSTOP = {stop_time!r}\n" + textwrap.dedent(ENGINE_SCRIPTS[name])
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=REPO)
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            _, elapsed, theta = line.split()
+            return float(elapsed), float(theta)
+    tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+    raise RuntimeError(f"{name} exited with {proc.returncode}: {tail[:160]}")
+
+
+def export_ssp(folder) -> Path:
+    out = Path(folder) / "sine.ssp"
+    proc = subprocess.run(CLI + ["export-ssp", str(SCENARIO), "--out", str(out)],
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
+    if proc.returncode != 0 or not out.is_file():
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"export-ssp failed: {tail[:160]}")
+    return out
+
+
+# --- memory ------------------------------------------------------------------------------------
+def peak_rss_of_cli_run(stop_time, out_dir):
+    """(peak RSS in MB, wall s) of `hydroarm simulate` writing its run folder, from wait4's rusage."""
+    cmd = CLI + ["simulate", str(SCENARIO), "--stop-time", repr(stop_time), "--out", str(out_dir)]
+    start = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=REPO)
+    _, status, usage = os.wait4(proc.pid, 0)
+    elapsed = time.perf_counter() - start
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    stderr = proc.stderr.read().decode(errors="replace")
+    proc.stderr.close()
+    if proc.returncode != 0:
+        raise RuntimeError(f"hydroarm simulate exited with {proc.returncode}: {stderr.strip()[-200:]}")
+    return usage.ru_maxrss / 1024.0, elapsed  # ru_maxrss is in KiB on Linux
+
+
+# --- the table ---------------------------------------------------------------------------------
+class Table:
+    def __init__(self):
+        self.rows = []
+
+    def add(self, what, value, target=""):
+        self.rows.append((what, value, target))
+        print(f"  .. {what}: {value}", file=sys.stderr, flush=True)
+
+    def print(self):
+        widths = [max(len(r[i]) for r in self.rows + [("measurement", "value", "target")]) for i in range(3)]
+        line = "| " + " | ".join(f"{{:{w}}}" for w in widths) + " |"
+        print(line.format("measurement", "value", "target"))
+        print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+        for row in self.rows:
+            print(line.format(*row))
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for text in Path("/proc/cpuinfo").read_text().splitlines():
+            if text.startswith("model name"):
+                cpu = text.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{os.cpu_count()} CPUs ({cpu}), Python {platform.python_version()}, {platform.system()} {platform.release()}"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smoke version: tiny stop times, 1 repetition")
+    parser.add_argument("--repeat", type=int, help="runs per figure (default 5; 1 with --quick)")
+    parser.add_argument("--skip-engines", action="store_true", help="leave out libcosimpy and ecospy")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    repeat = args.repeat or (1 if quick else 5)
+    headline_stop = 0.05 if quick else 10.0
+    scaling_stops = (0.01, 0.05, 0.1) if quick else (1.0, 10.0, 100.0)
+    accuracy_stop = 0.05 if quick else 10.0
+    memory_stop = 0.1 if quick else 1000.0
+    started = time.perf_counter()
+    table = Table()
+    print(f"hydroarm benchmark{' (quick)' if quick else ''}: {machine()}; median of {repeat} run(s)", file=sys.stderr)
+
+    # Warm up once: FMU extraction (once per process) and imports are not what we measure.
+    cosim(0.01)
+    mono(0.01)
+
+    # 1 + 2: headline and FMI overhead, side by side.
+    times = interleaved({"cosim": lambda: cosim(headline_stop), "mono": lambda: mono(headline_stop)}, repeat)
+    headline = med(times["cosim"])
+    same = float(np.max(np.abs(cosim(headline_stop)["plant.theta"] - mono(headline_stop)["theta"])))
+    table.add(f"sine {headline_stop:g} s via simulate() (3 FMUs, dopri5 rtol 1e-8, 5 ms)", fmt_s(headline))
+    table.add("  real-time factor (simulated s per wall s)", f"{headline_stop / headline:.1f}x", ">= 50x")
+    table.add("monolithic loop, same physics and law", fmt_s(med(times["mono"])))
+    table.add("  co-simulation / monolithic", f"{median_ratio(times, 'cosim', 'mono'):.2f}", "<= 1.3")
+    table.add("  max |theta_cosim - theta_mono|", f"{same:.1e} rad", "~1e-12")
+
+    # 3: master overhead, physics made as cheap as the plant allows (rk4, one substep).
+    cheap = {"solver": "rk4", "rk4_substeps": 1}
+    # A one-step run gives the fixed cost of a run (load, instantiate, initialize, free), which
+    # is taken out so that what remains is the cost of the stepping loop beyond the physics.
+    times = interleaved({"cosim": lambda: cosim(headline_stop, cheap), "mono": lambda: mono(headline_stop, cheap),
+                         "setup": lambda: cosim(STEP, cheap)}, repeat)
+    steps = int(round(headline_stop / STEP))
+    setup = med(times["setup"])
+    per_step = statistics.median((a - b - c) / steps for a, b, c in zip(times["cosim"], times["mono"], times["setup"]))
+    table.add("fixed cost of a run (load, instantiate, init, free: a 1-step run)", fmt_s(setup))
+    calls = fmi_calls_per_step(headline_stop)
+    n_calls = sum(calls.values())
+    table.add("overhead per macro step (cosim - mono, plant rk4 x1)", f"{per_step * 1e6:.0f} us")
+    table.add(f"  FMI calls per step ({', '.join(f'{v:g} {k[4:]}' for k, v in calls.items())})", f"{n_calls:g}")
+    table.add("  overhead per FMI call (incl. the FMU-side plumbing)", f"{per_step / n_calls * 1e6:.1f} us")
+
+    # 4: other engines on the same SSP.
+    if args.skip_engines or quick:
+        table.add("libcosimpy / ours, ecospy / ours", f"n/a ({'--quick' if quick else '--skip-engines'})")
+    else:
+        with tempfile.TemporaryDirectory(prefix="hydroarm_bench_") as folder:
+            try:
+                ssp = export_ssp(folder)
+                engine_times = {name: [] for name in ENGINE_SCRIPTS}
+                finals = {}
+                failures = {}
+                for _ in range(repeat):
+                    for name in ENGINE_SCRIPTS:
+                        if name in failures:
+                            continue
+                        try:
+                            elapsed, finals[name] = run_engine(name, ssp, headline_stop)
+                            engine_times[name].append(elapsed)
+                        except (RuntimeError, subprocess.TimeoutExpired) as error:
+                            failures[name] = str(error)
+                if "hydroarm" in failures:
+                    raise RuntimeError(failures["hydroarm"])
+                table.add(f"ours on the SSP (subprocess, load + run {headline_stop:g} s)", fmt_s(med(engine_times["hydroarm"])))
+                for name in ("libcosimpy", "ecospy"):
+                    if name in failures:
+                        table.add(f"{name} / ours", f"n/a ({failures[name]})", ">= 1")
+                    else:
+                        ratio = median_ratio(engine_times, name, "hydroarm")
+                        table.add(f"{name} / ours (final theta {finals[name]:.6f} vs {finals['hydroarm']:.6f})",
+                                  f"{ratio:.2f}", ">= 1")
+            except (RuntimeError, subprocess.TimeoutExpired) as error:
+                table.add("libcosimpy / ours, ecospy / ours", f"n/a ({error})")
+
+    # 5a: scaling with simulated time.
+    times = interleaved({stop: (lambda stop=stop: cosim(stop)) for stop in scaling_stops}, repeat)
+    base = scaling_stops[0]
+    for stop in scaling_stops:
+        per_s = med(times[stop]) / stop
+        table.add(f"simulated {stop:g} s", f"{fmt_s(med(times[stop]))} ({per_s * 1e3:.1f} ms per simulated s)",
+                  "linear" if stop == base else f"x{stop / base:g}: measured x{med(times[stop]) / med(times[base]):.1f}")
+
+    # 5b: cost against plant accuracy.
+    reference = scipy_reference_theta(accuracy_stop)
+    settings = [("dopri5 rtol 1e-6", {"solver": "dopri5", "rtol": 1e-6}),
+                ("dopri5 rtol 1e-7", {"solver": "dopri5", "rtol": 1e-7}),
+                ("dopri5 rtol 1e-8 (default)", {"solver": "dopri5", "rtol": 1e-8}),
+                ("dopri5 rtol 1e-9", {"solver": "dopri5", "rtol": 1e-9}),
+                ("dopri5 rtol 1e-10", {"solver": "dopri5", "rtol": 1e-10}),
+                ("rk4 x1 (the paper's RK4 at 5 ms)", {"solver": "rk4", "rk4_substeps": 1}),
+                ("rk4 x5", {"solver": "rk4", "rk4_substeps": 5}),
+                ("rk4 x20", {"solver": "rk4", "rk4_substeps": 20})]
+    errors, runnable = {}, {}
+    for label, plant in settings:
+        try:
+            with np.errstate(all="ignore"):
+                errors[label] = theta_error(cosim(accuracy_stop, plant), reference)
+            runnable[label] = lambda plant=plant: cosim(accuracy_stop, plant)
+        except RuntimeError as error:  # the plant refused to go on (non-finite state)
+            errors[label] = f"fails: {str(error)[:60]}"
+    times = interleaved(runnable, repeat)
+    for label, _ in settings:
+        error = errors[label]
+        text = f"{error:.1e} rad" if isinstance(error, float) else error
+        cost = f"{fmt_s(med(times[label]))}, {accuracy_stop / med(times[label]):.0f}x RT" if label in times else "-"
+        table.add(f"{label}: theta error vs scipy, {accuracy_stop:g} s", f"{text}; {cost}",
+                  "< 1e-6 rad" if "default" in label else "")
+
+    # 6: memory of a long run with its results written to disk.
+    with tempfile.TemporaryDirectory(prefix="hydroarm_bench_") as folder:
+        rss, walls = [], []
+        for k in range(repeat):
+            peak, elapsed = peak_rss_of_cli_run(memory_stop, Path(folder) / f"run{k}")
+            rss.append(peak)
+            walls.append(elapsed)
+    table.add(f"peak RSS, hydroarm simulate --stop-time {memory_stop:g} (results written)",
+              f"{med(rss):.0f} MB (whole process; wall {fmt_s(med(walls))})", "< 300 MB")
+
+    print()
+    print(f"hydroarm benchmark{' (quick)' if quick else ''} - {machine()}")
+    print(f"median of {repeat} run(s) per figure; total benchmark time {time.perf_counter() - started:.0f} s")
+    print()
+    table.print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

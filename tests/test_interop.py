@@ -1,0 +1,247 @@
+"""SSP export/import, libcosim, Ecos and the FMU container against the orchestrator (docs/interop.md).
+
+Every test runs the sine scenario shortened to 2 s (400 steps). Engines that are not installed
+are skipped with the reason. Tolerances (plant.theta, rad):
+- libcosim, Ecos vs orchestrator jacobi: 1e-5 rad. Measured 5e-8 (libcosim) and 2e-7 (Ecos):
+  the engines compute the communication times differently (libcosim in integer nanoseconds,
+  Ecos by adding the step to a double), and the plant's adaptive integrator (rtol 1e-8)
+  turns those last-bit differences into ~1e-8..1e-7 rad. A one-step timing difference would
+  show as ~8e-3 rad and gauss-seidel as ~7e-2 rad, so the tolerance separates the conventions.
+- the container (fmpy.simulate_fmu) vs orchestrator jacobi with the controller's reference
+  inputs starting at the trajectory's t = 0 values: 1e-9 rad (measured 0: same arithmetic).
+"""
+import csv
+import math
+import os
+import shutil
+import stat
+import subprocess
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.scenario import ScenarioError
+from orchestrator.simulation import resolve_scenario, simulate
+
+STOP = 2.0
+ENGINE_TOL = 1e-5  # rad
+CONTAINER_TOL = 1e-9  # rad
+REFS = ("theta_ref", "omega_ref", "alpha_ref", "jerk_ref")
+
+
+def _import_or_skip(name):
+    try:
+        return __import__(name, fromlist=["_"])
+    except (ImportError, OSError) as error:  # OSError: a shared library (e.g. libtbb12) is missing
+        pytest.skip(f"{name} unavailable: {error}")
+
+
+@pytest.fixture(scope="module")
+def scenario(fmu_dir, scenarios_dir):
+    return resolve_scenario(scenarios_dir / "sine.toml", algorithm="jacobi", stop_time=STOP, fmu_dir=fmu_dir)
+
+
+@pytest.fixture(scope="module")
+def ssp_file(scenario, tmp_path_factory):
+    from orchestrator.ssp import export_ssp
+
+    return export_ssp(scenario, tmp_path_factory.mktemp("ssp") / "sine.ssp")
+
+
+@pytest.fixture(scope="module")
+def jacobi(scenario):
+    return simulate(scenario, algorithm="jacobi").result
+
+
+def _shift_distance(x, reference):
+    """Distance of x to the reference delayed or advanced by one step (the size of a timing error)."""
+    return min(np.abs(x[1:] - reference[:-1]).max(), np.abs(x[:-1] - reference[1:]).max())
+
+
+# --------------------------------------------------------------------------------- SSP file
+
+def test_ssp_package_layout(ssp_file):
+    with zipfile.ZipFile(ssp_file) as archive:
+        names = set(archive.namelist())
+    assert {"SystemStructure.ssd", "resources/Trajectory.fmu", "resources/SlidingModeController.fmu",
+            "resources/HydraulicArm.fmu"} <= names
+
+
+def test_ssd_validates_against_ssp10_schema(ssp_file):
+    xmlschema = pytest.importorskip("xmlschema")
+    schema_dir = Path(pytest.importorskip("fmpy").__file__).parent / "ssp" / "schema"
+    if not (schema_dir / "SystemStructureDescription.xsd").is_file():
+        pytest.skip(f"SSP 1.0 schemas not found in {schema_dir}")
+    with zipfile.ZipFile(ssp_file) as archive:
+        text = archive.read("SystemStructure.ssd")
+    xmlschema.XMLSchema10(str(schema_dir / "SystemStructureDescription.xsd")).validate(text)
+    # the inline ssv:ParameterSets are lax content in the XSD 1.0 schema: validate them on their own
+    ssv = xmlschema.XMLSchema10(str(schema_dir / "SystemStructureParameterValues.xsd"))
+    sets = ET.fromstring(text).findall(".//{http://ssp-standard.org/SSP1/SystemStructureParameterValues}ParameterSet")
+    assert len(sets) == 3
+    for pset in sets:
+        ssv.validate(ET.tostring(pset))
+
+
+def test_ssd_carries_every_scenario_value_typed(ssp_file, scenario):
+    from orchestrator.ssp import load_ssp_scenario
+
+    with zipfile.ZipFile(ssp_file) as archive:
+        root = ET.fromstring(archive.read("SystemStructure.ssd"))
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+    shape = root.find(".//ssd:Component[@name='trajectory']//ssv:Parameter[@name='shape']/ssv:String", ns)
+    assert shape is not None and shape.get("value") == "sine"
+    assert root.find("ssd:DefaultExperiment", ns).get("stopTime") == repr(STOP)
+    back = load_ssp_scenario(ssp_file)
+    expected = {comp: dict(values) for comp, values in scenario.parameters.items()}
+    expected["controller"].setdefault("Tc", scenario.step)
+    assert back.parameters == expected
+    assert isinstance(back.parameters["trajectory"]["shape"], str)
+    assert (back.stop_time, back.step, back.algorithm) == (STOP, scenario.step, "jacobi")
+    assert ("controller.i_valve", "plant.i_valve") in back.connections
+    assert ("plant.theta", "controller.theta") in back.connections
+
+
+def test_simulate_ssp_equals_simulate_toml(ssp_file, jacobi):
+    run = simulate(ssp_file)
+    assert run.complete and run.scenario.algorithm == "jacobi"
+    assert np.array_equal(run.result["plant.theta"], jacobi["plant.theta"])
+
+
+def test_cli_export_ssp_then_simulate(tmp_path, fmu_dir, scenarios_dir):
+    from orchestrator.cli import main
+
+    out = tmp_path / "p.ssp"
+    assert main(["export-ssp", str(scenarios_dir / "sine.toml"), "--fmu-dir", str(fmu_dir), "--stop-time", "0.1",
+                 "--set", "plant.M=30", "--set", "trajectory.shape=step", "--out", str(out)]) == 0
+    from orchestrator.ssp import load_ssp_scenario
+
+    sc = load_ssp_scenario(out)
+    assert sc.parameters["plant"]["M"] == 30.0 and sc.parameters["trajectory"]["shape"] == "step"
+    assert main(["simulate", str(out), "--out", str(tmp_path / "run")]) == 0
+    assert (tmp_path / "run" / "results.csv").is_file()
+
+
+def test_export_ssp_rejects_a_disturbance(scenario, tmp_path):
+    import copy
+
+    from orchestrator.ssp import export_ssp
+
+    sc = copy.deepcopy(scenario)
+    sc.disturbance.kind = "step"
+    with pytest.raises(ScenarioError, match="disturbance"):
+        export_ssp(sc, tmp_path / "x.ssp")
+
+
+# ------------------------------------------------------------------------------- libcosim
+
+def test_libcosim_runs_the_ssp_like_jacobi(ssp_file, jacobi):
+    _import_or_skip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_ssp_file(str(ssp_file))  # step: the osp:FixedStepAlgorithm annotation
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {s.name.decode(): s.index for s in execution.slave_infos()}
+    assert set(index) == {"trajectory", "controller", "plant"}
+    refs = {v.name.decode(): v.reference for v in execution.slave_variables(index["plant"])}
+    theta = [jacobi["plant.theta"][0]]
+    for _ in range(len(jacobi) - 1):
+        execution.step(1)
+        theta.append(observer.last_real_values(index["plant"], [refs["theta"]])[0])
+    assert execution.status().current_time == round(STOP * 1e9)
+    theta = np.array(theta)
+    reference = jacobi["plant.theta"]
+    assert np.abs(theta - reference).max() < ENGINE_TOL
+    assert _shift_distance(theta, reference) > 100 * ENGINE_TOL  # the tolerance does separate timings
+
+
+# ----------------------------------------------------------------------------------- Ecos
+
+def test_ecos_python_runs_the_ssp_like_jacobi(ssp_file, jacobi, scenario):
+    _import_or_skip("ecospy")
+    from ecospy.EcosSimulation import EcosSimulation
+    from ecospy.lib import EcosLib
+
+    EcosLib.set_log_level("err")
+    sim = EcosSimulation(scenario.step, ssp_path=str(ssp_file))
+    try:
+        sim.init(parameter_set="scenario")  # without it Ecos applies no parameter set at all
+        theta = [sim.get_real("plant::theta")]
+        for _ in range(len(jacobi) - 1):
+            sim.step(1)
+            theta.append(sim.get_real("plant::theta"))
+        assert sim.get_time() == pytest.approx(STOP, abs=1e-9)
+    finally:
+        sim.terminate()
+        sim.free()
+    theta = np.array(theta)
+    reference = jacobi["plant.theta"]
+    assert np.abs(theta - reference).max() < ENGINE_TOL
+    assert _shift_distance(theta, reference) > 100 * ENGINE_TOL
+
+
+def test_ecos_cli_runs_the_ssp(ssp_file, jacobi, tmp_path, scenario):
+    package = _import_or_skip("ecospy")
+    shipped = Path(package.__file__).parent / "binaries" / "ecos"
+    if not shipped.is_file():
+        pytest.skip(f"no ecos executable in {shipped.parent}")
+    ecos = tmp_path / "ecos"
+    shutil.copyfile(shipped, ecos)  # shipped without the exec bit
+    ecos.chmod(ecos.stat().st_mode | stat.S_IXUSR)
+    proxy = shipped.parent / "proxyfmu"
+    if proxy.is_file():
+        shutil.copyfile(proxy, tmp_path / "proxyfmu")
+    done = subprocess.run([str(ecos), "simulate", "--path", str(ssp_file), "--stepSize", repr(scenario.step),
+                           "--stopTime", repr(STOP), "--noParallel", "--parameterSet", "scenario", "-l", "warn"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    if done.returncode != 0 and "libtbb" in done.stderr:
+        pytest.skip(f"ecos needs libtbb12: {done.stderr.strip()}")
+    assert done.returncode == 0, done.stderr
+    rows = list(csv.reader(open(tmp_path / "sine.csv")))
+    header = [h.strip() for h in rows[0]]
+    column = header.index("plant::theta[REAL]")
+    theta = np.array([float(row[column]) for row in rows[1:]])
+    assert len(theta) == len(jacobi)
+    # the CSV has 6 decimals: 5e-7 rad of rounding on top of the engine tolerance
+    assert np.abs(theta - jacobi["plant.theta"]).max() < ENGINE_TOL + 5e-7
+
+
+# ------------------------------------------------------------------------------ container
+
+@pytest.fixture(scope="module")
+def container_fmu(scenario, tmp_path_factory):
+    _import_or_skip("fmu_manipulation_toolbox")
+    from orchestrator.container import export_fmu
+
+    return export_fmu(scenario, tmp_path_factory.mktemp("container") / "ClosedLoop.fmu")
+
+
+def test_container_passes_fmpy_validation(container_fmu):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(container_fmu)) == []
+
+
+def test_container_is_jacobi_with_initialized_references(container_fmu, scenario, jacobi):
+    """The container propagates the acyclic trajectory -> controller links during initialization;
+    the orchestrator's jacobi does not (the controller's first current uses its inputs' start
+    values). With the controller's reference inputs starting at the trajectory's t = 0 values,
+    the two are the same computation."""
+    from fmpy import simulate_fmu
+
+    result = simulate_fmu(str(container_fmu), stop_time=STOP, output_interval=scenario.step,
+                          output=["plant.theta", "controller.i_valve"])
+    assert len(result) == len(jacobi)
+    initial_refs = {name: float(jacobi[f"trajectory.{name}"][0]) for name in REFS}
+    matched = simulate(scenario, algorithm="jacobi", overrides={"controller": initial_refs}).result
+    assert np.abs(result["plant.theta"] - matched["plant.theta"]).max() < CONTAINER_TOL
+    assert np.abs(result["controller.i_valve"] - matched["controller.i_valve"]).max() < 1e-6
+    assert result["controller.i_valve"][0] != pytest.approx(jacobi["controller.i_valve"][0])
