@@ -15,6 +15,7 @@ read at t_k was computed from the inputs of t_k-1 (one period of delay), as libc
 """
 from dataclasses import dataclass
 
+import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from orchestrator.recorder import Recorder
@@ -32,8 +33,9 @@ class _Link:
     """Copies a group of source outputs into a group of target inputs (one component pair)."""
 
     def __init__(self, source_port, source_index, target_port, target_index):
-        self.source_port, self.source_index = source_port, source_index
-        self.target_port, self.target_index = target_port, target_index
+        # Index arrays (not lists): numpy copies through them in one call, as fast as one scalar.
+        self.source_port, self.source_index = source_port, np.asarray(source_index, dtype=np.intp)
+        self.target_port, self.target_index = target_port, np.asarray(target_index, dtype=np.intp)
 
     def copy(self):
         self.target_port.array[self.target_index] = self.source_port.array[self.source_index]
@@ -59,12 +61,16 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     for comp, var, _ in input_drivers:
         fed_names[comp].append(var)
     in_ports = {name: RealPort(by_name[name], names) for name, names in fed_names.items() if names}
-    links = {name: [] for name in by_name}
+    pairs = {}  # (source component, target component) -> ([source indices], [target indices])
     for source, target in connections:
         s_comp, _, s_var = source.partition(".")
         t_comp, _, t_var = target.partition(".")
-        links[t_comp].append(_Link(out_ports[s_comp], out_ports[s_comp].names.index(s_var),
-                                   in_ports[t_comp], in_ports[t_comp].names.index(t_var)))
+        s_index, t_index = pairs.setdefault((s_comp, t_comp), ([], []))
+        s_index.append(out_ports[s_comp].names.index(s_var))
+        t_index.append(in_ports[t_comp].names.index(t_var))
+    links = {name: [] for name in by_name}
+    for (s_comp, t_comp), (s_index, t_index) in pairs.items():
+        links[t_comp].append(_Link(out_ports[s_comp], s_index, in_ports[t_comp], t_index))
     drivers = [(in_ports[comp], in_ports[comp].names.index(var), fn) for comp, var, fn in input_drivers]
 
     columns = []

@@ -578,8 +578,8 @@ def start_cluster(scheduler=None, workers=None):
     if n < 1:
         raise CampaignError(f"--workers {n}: must be at least 1")
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR, scheduler_kwargs={"dashboard": False})
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=logging.ERROR)
     client = Client(cluster)
     return client, cluster, {"kind": "LocalCluster", "workers": n, "threads_per_worker": 1,
                              "scheduler": cluster.scheduler_address, "allowed_failures": 1}

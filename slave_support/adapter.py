@@ -64,11 +64,12 @@ class SpecSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         setters = self._real_setters
-        if all(vr in setters for vr in vrs):
-            for vr, value in zip(vrs, values):
-                setters[vr](value)
-        else:
-            super().set_real(vrs, values)
+        for vr, value in zip(vrs, values):
+            setter = setters.get(vr)
+            if setter is None:
+                super().set_real([vr], [value])  # pythonfmu's error for a reference that is not a settable Real
+            else:
+                setter(value)
 
     # --- variables -------------------------------------------------------------------------
     def _make_variable(self, spec: VariableSpec):

@@ -225,20 +225,32 @@ def container_fmu(scenario, tmp_path_factory):
 
 
 def test_container_passes_fmpy_validation(container_fmu):
-    from fmpy.validation import validate_fmu
+    # In a subprocess: fmpy's validation loads and unloads the container's binary, and loading it
+    # again in the same process afterwards crashes (the container's library does not survive dlclose).
+    import sys
 
-    assert validate_fmu(str(container_fmu)) == []
+    done = subprocess.run([sys.executable, "-m", "fmpy", "validate", str(container_fmu)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "No problems found" in done.stdout, done.stdout + done.stderr
 
 
-def test_container_is_jacobi_with_initialized_references(container_fmu, scenario, jacobi):
+def test_container_is_jacobi_with_initialized_references(container_fmu, scenario, jacobi, tmp_path):
     """The container propagates the acyclic trajectory -> controller links during initialization;
     the orchestrator's jacobi does not (the controller's first current uses its inputs' start
     values). With the controller's reference inputs starting at the trajectory's t = 0 values,
     the two are the same computation."""
-    from fmpy import simulate_fmu
+    # fmpy.simulate_fmu in a subprocess: in a process where libcosim/Ecos have already loaded
+    # the same FMUs, loading them again through the container's binary crashes (segfault).
+    import sys
 
-    result = simulate_fmu(str(container_fmu), stop_time=STOP, output_interval=scenario.step,
-                          output=["plant.theta", "controller.i_valve"])
+    out = tmp_path / "container.npy"
+    code = ("import sys, numpy; from fmpy import simulate_fmu; "
+            "r = simulate_fmu(sys.argv[1], stop_time=float(sys.argv[2]), output_interval=float(sys.argv[3]), "
+            "output=['plant.theta', 'controller.i_valve']); numpy.save(sys.argv[4], r)")
+    done = subprocess.run([sys.executable, "-c", code, str(container_fmu), repr(STOP), repr(scenario.step), str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    result = np.load(out)
     assert len(result) == len(jacobi)
     initial_refs = {name: float(jacobi[f"trajectory.{name}"][0]) for name in REFS}
     matched = simulate(scenario, algorithm="jacobi", overrides={"controller": initial_refs}).result

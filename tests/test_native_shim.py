@@ -361,3 +361,33 @@ def test_ecos_sees_fmi2error(ecos, tmp_path):
     out = p.stdout + p.stderr
     assert p.returncode >= 0, f"ecos crashed with signal {-p.returncode}\n{out}"
     assert "fmi2Error invalid input u=2000000.0" in out, out
+
+
+# --------------------------------------------------------------------------- the real plant FMU
+def test_c_host_steps_the_real_hydraulic_arm(fmu_dir, tmp_path):
+    """HydraulicArm.fmu as built by `hydroarm build`, in a C host without LD_PRELOAD: set M
+    (k) and a constant valve current i_valve (u), step 0.2 s, read theta (y); compare with fmpy."""
+    from fmpy import read_model_description, simulate_fmu
+
+    cc = _cc()
+    if cc is None:
+        pytest.skip("no C compiler (cc / $CC) available to build tests/data/interop_fmi2_host.c")
+    fmu = fmu_dir / "HydraulicArm.fmu"
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    exe = tmp_path / "arm_host"
+    build = subprocess.run(cc.split() + ["-O1", "-Wall", f"-DHOST_VR_U={vr['i_valve']}", f"-DHOST_VR_Y={vr['theta']}",
+                                         f"-DHOST_VR_K={vr['M']}", "-o", str(exe), str(DATA / "interop_fmi2_host.c"),
+                                         "-ldl", "-lm"], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    unzipdir = _extract(fmu, tmp_path / "arm")
+    so = unzipdir / "binaries/linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    p = _run_host(exe, [(so, unzipdir / "resources", md.guid, 30.0, 5.0, 40, 0.005)], tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    r = _parse_host(p.stdout)
+    assert r["fmu0 instantiate"] == "ok" and r["fmu0 exitInitializationMode"] == "0"
+    assert all(r[f"fmu0 doStep[{i}]"] == "0" for i in range(40))
+    reference = simulate_fmu(str(fmu), stop_time=0.2, step_size=0.005, output_interval=0.005,
+                             start_values={"M": 30.0, "i_valve": 5.0}, output=["theta"])
+    assert float(r["fmu0 y"]) == pytest.approx(reference["theta"][-1], abs=1e-12)
+    assert r["fmu0 terminate"] == "0" and "done" in p.stdout
