@@ -22,7 +22,7 @@ from pathlib import Path
 
 from orchestrator.scenario import COMPONENTS, Scenario, ScenarioError
 from orchestrator.ssp import scenario_values, typed_value
-from orchestrator.system import Component, check_connections, default_connections
+from orchestrator.simulation import load_system
 
 # Embedded file names: the toolbox names the local copy of a linked output "<file stem, lowercased>.<port>",
 # which must not clash with the exposed outputs "<component>.<port>".
@@ -46,9 +46,7 @@ def export_fmu(sc: Scenario, out, sequential: bool = False) -> Path:
     if sc.disturbance.kind != "none":
         raise ScenarioError(f"disturbance {sc.disturbance.kind!r}: not carried into the container; remove the "
                             "[disturbance] table and drive the exposed input plant.tau_ext from the host instead")
-    components = {comp: Component.load(comp, Path(sc.fmus[comp])) for comp in COMPONENTS}
-    connections = default_connections(components, sc.connections)
-    check_connections(components, connections)
+    components, connections = load_system(sc)
     values = scenario_values(sc, components)
     typed = {comp: {name: typed_value(components[comp], name, v) for name, v in values[comp].items()}
              for comp in COMPONENTS}

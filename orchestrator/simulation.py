@@ -86,6 +86,14 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     return sc
 
 
+def load_system(sc: Scenario):
+    """(components by name, checked connections) of a resolved scenario; nothing instantiated."""
+    components = {name: Component.load(name, Path(sc.fmus[name])) for name in COMPONENTS}
+    connections = default_connections(components, sc.connections)
+    check_connections(components, connections)
+    return components, connections
+
+
 def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
              progress=None) -> SimulationRun:
     """Run a scenario (a Scenario or a path to its TOML file).
@@ -95,9 +103,7 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
     run starts; a run that stops early returns complete=False with the rows recorded so far.
     """
     sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir)
-    components = {name: Component.load(name, sc.fmus[name]) for name in COMPONENTS}
-    connections = default_connections(components, sc.connections)
-    check_connections(components, connections)
+    components, connections = load_system(sc)
     drivers = []
     if "tau_ext" in components["plant"].variables and not any(t == "plant.tau_ext" for _, t in connections):
         drivers.append(("plant", "tau_ext", sc.disturbance.torque))

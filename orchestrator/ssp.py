@@ -29,7 +29,8 @@ import zipfile
 from pathlib import Path
 
 from orchestrator.scenario import COMPONENTS, Scenario, ScenarioError
-from orchestrator.system import Component, SystemError_, check_connections, default_connections
+from orchestrator.simulation import load_system
+from orchestrator.system import Component, SystemError_
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -166,9 +167,7 @@ def export_ssp(sc: Scenario, out) -> Path:
     if sc.disturbance.kind != "none":
         raise ScenarioError(f"disturbance {sc.disturbance.kind!r}: a time-varying plant.tau_ext cannot be carried "
                             "in an SSP package (SSP has no signal sources); remove the [disturbance] table")
-    components = {comp: Component.load(comp, Path(sc.fmus[comp])) for comp in COMPONENTS}
-    connections = default_connections(components, sc.connections)
-    check_connections(components, connections)
+    components, connections = load_system(sc)
     sources = _resource_names(sc)
     root = build_ssd(sc, components, connections, sources)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -371,13 +371,13 @@ def test_c_host_steps_the_real_hydraulic_arm(fmu_dir, tmp_path):
 
     cc = _cc()
     if cc is None:
-        pytest.skip("no C compiler (cc / $CC) available to build tests/data/interop_fmi2_host.c")
+        pytest.skip("no C compiler (cc / $CC) available to build tests/data/fmi2_host.c")
     fmu = fmu_dir / "HydraulicArm.fmu"
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     exe = tmp_path / "arm_host"
     build = subprocess.run(cc.split() + ["-O1", "-Wall", f"-DHOST_VR_U={vr['i_valve']}", f"-DHOST_VR_Y={vr['theta']}",
-                                         f"-DHOST_VR_K={vr['M']}", "-o", str(exe), str(DATA / "interop_fmi2_host.c"),
+                                         f"-DHOST_VR_K={vr['M']}", "-o", str(exe), str(DATA / "fmi2_host.c"),
                                          "-ldl", "-lm"], capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
     unzipdir = _extract(fmu, tmp_path / "arm")

@@ -118,7 +118,18 @@ static int load(Fmu* f)
     return 0;
 }
 
-static const fmi2ValueReference VR_U = 0, VR_Y = 1, VR_K = 2;
+/* The value references default to the probe FMU's; -DHOST_VR_U= -DHOST_VR_Y= -DHOST_VR_K= point the
+   host at another FMU (tests/test_native_shim.py drives HydraulicArm with them). */
+#ifndef HOST_VR_U
+#define HOST_VR_U 0
+#endif
+#ifndef HOST_VR_Y
+#define HOST_VR_Y 1
+#endif
+#ifndef HOST_VR_K
+#define HOST_VR_K 2
+#endif
+static const fmi2ValueReference VR_U = HOST_VR_U, VR_Y = HOST_VR_Y, VR_K = HOST_VR_K;
 
 static int init(Fmu* f, double k, double u)
 {
