@@ -210,19 +210,31 @@ def export_ssp(folder) -> Path:
 
 
 # --- memory ------------------------------------------------------------------------------------
-def peak_rss_of_cli_run(stop_time, out_dir):
-    """(peak RSS in MB, wall s) of `hydroarm simulate` writing its run folder, from wait4's rusage."""
-    cmd = CLI + ["simulate", str(SCENARIO), "--stop-time", repr(stop_time), "--out", str(out_dir)]
-    start = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=REPO)
-    _, status, usage = os.wait4(proc.pid, 0)
-    elapsed = time.perf_counter() - start
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    stderr = proc.stderr.read().decode(errors="replace")
-    proc.stderr.close()
-    if proc.returncode != 0:
-        raise RuntimeError(f"hydroarm simulate exited with {proc.returncode}: {stderr.strip()[-200:]}")
-    return usage.ru_maxrss / 1024.0, elapsed  # ru_maxrss is in KiB on Linux
+def peak_rss_of_cli_runs(stop_time, out_dir, runs, parallel):
+    """Peak RSS (MB) of each of `runs` runs of `hydroarm simulate` writing its run folder, from
+    wait4's rusage of that child. Peak RSS does not depend on the other runs, so up to `parallel`
+    run at once (a 1000 s run takes tens of seconds)."""
+    peaks, running, started = [], {}, 0
+    while len(peaks) < runs:
+        while started < runs and len(running) < parallel:
+            cmd = CLI + ["simulate", str(SCENARIO), "--stop-time", repr(stop_time), "--out", str(Path(out_dir) / f"run{started}")]
+            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=REPO)
+            running[proc.pid] = proc
+            started += 1
+        pid, status, usage = os.wait4(-1, 0)
+        proc = running.pop(pid, None)
+        if proc is None:
+            continue
+        stderr = proc.stderr.read().decode(errors="replace")
+        proc.stderr.close()
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            for other in running.values():
+                other.kill()
+                other.wait()
+            raise RuntimeError(f"hydroarm simulate exited with {proc.returncode}: {stderr.strip()[-200:]}")
+        peaks.append(usage.ru_maxrss / 1024.0)  # ru_maxrss is in KiB on Linux
+    return peaks
 
 
 # --- the table ---------------------------------------------------------------------------------
@@ -270,6 +282,12 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     table = Table()
     print(f"hydroarm benchmark{' (quick)' if quick else ''}: {machine()}; median of {repeat} run(s)", file=sys.stderr)
+    clock = [started]
+
+    def section(name):
+        now = time.perf_counter()
+        print(f"  [{name}: {now - clock[0]:.1f} s]", file=sys.stderr, flush=True)
+        clock[0] = now
 
     # Warm up once: FMU extraction (once per process) and imports are not what we measure.
     cosim(0.01)
@@ -284,6 +302,7 @@ def main(argv=None) -> int:
     table.add("monolithic loop, same physics and law", fmt_s(med(times["mono"])))
     table.add("  co-simulation / monolithic", f"{median_ratio(times, 'cosim', 'mono'):.2f}", "<= 1.3")
     table.add("  max |theta_cosim - theta_mono|", f"{same:.1e} rad", "~1e-12")
+    section("headline")
 
     # 3: master overhead, physics made as cheap as the plant allows (rk4, one substep).
     cheap = {"solver": "rk4", "rk4_substeps": 1}
@@ -300,6 +319,7 @@ def main(argv=None) -> int:
     table.add("overhead per macro step (cosim - mono, plant rk4 x1)", f"{per_step * 1e6:.0f} us")
     table.add(f"  FMI calls per step ({', '.join(f'{v:g} {k[4:]}' for k, v in calls.items())})", f"{n_calls:g}")
     table.add("  overhead per FMI call (incl. the FMU-side plumbing)", f"{per_step / n_calls * 1e6:.1f} us")
+    section("overhead")
 
     # 4: other engines on the same SSP.
     if args.skip_engines or quick:
@@ -332,6 +352,7 @@ def main(argv=None) -> int:
                                   f"{ratio:.2f}", ">= 1")
             except (RuntimeError, subprocess.TimeoutExpired) as error:
                 table.add("libcosimpy / ours, ecospy / ours", f"n/a ({error})")
+        section("engines")
 
     # 5a: scaling with simulated time.
     times = interleaved({stop: (lambda stop=stop: cosim(stop)) for stop in scaling_stops}, repeat)
@@ -341,8 +362,11 @@ def main(argv=None) -> int:
         table.add(f"simulated {stop:g} s", f"{fmt_s(med(times[stop]))} ({per_s * 1e3:.1f} ms per simulated s)",
                   "linear" if stop == base else f"x{stop / base:g}: measured x{med(times[stop]) / med(times[base]):.1f}")
 
+    section("scaling")
+
     # 5b: cost against plant accuracy.
     reference = scipy_reference_theta(accuracy_stop)
+    section("scipy reference")
     settings = [("dopri5 rtol 1e-6", {"solver": "dopri5", "rtol": 1e-6}),
                 ("dopri5 rtol 1e-7", {"solver": "dopri5", "rtol": 1e-7}),
                 ("dopri5 rtol 1e-8 (default)", {"solver": "dopri5", "rtol": 1e-8}),
@@ -366,16 +390,14 @@ def main(argv=None) -> int:
         cost = f"{fmt_s(med(times[label]))}, {accuracy_stop / med(times[label]):.0f}x RT" if label in times else "-"
         table.add(f"{label}: theta error vs scipy, {accuracy_stop:g} s", f"{text}; {cost}",
                   "< 1e-6 rad" if "default" in label else "")
+    section("accuracy")
 
     # 6: memory of a long run with its results written to disk.
     with tempfile.TemporaryDirectory(prefix="hydroarm_bench_") as folder:
-        rss, walls = [], []
-        for k in range(repeat):
-            peak, elapsed = peak_rss_of_cli_run(memory_stop, Path(folder) / f"run{k}")
-            rss.append(peak)
-            walls.append(elapsed)
+        rss = peak_rss_of_cli_runs(memory_stop, folder, repeat, max(1, min(repeat, os.cpu_count() or 1)))
     table.add(f"peak RSS, hydroarm simulate --stop-time {memory_stop:g} (results written)",
-              f"{med(rss):.0f} MB (whole process; wall {fmt_s(med(walls))})", "< 300 MB")
+              f"{med(rss):.0f} MB (max {max(rss):.0f}; whole process)", "< 300 MB")
+    section("memory")
 
     print()
     print(f"hydroarm benchmark{' (quick)' if quick else ''} - {machine()}")

@@ -57,7 +57,10 @@ def vendor_package_name(recipe: FmuRecipe) -> str:
 
 
 def rewrite_imports(source: str, vendor: str) -> str:
-    """Point 'from plant_fmu ...' / 'import plant_fmu' (and the other packages) at the vendor package."""
+    """Point 'from plant_fmu ...' (and the other packages) at the vendor package.
+
+    Packed code imports with 'from X import ...' only: a plain 'import X.y' is rewritten too, but
+    the name it binds then changes, so tests/test_fmu_isolation.py keeps that form out."""
     return _IMPORT.sub(lambda m: f"{m.group(1)}{m.group(2)} {vendor}.{m.group(3)}", source)
 
 
