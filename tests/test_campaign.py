@@ -5,6 +5,7 @@ shared through its scheduler address (the --scheduler path), one is started by t
 """
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -156,7 +157,7 @@ def test_failing_samples_are_recorded_and_do_not_stop_the_campaign(tmp_path, con
 def test_cli_sweep_on_existing_scheduler(tmp_path, controllers, common, scheduler, capsys):
     out = tmp_path / "cli"
     code = main(["sweep", common["scenario"], "--controller", controllers[1], "--plant", common["plant"],
-                 "--grid", "plant.b2=1,5", "--set", "plant.M=30", "--stop-time", str(STOP), "--scheduler", scheduler,
+                 "--fmu-dir", str(Path(common["trajectory"]).parent), "--grid", "plant.b2=1,5", "--set", "plant.M=30", "--stop-time", str(STOP), "--scheduler", scheduler,
                  "--out", str(out)])
     assert code == 0, capsys.readouterr().err
     rows = read_samples(out / "samples.csv")
@@ -175,7 +176,7 @@ def test_cli_sweep_on_existing_scheduler(tmp_path, controllers, common, schedule
 ])
 def test_cli_bad_definitions_exit_1_with_a_clear_message(extra, words, controllers, common, tmp_path, capsys):
     code = main(["sweep", common["scenario"], "--controller", controllers[0], "--plant", common["plant"],
-                 "--out", str(tmp_path / "bad"), *extra])
+                 "--fmu-dir", str(Path(common["trajectory"]).parent), "--out", str(tmp_path / "bad"), *extra])
     err = capsys.readouterr().err
     assert code == 1
     assert err.startswith("hydroarm sweep: error: ") and "Traceback" not in err
