@@ -12,7 +12,6 @@ import argparse
 import math
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -356,11 +355,13 @@ def main(argv=None) -> int:
 
     # 5a: scaling with simulated time.
     times = interleaved({stop: (lambda stop=stop: cosim(stop)) for stop in scaling_stops}, repeat)
-    base = scaling_stops[0]
+    previous = None
     for stop in scaling_stops:
         per_s = med(times[stop]) / stop
+        growth = "" if previous is None else f"x{stop / previous:g} time: cost x{med(times[stop]) / med(times[previous]):.1f}"
         table.add(f"simulated {stop:g} s", f"{fmt_s(med(times[stop]))} ({per_s * 1e3:.1f} ms per simulated s)",
-                  "linear" if stop == base else f"x{stop / base:g}: measured x{med(times[stop]) / med(times[base]):.1f}")
+                  growth or "linear?")
+        previous = stop
 
     section("scaling")
 
