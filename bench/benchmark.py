@@ -296,7 +296,7 @@ def main(argv=None) -> int:
     times = interleaved({"cosim": lambda: cosim(headline_stop), "mono": lambda: mono(headline_stop)}, repeat)
     headline = med(times["cosim"])
     same = float(np.max(np.abs(cosim(headline_stop)["plant.theta"] - mono(headline_stop)["theta"])))
-    table.add(f"sine {headline_stop:g} s via simulate() (3 FMUs, dopri5 rtol 1e-8, 5 ms)", fmt_s(headline))
+    table.add(f"sine {headline_stop:g} s via simulate() (3 FMUs, dopri5 rtol 1e-6, 5 ms)", fmt_s(headline))
     table.add("  real-time factor (simulated s per wall s)", f"{headline_stop / headline:.1f}x", ">= 50x")
     table.add("monolithic loop, same physics and law", fmt_s(med(times["mono"])))
     table.add("  co-simulation / monolithic", f"{median_ratio(times, 'cosim', 'mono'):.2f}", "<= 1.3")
@@ -368,9 +368,9 @@ def main(argv=None) -> int:
     # 5b: cost against plant accuracy.
     reference = scipy_reference_theta(accuracy_stop)
     section("scipy reference")
-    settings = [("dopri5 rtol 1e-6", {"solver": "dopri5", "rtol": 1e-6}),
+    settings = [("dopri5 rtol 1e-6 (default)", {"solver": "dopri5", "rtol": 1e-6}),
                 ("dopri5 rtol 1e-7", {"solver": "dopri5", "rtol": 1e-7}),
-                ("dopri5 rtol 1e-8 (default)", {"solver": "dopri5", "rtol": 1e-8}),
+                ("dopri5 rtol 1e-8", {"solver": "dopri5", "rtol": 1e-8}),
                 ("dopri5 rtol 1e-9", {"solver": "dopri5", "rtol": 1e-9}),
                 ("dopri5 rtol 1e-10", {"solver": "dopri5", "rtol": 1e-10}),
                 ("rk4 x1 (the paper's RK4 at 5 ms)", {"solver": "rk4", "rk4_substeps": 1}),

@@ -50,7 +50,8 @@ class SampledController:
         return max(-self.i_max, min(self.i_max, i)), outputs
 
     def advance(self, ref, theta, omega, p1, p2):
-        """Commit the sample taken with these inputs (the current applied is the saturated command)."""
+        """Commit the sample taken with these inputs (the current applied is the saturated command;
+        the laws remember their last evaluation, so command() then advance() computes it once)."""
         meas = self._measurements(theta, omega, p1, p2)
         i, _ = self.law.compute(ref, meas)
         self.law.advance(ref, meas, max(-self.i_max, min(self.i_max, i)))

@@ -195,15 +195,21 @@ class SlidingModeController:
         self.Tc = Tc
         self.law = make_law(self.params, Tc)
         self.state = (0.0, 0.0, 0.0, 0.0)
+        self._last = (None, None)  # (arguments, result) of the last evaluation: compute then advance
+
+    def _evaluate(self, ref, meas):
+        key = (ref, meas, self.state)
+        if self._last[0] != key:
+            int_e1, int_e3, x_spool_est, samples = self.state
+            self._last = key, self.law(ref, meas, (int_e1, int_e3), x_spool_est, samples == 0.0)
+        return self._last[1]
 
     def compute(self, ref, meas):
-        int_e1, int_e3, x_spool_est, samples = self.state
-        i, _, outputs = self.law(ref, meas, (int_e1, int_e3), x_spool_est, samples == 0.0)
+        i, _, outputs = self._evaluate(ref, meas)
         return i, outputs
 
     def advance(self, ref, meas, i_applied):
-        int_e1, int_e3, x_spool_est, samples = self.state
-        _, (int_e1, int_e3), outputs = self.law(ref, meas, (int_e1, int_e3), x_spool_est, samples == 0.0)
+        _, (int_e1, int_e3), outputs = self._evaluate(ref, meas)
         Tc = self.Tc
         self.state = (int_e1 + outputs["e1"] * Tc, int_e3 + outputs["e3"] * Tc,
-                      spool_estimate_after(self.params, Tc, x_spool_est, i_applied), samples + 1.0)
+                      spool_estimate_after(self.params, Tc, self.state[2], i_applied), self.state[3] + 1.0)

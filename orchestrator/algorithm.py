@@ -19,7 +19,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from orchestrator.recorder import Recorder
-from orchestrator.system import RealPort
+from orchestrator.system import RealPort, checked_call
 
 
 @dataclass
@@ -95,7 +95,7 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
         consumers = {target.partition(".")[0] for source, target in connections if source.partition(".")[0] == c.name}
         if not reread or consumers & earlier:
             early_reads.append(out_port)
-    slaves = [(c, c.slave) for c in components]
+    do_steps = [checked_call(c.slave, "fmi2DoStep") for c in components]
     k = 0
     try:
         for k in range(n + 1):
@@ -114,8 +114,8 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
             recorder.record(k, t, *[out_ports[c.name].array for c in components], [p.array[i] for p, i in driven])
             if k == n:
                 break
-            for comp, slave in slaves:
-                slave.fmi2DoStep(slave.component, t, step, 1)
+            for do_step in do_steps:
+                do_step(t, step, 1)
             if progress is not None and k % 50 == 0:
                 progress(k, n)
     except FMICallException as error:

@@ -17,7 +17,7 @@ LAWS = {"smc": sliding_mode_law.SlidingModeController, "pid": pid_law.PIDControl
 
 def simulate_monolithic(stop_time: float = 10.0, Tc: float = 0.005, law: str = "smc",
                         plant: dict = None, controller: dict = None, trajectory: dict = None,
-                        solver: str = "dopri5", rtol: float = 1e-8, rk4_substeps: int = 1,
+                        solver: str = "dopri5", rtol: float = 1e-6, rk4_substeps: int = 1,
                         i_max: float = 200.0, omega_source: str = "measured", tau_ext=None):
     """Run the closed loop; returns a structured array with time, the references, the plant
     state, the current and the law's analysis outputs, one row per sample (including t = stop).

@@ -16,6 +16,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
+from fmpy.fmi1 import FMICallException
 from fmpy.logging import addLoggerProxy
 
 _LOG_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING, 3: logging.ERROR, 4: logging.CRITICAL, 5: logging.INFO}
@@ -169,8 +170,23 @@ class Component:
             self.slave = None
 
 
+def checked_call(slave, name: str):
+    """fn(*args) calling the FMU's C function `name` directly, raising FMICallException on a
+    status worse than fmi2Warning; skips fmpy's per-call Python wrapper in the stepping loop."""
+    raw = slave._functions[name]
+    handle = slave.component
+
+    def call(*args):
+        status = raw(handle, *args)
+        if status > 1:
+            raise FMICallException(function=name, status=status)
+
+    return call
+
+
 class RealPort:
-    """Preallocated ctypes buffers for reading or writing a fixed list of Real variables fast."""
+    """Preallocated ctypes buffers for reading or writing a fixed list of Real variables fast
+    (the component must be instantiated)."""
 
     def __init__(self, component: Component, names):
         self.component = component
@@ -180,15 +196,15 @@ class RealPort:
         self.buffer = (ctypes.c_double * n)()
         self.array = np.ctypeslib.as_array(self.buffer)
         self.n = n
+        self._get = checked_call(component.slave, "fmi2GetReal")
+        self._set = checked_call(component.slave, "fmi2SetReal")
 
     def read(self):
-        slave = self.component.slave
-        slave.fmi2GetReal(slave.component, self.vrs, self.n, self.buffer)
+        self._get(self.vrs, self.n, self.buffer)
         return self.array
 
     def write(self):
-        slave = self.component.slave
-        slave.fmi2SetReal(slave.component, self.vrs, self.n, self.buffer)
+        self._set(self.vrs, self.n, self.buffer)
 
 
 def default_connections(components: dict, explicit) -> list:

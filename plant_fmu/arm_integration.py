@@ -19,7 +19,7 @@ class ArmIntegrator:
     "rk4" is the paper's classical Runge-Kutta with `rk4_substeps` equal steps per communication step.
     """
 
-    def __init__(self, params: dict, solver: str = "dopri5", rtol: float = 1e-8, rk4_substeps: int = 1):
+    def __init__(self, params: dict, solver: str = "dopri5", rtol: float = 1e-6, rk4_substeps: int = 1):
         arm_model.validate_parameters(params)
         if solver not in SOLVERS:
             raise ValueError(f"solver = {solver!r}: must be one of {', '.join(SOLVERS)}")
@@ -41,18 +41,14 @@ class ArmIntegrator:
 
     def advance(self, h: float, i_valve: float, tau_ext: float) -> tuple:
         """Integrate over h seconds with the inputs held constant; returns the new state."""
-        deriv = self.derivatives
-
-        def f(state):
-            return deriv(state, i_valve, tau_ext)
-
+        inputs = (i_valve, tau_ext)
         if self.solver == "dopri5":
             self.state, self.h_next, accepted, rejected = dopri5(
-                f, self.state, h, self.rtol, ERROR_FLOORS, self.h_next, post_step=self._clamp)
+                self.derivatives, self.state, h, self.rtol, ERROR_FLOORS, self.h_next, post_step=self._clamp, args=inputs)
             self.internal_steps += accepted
             self.rejected_steps += rejected
         else:
-            self.state = rk4(f, self.state, h, self.rk4_substeps, post_step=self._clamp)
+            self.state = rk4(self.derivatives, self.state, h, self.rk4_substeps, post_step=self._clamp, args=inputs)
             self.internal_steps += self.rk4_substeps
         return self.state
 

@@ -35,7 +35,7 @@ OUTPUTS = (
 )
 SOLVER_PARAMETERS = (
     VariableSpec("solver", "parameter", "", "dopri5", "Integrator between communication points: dopri5 (adaptive, default) or rk4 (the paper's fixed-step Runge-Kutta)", "choice", SOLVERS),
-    VariableSpec("rtol", "parameter", "", 1e-8, "Relative tolerance of dopri5 (absolute floors in docs/model.md)", "positive"),
+    VariableSpec("rtol", "parameter", "", 1e-6, "Relative tolerance of dopri5 (absolute floors in docs/model.md)", "positive"),
     VariableSpec("rk4_substeps", "parameter", "", 1, "rk4: equal steps per communication step (1 = the paper's RK4 at Tc)", "positive"),
 )
 

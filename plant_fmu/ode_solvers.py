@@ -1,7 +1,8 @@
 """Integrators for the plant between two communication points, pure Python (standard library only).
 
 The inputs are held constant over a communication step (zero-order hold), so the right-hand side
-is autonomous there: f(state) -> rates, with the inputs bound by the caller.
+is autonomous there: f(state, *args) -> rates, with the inputs passed in args (as scipy does;
+a star-call is cheaper than a wrapping lambda in this innermost loop).
 """
 
 # Dormand-Prince 5(4) tableau (Hairer, Norsett & Wanner, Solving ODEs I, table 5.2).
@@ -19,26 +20,24 @@ class StepFailure(RuntimeError):
     """The integrator could not reach the end of the communication step."""
 
 
-def rk4(f, state, h, substeps=1, post_step=None):
+def rk4(f, state, h, substeps=1, post_step=None, args=()):
     """Classical fourth-order Runge-Kutta with `substeps` equal steps over h (s)."""
     dt = h / substeps
     half = 0.5 * dt
     sixth = dt / 6.0
     y = state
-    n = len(y)
-    rng = range(n)
     for _ in range(substeps):
-        k1 = f(y)
-        k2 = f(tuple(y[i] + half * k1[i] for i in rng))
-        k3 = f(tuple(y[i] + half * k2[i] for i in rng))
-        k4 = f(tuple(y[i] + dt * k3[i] for i in rng))
-        y = tuple(y[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in rng)
+        k1 = f(y, *args)
+        k2 = f([a + half * b for a, b in zip(y, k1)], *args)
+        k3 = f([a + half * b for a, b in zip(y, k2)], *args)
+        k4 = f([a + dt * b for a, b in zip(y, k3)], *args)
+        y = tuple([a + sixth * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)])
         if post_step is not None:
             y = post_step(y)
     return y
 
 
-def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000):
+def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000, args=()):
     """Adaptive Dormand-Prince 5(4) over an interval of length h (s).
 
     The local error of component i is measured against rtol * (scale[i] + |y_i|), so `scale`
@@ -46,9 +45,8 @@ def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000):
     (state at the end, step size to try next, accepted steps, rejected steps).
     """
     y = state
-    rng = range(len(y))
     t = 0.0
-    k1 = f(y)
+    k1 = f(y, *args)
     dt_natural = min(h_try, h)
     accepted = rejected = 0
     while True:
@@ -56,19 +54,15 @@ def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000):
             raise StepFailure(f"more than {max_steps} internal steps in one communication step")
         last = t + dt_natural >= h * (1.0 - 1e-12)
         dt = h - t if last else dt_natural
-        k2 = f(tuple(y[i] + dt * _A21 * k1[i] for i in rng))
-        k3 = f(tuple(y[i] + dt * (_A31 * k1[i] + _A32 * k2[i]) for i in rng))
-        k4 = f(tuple(y[i] + dt * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i]) for i in rng))
-        k5 = f(tuple(y[i] + dt * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i]) for i in rng))
-        k6 = f(tuple(y[i] + dt * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i] + _A65 * k5[i]) for i in rng))
-        y_new = tuple(y[i] + dt * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i]) for i in rng)
-        k7 = f(y_new)
-        err = 0.0
-        for i in rng:
-            e = dt * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i] + _E7 * k7[i])
-            e = abs(e) / (rtol * (scale[i] + abs(y_new[i])))
-            if e > err:
-                err = e
+        k2 = f([a + dt * _A21 * b for a, b in zip(y, k1)], *args)
+        k3 = f([a + dt * (_A31 * b + _A32 * c) for a, b, c in zip(y, k1, k2)], *args)
+        k4 = f([a + dt * (_A41 * b + _A42 * c + _A43 * d) for a, b, c, d in zip(y, k1, k2, k3)], *args)
+        k5 = f([a + dt * (_A51 * b + _A52 * c + _A53 * d + _A54 * e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)], *args)
+        k6 = f([a + dt * (_A61 * b + _A62 * c + _A63 * d + _A64 * e + _A65 * g) for a, b, c, d, e, g in zip(y, k1, k2, k3, k4, k5)], *args)
+        y_new = tuple([a + dt * (_B1 * b + _B3 * d + _B4 * e + _B5 * g + _B6 * h) for a, b, d, e, g, h in zip(y, k1, k3, k4, k5, k6)])
+        k7 = f(y_new, *args)
+        err = max([abs(dt * (_E1 * b + _E3 * d + _E4 * e + _E5 * g + _E6 * h + _E7 * j)) / (rtol * (s + abs(yn)))
+                   for b, d, e, g, h, j, s, yn in zip(k1, k3, k4, k5, k6, k7, scale, y_new)])
         if err != err:  # NaN: reject and shrink hard
             err = 1e10
         if err <= 1.0:
@@ -78,7 +72,7 @@ def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000):
             if last:
                 # A step cut short to land on h says nothing against the natural step size.
                 return y, max(dt_natural, dt * factor), accepted, rejected
-            k1 = k7 if y is y_new else f(y)
+            k1 = k7 if y is y_new else f(y, *args)
             t += dt
             dt_natural = dt * factor
         else:
