@@ -1,4 +1,5 @@
 """The benchmark's quick mode runs to the end and prints its table (no timing is asserted)."""
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -6,9 +7,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 
-def test_quick_benchmark_prints_the_table():
+def test_quick_benchmark_prints_the_table(fmu_dir):
+    env = dict(os.environ, HYDROARM_FMU_DIR=str(fmu_dir))  # the session's freshly built FMUs
     proc = subprocess.run([sys.executable, "-m", "bench.benchmark", "--quick"], cwd=REPO,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = proc.stdout.splitlines()
     header = next(i for i, line in enumerate(lines) if line.startswith("| measurement"))
