@@ -83,14 +83,17 @@ def export_fmu(sc: Scenario, out, sequential: bool = False) -> Path:
         built = work / f"{identifier}.fmu"
         if not built.is_file():
             raise ContainerError("fmu-manipulation-toolbox did not write the container (see its log above)")
-        _set_default_experiment(built, sc)
+        _complete_model_description(built, sc, components)
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(built, out)
     return out
 
 
-def _set_default_experiment(fmu: Path, sc: Scenario):
-    """Write DefaultExperiment (start 0, the scenario's stop time and step) into the container's XML."""
+def _complete_model_description(fmu: Path, sc: Scenario, components: dict):
+    """Complete the container's XML: DefaultExperiment (start 0, the scenario's stop time and
+    step), and on every Real variable the unit (and description) of the variable it stands for
+    in the embedded FMU, with those FMUs' unit definitions, so that the container passes the
+    same checks (`hydroarm validate`) as its parts."""
     import xml.etree.ElementTree as ET
     import zipfile
 
@@ -106,6 +109,37 @@ def _set_default_experiment(fmu: Path, sc: Scenario):
     experiment.set("startTime", "0.0")
     experiment.set("stopTime", repr(float(sc.stop_time)))
     experiment.set("stepSize", repr(float(sc.step)))
+    units = {}
+    for comp in components.values():
+        with zipfile.ZipFile(comp.path) as archive:
+            embedded = ET.fromstring(archive.read("modelDescription.xml"))
+        for unit in embedded.iter("Unit"):
+            units.setdefault(unit.get("name"), unit)
+    used = set()
+    for variable in root.iter("ScalarVariable"):
+        real = variable.find("Real")
+        if real is None:
+            continue
+        name = variable.get("name")
+        if name == "time":
+            unit, description = "s", "Simulation time"
+        else:
+            prefix, _, var_name = name.partition(".")
+            source = components.get(prefix.removeprefix("embedded_"))
+            var = source.variables.get(var_name) if source is not None else None
+            unit = var.unit if var is not None else None
+            description = var.description if var is not None else None
+        if unit:
+            real.set("unit", unit)
+            used.add(unit)
+        if description and not variable.get("description"):
+            variable.set("description", description)
+    if used and root.find("UnitDefinitions") is None:
+        definitions = ET.Element("UnitDefinitions")
+        for name in sorted(used):
+            definitions.append(units.get(name, ET.Element("Unit", name=name)))
+        cosim = root.find("CoSimulation")
+        root.insert(list(root).index(cosim) + 1, definitions)
     members["modelDescription.xml"] = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
     tmp = fmu.with_name(fmu.name + ".part")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:

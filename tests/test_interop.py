@@ -234,6 +234,15 @@ def test_container_passes_fmpy_validation(container_fmu):
     assert done.returncode == 0 and "No problems found" in done.stdout, done.stdout + done.stderr
 
 
+def test_container_passes_hydroarm_validation(container_fmu):
+    """Units, descriptions and ModelStructure too, like its parts (subprocess: see above)."""
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "validate", str(container_fmu)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "no problems found" in done.stdout, done.stdout + done.stderr
+
+
 def test_container_is_jacobi_with_initialized_references(container_fmu, scenario, jacobi, tmp_path):
     """The container propagates the acyclic trajectory -> controller links during initialization;
     the orchestrator's jacobi does not (the controller's first current uses its inputs' start
