@@ -46,6 +46,9 @@ class ControllerSlave(SpecSlave):
         super().set_value(name, value)
         self.outputs_stale = True
 
+    def inputs_changed(self):
+        self.outputs_stale = True
+
     def _inputs(self):
         v = self.values
         return (v["theta_ref"], v["omega_ref"], v["alpha_ref"], v["jerk_ref"]), v["theta"], v["omega"], v["p1"], v["p2"]

@@ -50,6 +50,9 @@ class SpecSlave(Fmi2Slave):
         self._real_getters = {vr: var.getter for vr, var in self.vars.items() if isinstance(var, Real)}
         self._real_setters = {vr: var.setter for vr, var in self.vars.items()
                               if isinstance(var, Real) and var.setter is not None}
+        # vr -> name of the Real inputs: set_real checks and stores them without the setter call.
+        self._real_inputs = {vr: var.name for vr, var in self.vars.items()
+                             if isinstance(var, Real) and self.specs[var.name].causality == "input"}
 
     # --- FMI access to Reals: the hot path of every communication step ----------------------
     # pythonfmu's get_real/set_real check each variable's type on every call; these look the
@@ -63,13 +66,21 @@ class SpecSlave(Fmi2Slave):
             return super().get_real(vrs)
 
     def set_real(self, vrs, values):
-        setters = self._real_setters
+        inputs, setters, store = self._real_inputs, self._real_setters, self.values
         for vr, value in zip(vrs, values):
+            name = inputs.get(vr)
+            if name is not None and value - value == 0.0:  # a finite input (NaN and inf fail this)
+                store[name] = value
+                continue
             setter = setters.get(vr)
             if setter is None:
                 super().set_real([vr], [value])  # pythonfmu's error for a reference that is not a settable Real
             else:
-                setter(value)
+                setter(value)  # parameters, and inputs to reject: set_value says why
+        self.inputs_changed()
+
+    def inputs_changed(self) -> None:
+        """Called after every fmi2SetReal; subclasses with lazily computed outputs mark them stale."""
 
     # --- variables -------------------------------------------------------------------------
     def _make_variable(self, spec: VariableSpec):
