@@ -30,7 +30,7 @@ import numpy as np
 from orchestrator.metrics import compute_metrics
 from orchestrator.progress import ProgressBar
 from orchestrator.scenario import COMPONENTS, ScenarioError
-from orchestrator.simulation import RunError, SystemError_, package_versions, resolve_scenario, simulate
+from orchestrator.simulation import RunError, SystemConfigError, package_versions, resolve_scenario, simulate
 
 DISTRIBUTIONS = ("uniform", "normal")
 STATUSES = ("ok", "failed", "incomplete")
@@ -286,7 +286,7 @@ def run_sample(scenario, fmus: dict, overrides: dict, expected_sha: dict = None,
                 row.update(status="failed", error=f"NaN metrics: {', '.join(nan_metrics)}")
         if keep_result:
             row["_run"] = run
-    except (ScenarioError, SystemError_, RunError) as error:
+    except (ScenarioError, SystemConfigError, RunError) as error:
         row.update(status="failed", error=str(error))
     except Exception as error:  # any other failure of the FMU or the master is this sample's, not the campaign's
         row.update(status="failed", error=f"{type(error).__name__}: {error}")
@@ -556,7 +556,7 @@ def _check_names(scenario, fmus, definition, fixed):
             c = loaded.setdefault(str(path), Component.load(comp, path))
             var = c.variable(name, "parameter or input")
             if var.causality not in ("parameter", "input"):
-                raise SystemError_(f"{key} is an {var.causality} of {Path(path).name}, not a parameter: it cannot be varied")
+                raise SystemConfigError(f"{key} is an {var.causality} of {Path(path).name}, not a parameter: it cannot be varied")
 
 
 def start_cluster(scheduler=None, workers=None):
@@ -597,7 +597,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     controllers = [Path(c).resolve() for c in controllers]
     for path in controllers:
         if not path.is_file():
-            raise SystemError_(f"controller FMU not found: {path}")
+            raise SystemConfigError(f"controller FMU not found: {path}")
     labels = _controller_labels(controllers)
     fmus_all = {"trajectory": sc.fmus["trajectory"], "plant": sc.fmus["plant"], "controller": controllers}
     _check_names(sc, fmus_all, definition, fixed)

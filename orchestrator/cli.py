@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from orchestrator.scenario import ALGORITHMS, COMPONENTS, ScenarioError, parse_value
-from orchestrator.simulation import RunError, SystemError_
+from orchestrator.simulation import RunError, SystemConfigError
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
@@ -205,7 +205,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
     try:
         args.func(args)
-    except (CliError, ScenarioError, SystemError_, RunError) as error:
+    except (CliError, ScenarioError, SystemConfigError, RunError) as error:
         print(f"hydroarm {args.command}: error: {error}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:

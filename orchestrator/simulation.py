@@ -14,7 +14,7 @@ from fmpy.fmi1 import FMICallException
 
 from orchestrator.algorithm import run_fixed_step
 from orchestrator.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario
-from orchestrator.system import (Component, SystemError_, check_all_inputs_fed, check_connections,
+from orchestrator.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
                                  default_connections)
 
 DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
@@ -99,7 +99,7 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
     """Run a scenario (a Scenario or a path to its TOML file).
 
     fmus: {component: path} replacing the scenario's FMUs; overrides: {component: {name: value}}
-    applied over the scenario's values. Raises ScenarioError / SystemError_ / RunError before the
+    applied over the scenario's values. Raises ScenarioError / SystemConfigError / RunError before the
     run starts; a run that stops early returns complete=False with the rows recorded so far.
     """
     sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir)
@@ -151,4 +151,4 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
                          [list(c) for c in connections])
 
 
-__all__ = ["simulate", "SimulationRun", "RunError", "ScenarioError", "SystemError_", "resolve_scenario"]
+__all__ = ["simulate", "SimulationRun", "RunError", "ScenarioError", "SystemConfigError", "resolve_scenario"]

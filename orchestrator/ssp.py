@@ -30,7 +30,7 @@ from pathlib import Path
 
 from orchestrator.scenario import COMPONENTS, Scenario, ScenarioError
 from orchestrator.simulation import load_system
-from orchestrator.system import Component, SystemError_
+from orchestrator.system import Component, SystemConfigError
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -60,28 +60,28 @@ def typed_value(comp: Component, name: str, value):
     """(ssv type name, XML text) of a scenario value for comp.name, checked against the FMU's type."""
     var = comp.variable(name, "parameter or input")
     if var.causality not in ("parameter", "input"):
-        raise SystemError_(f"{comp.name}.{name} is an {var.causality}, not a parameter or input: it cannot be set")
+        raise SystemConfigError(f"{comp.name}.{name} is an {var.causality}, not a parameter or input: it cannot be set")
     where = f"{comp.name}.{name}"
     if var.type == "Real":
         if isinstance(value, (bool, str)):
-            raise SystemError_(f"{where} is Real; got {value!r}")
+            raise SystemConfigError(f"{where} is Real; got {value!r}")
         value = float(value)
         if not math.isfinite(value):
-            raise SystemError_(f"{where}: {value!r} cannot be written to an SSP file")
+            raise SystemConfigError(f"{where}: {value!r} cannot be written to an SSP file")
         return "Real", _fmt(value)
     if var.type == "Integer":
         if isinstance(value, (bool, str)) or not float(value).is_integer():
-            raise SystemError_(f"{where} is Integer; got {value!r}")
+            raise SystemConfigError(f"{where} is Integer; got {value!r}")
         return "Integer", str(int(value))
     if var.type == "Boolean":
         if not isinstance(value, bool):
-            raise SystemError_(f"{where} is Boolean; got {value!r}")
+            raise SystemConfigError(f"{where} is Boolean; got {value!r}")
         return "Boolean", "true" if value else "false"
     if var.type == "String":
         if not isinstance(value, str):
-            raise SystemError_(f"{where} is String; got {value!r}")
+            raise SystemConfigError(f"{where} is String; got {value!r}")
         return "String", value
-    raise SystemError_(f"{where} has type {var.type}, which hydroarm cannot bind")
+    raise SystemConfigError(f"{where} has type {var.type}, which hydroarm cannot bind")
 
 
 def scenario_values(sc: Scenario, components: dict) -> dict:

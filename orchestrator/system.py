@@ -23,7 +23,7 @@ _LOG_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING, 3: logg
 _EXTRACTED = {}  # sha256 -> unzip directory, shared by every run in this process
 
 
-class SystemError_(ValueError):
+class SystemConfigError(ValueError):
     """The FMUs or connections cannot form a runnable system; the message says which and why."""
 
 
@@ -39,15 +39,15 @@ def extracted_fmu(path: Path):
     """(unzip directory, model description, sha256) of an FMU, extracted once per process."""
     path = Path(path)
     if not path.is_file():
-        raise SystemError_(f"FMU not found: {path}")
+        raise SystemConfigError(f"FMU not found: {path}")
     sha = file_sha256(path)
     if sha not in _EXTRACTED:
         try:
             md = read_model_description(str(path), validate=False)
         except Exception as error:  # fmpy raises plain Exceptions for broken archives/XML
-            raise SystemError_(f"{path}: not a readable FMU ({error})") from None
+            raise SystemConfigError(f"{path}: not a readable FMU ({error})") from None
         if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise SystemError_(f"{path}: not an FMI 2.0 co-simulation FMU")
+            raise SystemConfigError(f"{path}: not an FMI 2.0 co-simulation FMU")
         unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="hydroarm_fmu_"))
         _EXTRACTED[sha] = (unzip_dir, md)
     unzip_dir, md = _EXTRACTED[sha]
@@ -97,7 +97,7 @@ class Component:
         try:
             return self.variables[name]
         except KeyError:
-            raise SystemError_(f"{self.name} ({self.path.name}) has no {role} named {name!r}") from None
+            raise SystemConfigError(f"{self.name} ({self.path.name}) has no {role} named {name!r}") from None
 
     def instantiate(self, instance_name: str):
         logger = logging.getLogger(f"hydroarm.fmu.{instance_name}")
@@ -124,23 +124,23 @@ class Component:
         for name, value in values.items():
             var = self.variable(name, "parameter or input")
             if var.causality not in ("parameter", "input"):
-                raise SystemError_(f"{self.name}.{name} is an {var.causality}, not a parameter or input: it cannot be set")
+                raise SystemConfigError(f"{self.name}.{name} is an {var.causality}, not a parameter or input: it cannot be set")
             vr = [var.valueReference]
             if var.type == "Real":
                 if isinstance(value, (bool, str)):
-                    raise SystemError_(f"{self.name}.{name} is Real; got {value!r}")
+                    raise SystemConfigError(f"{self.name}.{name} is Real; got {value!r}")
                 self.slave.setReal(vr, [float(value)])
             elif var.type == "Integer":
                 if isinstance(value, bool) or not float(value).is_integer():
-                    raise SystemError_(f"{self.name}.{name} is Integer; got {value!r}")
+                    raise SystemConfigError(f"{self.name}.{name} is Integer; got {value!r}")
                 self.slave.setInteger(vr, [int(value)])
             elif var.type == "Boolean":
                 if not isinstance(value, bool):
-                    raise SystemError_(f"{self.name}.{name} is Boolean; got {value!r}")
+                    raise SystemConfigError(f"{self.name}.{name} is Boolean; got {value!r}")
                 self.slave.setBoolean(vr, [value])
             elif var.type == "String":
                 if not isinstance(value, str):
-                    raise SystemError_(f"{self.name}.{name} is String; got {value!r}")
+                    raise SystemConfigError(f"{self.name}.{name} is String; got {value!r}")
                 self.slave.setString(vr, [value])
 
     def start_values(self) -> dict:
@@ -220,33 +220,33 @@ def default_connections(components: dict, explicit) -> list:
             sources = [f"{other.name}.{var.name}" for other in components.values()
                        if other is not comp and var.name in other.variables and other.variables[var.name].causality == "output"]
             if len(sources) > 1:
-                raise SystemError_(f"input {target} matches outputs {', '.join(sources)}: add an explicit [[connections]] entry")
+                raise SystemConfigError(f"input {target} matches outputs {', '.join(sources)}: add an explicit [[connections]] entry")
             if sources:
                 connections.append((sources[0], target))
     return connections
 
 
 def check_connections(components: dict, connections) -> None:
-    """Raise SystemError_ for an unknown name, a causality or type mismatch, or a doubly fed input."""
+    """Raise SystemConfigError for an unknown name, a causality or type mismatch, or a doubly fed input."""
     fed = set()
     for source, target in connections:
         s_comp, _, s_var = source.partition(".")
         t_comp, _, t_var = target.partition(".")
         for comp_name, text in ((s_comp, source), (t_comp, target)):
             if comp_name not in components:
-                raise SystemError_(f"connection {source} -> {target}: no component {comp_name!r} in {text!r}")
+                raise SystemConfigError(f"connection {source} -> {target}: no component {comp_name!r} in {text!r}")
         src = components[s_comp].variable(s_var, "output")
         dst = components[t_comp].variable(t_var, "input")
         if src.causality != "output":
-            raise SystemError_(f"connection {source} -> {target}: {source} is an {src.causality}, not an output")
+            raise SystemConfigError(f"connection {source} -> {target}: {source} is an {src.causality}, not an output")
         if dst.causality != "input":
-            raise SystemError_(f"connection {source} -> {target}: {target} is an {dst.causality}, not an input")
+            raise SystemConfigError(f"connection {source} -> {target}: {target} is an {dst.causality}, not an input")
         if src.type != dst.type:
-            raise SystemError_(f"connection {source} -> {target}: type mismatch ({src.type} -> {dst.type})")
+            raise SystemConfigError(f"connection {source} -> {target}: type mismatch ({src.type} -> {dst.type})")
         if src.type != "Real":
-            raise SystemError_(f"connection {source} -> {target}: only Real connections are supported, not {src.type}")
+            raise SystemConfigError(f"connection {source} -> {target}: only Real connections are supported, not {src.type}")
         if target in fed:
-            raise SystemError_(f"input {target} is fed by more than one connection")
+            raise SystemConfigError(f"input {target} is fed by more than one connection")
         fed.add(target)
 
 
@@ -256,5 +256,5 @@ def check_all_inputs_fed(components: dict, connections, driven=()) -> None:
     fed = {target for _, target in connections} | set(driven)
     missing = [f"{c.name}.{v.name}" for c in components.values() for v in c.inputs if f"{c.name}.{v.name}" not in fed]
     if missing:
-        raise SystemError_(f"input(s) not connected: {', '.join(missing)}; no output of that name elsewhere. "
+        raise SystemConfigError(f"input(s) not connected: {', '.join(missing)}; no output of that name elsewhere. "
                            "Check that each FMU is in its slot, or map names with [[connections]]")

@@ -3,7 +3,7 @@ from pathlib import Path
 
 from fmpy.validation import validate_fmu as fmpy_validate_fmu
 
-from orchestrator.system import Component, SystemError_
+from orchestrator.system import Component, SystemConfigError
 
 
 def model_description_problems(md) -> list:
@@ -28,7 +28,7 @@ def smoke_test_problems(path: Path) -> list:
     """Instantiate, initialize with the start values and take one default step."""
     try:
         comp = Component.load("validate", path)
-    except SystemError_ as error:
+    except SystemConfigError as error:
         return [str(error)]
     md = comp.model_description
     step = float(md.defaultExperiment.stepSize) if md.defaultExperiment and md.defaultExperiment.stepSize else 1e-3

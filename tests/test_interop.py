@@ -4,7 +4,7 @@ Every test runs the sine scenario shortened to 2 s (400 steps). Engines that are
 are skipped with the reason. Tolerances (plant.theta, rad):
 - libcosim, Ecos vs orchestrator jacobi: 1e-5 rad. Measured 5e-8 (libcosim) and 2e-7 (Ecos):
   the engines compute the communication times differently (libcosim in integer nanoseconds,
-  Ecos by adding the step to a double), and the plant's adaptive integrator (rtol 1e-8)
+  Ecos by adding the step to a double), and the plant's adaptive integrator (rtol 1e-6 by default)
   turns those last-bit differences into ~1e-8..1e-7 rad. A one-step timing difference would
   show as ~8e-3 rad and gauss-seidel as ~7e-2 rad, so the tolerance separates the conventions.
 - the container (fmpy.simulate_fmu) vs orchestrator jacobi with the controller's reference

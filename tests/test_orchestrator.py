@@ -10,7 +10,7 @@ from orchestrator.algorithm import run_fixed_step
 from orchestrator.monolithic import simulate_monolithic
 from orchestrator.scenario import ScenarioError, load_scenario, scenario_from_dict
 from orchestrator.simulation import RunError, simulate
-from orchestrator.system import Component, SystemError_, check_connections, default_connections
+from orchestrator.system import Component, SystemConfigError, check_connections, default_connections
 
 
 @pytest.fixture(scope="module")
@@ -83,13 +83,13 @@ def test_jacobi_differs_by_a_delay(fmu_dir, scenarios_dir):
 def test_unknown_connection_names_fail_before_the_run(fmu_dir):
     comps = {n: Component.load(n, fmu_dir / f) for n, f in
              (("trajectory", "Trajectory.fmu"), ("controller", "PIDController.fmu"), ("plant", "HydraulicArm.fmu"))}
-    with pytest.raises(SystemError_, match="no output named 'nope'"):
+    with pytest.raises(SystemConfigError, match="no output named 'nope'"):
         check_connections(comps, [("plant.nope", "controller.theta")])
-    with pytest.raises(SystemError_, match="not an output"):
+    with pytest.raises(SystemConfigError, match="not an output"):
         check_connections(comps, [("plant.M", "controller.theta")])
-    with pytest.raises(SystemError_, match="not an input"):
+    with pytest.raises(SystemConfigError, match="not an input"):
         check_connections(comps, [("plant.theta", "controller.i_valve")])
-    with pytest.raises(SystemError_, match="more than one"):
+    with pytest.raises(SystemConfigError, match="more than one"):
         check_connections(comps, [("plant.theta", "controller.theta"), ("trajectory.theta_ref", "controller.theta")])
 
 
@@ -124,26 +124,26 @@ def test_every_shipped_scenario_loads(scenarios_dir):
 
 
 def test_unknown_parameter_and_wrong_type_fail_before_the_run(fmu_dir, scenarios_dir):
-    with pytest.raises(SystemError_, match="no parameter or input named 'Mass'"):
+    with pytest.raises(SystemConfigError, match="no parameter or input named 'Mass'"):
         simulate(scenarios_dir / "sine.toml", overrides={"plant": {"Mass": 3.0}}, fmu_dir=fmu_dir)
-    with pytest.raises(SystemError_, match="plant.M is Real"):
+    with pytest.raises(SystemConfigError, match="plant.M is Real"):
         simulate(scenarios_dir / "sine.toml", overrides={"plant": {"M": "heavy"}}, fmu_dir=fmu_dir)
     with pytest.raises(RunError, match="m = -1.0"):
         simulate(scenarios_dir / "sine.toml", overrides={"plant": {"m": -1.0}}, fmu_dir=fmu_dir)
 
 
 def test_missing_fmu_is_a_clear_error(fmu_dir, scenarios_dir, tmp_path):
-    with pytest.raises(SystemError_, match="FMU not found"):
+    with pytest.raises(SystemConfigError, match="FMU not found"):
         simulate(scenarios_dir / "sine.toml", fmus={"controller": tmp_path / "nope.fmu"}, fmu_dir=fmu_dir)
     bogus = tmp_path / "bogus.fmu"
     bogus.write_text("not a zip")
-    with pytest.raises(SystemError_, match="not a readable FMU"):
+    with pytest.raises(SystemConfigError, match="not a readable FMU"):
         simulate(scenarios_dir / "sine.toml", fmus={"controller": bogus}, fmu_dir=fmu_dir)
 
 
 def test_mismatched_fmu_in_controller_slot_is_rejected(fmu_dir, scenarios_dir):
     """The plant FMU where the controller should be: its inputs do not line up."""
-    with pytest.raises(SystemError_):
+    with pytest.raises(SystemConfigError):
         simulate(scenarios_dir / "sine.toml", fmus={"controller": fmu_dir / "HydraulicArm.fmu"}, fmu_dir=fmu_dir)
 
 
