@@ -32,7 +32,9 @@ def main(argv=None):
     args = parser.parse_args(argv)
 
     from fmu_build.builder import build_all
-    from orchestrator.campaign import PRIMARY_METRIC, make_definition, run_campaign
+    from orchestrator.campaign import run_campaign
+    from orchestrator.campaign_report import PRIMARY_METRIC
+    from orchestrator.sampling import make_definition
 
     out = Path(args.out)
     fmu_dir = out / "fmus"

@@ -9,7 +9,6 @@ carries the model identifier and a hash of the sources, with the imports rewritt
 """
 import hashlib
 import re
-import shutil
 import sys
 import tempfile
 import warnings

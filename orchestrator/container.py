@@ -15,7 +15,6 @@ steps with the outputs just computed by the ones before it), which is not the or
 gauss-seidel either.
 """
 import logging
-import math
 import shutil
 import tempfile
 from pathlib import Path

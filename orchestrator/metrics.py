@@ -4,6 +4,9 @@ import math
 import numpy as np
 
 SETTLING_BAND_DEG = 0.02  # the paper's claimed error band
+METRIC_KEYS = ("max_abs_error_deg", "max_abs_error_after_settle_deg", "settle_time_s", "rms_error_deg", "iae_deg_s",
+               "ise_deg2_s", "itae_deg_s2", "overshoot_deg", "settling_time_s", "control_effort",
+               "current_total_variation_per_s", "max_abs_current", "min_pressure_pa", "max_pressure_pa")
 
 
 def _trapezoid(y, t):

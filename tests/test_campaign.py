@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 from orchestrator import campaign
-from orchestrator.campaign import (CampaignError, generate_samples, make_definition, parse_grid, parse_vary,
-                                   read_samples, run_campaign)
+from orchestrator.campaign import run_campaign
+from orchestrator.campaign_report import read_samples
+from orchestrator.metrics import METRIC_KEYS
+from orchestrator.sampling import CampaignError, generate_samples, make_definition, parse_grid, parse_vary
 from orchestrator.cli import main
 
 STOP = 1.0
@@ -100,7 +102,7 @@ def test_small_campaign(first):
     with open(out / "samples.csv") as handle:
         header = next(csv.reader(handle))
     assert header[:4] == ["sample", "controller", "plant.M", "plant.beta_e"]
-    assert set(campaign.METRIC_KEYS) <= set(header) and {"status", "error"} <= set(header)
+    assert set(METRIC_KEYS) <= set(header) and {"status", "error"} <= set(header)
     # every controller saw the same samples
     for i in range(10):
         pair = [r for r in rows if r["sample"] == i]
@@ -114,7 +116,7 @@ def test_small_campaign(first):
         assert (out / name).is_file(), name
     summary = list(csv.DictReader(open(out / "summary.csv")))
     assert {(s["controller"], s["metric"]) for s in summary} == {(c, m) for c in ("SlidingModeController", "PIDController")
-                                                               for m in campaign.METRIC_KEYS}
+                                                               for m in METRIC_KEYS}
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["seed"] == 7 and manifest["sweep"]["total_samples"] == 10
     assert manifest["runs"] == {"total": 20, "done": 20, "ok": 20, "failed": 0, "incomplete": 0}

@@ -56,7 +56,6 @@ def test_rewrite_imports():
 def test_packed_packages_use_from_imports_only():
     """'import plant_fmu.x' would bind another name once rewritten; only 'from ... import' is safe."""
     import re
-    from pathlib import Path
 
     from fmu_build.builder import PACKAGES, REPO
 

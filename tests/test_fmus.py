@@ -1,8 +1,6 @@
 """Our FMUs through fmpy: validity, agreement with the pure modules, state rollback, bad input."""
-import ctypes
 import math
 
-import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException

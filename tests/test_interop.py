@@ -11,8 +11,6 @@ are skipped with the reason. Tolerances (plant.theta, rad):
   inputs starting at the trajectory's t = 0 values: 1e-9 rad (measured 0: same arithmetic).
 """
 import csv
-import math
-import os
 import shutil
 import stat
 import subprocess

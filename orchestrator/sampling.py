@@ -1,0 +1,198 @@
+"""Campaign definitions: Monte Carlo parameters (uniform, normal), full-factorial grid axes,
+fixed overrides, and the samples they give (drawn with a seeded numpy Generator on the client,
+so the same seed gives the same samples; see docs/campaigns.md)."""
+import math
+import re
+from dataclasses import dataclass, field
+from itertools import product
+
+import numpy as np
+
+from orchestrator.scenario import COMPONENTS
+
+DISTRIBUTIONS = ("uniform", "normal")
+_NUMBER = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
+_DIST = re.compile(rf"^\s*([a-z_]+)\s*\({_NUMBER},{_NUMBER}\)\s*$")
+
+
+class CampaignError(ValueError):
+    """A campaign definition that cannot be run; the message names the option and the value."""
+
+
+# ----------------------------------------------------------------------------- definition
+
+@dataclass
+class Vary:
+    """A random parameter: uniform(a = low, b = high) or normal(a = mean, b = std)."""
+
+    component: str
+    name: str
+    dist: str
+    a: float
+    b: float
+
+    @property
+    def key(self):
+        return f"{self.component}.{self.name}"
+
+    def spec(self):
+        return f"{self.key}={self.dist}({self.a!r},{self.b!r})"
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        if self.dist == "uniform":
+            return rng.uniform(self.a, self.b, n)
+        return rng.normal(self.a, self.b, n)
+
+
+@dataclass
+class GridAxis:
+    component: str
+    name: str
+    values: list
+
+    @property
+    def key(self):
+        return f"{self.component}.{self.name}"
+
+
+@dataclass
+class CampaignDefinition:
+    samples: int = 0  # Monte Carlo samples
+    vary: list = field(default_factory=list)  # [Vary]
+    grid: list = field(default_factory=list)  # [GridAxis]
+    seed: int = 0
+
+    @property
+    def keys(self):
+        return [v.key for v in self.vary] + [g.key for g in self.grid]
+
+    def grid_points(self):
+        return list(product(*[axis.values for axis in self.grid])) if self.grid else [()]
+
+    def size(self) -> int:
+        if not (self.vary or self.grid):
+            return 0
+        return (self.samples if self.vary else 1) * len(self.grid_points())
+
+    def to_dict(self) -> dict:
+        return {"monte_carlo_samples": self.samples,
+                "vary": [{"parameter": v.key, "distribution": v.dist,
+                          **({"low": v.a, "high": v.b} if v.dist == "uniform" else {"mean": v.a, "std": v.b})}
+                         for v in self.vary],
+                "grid": [{"parameter": g.key, "values": g.values} for g in self.grid],
+                "combination": "each Monte Carlo sample with each grid point (full factorial); "
+                               "sample id = mc_index * grid_points + grid_index",
+                "grid_points": len(self.grid_points()), "total_samples": self.size(),
+                "seed": self.seed, "rng": "numpy.random.default_rng(seed) (PCG64); one column per --vary, in order"}
+
+
+def _split_key(option: str, item: str, key: str):
+    comp, dot, name = key.strip().partition(".")
+    if not dot or not name:
+        raise CampaignError(f"{option} {item!r}: expected component.name=..., e.g. plant.M")
+    if comp not in COMPONENTS:
+        raise CampaignError(f"{option} {item!r}: unknown component {comp!r} (components: {', '.join(COMPONENTS)})")
+    return comp, name.strip()
+
+
+def parse_vary(items) -> list:
+    """['plant.M=uniform(22,33)', 'plant.beta_e=normal(15e9,1.5e9)'] -> [Vary]."""
+    out = []
+    for item in items or []:
+        key, eq, text = item.partition("=")
+        if not eq:
+            raise CampaignError(f"--vary {item!r}: expected component.name=uniform(low,high) or normal(mean,std)")
+        comp, name = _split_key("--vary", item, key)
+        match = _DIST.match(text)
+        if not match:
+            raise CampaignError(f"--vary {item!r}: {text.strip()!r} is not uniform(low,high) or normal(mean,std) "
+                                f"with two numbers")
+        dist, a, b = match.group(1), float(match.group(2)), float(match.group(3))
+        if dist not in DISTRIBUTIONS:
+            raise CampaignError(f"--vary {item!r}: unknown distribution {dist!r}; expected uniform(low,high) or normal(mean,std)")
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise CampaignError(f"--vary {item!r}: bounds must be finite")
+        if dist == "uniform" and not a < b:
+            raise CampaignError(f"--vary {item!r}: uniform(low,high) needs low < high, got {a!r} >= {b!r}")
+        if dist == "normal" and not b > 0:
+            raise CampaignError(f"--vary {item!r}: normal(mean,std) needs std > 0, got {b!r}")
+        out.append(Vary(comp, name, dist, a, b))
+    return out
+
+
+def _grid_value(item: str, text: str):
+    text = text.strip()
+    if not text:
+        raise CampaignError(f"--grid {item!r}: empty value")
+    if text in ("true", "false"):
+        return text == "true"
+    deg = re.fullmatch(rf"{_NUMBER}deg\s*", text)
+    if deg:
+        return float(deg.group(1)) * math.pi / 180.0
+    for convert in (int, float):
+        try:
+            value = convert(text)
+        except ValueError:
+            continue
+        if isinstance(value, float) and not math.isfinite(value):
+            raise CampaignError(f"--grid {item!r}: {text!r} is not finite")
+        return value
+    return text  # a String parameter (e.g. plant.solver); the FMU checks it
+
+
+def parse_grid(items) -> list:
+    """['plant.b1=0,2,4'] -> [GridAxis('plant', 'b1', [0, 2, 4])] (numbers, true/false, '<x>deg', strings)."""
+    out = []
+    for item in items or []:
+        key, eq, text = item.partition("=")
+        if not eq:
+            raise CampaignError(f"--grid {item!r}: expected component.name=v1,v2,..., e.g. plant.b1=0,2,4")
+        comp, name = _split_key("--grid", item, key)
+        values = [_grid_value(item, v) for v in text.split(",")]
+        if len(set(map(repr, values))) != len(values):
+            raise CampaignError(f"--grid {item!r}: repeated value")
+        out.append(GridAxis(comp, name, values))
+    return out
+
+
+def make_definition(samples=0, vary=(), grid=(), seed=0, fixed=None) -> CampaignDefinition:
+    """Check a campaign definition (vary/grid as parsed lists or as CLI strings)."""
+    vary = parse_vary(vary) if vary and isinstance(vary[0], str) else list(vary or [])
+    grid = parse_grid(grid) if grid and isinstance(grid[0], str) else list(grid or [])
+    if samples < 0:
+        raise CampaignError(f"--samples {samples}: must not be negative")
+    if vary and samples == 0:
+        raise CampaignError("--vary needs --samples N with N > 0 (the number of Monte Carlo samples)")
+    if samples and not vary:
+        raise CampaignError(f"--samples {samples} without --vary: nothing to sample (give --vary component.name=uniform(lo,hi))")
+    if not vary and not grid:
+        raise CampaignError("nothing to vary: give --samples N with --vary ..., and/or --grid ...")
+    keys = [v.key for v in vary] + [g.key for g in grid]
+    for key in keys:
+        if keys.count(key) > 1:
+            raise CampaignError(f"{key} is varied more than once (--vary/--grid)")
+        comp, _, name = key.partition(".")
+        if fixed and name in fixed.get(comp, {}):
+            raise CampaignError(f"{key} is both varied and fixed with --set")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise CampaignError(f"--seed {seed!r}: must be a non-negative integer")
+    return CampaignDefinition(int(samples), vary, grid, int(seed))
+
+
+def generate_samples(definition: CampaignDefinition) -> list:
+    """[(sample id, {component: {name: value}}, {'comp.name': value})], on the client, seeded."""
+    rng = np.random.default_rng(definition.seed)
+    n_mc = definition.samples if definition.vary else 1
+    columns = [v.draw(rng, n_mc) for v in definition.vary]
+    points = definition.grid_points()
+    out = []
+    for i in range(n_mc):
+        for j, point in enumerate(points):
+            flat = {v.key: float(col[i]) for v, col in zip(definition.vary, columns)}
+            flat.update({g.key: value for g, value in zip(definition.grid, point)})
+            overrides = {}
+            for key, value in flat.items():
+                comp, _, name = key.partition(".")
+                overrides.setdefault(comp, {})[name] = value
+            out.append((i * len(points) + j, overrides, flat))
+    return out
