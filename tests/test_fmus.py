@@ -201,3 +201,26 @@ def test_trajectory_outputs_are_analytic(fmu_dir):
             assert got == pytest.approx(list(ref((k + 1) * 0.02)), rel=1e-12, abs=1e-15)
     finally:
         comp.free()
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_reset_returns_to_the_instantiated_state(fmu_dir, name):
+    """fmi2Reset, then the same initialization and steps, give the same outputs."""
+    comp = Component.load(name, fmu_dir / f"{name}.fmu")
+    comp.instantiate(name)
+    outs = [v.valueReference for v in comp.outputs if v.type == "Real"]
+
+    def run():
+        comp.slave.setupExperiment(startTime=0.0)
+        comp.slave.enterInitializationMode()
+        comp.slave.exitInitializationMode()
+        for k in range(10):
+            comp.slave.doStep(k * 0.005, 0.005)
+        return comp.slave.getReal(outs)
+
+    try:
+        first = run()
+        comp.slave.reset()
+        assert run() == first
+    finally:
+        comp.free()
