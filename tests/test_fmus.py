@@ -224,3 +224,23 @@ def test_reset_returns_to_the_instantiated_state(fmu_dir, name):
         assert run() == first
     finally:
         comp.free()
+
+
+def test_tunable_payload_changes_the_dynamics_and_fixed_parameters_refuse(fmu_dir):
+    comps = [started(fmu_dir, "HydraulicArm", instance=f"arm{k}") for k in range(2)]
+    try:
+        a, b = (c.slave for c in comps)
+        b.setReal(vr(comps[1], "M"), [40.0])  # tunable after initialization
+        for k in range(20):
+            a.doStep(k * 0.005, 0.005)
+            b.doStep(k * 0.005, 0.005)
+        assert b.getReal(vr(comps[1], "theta")) != a.getReal(vr(comps[0], "theta"))
+        with pytest.raises(FMICallException) as info:
+            b.setReal(vr(comps[1], "L"), [3.0])
+        assert info.value.status == 3 and "fixed" in comps[1].last_error
+        with pytest.raises(FMICallException):
+            b.setReal(vr(comps[1], "M"), [-1.0])
+        assert b.getReal(vr(comps[1], "M", "L")) == [40.0, 2.0]
+    finally:
+        for c in comps:
+            c.free()
