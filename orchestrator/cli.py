@@ -173,21 +173,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/sweep", help="output folder (default: runs/sweep)")
     p.set_defaults(func=lambda args: _lazy("orchestrator.campaign", "run_sweep_command")(args))
 
-    p = sub.add_parser("export-ssp", help="write the closed loop as an SSP 1.0 package", description="Write an SSP 1.0 package (.ssp) of the closed loop: the three FMUs, connections and the scenario's parameter values.")
-    p.add_argument("scenario", help="scenario TOML file")
-    p.add_argument("--controller", help="controller FMU (default: SlidingModeController.fmu)")
-    p.add_argument("--trajectory-fmu", help="trajectory FMU (default: Trajectory.fmu)")
-    run_options(p)
-    p.add_argument("--out", required=True, help="output .ssp file")
-    p.set_defaults(func=lambda args: _lazy("orchestrator.ssp", "export_ssp_command")(args))
-
-    p = sub.add_parser("export-fmu", help="write the closed loop as one FMU", description="Write a single co-simulation FMU (container) of trajectory, controller and plant with the scenario's values.")
-    p.add_argument("scenario", help="scenario TOML file")
-    p.add_argument("--controller", help="controller FMU (default: SlidingModeController.fmu)")
-    p.add_argument("--trajectory-fmu", help="trajectory FMU (default: Trajectory.fmu)")
-    run_options(p)
-    p.add_argument("--out", required=True, help="output .fmu file")
-    p.set_defaults(func=lambda args: _lazy("orchestrator.container", "export_fmu_command")(args))
+    exports = (
+        ("export-ssp", "write the closed loop as an SSP 1.0 package",
+         "Write an SSP 1.0 package (.ssp) of the closed loop: the three FMUs, connections and the scenario's parameter values.",
+         "output .ssp file", "orchestrator.ssp", "export_ssp_command"),
+        ("export-fmu", "write the closed loop as one FMU",
+         "Write a single co-simulation FMU (container) of trajectory, controller and plant with the scenario's values.",
+         "output .fmu file", "orchestrator.container", "export_fmu_command"),
+    )
+    for name, summary, description, out_help, module, function in exports:
+        p = sub.add_parser(name, help=summary, description=description)
+        p.add_argument("scenario", help="scenario TOML file")
+        p.add_argument("--controller", help="controller FMU (default: SlidingModeController.fmu)")
+        p.add_argument("--trajectory-fmu", help="trajectory FMU (default: Trajectory.fmu)")
+        run_options(p)
+        p.add_argument("--out", required=True, help=out_help)
+        p.set_defaults(func=lambda args, module=module, function=function: _lazy(module, function)(args))
 
     p = sub.add_parser("validate", help="validate FMUs", description="fmpy's validation plus hydroarm's own checks (units, ModelStructure, a short simulation).")
     p.add_argument("fmus", nargs="+", help="FMU files")
