@@ -140,15 +140,6 @@ def make_derivatives(params: dict):
     y_min = retracted_length(params)
     sqrt, cos, sin, tanh = math.sqrt, math.cos, math.sin, math.tanh
 
-    def orifice(dp):
-        # Signed square root (turbulent orifice, eq. 11), linear below p_laminar so that the flow
-        # stays finite-slope at dp = 0 and reverses, rather than becoming NaN, when dp < 0.
-        if dp >= p_lam:
-            return sqrt(dp)
-        if dp <= -p_lam:
-            return -sqrt(-dp)
-        return dp * inv_sqrt_p_lam
-
     def derivatives(state, i_valve, tau_ext, details=False):
         theta, omega, p1, p2, xv = state
         phase = theta + alpha
@@ -171,12 +162,17 @@ def make_derivatives(params: dict):
             xc = x
         V1 = V0 + A1 * xc
         V2 = V0 + A2 * (L0 - xc)
+        # Orifice flows, eq. (11): signed square root (the flow reverses, rather than becoming
+        # NaN, when a pressure leaves [Pr, Ps]), linear below p_laminar so that the slope stays
+        # finite at dp = 0. Written out, not called: this is the innermost loop of every run.
         if xv >= 0.0:
-            q1 = kq * orifice(Ps - p1) * xv
-            q2 = kq * orifice(p2 - Pr) * xv
+            dp1, dp2 = Ps - p1, p2 - Pr
         else:
-            q1 = kq * orifice(p1 - Pr) * xv
-            q2 = kq * orifice(Ps - p2) * xv
+            dp1, dp2 = p1 - Pr, Ps - p2
+        g1 = sqrt(dp1) if dp1 >= p_lam else (-sqrt(-dp1) if dp1 <= -p_lam else dp1 * inv_sqrt_p_lam)
+        g2 = sqrt(dp2) if dp2 >= p_lam else (-sqrt(-dp2) if dp2 <= -p_lam else dp2 * inv_sqrt_p_lam)
+        q1 = kq * g1 * xv
+        q2 = kq * g2 * xv
         force = p1 * A1 - p2 * A2
         friction = b1 * tanh(omega / w_coulomb) + b2 * omega
         omega_dot = ((force + f_stop) * lever - C2 * cos(theta) - friction + tau_ext) * inv_C1

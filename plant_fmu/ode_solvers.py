@@ -38,15 +38,18 @@ def rk4(f, state, h, substeps=1, post_step=None, args=()):
 
 
 def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000, args=()):
-    """Adaptive Dormand-Prince 5(4) over an interval of length h (s).
+    """Adaptive Dormand-Prince 5(4) over an interval of length h (s), for the arm's five states.
 
     The local error of component i is measured against rtol * (scale[i] + |y_i|), so `scale`
     gives each state its absolute-tolerance floor in its own unit. Returns
     (state at the end, step size to try next, accepted steps, rejected steps).
+    The stages are written out for five states: this is the innermost loop of every run, and
+    the written-out arithmetic costs a third of the same loops over zip() (docs/performance.md).
     """
+    floor0, floor1, floor2, floor3, floor4 = scale
     y = state
     t = 0.0
-    k1 = f(y, *args)
+    k1_0, k1_1, k1_2, k1_3, k1_4 = f(y, *args)
     dt_natural = min(h_try, h)
     accepted = rejected = 0
     while True:
@@ -54,15 +57,65 @@ def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000, ar
             raise StepFailure(f"more than {max_steps} internal steps in one communication step")
         last = t + dt_natural >= h * (1.0 - 1e-12)
         dt = h - t if last else dt_natural
-        k2 = f([a + dt * _A21 * b for a, b in zip(y, k1)], *args)
-        k3 = f([a + dt * (_A31 * b + _A32 * c) for a, b, c in zip(y, k1, k2)], *args)
-        k4 = f([a + dt * (_A41 * b + _A42 * c + _A43 * d) for a, b, c, d in zip(y, k1, k2, k3)], *args)
-        k5 = f([a + dt * (_A51 * b + _A52 * c + _A53 * d + _A54 * e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)], *args)
-        k6 = f([a + dt * (_A61 * b + _A62 * c + _A63 * d + _A64 * e + _A65 * g) for a, b, c, d, e, g in zip(y, k1, k2, k3, k4, k5)], *args)
-        y_new = tuple([a + dt * (_B1 * b + _B3 * d + _B4 * e + _B5 * g + _B6 * h) for a, b, d, e, g, h in zip(y, k1, k3, k4, k5, k6)])
-        k7 = f(y_new, *args)
-        err = max([abs(dt * (_E1 * b + _E3 * d + _E4 * e + _E5 * g + _E6 * h + _E7 * j)) / (rtol * (s + abs(yn)))
-                   for b, d, e, g, h, j, s, yn in zip(k1, k3, k4, k5, k6, k7, scale, y_new)])
+        y0, y1, y2, y3, y4 = y
+        w1 = dt * _A21
+        k2_0, k2_1, k2_2, k2_3, k2_4 = f((
+            y0 + w1 * k1_0,
+            y1 + w1 * k1_1,
+            y2 + w1 * k1_2,
+            y3 + w1 * k1_3,
+            y4 + w1 * k1_4,
+        ), *args)
+        w1, w2 = dt * _A31, dt * _A32
+        k3_0, k3_1, k3_2, k3_3, k3_4 = f((
+            y0 + w1 * k1_0 + w2 * k2_0,
+            y1 + w1 * k1_1 + w2 * k2_1,
+            y2 + w1 * k1_2 + w2 * k2_2,
+            y3 + w1 * k1_3 + w2 * k2_3,
+            y4 + w1 * k1_4 + w2 * k2_4,
+        ), *args)
+        w1, w2, w3 = dt * _A41, dt * _A42, dt * _A43
+        k4_0, k4_1, k4_2, k4_3, k4_4 = f((
+            y0 + w1 * k1_0 + w2 * k2_0 + w3 * k3_0,
+            y1 + w1 * k1_1 + w2 * k2_1 + w3 * k3_1,
+            y2 + w1 * k1_2 + w2 * k2_2 + w3 * k3_2,
+            y3 + w1 * k1_3 + w2 * k2_3 + w3 * k3_3,
+            y4 + w1 * k1_4 + w2 * k2_4 + w3 * k3_4,
+        ), *args)
+        w1, w2, w3, w4 = dt * _A51, dt * _A52, dt * _A53, dt * _A54
+        k5_0, k5_1, k5_2, k5_3, k5_4 = f((
+            y0 + w1 * k1_0 + w2 * k2_0 + w3 * k3_0 + w4 * k4_0,
+            y1 + w1 * k1_1 + w2 * k2_1 + w3 * k3_1 + w4 * k4_1,
+            y2 + w1 * k1_2 + w2 * k2_2 + w3 * k3_2 + w4 * k4_2,
+            y3 + w1 * k1_3 + w2 * k2_3 + w3 * k3_3 + w4 * k4_3,
+            y4 + w1 * k1_4 + w2 * k2_4 + w3 * k3_4 + w4 * k4_4,
+        ), *args)
+        w1, w2, w3, w4, w5 = dt * _A61, dt * _A62, dt * _A63, dt * _A64, dt * _A65
+        k6_0, k6_1, k6_2, k6_3, k6_4 = f((
+            y0 + w1 * k1_0 + w2 * k2_0 + w3 * k3_0 + w4 * k4_0 + w5 * k5_0,
+            y1 + w1 * k1_1 + w2 * k2_1 + w3 * k3_1 + w4 * k4_1 + w5 * k5_1,
+            y2 + w1 * k1_2 + w2 * k2_2 + w3 * k3_2 + w4 * k4_2 + w5 * k5_2,
+            y3 + w1 * k1_3 + w2 * k2_3 + w3 * k3_3 + w4 * k4_3 + w5 * k5_3,
+            y4 + w1 * k1_4 + w2 * k2_4 + w3 * k3_4 + w4 * k4_4 + w5 * k5_4,
+        ), *args)
+        w1, w2, w3, w4, w5 = dt * _B1, dt * _B3, dt * _B4, dt * _B5, dt * _B6
+        y_new = (
+            y0 + w1 * k1_0 + w2 * k3_0 + w3 * k4_0 + w4 * k5_0 + w5 * k6_0,
+            y1 + w1 * k1_1 + w2 * k3_1 + w3 * k4_1 + w4 * k5_1 + w5 * k6_1,
+            y2 + w1 * k1_2 + w2 * k3_2 + w3 * k4_2 + w4 * k5_2 + w5 * k6_2,
+            y3 + w1 * k1_3 + w2 * k3_3 + w3 * k4_3 + w4 * k5_3 + w5 * k6_3,
+            y4 + w1 * k1_4 + w2 * k3_4 + w3 * k4_4 + w4 * k5_4 + w5 * k6_4,
+        )
+        k7_0, k7_1, k7_2, k7_3, k7_4 = k7 = f(y_new, *args)
+        w1, w2, w3, w4, w5, w6 = dt * _E1, dt * _E3, dt * _E4, dt * _E5, dt * _E6, dt * _E7
+        err = max(
+            abs(w1 * k1_0 + w2 * k3_0 + w3 * k4_0 + w4 * k5_0 + w5 * k6_0 + w6 * k7_0) / (rtol * (floor0 + abs(y_new[0]))),
+            abs(w1 * k1_1 + w2 * k3_1 + w3 * k4_1 + w4 * k5_1 + w5 * k6_1 + w6 * k7_1) / (rtol * (floor1 + abs(y_new[1]))),
+            abs(w1 * k1_2 + w2 * k3_2 + w3 * k4_2 + w4 * k5_2 + w5 * k6_2 + w6 * k7_2) / (rtol * (floor2 + abs(y_new[2]))),
+            abs(w1 * k1_3 + w2 * k3_3 + w3 * k4_3 + w4 * k5_3 + w5 * k6_3 + w6 * k7_3) / (rtol * (floor3 + abs(y_new[3]))),
+            abs(w1 * k1_4 + w2 * k3_4 + w3 * k4_4 + w4 * k5_4 + w5 * k6_4 + w6 * k7_4) / (rtol * (floor4 + abs(y_new[4]))),
+        )
+
         if err != err:  # NaN: reject and shrink hard
             err = 1e10
         if err <= 1.0:
@@ -72,7 +125,7 @@ def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000, ar
             if last:
                 # A step cut short to land on h says nothing against the natural step size.
                 return y, max(dt_natural, dt * factor), accepted, rejected
-            k1 = k7 if y is y_new else f(y, *args)
+            k1_0, k1_1, k1_2, k1_3, k1_4 = k7 if y is y_new else f(y, *args)
             t += dt
             dt_natural = dt * factor
         else:
