@@ -80,6 +80,7 @@ def make_law(params: dict, Tc: float):
     switching = params["switching"]
     friction_offset = params["f_c"] * C1 * params["gamma"]
     y_min = arm_model.retracted_length(params)
+    geometry = arm_model.cylinder_geometry
     surface_start = params["integrator_init"] == "surface"
     K_I = params["K_I"]
     lag_decay = math.exp(-Tc / params["tau_v"])
@@ -113,13 +114,12 @@ def make_law(params: dict, Tc: float):
         theta, omega, p1, p2 = meas
         int_e1, int_e3 = integrals
         # Geometry at the measured angle (for the plant model) and at the reference (for x3d).
-        J = arm_model.cylinder_lever(params, theta)
-        x = arm_model.cylinder_length(params, theta) - y_min
+        y, J, _ = geometry(params, theta)
+        x = y - y_min
         xc = min(max(x, 0.0), L0)
         V1 = V0 + A1 * xc
         V2 = V0 + A2 * (L0 - xc)
-        J_d = arm_model.cylinder_lever(params, theta_d)
-        dJ_d = arm_model.cylinder_lever_derivative(params, theta_d)
+        _, J_d, dJ_d = geometry(params, theta_d)
         # Desired load pressure, eq. (22), and its exact time derivative along the reference.
         num = C1 * alpha_d + C2 * cos(theta_d) + friction_offset
         den = A1 * J_d

@@ -58,24 +58,32 @@ def default_parameters() -> dict:
     return {spec.name: spec.start for spec in PARAMETERS + INITIAL_STATE}
 
 
+def cylinder_geometry(params: dict, theta: float) -> tuple:
+    """(y in m, dy/dtheta in m/rad, d2y/dtheta2 in m/rad2) at arm angle theta (rad), eq. (6):
+    the cylinder length, the lever arm of its force about the pivot, and that lever's slope
+    (which the controller's derivative of the desired load pressure needs)."""
+    l, l0 = params["l"], params["l0"]
+    ll0 = l * l0
+    phase = theta + params["alpha"]
+    cos_phase = math.cos(phase)
+    y = math.sqrt(l * l + l0 * l0 - 2.0 * ll0 * cos_phase)
+    lever = ll0 * math.sin(phase) / y
+    return y, lever, (ll0 * cos_phase - lever * lever) / y
+
+
 def cylinder_length(params: dict, theta: float) -> float:
     """Joint-to-joint cylinder length y (m) at arm angle theta (rad), eq. (6)."""
-    l, l0 = params["l"], params["l0"]
-    return math.sqrt(l * l + l0 * l0 - 2.0 * l * l0 * math.cos(theta + params["alpha"]))
+    return cylinder_geometry(params, theta)[0]
 
 
 def cylinder_lever(params: dict, theta: float) -> float:
     """dy/dtheta (m/rad): the lever arm of the cylinder force about the pivot."""
-    ll0 = params["l"] * params["l0"]
-    return ll0 * math.sin(theta + params["alpha"]) / cylinder_length(params, theta)
+    return cylinder_geometry(params, theta)[1]
 
 
 def cylinder_lever_derivative(params: dict, theta: float) -> float:
-    """d2y/dtheta2 (m/rad2), needed by the controller's derivative of the desired load pressure."""
-    ll0 = params["l"] * params["l0"]
-    y = cylinder_length(params, theta)
-    lever = ll0 * math.sin(theta + params["alpha"]) / y
-    return (ll0 * math.cos(theta + params["alpha"]) - lever * lever) / y
+    """d2y/dtheta2 (m/rad2)."""
+    return cylinder_geometry(params, theta)[2]
 
 
 def retracted_length(params: dict) -> float:
