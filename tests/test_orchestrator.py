@@ -206,3 +206,16 @@ def test_metrics_by_hand():
     assert m["current_total_variation_per_s"] == pytest.approx(2.0)
     assert m["control_effort"] == pytest.approx(4 * 0.495, abs=0.03)
     assert m["min_pressure_pa"] == 1e6 and m["max_pressure_pa"] == 2e6
+
+
+def test_result_works_with_fmpy_helpers(fmu_dir, scenarios_dir, tmp_path):
+    """The result array is what fmpy's plotting (plotly figure) and CSV helpers take."""
+    pytest.importorskip("plotly")
+    from fmpy.util import create_plotly_figure, read_csv, write_csv
+
+    result = simulate(scenarios_dir / "sine.toml", stop_time=0.2, fmu_dir=fmu_dir).result
+    figure = create_plotly_figure(result, names=["plant.theta", "controller.i_valve"])
+    figure.write_html(str(tmp_path / "fmpy.html"))
+    assert (tmp_path / "fmpy.html").stat().st_size > 1000
+    write_csv(str(tmp_path / "r.csv"), result)
+    assert np.array_equal(read_csv(str(tmp_path / "r.csv"))["time"], result["time"])
