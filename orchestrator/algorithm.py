@@ -76,7 +76,6 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     columns = []
     for c in components:
         columns += [f"{c.name}.{n}" for n in out_ports[c.name].names]
-    driven = [(in_ports[comp], in_ports[comp].names.index(var)) for comp, var, _ in input_drivers]
     columns += [f"{comp}.{var}" for comp, var, _ in input_drivers]
     n = int(round((stop_time - start_time) / step))
     if n < 1 or abs(n * step - (stop_time - start_time)) > 1e-9 * max(1.0, stop_time):
@@ -96,6 +95,7 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
         if not reread or consumers & earlier:
             early_reads.append(out_port)
     do_steps = [checked_call(c.slave, "fmi2DoStep") for c in components]
+    recorded = [out_ports[c.name].array for c in components]
     k = 0
     try:
         for k in range(n + 1):
@@ -104,14 +104,14 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
                 port.array[index] = fn(t)
             for out_port in early_reads:
                 out_port.read()
-            for comp, out_port, in_port, comp_links, reread in order:
+            for _, out_port, in_port, comp_links, reread in order:
                 if in_port is not None:
                     for link in comp_links:
                         link.copy()
                     in_port.write()
                 if reread:
                     out_port.read()
-            recorder.record(k, t, *[out_ports[c.name].array for c in components], [p.array[i] for p, i in driven])
+            recorder.record(k, t, *recorded, [port.array[index] for port, index, _ in drivers])
             if k == n:
                 break
             for do_step in do_steps:

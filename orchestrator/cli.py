@@ -7,7 +7,7 @@ import logging
 import sys
 from pathlib import Path
 
-from orchestrator.scenario import ALGORITHMS, COMPONENTS, ScenarioError, parse_value
+from orchestrator.scenario import ALGORITHMS, ScenarioError, parse_assignment, parse_text_value
 from orchestrator.simulation import RunError, SystemConfigError
 
 EXIT_USAGE = 2
@@ -22,26 +22,8 @@ def parse_sets(items) -> dict:
     """--set component.name=value ... -> {component: {name: value}} (SI; 'deg' suffix for angles)."""
     overrides = {}
     for item in items or []:
-        key, eq, text = item.partition("=")
-        comp, dot, name = key.partition(".")
-        if not eq or not dot or not name:
-            raise CliError(f"--set {item!r}: expected component.name=value, e.g. plant.M=33")
-        if comp not in COMPONENTS:
-            raise CliError(f"--set {item!r}: unknown component {comp!r} (components: {', '.join(COMPONENTS)})")
-        text = text.strip()
-        value = text
-        if text.endswith("deg"):
-            value = parse_value(key, text.replace("deg", " deg"))
-        else:
-            for convert in (int, float):
-                try:
-                    value = convert(text)
-                    break
-                except ValueError:
-                    pass
-            if text in ("true", "false"):
-                value = text == "true"
-        overrides.setdefault(comp, {})[name] = value
+        comp, name, text = parse_assignment("--set", item, "component.name=value, e.g. plant.M=33")
+        overrides.setdefault(comp, {})[name] = parse_text_value(f"{comp}.{name}", text)
     return overrides
 
 

@@ -8,7 +8,7 @@ from itertools import product
 
 import numpy as np
 
-from orchestrator.scenario import COMPONENTS
+from orchestrator.scenario import parse_assignment, parse_text_value
 
 DISTRIBUTIONS = ("uniform", "normal")
 _NUMBER = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
@@ -86,23 +86,12 @@ class CampaignDefinition:
                 "seed": self.seed, "rng": "numpy.random.default_rng(seed) (PCG64); one column per --vary, in order"}
 
 
-def _split_key(option: str, item: str, key: str):
-    comp, dot, name = key.strip().partition(".")
-    if not dot or not name:
-        raise CampaignError(f"{option} {item!r}: expected component.name=..., e.g. plant.M")
-    if comp not in COMPONENTS:
-        raise CampaignError(f"{option} {item!r}: unknown component {comp!r} (components: {', '.join(COMPONENTS)})")
-    return comp, name.strip()
-
-
 def parse_vary(items) -> list:
     """['plant.M=uniform(22,33)', 'plant.beta_e=normal(15e9,1.5e9)'] -> [Vary]."""
     out = []
     for item in items or []:
-        key, eq, text = item.partition("=")
-        if not eq:
-            raise CampaignError(f"--vary {item!r}: expected component.name=uniform(low,high) or normal(mean,std)")
-        comp, name = _split_key("--vary", item, key)
+        comp, name, text = parse_assignment("--vary", item, "component.name=uniform(low,high) or normal(mean,std)",
+                                            CampaignError)
         match = _DIST.match(text)
         if not match:
             raise CampaignError(f"--vary {item!r}: {text.strip()!r} is not uniform(low,high) or normal(mean,std) "
@@ -120,35 +109,21 @@ def parse_vary(items) -> list:
     return out
 
 
-def _grid_value(item: str, text: str):
-    text = text.strip()
-    if not text:
+def _grid_value(item: str, key: str, text: str):
+    if not text.strip():
         raise CampaignError(f"--grid {item!r}: empty value")
-    if text in ("true", "false"):
-        return text == "true"
-    deg = re.fullmatch(rf"{_NUMBER}deg\s*", text)
-    if deg:
-        return float(deg.group(1)) * math.pi / 180.0
-    for convert in (int, float):
-        try:
-            value = convert(text)
-        except ValueError:
-            continue
-        if isinstance(value, float) and not math.isfinite(value):
-            raise CampaignError(f"--grid {item!r}: {text!r} is not finite")
-        return value
-    return text  # a String parameter (e.g. plant.solver); the FMU checks it
+    value = parse_text_value(key, text)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise CampaignError(f"--grid {item!r}: {text.strip()!r} is not finite")
+    return value  # a string stays a String parameter (e.g. plant.solver); the FMU checks it
 
 
 def parse_grid(items) -> list:
     """['plant.b1=0,2,4'] -> [GridAxis('plant', 'b1', [0, 2, 4])] (numbers, true/false, '<x>deg', strings)."""
     out = []
     for item in items or []:
-        key, eq, text = item.partition("=")
-        if not eq:
-            raise CampaignError(f"--grid {item!r}: expected component.name=v1,v2,..., e.g. plant.b1=0,2,4")
-        comp, name = _split_key("--grid", item, key)
-        values = [_grid_value(item, v) for v in text.split(",")]
+        comp, name, text = parse_assignment("--grid", item, "component.name=v1,v2,..., e.g. plant.b1=0,2,4", CampaignError)
+        values = [_grid_value(item, f"{comp}.{name}", v) for v in text.split(",")]
         if len(set(map(repr, values))) != len(values):
             raise CampaignError(f"--grid {item!r}: repeated value")
         out.append(GridAxis(comp, name, values))

@@ -87,6 +87,33 @@ def parse_value(key: str, value):
     raise ScenarioError(f"{key}: expected a number, boolean or string, got {type(value).__name__}")
 
 
+def parse_assignment(option: str, item: str, usage: str, error=ScenarioError):
+    """'component.name=text' given to a command-line option -> (component, name, text); a
+    malformed item raises `error` naming the option, the item and the expected `usage`."""
+    key, eq, text = item.partition("=")
+    comp, dot, name = key.strip().partition(".")
+    if not eq or not dot or not name.strip():
+        raise error(f"{option} {item!r}: expected {usage}")
+    if comp not in COMPONENTS:
+        raise error(f"{option} {item!r}: unknown component {comp!r} (components: {', '.join(COMPONENTS)})")
+    return comp, name.strip(), text
+
+
+def parse_text_value(key: str, text: str):
+    """A value typed on the command line: int, float, true/false, '<x>deg' (-> rad), else the string."""
+    text = text.strip()
+    if text in ("true", "false"):
+        return text == "true"
+    if text.endswith("deg"):
+        return parse_value(key, text[: -len("deg")] + " deg")
+    for convert in (int, float):
+        try:
+            return convert(text)
+        except ValueError:
+            pass
+    return text
+
+
 def _expect(table: dict, key: str, kinds, where: str):
     value = table[key]
     if isinstance(value, bool) and bool not in kinds:
