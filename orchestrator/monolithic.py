@@ -10,6 +10,7 @@ import numpy as np
 
 from controller_fmu import pid_law, sliding_mode_law, trajectory_shapes
 from controller_fmu.controller_interface import SampledController
+from plant_fmu import arm_model
 from plant_fmu.arm_integration import ArmIntegrator
 
 LAWS = {"smc": sliding_mode_law.SlidingModeController, "pid": pid_law.PIDController}
@@ -25,8 +26,6 @@ def simulate_monolithic(stop_time: float = 10.0, Tc: float = 0.005, law: str = "
     plant/controller/trajectory are parameter overrides by name; tau_ext is None or a function
     of time (s) giving the external torque (N.m) held over each period.
     """
-    from plant_fmu import arm_model
-
     plant_params = arm_model.default_parameters()
     plant_params.update(plant or {})
     law_cls = LAWS[law]
