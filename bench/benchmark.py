@@ -409,4 +409,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from orchestrator.cli import exit_after_fmus
+
+    exit_after_fmus(main() or 0)

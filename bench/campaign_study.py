@@ -89,4 +89,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    from orchestrator.cli import exit_after_fmus
+
     main()
+    exit_after_fmus(0)
