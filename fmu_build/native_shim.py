@@ -1,14 +1,14 @@
-"""Install a small native FMI 2.0 shim into pythonfmu-built FMUs.
+"""Install our native FMI 2.0 layer into pythonfmu-built FMUs.
 
-pythonfmu 0.7.0's Linux binary does not link libpython, so C/C++ importers that
-dlopen the FMU with RTLD_LOCAL fail with ``undefined symbol: _Py_NoneStruct``.
-:func:`install_native_shim` replaces ``binaries/linux64/<id>.so`` with a
-compiled copy of ``native/fmi2_python_shim.c`` (which loads libpython with
-RTLD_GLOBAL on demand and forwards every FMI call) and keeps pythonfmu's
-original library as ``binaries/linux64/<id>_pythonfmu.so``.
+:func:`install_native_shim` replaces pythonfmu's ``binaries/linux64/<id>.so`` with a compiled
+copy of ``native/fmi2_slave_layer.c`` (every FMI 2.0 co-simulation function, implemented on the
+Python slave object through the C API) and ``native/python_runtime.c`` (finds, loads and starts
+a CPython when the host has none). pythonfmu's Linux library is not shipped any more; the
+win64 binary stays pythonfmu's own.
 
-The shim also maps "fmi2Error logged during a call" to an ``fmi2Error`` return
-status, because pythonfmu itself can only return OK / Discard / Fatal.
+Why: pythonfmu 0.7.0's Linux binary does not link libpython (a C/C++ host that dlopens it with
+RTLD_LOCAL fails with ``undefined symbol: _Py_NoneStruct``), cannot return fmi2Error, and costs
+about 2 us a call (docs/performance.md).
 """
 from __future__ import annotations
 
@@ -23,12 +23,17 @@ import warnings
 import zipfile
 from pathlib import Path
 
-__all__ = ["find_libpython", "install_native_shim", "compile_shim", "SHIM_SOURCE", "INNER_SUFFIX"]
+__all__ = ["find_libpython", "install_native_shim", "compile_shim", "LAYER_SOURCES", "LAYER_MARKER"]
 
-SHIM_SOURCE = Path(__file__).parent / "native" / "fmi2_python_shim.c"
-INNER_SUFFIX = "_pythonfmu.so"
+_NATIVE = Path(__file__).parent / "native"
+# The FMI layer and the interpreter discovery it calls (python_runtime.h).
+LAYER_SOURCES = (_NATIVE / "fmi2_slave_layer.c", _NATIVE / "python_runtime.c")
+_LAYER_HEADERS = (_NATIVE / "python_runtime.h",)
+LAYER_MARKER = b"hydroarm-fmi2-slave-layer 1"  # a string in the layer's binary: already installed
 _PLATFORM_DIR = "binaries/linux64"
-_CFLAGS = ["-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden"]
+# -z nodelete: the library stays mapped after dlclose, because Python objects made while it ran
+# may outlive the host's handle (fmi2_slave_layer.c, header).
+_CFLAGS = ["-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden", "-Wl,-z,nodelete"]
 
 
 class NativeShimError(RuntimeError):
@@ -104,14 +109,14 @@ def compile_shim(libpython: Path, dest: Path | None = None, python_executable: s
         raise NativeShimError(
             f"no C compiler found (CC={os.environ.get('CC')!r}; tried cc, gcc, clang on PATH)"
         )
-    source = SHIM_SOURCE.read_bytes()
+    source = b"\0".join(path.read_bytes() for path in LAYER_SOURCES + _LAYER_HEADERS)
     soname = _libpython_soname()
     exe = python_executable or sys.executable
     home = sys.base_prefix
     key = hashlib.sha256(
         b"\0".join(x.encode() if isinstance(x, str) else x for x in (source, str(libpython), soname, exe, home, cc))
     ).hexdigest()[:16]
-    out = dest if dest is not None else _cache_dir() / f"fmi2_python_shim-{key}.so"
+    out = dest if dest is not None else _cache_dir() / f"fmi2_slave_layer-{key}.so"
     if dest is None and out.is_file():
         return out
     tmp_out = out.with_name(out.name + f".tmp{os.getpid()}")
@@ -127,10 +132,10 @@ def compile_shim(libpython: Path, dest: Path | None = None, python_executable: s
             f"-DSHIM_LIBPYTHON_SONAME={c_str(soname)}",
             f"-DSHIM_PYTHON_EXECUTABLE={c_str(exe)}",
             f"-DSHIM_PYTHON_HOME={c_str(home)}",
-            f"-DSHIM_INNER_SUFFIX={c_str(INNER_SUFFIX)}",
+            f"-I{_NATIVE}",
             "-o",
             str(tmp_out),
-            str(SHIM_SOURCE),
+            *map(str, LAYER_SOURCES),
             "-ldl",
         ]
     )
@@ -141,38 +146,35 @@ def compile_shim(libpython: Path, dest: Path | None = None, python_executable: s
     if proc.returncode != 0 or not tmp_out.is_file():
         tmp_out.unlink(missing_ok=True)
         raise NativeShimError(
-            f"compiling the FMI shim failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr.strip()}"
+            f"compiling the FMI layer failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr.strip()}"
         )
     os.replace(tmp_out, out)
     return out
 
 
 def install_native_shim(fmu_path: Path, model_identifier: str) -> bool:
-    """Install the native shim into ``fmu_path`` (rewritten in place).
+    """Install the native FMI layer into ``fmu_path`` (rewritten in place).
 
-    ``binaries/linux64/<id>.so`` becomes ``binaries/linux64/<id>_pythonfmu.so``
-    and the compiled shim is added as ``binaries/linux64/<id>.so``.
-    Returns True on success.  If the shim cannot be built (no compiler,
-    compile error, no shared libpython) the FMU is left unchanged, a warning
-    is emitted and False is returned.  Installing twice is a no-op (True).
+    The compiled layer replaces pythonfmu's ``binaries/linux64/<id>.so`` (which is not kept:
+    nothing uses it). Returns True on success. If the layer cannot be built (no compiler,
+    compile error, no shared libpython) the FMU is left unchanged, a warning is emitted and
+    False is returned. Installing twice is a no-op (True).
     """
     fmu_path = Path(fmu_path)
-    outer = f"{_PLATFORM_DIR}/{model_identifier}.so"
-    inner = f"{_PLATFORM_DIR}/{model_identifier}{INNER_SUFFIX}"
+    binary = f"{_PLATFORM_DIR}/{model_identifier}.so"
 
     with zipfile.ZipFile(fmu_path) as zin:
-        names = set(zin.namelist())
-    if inner in names and outer in names:
-        return True  # already shimmed
-    if outer not in names:
-        raise FileNotFoundError(f"{fmu_path}: no {outer} in the FMU (wrong model identifier?)")
+        if binary not in zin.namelist():
+            raise FileNotFoundError(f"{fmu_path}: no {binary} in the FMU (wrong model identifier?)")
+        if LAYER_MARKER in zin.read(binary):
+            return True  # already installed
 
     try:
-        shim = compile_shim(find_libpython())
+        layer = compile_shim(find_libpython())
     except NativeShimError as exc:
         warnings.warn(
-            f"{fmu_path.name}: native FMI shim not installed ({exc}). The FMU keeps pythonfmu's plain "
-            f"binary {outer}, which works from Python hosts (fmpy) but C/C++ hosts cannot load "
+            f"{fmu_path.name}: native FMI layer not installed ({exc}). The FMU keeps pythonfmu's plain "
+            f"binary {binary}, which works from Python hosts (fmpy) but C/C++ hosts cannot load "
             "without LD_PRELOAD=libpythonX.Y.so, and errors are reported as fmi2Discard/fmi2Fatal "
             "instead of fmi2Error.",
             RuntimeWarning,
@@ -185,15 +187,12 @@ def install_native_shim(fmu_path: Path, model_identifier: str) -> bool:
     try:
         with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp_name, "w", zipfile.ZIP_DEFLATED) as zout:
             for item in zin.infolist():
-                data = zin.read(item.filename)
-                if item.filename == outer:
-                    item.filename = inner
-                    # ZipInfo keeps the original name in orig_filename; fine for writestr.
-                zout.writestr(item, data)
-            info = zipfile.ZipInfo(outer, date_time=(2020, 1, 1, 0, 0, 0))
+                if item.filename != binary:
+                    zout.writestr(item, zin.read(item.filename))
+            info = zipfile.ZipInfo(binary, date_time=(2020, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o755 << 16
-            zout.writestr(info, shim.read_bytes())
+            zout.writestr(info, layer.read_bytes())
         os.replace(tmp_name, fmu_path)
     except BaseException:
         Path(tmp_name).unlink(missing_ok=True)

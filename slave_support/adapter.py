@@ -1,14 +1,24 @@
 """The FMI plumbing every hydroarm slave shares: variables from VariableSpecs, validation that
-ends in fmi2Error (through our native shim, see fmu_build/native_shim.py), FMU state, and a
-complete modelDescription (units, ModelStructure with dependencies, InitialUnknowns).
+ends in fmi2Error, FMU state, the calls of our native FMI layer, and a complete modelDescription
+(units, ModelStructure with dependencies, InitialUnknowns).
 
 Standard library and pythonfmu only: packed into every FMU's resources.
 
-Error protocol: a slave never raises on purpose (pythonfmu turns any exception into fmi2Fatal).
-It logs the reason with status fmi2Error, keeps its previous values, and returns False from
-do_step; the shim then returns fmi2Error for that call.
+Error protocol: a slave never raises on purpose. It logs the reason with status fmi2Error
+(report_error), keeps its previous values, and returns False from do_step.
+
+Native layer protocol (fmu_build/native/fmi2_slave_layer.c, the FMU's linux64 binary): the layer
+calls the fmi2_* methods below, once per FMI call. Those that change something return the
+call's fmi2 status as an int: the worst status the slave logged during the call (log() keeps
+it in call_status), so an error report becomes fmi2Error without the layer reading the log.
+fmi2_get_real / fmi2_set_real take the value references as a tuple (the same tuple object for
+the same references: the layer caches them) and run a plan made once per tuple: one
+itemgetter over the values for outputs stored in self.values, one dict update for finite inputs.
+pythonfmu's own methods (do_step, get_real, set_real, ...) stay as they were, for pythonfmu's
+win64 binary.
 """
 import math
+from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
@@ -21,6 +31,19 @@ from slave_support.specs import UNIT_DEFINITIONS, VariableSpec, check_value
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output, "local": Fmi2Causality.local}
 _FMI_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+_OK, _ERROR = int(Fmi2Status.ok), int(Fmi2Status.error)
+_PLAN_CACHE_SIZE = 64  # distinct value-reference tuples remembered per direction
+
+
+def _value_getter(values: dict, name: str):
+    """The getter of a variable kept in values: fmi2_get_real reads such variables in one
+    itemgetter call instead of calling this."""
+    def get():
+        return values[name]
+    get.reads_value = name
+    return get
 
 
 class SpecSlave(Fmi2Slave):
@@ -36,6 +59,7 @@ class SpecSlave(Fmi2Slave):
     STEP_SIZE = 0.005  # s, DefaultExperiment
 
     def __init__(self, **kwargs):
+        self.call_status = _OK  # worst status logged in the current native-layer call
         super().__init__(**kwargs)
         self.author = "hydroarm"
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=self.STOP_TIME, step_size=self.STEP_SIZE)
@@ -53,6 +77,9 @@ class SpecSlave(Fmi2Slave):
         # vr -> name of the Real inputs: set_real checks and stores them without the setter call.
         self._real_inputs = {vr: var.name for vr, var in self.vars.items()
                              if isinstance(var, Real) and self.specs[var.name].causality == "input"}
+        # vr -> name of the Real variables whose getter only reads self.values.
+        self._plain_reals = {vr: getattr(getter, "reads_value", None) for vr, getter in self._real_getters.items()}
+        self._get_plans, self._set_plans = {}, {}  # vr tuple -> plan, for fmi2_get_real / fmi2_set_real
 
     # --- FMI access to Reals: the hot path of every communication step ----------------------
     # pythonfmu's get_real/set_real check each variable's type on every call; these look the
@@ -82,6 +109,92 @@ class SpecSlave(Fmi2Slave):
     def inputs_changed(self) -> None:
         """Called after every fmi2SetReal; subclasses with lazily computed outputs mark them stale."""
 
+    # --- the native layer's calls (module docstring) -----------------------------------------
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        super().log(msg, status, category, debug)
+        if status > self.call_status:
+            self.call_status = int(status)
+
+    def _status_of(self, method, *args) -> int:
+        self.call_status = _OK
+        method(*args)
+        return self.call_status
+
+    def fmi2_setup_experiment(self, start_time, stop_time, tolerance):
+        return self._status_of(self.setup_experiment, start_time, stop_time, tolerance)
+
+    def fmi2_enter_initialization_mode(self):
+        return self._status_of(self.enter_initialization_mode)
+
+    def fmi2_exit_initialization_mode(self):
+        return self._status_of(self.exit_initialization_mode)
+
+    def fmi2_terminate(self):
+        return self._status_of(self.terminate)
+
+    def fmi2_do_step(self, current_time, step_size):
+        self.call_status = _OK
+        if not self.do_step(current_time, step_size) and self.call_status < _ERROR:
+            self.report_error(f"doStep at t = {current_time!r} s failed")
+        return self.call_status
+
+    def fmi2_get_real(self, vrs):
+        plan = self._get_plans.get(vrs)
+        if plan is None:
+            plan = self._plan(self._get_plans, vrs, self._get_real_plan(vrs))
+        return plan()
+
+    def _get_real_plan(self, vrs):
+        getters = self._real_getters
+        for vr in vrs:
+            if vr not in getters:
+                raise TypeError(f"value reference {vr!r} is not a Real variable of {type(self).__name__}")
+        names = [self._plain_reals[vr] for vr in vrs]
+        if vrs and all(names):
+            if len(names) == 1:
+                return lambda values=self.values, name=names[0]: (values[name],)
+            read = itemgetter(*names)
+            return lambda values=self.values: read(values)
+        chosen = [getters[vr] for vr in vrs]
+        return lambda: [get() for get in chosen]
+
+    def fmi2_set_real(self, vrs, values):
+        self.call_status = _OK
+        names = self._set_plans.get(vrs)
+        if names is None:
+            inputs = self._real_inputs
+            names = self._plan(self._set_plans, vrs, tuple(inputs[vr] for vr in vrs) if all(vr in inputs for vr in vrs) else ())
+        if names:
+            total = sum(values)
+            if total - total == 0.0:  # all finite (a NaN or an infinity makes this NaN)
+                self.values.update(zip(names, values))
+                self.inputs_changed()
+                return _OK
+        self.set_real(vrs, values)  # one by one: rejects what is not finite, parameters, bad references
+        return self.call_status
+
+    def fmi2_set_integer(self, vrs, values):
+        return self._status_of(self.set_integer, vrs, values)
+
+    def fmi2_set_boolean(self, vrs, values):
+        return self._status_of(self.set_boolean, vrs, values)
+
+    def fmi2_set_string(self, vrs, values):
+        return self._status_of(self.set_string, vrs, values)
+
+    def fmi2_get_state(self):
+        return self._get_fmu_state()
+
+    def fmi2_set_state(self, state):
+        return self._status_of(self._set_fmu_state, state)
+
+    @staticmethod
+    def _plan(cache: dict, vrs, plan):
+        if len(cache) >= _PLAN_CACHE_SIZE:
+            cache.clear()
+        cache[vrs] = plan
+        return plan
+
     # --- variables -------------------------------------------------------------------------
     def _make_variable(self, spec: VariableSpec):
         name = spec.name
@@ -106,9 +219,7 @@ class SpecSlave(Fmi2Slave):
 
     def getter_for(self, spec: VariableSpec):
         """The getter pythonfmu calls for this variable; subclasses may compute outputs lazily."""
-        values = self.values
-        name = spec.name
-        return lambda: values[name]
+        return _value_getter(self.values, spec.name)
 
     def set_value(self, name: str, value) -> None:
         """Setter of every input and parameter: rejects a bad value and keeps the old one."""

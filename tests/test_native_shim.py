@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"
 sys.path.insert(0, str(REPO))
 
-from fmu_build.native_shim import INNER_SUFFIX, find_libpython, install_native_shim  # noqa: E402
+from fmu_build.native_shim import LAYER_MARKER, find_libpython, install_native_shim  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the native shim is Linux-only")
 
@@ -124,7 +124,10 @@ def test_find_libpython():
 def test_fmu_layout(shim_fmu):
     names = zipfile.ZipFile(shim_fmu).namelist()
     assert f"binaries/linux64/{MODEL_ID}.so" in names
-    assert f"binaries/linux64/{MODEL_ID}{INNER_SUFFIX}" in names
+    assert LAYER_MARKER in zipfile.ZipFile(shim_fmu).read(f"binaries/linux64/{MODEL_ID}.so")
+    # pythonfmu's Linux library is replaced, not shipped next to ours; its win64 one stays
+    assert [n for n in names if n.startswith("binaries/linux64/")] == [f"binaries/linux64/{MODEL_ID}.so"]
+    assert f"binaries/win64/{MODEL_ID}.dll" in names
     # installing twice is a no-op
     assert install_native_shim(shim_fmu, MODEL_ID) is True
     assert sorted(zipfile.ZipFile(shim_fmu).namelist()) == sorted(names)
@@ -137,7 +140,7 @@ def test_fallback_without_compiler(tmp_path, monkeypatch):
     with pytest.warns(RuntimeWarning, match="keeps pythonfmu's plain binary.*LD_PRELOAD"):
         assert install_native_shim(fmu, MODEL_ID) is False
     assert fmu.read_bytes() == before
-    assert f"binaries/linux64/{MODEL_ID}{INNER_SUFFIX}" not in zipfile.ZipFile(fmu).namelist()
+    assert LAYER_MARKER not in zipfile.ZipFile(fmu).read(f"binaries/linux64/{MODEL_ID}.so")
 
 
 # --------------------------------------------------------------------------- C host
@@ -195,7 +198,8 @@ def test_c_host_missing_libpython_is_reported_not_a_crash(c_host, tmp_path, monk
     p = _run_host(c_host, [(d / "binaries/linux64" / f"{MODEL_ID}.so", d / "resources", _guid(d), 1, 1, 1, 0.1)], tmp_path)
     assert p.returncode == 4, p.stdout + p.stderr  # fmi2Instantiate returned NULL, no crash
     assert "fmu0 instantiate=NULL" in p.stdout
-    assert f"status=3 category=logStatusError msg=fmi2_python_shim: cannot load libpython '{missing}'" in p.stdout
+    assert "status=3 category=logStatusError msg=fmi2Instantiate: no usable Python: " in p.stdout
+    assert str(missing) in p.stdout
 
 
 def test_c_host_two_different_shimmed_fmus_in_one_process(c_host, shim_dir, tmp_path):
