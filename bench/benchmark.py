@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.monolithic import simulate_monolithic
-from orchestrator.simulation import simulate
-from orchestrator.system import RealPort
+from orchestrator.core.monolithic import simulate_monolithic
+from orchestrator.core.simulation import simulate
+from orchestrator.core.system import RealPort
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = REPO / "scenarios" / "sine.toml"
@@ -100,7 +100,7 @@ class CallCounter:
 
 def fmi_calls_per_step(stop_time) -> dict:
     """FMI calls per macro step: get/set counted over a run (per communication point), and one
-    doStep per component and step (the loop in orchestrator/algorithm.py)."""
+    doStep per component and step (the loop in orchestrator/core/algorithm.py)."""
     with CallCounter() as counter:
         result = cosim(stop_time)
     per_row = {k: v / len(result) for k, v in counter.counts.items()}
@@ -149,7 +149,7 @@ ENGINE_SCRIPTS = {
     "hydroarm": """
         import time
         start = time.perf_counter()
-        from orchestrator.simulation import simulate
+        from orchestrator.core.simulation import simulate
         run = simulate(SSP)
         assert run.complete, run.message
         elapsed = time.perf_counter() - start
@@ -409,6 +409,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from orchestrator.cli import exit_after_fmus
+    from orchestrator.core.process_exit import exit_after_fmus
 
     exit_after_fmus(main() or 0)

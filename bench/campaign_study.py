@@ -5,7 +5,7 @@ of the campaign machinery with 1 and 2 worker processes.
     python -m bench.campaign_study [--samples 200] [--throughput-samples 40] [--out runs/campaign_study]
 
 Builds its own copy of the FMUs (so that a rebuild of fmus/ meanwhile cannot mix files), runs the
-campaigns through orchestrator.campaign.run_campaign, copies the figures to docs/img/campaign_*.png
+campaigns through orchestrator.campaigns.campaign.run_campaign, copies the figures to docs/img/campaign_*.png
 and writes study.json with the numbers quoted in the doc.
 """
 import argparse
@@ -32,9 +32,9 @@ def main(argv=None):
     args = parser.parse_args(argv)
 
     from fmu_build.builder import build_all
-    from orchestrator.campaign import run_campaign
-    from orchestrator.campaign_report import PRIMARY_METRIC
-    from orchestrator.sampling import make_definition
+    from orchestrator.campaigns.campaign import run_campaign
+    from orchestrator.campaigns.campaign_report import PRIMARY_METRIC
+    from orchestrator.campaigns.sampling import make_definition
 
     out = Path(args.out)
     fmu_dir = out / "fmus"
@@ -89,7 +89,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from orchestrator.cli import exit_after_fmus
+    from orchestrator.core.process_exit import exit_after_fmus
 
     main()
     exit_after_fmus(0)

@@ -14,7 +14,7 @@ from multiprocessing import Pool
 
 import numpy as np
 
-from orchestrator.monolithic import simulate_monolithic
+from orchestrator.core.monolithic import simulate_monolithic
 from plant_fmu import arm_model
 from controller_fmu import trajectory_shapes
 

@@ -7,24 +7,13 @@ import logging
 import sys
 from pathlib import Path
 
-from orchestrator.scenario import ALGORITHMS, ScenarioError, parse_assignment, parse_text_value
-from orchestrator.simulation import RunError, SystemConfigError
+from orchestrator.core.process_exit import exit_after_fmus
+from orchestrator.core.scenario import ALGORITHMS, ScenarioError
+from orchestrator.core.simulation import RunError, SystemConfigError
+from orchestrator.options import CliError, parse_sets
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
-
-
-class CliError(Exception):
-    """A user-facing error: printed without traceback."""
-
-
-def parse_sets(items) -> dict:
-    """--set component.name=value ... -> {component: {name: value}} (SI; 'deg' suffix for angles)."""
-    overrides = {}
-    for item in items or []:
-        comp, name, text = parse_assignment("--set", item, "component.name=value, e.g. plant.M=33")
-        overrides.setdefault(comp, {})[name] = parse_text_value(f"{comp}.{name}", text)
-    return overrides
 
 
 def _fmus_arg(args) -> dict:
@@ -40,10 +29,10 @@ def cmd_build(args):
 
 
 def _run_and_write(scenario, args, fmus, out_dir):
-    from orchestrator.metrics import compute_metrics
-    from orchestrator.progress import ProgressBar
-    from orchestrator.results import write_run_folder
-    from orchestrator.simulation import simulate
+    from orchestrator.core.metrics import compute_metrics
+    from orchestrator.core.progress import ProgressBar
+    from orchestrator.core.results import write_run_folder
+    from orchestrator.core.simulation import simulate
 
     run = simulate(scenario, fmus=fmus, overrides=parse_sets(args.set), algorithm=args.algorithm,
                    stop_time=args.stop_time, fmu_dir=args.fmu_dir, progress=ProgressBar(f"{Path(str(scenario)).stem}"))
@@ -66,7 +55,7 @@ def cmd_simulate(args):
 
 
 def cmd_compare(args):
-    from orchestrator.compare import compare
+    from orchestrator.campaigns.compare import compare
 
     table = compare(args.scenarios, args.controller, out_dir=Path(args.out), overrides=parse_sets(args.set),
                     algorithm=args.algorithm, stop_time=args.stop_time, fmu_dir=args.fmu_dir, plant=args.plant)
@@ -75,7 +64,7 @@ def cmd_compare(args):
 
 
 def cmd_validate(args):
-    from orchestrator.validation import validate_fmu
+    from orchestrator.exchange.validation import validate_fmu
 
     bad = 0
     for path in args.fmus:
@@ -153,15 +142,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
     run_options(p)
     p.add_argument("--out", default="runs/sweep", help="output folder (default: runs/sweep)")
-    p.set_defaults(func=lambda args: _lazy("orchestrator.campaign", "run_sweep_command")(args))
+    p.set_defaults(func=lambda args: _lazy("orchestrator.campaigns.campaign", "run_sweep_command")(args))
 
     exports = (
         ("export-ssp", "write the closed loop as an SSP 1.0 package",
          "Write an SSP 1.0 package (.ssp) of the closed loop: the three FMUs, connections and the scenario's parameter values.",
-         "output .ssp file", "orchestrator.ssp", "export_ssp_command"),
+         "output .ssp file", "orchestrator.exchange.ssp", "export_ssp_command"),
         ("export-fmu", "write the closed loop as one FMU",
          "Write a single co-simulation FMU (container) of trajectory, controller and plant with the scenario's values.",
-         "output .fmu file", "orchestrator.container", "export_fmu_command"),
+         "output .fmu file", "orchestrator.exchange.container", "export_fmu_command"),
     )
     for name, summary, description, out_help, module, function in exports:
         p = sub.add_parser(name, help=summary, description=description)
@@ -195,21 +184,6 @@ def main(argv=None) -> int:
         print(f"hydroarm {args.command}: interrupted", file=sys.stderr)
         return 130
     return 0
-
-
-def exit_after_fmus(code: int) -> None:
-    """End a process that has run our FMUs: Python's atexit handlers run, then the process exits
-    without the C-level teardown. pythonfmu's library can corrupt the heap while the process is
-    torn down after an FMU has run in it ("corrupted double-linked list", about 1 exit in 20
-    here; PythonFMU issue #228), which turns a finished, successful run into an abort."""
-    import atexit
-    import os
-
-    atexit._run_exitfuncs()
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
 
 
 def console_main() -> None:

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from bench.tune_controllers import reference_current
-from orchestrator.metrics import compute_metrics
-from orchestrator.simulation import simulate
+from orchestrator.core.metrics import compute_metrics
+from orchestrator.core.simulation import simulate
 
 BOUND_DEG = 0.02
 

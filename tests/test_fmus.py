@@ -6,7 +6,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from orchestrator.system import Component
+from orchestrator.core.system import Component
 
 FMU_NAMES = ("HydraulicArm", "SlidingModeController", "PIDController", "Trajectory")
 

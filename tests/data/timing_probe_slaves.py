@@ -1,4 +1,4 @@
-"""Tiny FMUs for checking the master's timing by hand (built in tests/test_orchestrator.py).
+"""Tiny FMUs for checking the master's timing by hand (built in tests/orchestrator/test_run_core.py).
 
 Each class lives in its own generated module (pythonfmu needs one slave class per script); this
 file holds their sources so that the three stay side by side.

@@ -24,13 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.campaign_report import (PRIMARY_METRIC, STATUSES, SamplesFile, format_cell, plot_campaign,
+from orchestrator.campaigns.campaign_report import (PRIMARY_METRIC, STATUSES, SamplesFile, format_cell, plot_campaign,
                                          row_order_key, summarize, write_summary)
-from orchestrator.metrics import METRIC_KEYS, compute_metrics
-from orchestrator.progress import ProgressBar
-from orchestrator.sampling import CampaignDefinition, CampaignError, generate_samples, make_definition, parse_grid, parse_vary
-from orchestrator.scenario import COMPONENTS, ScenarioError
-from orchestrator.simulation import RunError, SystemConfigError, package_versions, resolve_scenario, simulate
+from orchestrator.core.metrics import METRIC_KEYS, compute_metrics
+from orchestrator.core.progress import ProgressBar
+from orchestrator.campaigns.sampling import CampaignDefinition, CampaignError, generate_samples, make_definition, parse_grid, parse_vary
+from orchestrator.core.scenario import COMPONENTS, ScenarioError
+from orchestrator.core.simulation import RunError, SystemConfigError, package_versions, resolve_scenario, simulate
 
 
 # ----------------------------------------------------------------------------- one task
@@ -62,7 +62,7 @@ def run_sample(scenario, fmus: dict, overrides: dict, expected_sha: dict = None,
 
     Runs in a Dask worker; simulate() reuses the FMUs extracted in this process.
     """
-    from orchestrator import system
+    from orchestrator.core import system
 
     handler = _ThreadRecords()
     fmu_logger = logging.getLogger("hydroarm.fmu")
@@ -152,7 +152,7 @@ def _controller_labels(controllers):
 
 
 def _fmu_record(path: Path) -> dict:
-    from orchestrator.system import Component
+    from orchestrator.core.system import Component
 
     c = Component.load("x", path)
     return {"path": str(Path(path).resolve()), "sha256": c.sha256, "guid": c.model_description.guid,
@@ -161,7 +161,7 @@ def _fmu_record(path: Path) -> dict:
 
 def _check_names(scenario, fmus, definition, fixed):
     """Every varied or fixed name must be a parameter/input of its FMU (fails before the cluster starts)."""
-    from orchestrator.system import Component
+    from orchestrator.core.system import Component
 
     loaded = {}
     for key in definition.keys + [f"{c}.{n}" for c, names in (fixed or {}).items() for n in names]:
@@ -323,7 +323,7 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
     write_summary(summary, out_dir)
     worst_runs, worst_info = {}, {}
     if rerun_worst:
-        from orchestrator.results import write_run_folder
+        from orchestrator.core.results import write_run_folder
 
         for label, path in zip(labels, controllers):
             entry = next(e for e in summary if e["controller"] == label and e["metric"] == PRIMARY_METRIC)
@@ -364,7 +364,7 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
         "plots": [p.name for p in plots],
         "versions": package_versions(),
     }
-    from orchestrator.results import write_json
+    from orchestrator.core.results import write_json
 
     write_json(out_dir / "manifest.json", manifest)
     result = CampaignResult(out_dir, rows, summary, manifest, interrupted)
@@ -377,7 +377,7 @@ def run_sweep_command(args):
     """`hydroarm sweep ...` (see orchestrator/cli.py)."""
     import sys
 
-    from orchestrator.cli import CliError, parse_sets
+    from orchestrator.options import CliError, parse_sets
 
     fixed = parse_sets(args.set)
     try:

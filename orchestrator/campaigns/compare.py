@@ -3,11 +3,11 @@
 import csv
 from pathlib import Path
 
-from orchestrator.metrics import compute_metrics
-from orchestrator.plots import plot_runs
-from orchestrator.results import write_run_folder
-from orchestrator.scenario import load_scenario
-from orchestrator.simulation import simulate
+from orchestrator.core.metrics import compute_metrics
+from orchestrator.core.plots import plot_runs
+from orchestrator.core.results import write_run_folder
+from orchestrator.core.scenario import load_scenario
+from orchestrator.core.simulation import simulate
 
 TABLE_METRICS = ("max_abs_error_after_settle_deg", "max_abs_error_deg", "iae_deg_s", "rms_error_deg",
                  "settling_time_s", "max_abs_current", "current_total_variation_per_s")

@@ -3,7 +3,7 @@ from pathlib import Path
 
 from fmpy.validation import validate_fmu as fmpy_validate_fmu
 
-from orchestrator.system import Component, SystemConfigError
+from orchestrator.core.system import Component, SystemConfigError
 
 
 def model_description_problems(md) -> list:

@@ -8,7 +8,7 @@ from itertools import product
 
 import numpy as np
 
-from orchestrator.scenario import parse_assignment, parse_text_value
+from orchestrator.core.scenario import parse_assignment, parse_text_value
 
 DISTRIBUTIONS = ("uniform", "normal")
 _NUMBER = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"

@@ -1,4 +1,4 @@
-"""Campaigns on dask.distributed (orchestrator/campaign.py): sampling, reproducibility, faults, CLI.
+"""Campaigns on dask.distributed (orchestrator/campaigns/campaign.py): sampling, reproducibility, faults, CLI.
 
 Short runs (stop time 1 s of the step scenario) on 2 worker processes; one LocalCluster is
 shared through its scheduler address (the --scheduler path), one is started by the campaign.
@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import campaign
-from orchestrator.campaign import run_campaign
-from orchestrator.campaign_report import read_samples
-from orchestrator.metrics import METRIC_KEYS
-from orchestrator.sampling import CampaignError, generate_samples, make_definition, parse_grid, parse_vary
+from orchestrator.campaigns import campaign
+from orchestrator.campaigns.campaign import run_campaign
+from orchestrator.campaigns.campaign_report import read_samples
+from orchestrator.core.metrics import METRIC_KEYS
+from orchestrator.campaigns.sampling import CampaignError, generate_samples, make_definition, parse_grid, parse_vary
 from orchestrator.cli import main
 
 STOP = 1.0

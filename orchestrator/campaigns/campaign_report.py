@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.metrics import METRIC_KEYS
+from orchestrator.core.metrics import METRIC_KEYS
 
 STATUSES = ("ok", "failed", "incomplete")
 PRIMARY_METRIC = "max_abs_error_after_settle_deg"  # the "max error" of the plots and the worst case

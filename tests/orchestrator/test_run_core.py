@@ -6,18 +6,18 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.algorithm import run_fixed_step
-from orchestrator.monolithic import simulate_monolithic
-from orchestrator.scenario import ScenarioError, load_scenario, scenario_from_dict
-from orchestrator.simulation import RunError, simulate
-from orchestrator.system import Component, SystemConfigError, check_connections, default_connections
+from orchestrator.core.algorithm import run_fixed_step
+from orchestrator.core.monolithic import simulate_monolithic
+from orchestrator.core.scenario import ScenarioError, load_scenario, scenario_from_dict
+from orchestrator.core.simulation import RunError, simulate
+from orchestrator.core.system import Component, SystemConfigError, check_connections, default_connections
 
 
 @pytest.fixture(scope="module")
 def timing_fmus(tmp_path_factory):
     import sys
 
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent / "data"))
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1] / "data"))
     from timing_probe_slaves import SOURCES
 
     from fmu_build.builder import FmuRecipe, build_fmu
@@ -148,8 +148,8 @@ def test_mismatched_fmu_in_controller_slot_is_rejected(fmu_dir, scenarios_dir):
 
 
 def test_failure_mid_run_keeps_the_rows_and_is_marked_incomplete(fmu_dir, scenarios_dir, tmp_path):
-    from orchestrator.metrics import compute_metrics
-    from orchestrator.results import write_run_folder
+    from orchestrator.core.metrics import compute_metrics
+    from orchestrator.core.results import write_run_folder
 
     # The disturbance torque becomes NaN after 0.1 s: the plant must refuse it with fmi2Error.
     sc = load_scenario(scenarios_dir / "sine.toml")
@@ -164,8 +164,8 @@ def test_failure_mid_run_keeps_the_rows_and_is_marked_incomplete(fmu_dir, scenar
 
 
 def test_run_folder_contents(fmu_dir, scenarios_dir, tmp_path):
-    from orchestrator.metrics import compute_metrics
-    from orchestrator.results import write_run_folder
+    from orchestrator.core.metrics import compute_metrics
+    from orchestrator.core.results import write_run_folder
 
     run = simulate(scenarios_dir / "step.toml", stop_time=1.0, fmu_dir=fmu_dir)
     folder = write_run_folder(run, compute_metrics(run.result, 0.5), tmp_path / "step")
@@ -188,7 +188,7 @@ def test_run_folder_contents(fmu_dir, scenarios_dir, tmp_path):
 
 
 def test_metrics_by_hand():
-    from orchestrator.metrics import compute_metrics
+    from orchestrator.core.metrics import compute_metrics
 
     t = np.linspace(0.0, 1.0, 101)
     dtype = [(n, float) for n in ("time", "plant.theta", "trajectory.theta_ref", "controller.i_valve", "plant.p1", "plant.p2")]

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.scenario import ScenarioError
-from orchestrator.simulation import resolve_scenario, simulate
+from orchestrator.core.scenario import ScenarioError
+from orchestrator.core.simulation import resolve_scenario, simulate
 
 STOP = 2.0
 ENGINE_TOL = 1e-5  # rad
@@ -44,7 +44,7 @@ def scenario(fmu_dir, scenarios_dir):
 
 @pytest.fixture(scope="module")
 def ssp_file(scenario, tmp_path_factory):
-    from orchestrator.ssp import export_ssp
+    from orchestrator.exchange.ssp import export_ssp
 
     return export_ssp(scenario, tmp_path_factory.mktemp("ssp") / "sine.ssp")
 
@@ -85,7 +85,7 @@ def test_ssd_validates_against_ssp10_schema(ssp_file):
 
 
 def test_ssd_carries_every_scenario_value_typed(ssp_file, scenario):
-    from orchestrator.ssp import load_ssp_scenario
+    from orchestrator.core.ssp_scenario import load_ssp_scenario
 
     with zipfile.ZipFile(ssp_file) as archive:
         root = ET.fromstring(archive.read("SystemStructure.ssd"))
@@ -116,7 +116,7 @@ def test_cli_export_ssp_then_simulate(tmp_path, fmu_dir, scenarios_dir):
     out = tmp_path / "p.ssp"
     assert main(["export-ssp", str(scenarios_dir / "sine.toml"), "--fmu-dir", str(fmu_dir), "--stop-time", "0.1",
                  "--set", "plant.M=30", "--set", "trajectory.shape=step", "--out", str(out)]) == 0
-    from orchestrator.ssp import load_ssp_scenario
+    from orchestrator.core.ssp_scenario import load_ssp_scenario
 
     sc = load_ssp_scenario(out)
     assert sc.parameters["plant"]["M"] == 30.0 and sc.parameters["trajectory"]["shape"] == "step"
@@ -127,7 +127,7 @@ def test_cli_export_ssp_then_simulate(tmp_path, fmu_dir, scenarios_dir):
 def test_export_ssp_rejects_a_disturbance(scenario, tmp_path):
     import copy
 
-    from orchestrator.ssp import export_ssp
+    from orchestrator.exchange.ssp import export_ssp
 
     sc = copy.deepcopy(scenario)
     sc.disturbance.kind = "step"
@@ -217,7 +217,7 @@ def test_ecos_cli_runs_the_ssp(ssp_file, jacobi, tmp_path, scenario):
 @pytest.fixture(scope="module")
 def container_fmu(scenario, tmp_path_factory):
     _import_or_skip("fmu_manipulation_toolbox")
-    from orchestrator.container import export_fmu
+    from orchestrator.exchange.container import export_fmu
 
     return export_fmu(scenario, tmp_path_factory.mktemp("container") / "ClosedLoop.fmu")
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 from fmpy.util import write_csv
 
-from orchestrator.plots import plot_runs
-from orchestrator.simulation import SimulationRun, package_versions
+from orchestrator.core.plots import plot_runs
+from orchestrator.core.simulation import SimulationRun, package_versions
 
 
 def _json_safe(value):

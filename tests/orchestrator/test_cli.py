@@ -8,7 +8,7 @@ import pytest
 
 from orchestrator.cli import build_parser, main
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 @pytest.fixture(scope="module")

@@ -12,13 +12,14 @@ from pathlib import Path
 
 from fmpy.fmi1 import FMICallException
 
-from orchestrator.algorithm import run_fixed_step
-from orchestrator.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario
-from orchestrator.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
+from orchestrator.core.algorithm import run_fixed_step
+from orchestrator.core.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario
+from orchestrator.core.ssp_scenario import load_ssp_scenario
+from orchestrator.core.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
                                  default_connections)
 
 DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
-REPO_FMU_DIR = Path(__file__).resolve().parent.parent / "fmus"
+REPO_FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
 
 
 class RunError(RuntimeError):
@@ -60,8 +61,6 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     if isinstance(scenario, Scenario):
         sc = scenario
     elif str(scenario).endswith(".ssp"):
-        from orchestrator.ssp import load_ssp_scenario
-
         sc = load_ssp_scenario(scenario)
     else:
         sc = load_scenario(scenario)

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from orchestrator.recorder import Recorder
-from orchestrator.system import RealPort, checked_call
+from orchestrator.core.recorder import Recorder
+from orchestrator.core.system import RealPort, checked_call
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""SSP 1.0 packages of the closed loop: export (`hydroarm export-ssp`) and import (`hydroarm simulate X.ssp`).
+"""SSP 1.0 packages of the closed loop: export (`hydroarm export-ssp`); core/ssp_scenario.py reads them back
+(`hydroarm simulate X.ssp`).
 
 The package is a zip with SystemStructure.ssd and resources/<FMU files>. The .ssd holds:
 
@@ -19,38 +20,17 @@ Written with xml.etree (no maintained Python SSP writer fitted: see docs/interop
 namespace prefixes are the conventional ssd/ssc/ssv/osp because libcosim's parser (boost
 property_tree) matches the prefixed names literally.
 """
-import atexit
-import hashlib
 import math
-import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from orchestrator.scenario import COMPONENTS, Scenario, ScenarioError
-from orchestrator.simulation import load_system
-from orchestrator.system import Component, SystemConfigError
-
-SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
-SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
-SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
-OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-HYDROARM_NS = "https://hydroarm.invalid/SSP/RunAnnotation"
-OSP_ANNOTATION = "com.opensimulationplatform"
-HYDROARM_ANNOTATION = "org.hydroarm.run"
-PARAMETER_SET = "scenario"
-SSD_NAME = "SystemStructure.ssd"
-PREFIXES = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS, "osp": OSP_NS, "hydroarm": HYDROARM_NS}
-for _prefix, _uri in PREFIXES.items():
-    ET.register_namespace(_prefix, _uri)
-
-_EXTRACTED = {}  # sha256 of the .ssp -> folder it was extracted to (once per process)
-
-
-def _q(prefix: str, tag: str) -> str:
-    return f"{{{PREFIXES[prefix]}}}{tag}"
-
+from orchestrator.core.scenario import COMPONENTS, Scenario, ScenarioError
+from orchestrator.core.simulation import load_system
+from orchestrator.core.ssp_scenario import (HYDROARM_ANNOTATION, OSP_ANNOTATION, PARAMETER_SET, SSD_NAME,
+                                            qualified as _q)
+from orchestrator.core.system import Component, SystemConfigError
 
 def _fmt(x: float) -> str:
     return repr(float(x))
@@ -181,8 +161,8 @@ def export_ssp(sc: Scenario, out) -> Path:
 
 
 def export_ssp_command(args):
-    from orchestrator.cli import parse_sets
-    from orchestrator.simulation import resolve_scenario
+    from orchestrator.options import parse_sets
+    from orchestrator.core.simulation import resolve_scenario
 
     fmus = {"controller": args.controller, "plant": args.plant, "trajectory": args.trajectory_fmu}
     sc = resolve_scenario(args.scenario, fmus, parse_sets(args.set), args.algorithm, args.stop_time, args.fmu_dir)
@@ -190,153 +170,4 @@ def export_ssp_command(args):
     print(f"wrote {path} (step {sc.step} s, stop time {sc.stop_time} s; parameter set {PARAMETER_SET!r})")
 
 
-# ---------------------------------------------------------------------------------------- import
-
-def extracted_ssp(path) -> Path:
-    """The folder an .ssp is extracted to (once per process, keyed by its sha256)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"SSP file not found: {path}")
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    if digest not in _EXTRACTED:
-        folder = Path(tempfile.mkdtemp(prefix="hydroarm_ssp_"))
-        try:
-            with zipfile.ZipFile(path) as archive:
-                for member in archive.namelist():
-                    target = (folder / member).resolve()
-                    if folder.resolve() not in target.parents and target != folder.resolve():
-                        raise ScenarioError(f"{path}: unsafe member name {member!r}")
-                archive.extractall(folder)
-        except zipfile.BadZipFile:
-            shutil.rmtree(folder, ignore_errors=True)
-            raise ScenarioError(f"{path}: not an SSP package (not a zip file)") from None
-        _EXTRACTED[digest] = folder
-    return _EXTRACTED[digest]
-
-
-@atexit.register
-def _forget_extracted():
-    for folder in _EXTRACTED.values():
-        shutil.rmtree(folder, ignore_errors=True)
-    _EXTRACTED.clear()
-
-
-def _parse_value(node: ET.Element, where: str):
-    for child in node:
-        kind = child.tag.rpartition("}")[2]
-        text = child.get("value")
-        if text is None:
-            continue
-        if kind == "Real":
-            return float(text)
-        if kind == "Integer":
-            return int(text)
-        if kind == "Boolean":
-            return text.strip().lower() in ("true", "1")
-        if kind == "String":
-            return text
-        raise ScenarioError(f"{where}: parameter type {kind} is not supported")
-    raise ScenarioError(f"{where}: parameter without a value")
-
-
-def _parameter_set_values(pset: ET.Element, where: str) -> dict:
-    values = {}
-    params = pset.find(_q("ssv", "Parameters"))
-    for param in ([] if params is None else params.findall(_q("ssv", "Parameter"))):
-        name = param.get("name")
-        values[name] = _parse_value(param, f"{where}.{name}")
-    return values
-
-
-def load_ssp_scenario(path) -> Scenario:
-    """A Scenario from an SSP package: components named trajectory/controller/plant, their
-    parameter bindings (inline or .ssv, the set named 'scenario' or the first), the connections,
-    DefaultExperiment stop time and the step (hydroarm or OSP annotation, else the controller's
-    Tc binding, else the default)."""
-    path = Path(path)
-    folder = extracted_ssp(path)
-    ssd_path = folder / SSD_NAME
-    if not ssd_path.is_file():
-        raise ScenarioError(f"{path}: no {SSD_NAME} in the package")
-    try:
-        root = ET.parse(ssd_path).getroot()
-    except ET.ParseError as error:
-        raise ScenarioError(f"{path}: {SSD_NAME} is not valid XML: {error}") from None
-    if root.tag != _q("ssd", "SystemStructureDescription"):
-        raise ScenarioError(f"{path}: {SSD_NAME} is not an SSP 1.0 SystemStructureDescription")
-    sc = Scenario(name=root.get("name") or path.stem, source=str(path))
-    system = root.find(_q("ssd", "System"))
-    if system is None:
-        raise ScenarioError(f"{path}: no ssd:System")
-    found = {}
-    elements = system.find(_q("ssd", "Elements"))
-    for element in ([] if elements is None else elements.findall(_q("ssd", "Component"))):
-        found[element.get("name")] = element
-    missing = [c for c in COMPONENTS if c not in found]
-    if missing:
-        raise ScenarioError(f"{path}: the system must have components named {', '.join(COMPONENTS)}; "
-                            f"missing {', '.join(missing)} (found {', '.join(map(str, found)) or 'none'})")
-    extra = [name for name in found if name not in COMPONENTS]
-    if extra:
-        raise ScenarioError(f"{path}: unexpected component(s) {', '.join(extra)} (hydroarm runs exactly {', '.join(COMPONENTS)})")
-    for comp in COMPONENTS:
-        element = found[comp]
-        source = element.get("source", "")
-        fmu = (folder / source).resolve()
-        if not fmu.is_file():
-            raise ScenarioError(f"{path}: component {comp}: source {source!r} is not in the package")
-        sc.fmus[comp] = fmu
-        values, sets = {}, []
-        bindings = element.find(_q("ssd", "ParameterBindings"))
-        for binding in ([] if bindings is None else bindings.findall(_q("ssd", "ParameterBinding"))):
-            if binding.get("source"):
-                ssv = (ssd_path.parent / binding.get("source")).resolve()
-                if not ssv.is_file():
-                    raise ScenarioError(f"{path}: component {comp}: parameter file {binding.get('source')!r} is missing")
-                pset = ET.parse(ssv).getroot()
-            else:
-                holder = binding.find(_q("ssd", "ParameterValues"))
-                pset = None if holder is None else holder.find(_q("ssv", "ParameterSet"))
-            if pset is not None:
-                sets.append(pset)
-        chosen = [s for s in sets if s.get("name") == PARAMETER_SET] or sets[:1]
-        for pset in chosen:
-            values.update(_parameter_set_values(pset, f"{path}: {comp}"))
-        sc.parameters[comp] = values
-    conns = system.find(_q("ssd", "Connections"))
-    for conn in ([] if conns is None else conns.findall(_q("ssd", "Connection"))):
-        start, end = conn.get("startElement"), conn.get("endElement")
-        if start not in COMPONENTS or end not in COMPONENTS:
-            raise ScenarioError(f"{path}: connection {start}.{conn.get('startConnector')} -> "
-                                f"{end}.{conn.get('endConnector')} is not between two components")
-        if any(child.tag.rpartition("}")[2] not in ("Annotations", "ConnectionGeometry") for child in conn):
-            raise ScenarioError(f"{path}: connection {start}.{conn.get('startConnector')}: transformations are not supported")
-        sc.connections.append((f"{start}.{conn.get('startConnector')}", f"{end}.{conn.get('endConnector')}"))
-    step = None
-    experiment = root.find(_q("ssd", "DefaultExperiment"))
-    if experiment is not None:
-        start_time = float(experiment.get("startTime", "0"))
-        if start_time != 0.0:
-            raise ScenarioError(f"{path}: DefaultExperiment startTime {start_time} is not 0 (hydroarm runs start at 0)")
-        if experiment.get("stopTime"):
-            sc.stop_time = float(experiment.get("stopTime"))
-        run = experiment.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('hydroarm', 'Run')}")
-        if run is not None:
-            step = float(run.get("step")) if run.get("step") else None
-            sc.algorithm = run.get("algorithm", sc.algorithm)
-            sc.settle_time = float(run.get("settle_time", sc.settle_time))
-            sc.description = run.get("description", "")
-        fixed = experiment.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/{_q('osp', 'Algorithm')}/"
-                                f"{_q('osp', 'FixedStepAlgorithm')}")
-        if step is None and fixed is not None:
-            step = float(fixed.get("baseStepSize"))
-    if step is None and isinstance(sc.parameters["controller"].get("Tc"), float):
-        step = sc.parameters["controller"]["Tc"]
-    if step is not None:
-        sc.step = step
-    if sc.step > sc.stop_time:
-        raise ScenarioError(f"{path}: step {sc.step!r} s is longer than the stop time {sc.stop_time!r} s")
-    return sc
-
-
-__all__ = ["export_ssp", "export_ssp_command", "load_ssp_scenario", "build_ssd", "PARAMETER_SET"]
+__all__ = ["export_ssp", "export_ssp_command", "build_ssd"]

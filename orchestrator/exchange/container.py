@@ -19,9 +19,9 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from orchestrator.scenario import COMPONENTS, Scenario, ScenarioError
-from orchestrator.ssp import scenario_values, typed_value
-from orchestrator.simulation import load_system
+from orchestrator.core.scenario import COMPONENTS, Scenario, ScenarioError
+from orchestrator.exchange.ssp import scenario_values, typed_value
+from orchestrator.core.simulation import load_system
 
 # Embedded file names: the toolbox names the local copy of a linked output "<file stem, lowercased>.<port>",
 # which must not clash with the exposed outputs "<component>.<port>".
@@ -148,8 +148,8 @@ def _complete_model_description(fmu: Path, sc: Scenario, components: dict):
 
 
 def export_fmu_command(args):
-    from orchestrator.cli import CliError, parse_sets
-    from orchestrator.simulation import resolve_scenario
+    from orchestrator.options import CliError, parse_sets
+    from orchestrator.core.simulation import resolve_scenario
 
     fmus = {"controller": args.controller, "plant": args.plant, "trajectory": args.trajectory_fmu}
     sc = resolve_scenario(args.scenario, fmus, parse_sets(args.set), args.algorithm, args.stop_time, args.fmu_dir)

@@ -1,0 +1,1 @@
+"""Many runs: controller comparisons and Monte Carlo / grid campaigns on Dask."""

@@ -1,0 +1,1 @@
+"""Exchange with other engines: SSP packages, the single-FMU container, FMU validation."""
