@@ -11,13 +11,15 @@ Native layer protocol (fmu_build/native/fmi2_slave_layer.c, the FMU's linux64 bi
 calls the fmi2_* methods below, once per FMI call. Those that change something return the
 call's fmi2 status as an int: the worst status the slave logged during the call (log() keeps
 it in call_status), so an error report becomes fmi2Error without the layer reading the log.
-fmi2_get_real / fmi2_set_real take the value references as a tuple (the same tuple object for
-the same references: the layer caches them) and run a plan made once per tuple: one
-itemgetter over the values for outputs stored in self.values, one dict update for finite inputs.
+The Real values (the hot path) go through fmi2_real_reader / fmi2_real_writer: given a tuple of
+value references they return the function the layer then calls for every fmi2GetReal /
+fmi2SetReal of those references (the layer keeps them): one itemgetter over self.values for
+outputs kept there, one dict update for finite inputs.
 pythonfmu's own methods (do_step, get_real, set_real, ...) stay as they were, for pythonfmu's
 win64 binary.
 """
 import math
+from functools import partial
 from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement
 
@@ -34,11 +36,10 @@ _FMI_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 _OK, _ERROR = int(Fmi2Status.ok), int(Fmi2Status.error)
-_PLAN_CACHE_SIZE = 64  # distinct value-reference tuples remembered per direction
 
 
 def _value_getter(values: dict, name: str):
-    """The getter of a variable kept in values: fmi2_get_real reads such variables in one
+    """The getter of a variable kept in values: fmi2_real_reader reads such variables in one
     itemgetter call instead of calling this."""
     def get():
         return values[name]
@@ -79,7 +80,6 @@ class SpecSlave(Fmi2Slave):
                              if isinstance(var, Real) and self.specs[var.name].causality == "input"}
         # vr -> name of the Real variables whose getter only reads self.values.
         self._plain_reals = {vr: getattr(getter, "reads_value", None) for vr, getter in self._real_getters.items()}
-        self._get_plans, self._set_plans = {}, {}  # vr tuple -> plan, for fmi2_get_real / fmi2_set_real
 
     # --- FMI access to Reals: the hot path of every communication step ----------------------
     # pythonfmu's get_real/set_real check each variable's type on every call; these look the
@@ -138,40 +138,39 @@ class SpecSlave(Fmi2Slave):
             self.report_error(f"doStep at t = {current_time!r} s failed")
         return self.call_status
 
-    def fmi2_get_real(self, vrs):
-        plan = self._get_plans.get(vrs)
-        if plan is None:
-            plan = self._plan(self._get_plans, vrs, self._get_real_plan(vrs))
-        return plan()
-
-    def _get_real_plan(self, vrs):
+    def fmi2_real_reader(self, vrs):
+        """fn() -> the values of the Real variables vrs (a tuple of value references); the layer
+        asks once per tuple and then calls fn for every fmi2GetReal of those references."""
         getters = self._real_getters
         for vr in vrs:
             if vr not in getters:
                 raise TypeError(f"value reference {vr!r} is not a Real variable of {type(self).__name__}")
         names = [self._plain_reals[vr] for vr in vrs]
-        if vrs and all(names):
-            if len(names) == 1:
-                return lambda values=self.values, name=names[0]: (values[name],)
-            read = itemgetter(*names)
-            return lambda values=self.values: read(values)
+        if len(names) > 1 and all(names):
+            return partial(itemgetter(*names), self.values)  # no Python frame per call
         chosen = [getters[vr] for vr in vrs]
         return lambda: [get() for get in chosen]
 
-    def fmi2_set_real(self, vrs, values):
-        self.call_status = _OK
-        names = self._set_plans.get(vrs)
-        if names is None:
-            inputs = self._real_inputs
-            names = self._plan(self._set_plans, vrs, tuple(inputs[vr] for vr in vrs) if all(vr in inputs for vr in vrs) else ())
-        if names:
+    def fmi2_real_writer(self, vrs):
+        """fn(values) -> status, setting the Real variables vrs; made once per tuple, like the reader.
+        Finite values of inputs are stored in one dict update; anything else goes one by one
+        through set_real (which rejects a non-finite input, checks parameters, raises TypeError
+        for a reference that is not a settable Real)."""
+        inputs = self._real_inputs
+        one_by_one = partial(self._status_of, self.set_real, vrs)
+        if not vrs or not all(vr in inputs for vr in vrs):
+            return one_by_one
+        names, store, changed = tuple(inputs[vr] for vr in vrs), self.values, self.inputs_changed
+
+        def write(values):
             total = sum(values)
-            if total - total == 0.0:  # all finite (a NaN or an infinity makes this NaN)
-                self.values.update(zip(names, values))
-                self.inputs_changed()
-                return _OK
-        self.set_real(vrs, values)  # one by one: rejects what is not finite, parameters, bad references
-        return self.call_status
+            if total - total != 0.0:  # a NaN or an infinity among them (or an overflowing sum)
+                return one_by_one(values)
+            store.update(zip(names, values))
+            changed()
+            return _OK
+
+        return write
 
     def fmi2_set_integer(self, vrs, values):
         return self._status_of(self.set_integer, vrs, values)
@@ -188,12 +187,6 @@ class SpecSlave(Fmi2Slave):
     def fmi2_set_state(self, state):
         return self._status_of(self._set_fmu_state, state)
 
-    @staticmethod
-    def _plan(cache: dict, vrs, plan):
-        if len(cache) >= _PLAN_CACHE_SIZE:
-            cache.clear()
-        cache[vrs] = plan
-        return plan
 
     # --- variables -------------------------------------------------------------------------
     def _make_variable(self, spec: VariableSpec):

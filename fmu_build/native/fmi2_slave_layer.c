@@ -20,6 +20,10 @@
  * uses the slave's fmi2_* method if it has one, else pythonfmu's method of the same role:
  *   fmi2_* methods that change things (setup, initialization, doStep, terminate, set_*, set
  *   state) return the call's fmi2 status as an int (0 OK .. 3 Error); getters return a sequence.
+ *   The Real values, the hot path, go through two factories instead: fmi2_real_reader(vrs) and
+ *   fmi2_real_writer(vrs) return, once per value-reference tuple (cached here, see VrTuple),
+ *   a callable () -> values and a callable (values) -> status; each later fmi2GetReal /
+ *   fmi2SetReal of those references is then one call of it, with no lookup on the Python side.
  *   pythonfmu's methods return None (do_step: a bool); for them the layer keeps pythonfmu's
  *   convention and our old shim's rule: a message logged with status >= fmi2Error during the
  *   call makes it fmi2Error, do_step returning False without one is fmi2Discard.
@@ -242,11 +246,11 @@ static const struct {
     {"fmi2_exit_initialization_mode", "exit_initialization_mode", RESULT_STATUS},
     {"fmi2_do_step", "do_step", RESULT_STEP},
     {"fmi2_terminate", "terminate", RESULT_STATUS},
-    {"fmi2_get_real", "get_real", RESULT_VALUE},
+    {"fmi2_get_real", "get_real", RESULT_VALUE}, /* fmi2_real_reader first: see real_callable */
     {"fmi2_get_integer", "get_integer", RESULT_VALUE},
     {"fmi2_get_boolean", "get_boolean", RESULT_VALUE},
     {"fmi2_get_string", "get_string", RESULT_VALUE},
-    {"fmi2_set_real", "set_real", RESULT_STATUS},
+    {"fmi2_set_real", "set_real", RESULT_STATUS}, /* fmi2_real_writer first */
     {"fmi2_set_integer", "set_integer", RESULT_STATUS},
     {"fmi2_set_boolean", "set_boolean", RESULT_STATUS},
     {"fmi2_set_string", "set_string", RESULT_STATUS},
@@ -263,6 +267,8 @@ typedef struct {
     size_t n;
     fmi2ValueReference *vrs;
     PyObject *tuple;
+    PyObject *reader; /* from the slave's fmi2_real_reader(tuple): () -> values, or NULL */
+    PyObject *writer; /* from the slave's fmi2_real_writer(tuple): (values) -> status, or NULL */
 } VrTuple;
 
 #define INSTANCE_MAGIC 0x4c594532u /* "LYE2" */
@@ -285,6 +291,8 @@ typedef struct Instance {
     PyObject *log_queue;
     PyObject *methods[M_COUNT];
     int uses_protocol[M_COUNT];
+    PyObject *real_reader_factory; /* the slave's fmi2_real_reader, or NULL */
+    PyObject *real_writer_factory; /* the slave's fmi2_real_writer, or NULL */
     VrTuple vr_cache[VR_CACHE_SIZE];
     unsigned vr_cache_next;
     /* strings handed out by fmi2GetString, valid until the next call of it */
@@ -455,15 +463,15 @@ static fmi2Status drain_log_queue(Instance *s)
 /* ------------------------------------------------------------------------------------------ */
 /* The status of a finished call of method m: what the protocol method returned, or pythonfmu's
  * convention plus the logged-error rule. result is consumed unless keep_result. */
-static fmi2Status finish_call(Instance *s, int m, PyObject *result, const char *function)
+static fmi2Status finish_result(Instance *s, int m, PyObject *result, const char *function, int protocol)
 {
     fmi2Status logged = drain_log_queue(s);
     fmi2Status status = fmi2OK;
     if (result == NULL) {
-        log_python_exception(s, function, METHODS[m].protocol);
+        log_python_exception(s, function, protocol ? METHODS[m].protocol : METHODS[m].pythonfmu);
         return fmi2Error;
     }
-    if (s->uses_protocol[m] && METHODS[m].kind != RESULT_VALUE) {
+    if (protocol && METHODS[m].kind != RESULT_VALUE) {
         long code = result == py.None ? 0 : py.PyLong_AsLong(result);
         if (code == -1 && py.PyErr_Occurred() != NULL) {
             py.PyErr_Clear();
@@ -487,15 +495,27 @@ static fmi2Status finish_call(Instance *s, int m, PyObject *result, const char *
     return status;
 }
 
-/* A tuple of the value references (cached per instance: see VrTuple); borrowed, or NULL. */
-static PyObject *vr_tuple(Instance *s, const fmi2ValueReference vr[], size_t nvr)
+static fmi2Status finish_call(Instance *s, int m, PyObject *result, const char *function)
+{
+    return finish_result(s, m, result, function, s->uses_protocol[m]);
+}
+
+static void clear_vr_entry_callables(VrTuple *c)
+{
+    decref(c->reader);
+    decref(c->writer);
+    c->reader = c->writer = NULL;
+}
+
+/* The cache entry of these value references (see VrTuple), made if new; NULL on failure. */
+static VrTuple *vr_entry(Instance *s, const fmi2ValueReference vr[], size_t nvr)
 {
     unsigned i;
     VrTuple *slot;
     PyObject *tuple;
     for (i = 0; i < VR_CACHE_SIZE; ++i) {
         VrTuple *c = &s->vr_cache[i];
-        if (c->tuple != NULL && c->n == nvr && (nvr == 0 || memcmp(c->vrs, vr, nvr * sizeof *vr) == 0)) return c->tuple;
+        if (c->tuple != NULL && c->n == nvr && (nvr == 0 || memcmp(c->vrs, vr, nvr * sizeof *vr) == 0)) return c;
     }
     tuple = py.PyTuple_New((Py_ssize_t)nvr);
     if (tuple == NULL) return NULL;
@@ -508,6 +528,7 @@ static PyObject *vr_tuple(Instance *s, const fmi2ValueReference vr[], size_t nvr
     }
     slot = &s->vr_cache[s->vr_cache_next];
     s->vr_cache_next = (s->vr_cache_next + 1) % VR_CACHE_SIZE;
+    clear_vr_entry_callables(slot);
     decref(slot->tuple);
     free(slot->vrs);
     slot->vrs = malloc(nvr > 0 ? nvr * sizeof *vr : 1);
@@ -519,16 +540,28 @@ static PyObject *vr_tuple(Instance *s, const fmi2ValueReference vr[], size_t nvr
     if (nvr > 0) memcpy(slot->vrs, vr, nvr * sizeof *vr);
     slot->n = nvr;
     slot->tuple = tuple;
-    return tuple;
+    return slot;
+}
+
+static PyObject *vr_tuple(Instance *s, const fmi2ValueReference vr[], size_t nvr)
+{
+    VrTuple *entry = vr_entry(s, vr, nvr);
+    return entry != NULL ? entry->tuple : NULL;
 }
 
 static void clear_methods(Instance *s)
 {
     int m;
+    unsigned i;
     for (m = 0; m < M_COUNT; ++m) {
         decref(s->methods[m]);
         s->methods[m] = NULL;
     }
+    /* readers and writers belong to the slave object they were made by */
+    for (i = 0; i < VR_CACHE_SIZE; ++i) clear_vr_entry_callables(&s->vr_cache[i]);
+    decref(s->real_reader_factory);
+    decref(s->real_writer_factory);
+    s->real_reader_factory = s->real_writer_factory = NULL;
     decref(s->log_queue);
     s->log_queue = NULL;
 }
@@ -544,9 +577,26 @@ static int bind_methods(Instance *s)
         s->methods[m] = py.PyObject_GetAttrString(s->slave, name);
         if (s->methods[m] == NULL) return -1;
     }
+    if (py.PyObject_HasAttrString(s->slave, "fmi2_real_reader")) {
+        s->real_reader_factory = py.PyObject_GetAttrString(s->slave, "fmi2_real_reader");
+        if (s->real_reader_factory == NULL) return -1;
+    }
+    if (py.PyObject_HasAttrString(s->slave, "fmi2_real_writer")) {
+        s->real_writer_factory = py.PyObject_GetAttrString(s->slave, "fmi2_real_writer");
+        if (s->real_writer_factory == NULL) return -1;
+    }
     s->log_queue = py.PyObject_GetAttrString(s->slave, "log_queue");
     if (s->log_queue == NULL) return -1;
     return 0;
+}
+
+/* The reader (writer) of these value references, made once by the slave's factory: a callable
+ * the layer then calls with no Python-side lookup at all. Borrowed; NULL with an exception. */
+static PyObject *real_callable(Instance *s, VrTuple *entry, int writer)
+{
+    PyObject **slot = writer ? &entry->writer : &entry->reader;
+    if (*slot == NULL) *slot = call_python(writer ? s->real_writer_factory : s->real_reader_factory, &entry->tuple, 1);
+    return *slot;
 }
 
 /* A new slave object (pythonfmu's keyword arguments); 0, or -1 with a Python exception. */
@@ -843,7 +893,7 @@ LAYER_EXPORT void fmi2FreeInstance(fmi2Component c)
         clear_methods(s);
         decref(s->slave);
         decref(s->cls);
-        for (i = 0; i < VR_CACHE_SIZE; ++i) decref(s->vr_cache[i].tuple);
+        for (i = 0; i < VR_CACHE_SIZE; ++i) decref(s->vr_cache[i].tuple); /* readers: clear_methods */
         py.PyGILState_Release(gil);
     }
     for (i = 0; i < VR_CACHE_SIZE; ++i) free(s->vr_cache[i].vrs);
@@ -1040,19 +1090,29 @@ static int convert_string(Instance *s, PyObject *item, void *values, size_t i)
 static fmi2Status get_values(Instance *s, int m, const fmi2ValueReference vr[], size_t nvr, void *values,
                              ConvertItem convert, const char *function)
 {
-    PyObject *vrs = vr_tuple(s, vr, nvr);
-    PyObject *result;
+    VrTuple *entry = vr_entry(s, vr, nvr);
+    PyObject *result, *reader = NULL;
     Py_ssize_t n;
     int is_tuple = 1;
     size_t i;
-    if (vrs == NULL) {
+    if (entry == NULL) {
         log_python_exception(s, function, "building the value references");
         return fmi2Error;
     }
-    result = call_python(s->methods[m], &vrs, 1);
+    if (m == M_GET_REAL && s->real_reader_factory != NULL) {
+        reader = real_callable(s, entry, 0);
+        if (reader == NULL) {
+            drain_log_queue(s);
+            log_python_exception(s, function, "fmi2_real_reader");
+            return fmi2Error;
+        }
+        result = call_python(reader, NULL, 0);
+    } else {
+        result = call_python(s->methods[m], &entry->tuple, 1);
+    }
     drain_log_queue(s);
     if (result == NULL) {
-        log_python_exception(s, function, METHODS[m].protocol);
+        log_python_exception(s, function, reader != NULL ? "the real reader" : METHODS[m].pythonfmu);
         return fmi2Error;
     }
     n = py.PyTuple_Size(result);
@@ -1138,13 +1198,22 @@ static PyObject *make_string(const void *values, size_t i)
 static fmi2Status set_values(Instance *s, int m, const fmi2ValueReference vr[], size_t nvr, const void *values,
                              MakeItem make, const char *function)
 {
-    PyObject *args[2];
+    PyObject *args[2], *writer = NULL;
+    VrTuple *entry = vr_entry(s, vr, nvr);
     size_t i;
     fmi2Status status;
-    args[0] = vr_tuple(s, vr, nvr);
-    if (args[0] == NULL) {
+    if (entry == NULL) {
         log_python_exception(s, function, "building the value references");
         return fmi2Error;
+    }
+    args[0] = entry->tuple;
+    if (m == M_SET_REAL && s->real_writer_factory != NULL) {
+        writer = real_callable(s, entry, 1);
+        if (writer == NULL) {
+            drain_log_queue(s);
+            log_python_exception(s, function, "fmi2_real_writer");
+            return fmi2Error;
+        }
     }
     args[1] = py.PyTuple_New((Py_ssize_t)nvr);
     if (args[1] == NULL) {
@@ -1163,7 +1232,11 @@ static fmi2Status set_values(Instance *s, int m, const fmi2ValueReference vr[], 
             return fmi2Error;
         }
     }
-    status = finish_call(s, m, call_python(s->methods[m], args, 2), function);
+    if (writer != NULL) {
+        status = finish_result(s, m, call_python(writer, &args[1], 1), function, 1);
+    } else {
+        status = finish_call(s, m, call_python(s->methods[m], args, 2), function);
+    }
     decref(args[1]);
     return status;
 }

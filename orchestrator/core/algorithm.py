@@ -13,13 +13,14 @@ jacobi: at each t_k every component's outputs are read first, then every input i
 them, then all step: a value crosses a connection once per step, so the controller's output
 read at t_k was computed from the inputs of t_k-1 (one period of delay), as libcosim and Ecos do.
 """
+import ctypes
 from dataclasses import dataclass
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from orchestrator.core.recorder import Recorder
-from orchestrator.core.system import RealPort, checked_call
+from orchestrator.core.system import RealPort, StepCaller
 
 
 @dataclass
@@ -29,16 +30,14 @@ class RunOutcome:
     message: str = ""
 
 
-class _Link:
-    """Copies a group of source outputs into a group of target inputs (one component pair)."""
+def _feeder(outputs, source_index, target):
+    """fn() copying outputs[source_index] into target (a contiguous array) in one numpy call."""
+    take, index = np.take, np.asarray(source_index, dtype=np.intp)
 
-    def __init__(self, source_port, source_index, target_port, target_index):
-        # Index arrays (not lists): numpy copies through them in one call, as fast as one scalar.
-        self.source_port, self.source_index = source_port, np.asarray(source_index, dtype=np.intp)
-        self.target_port, self.target_index = target_port, np.asarray(target_index, dtype=np.intp)
+    def feed():
+        take(outputs, index, None, target, "clip")  # "clip": unbuffered; the indices are valid
 
-    def copy(self):
-        self.target_port.array[self.target_index] = self.source_port.array[self.source_index]
+    return feed
 
 
 def run_fixed_step(components: list, connections, stop_time: float, step: float,
@@ -53,29 +52,33 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     progress: None or a callable(k, n) called now and then.
     """
     by_name = {c.name: c for c in components}
-    out_ports = {c.name: RealPort(c, [v.name for v in c.outputs if v.type == "Real"]) for c in components}
+    # Every component's Real outputs live in one ctypes array (each output port reads into its
+    # slice): one numpy copy records a step, and one np.take feeds a component from any sources.
+    out_names = {c.name: [v.name for v in c.outputs if v.type == "Real"] for c in components}
+    outputs = (ctypes.c_double * sum(map(len, out_names.values())))()
+    outputs_array = np.ctypeslib.as_array(outputs)
+    out_ports, column_of, offset = {}, {}, 0
+    for c in components:
+        names = out_names[c.name]
+        view = (ctypes.c_double * len(names)).from_buffer(outputs, offset * ctypes.sizeof(ctypes.c_double))
+        out_ports[c.name] = RealPort(c, names, view)
+        column_of.update({f"{c.name}.{name}": offset + i for i, name in enumerate(names)})
+        offset += len(names)
+    # A component's inputs: the connected ones first (in connection order), then the driven ones.
     fed_names = {c.name: [] for c in components}
-    for _, target in connections:
+    sources = {c.name: [] for c in components}
+    for source, target in connections:
         comp, _, var = target.partition(".")
         fed_names[comp].append(var)
+        sources[comp].append(column_of[source])
     for comp, var, _ in input_drivers:
         fed_names[comp].append(var)
     in_ports = {name: RealPort(by_name[name], names) for name, names in fed_names.items() if names}
-    pairs = {}  # (source component, target component) -> ([source indices], [target indices])
-    for source, target in connections:
-        s_comp, _, s_var = source.partition(".")
-        t_comp, _, t_var = target.partition(".")
-        s_index, t_index = pairs.setdefault((s_comp, t_comp), ([], []))
-        s_index.append(out_ports[s_comp].names.index(s_var))
-        t_index.append(in_ports[t_comp].names.index(t_var))
-    links = {name: [] for name in by_name}
-    for (s_comp, t_comp), (s_index, t_index) in pairs.items():
-        links[t_comp].append(_Link(out_ports[s_comp], s_index, in_ports[t_comp], t_index))
+    feeders = {name: _feeder(outputs_array, sources[name], in_ports[name].array[: len(sources[name])])
+               for name in in_ports if sources[name]}
     drivers = [(in_ports[comp], in_ports[comp].names.index(var), fn) for comp, var, fn in input_drivers]
 
-    columns = []
-    for c in components:
-        columns += [f"{c.name}.{n}" for n in out_ports[c.name].names]
+    columns = [f"{c.name}.{name}" for c in components for name in out_names[c.name]]
     columns += [f"{comp}.{var}" for comp, var, _ in input_drivers]
     n = int(round((stop_time - start_time) / step))
     if n < 1 or abs(n * step - (stop_time - start_time)) > 1e-9 * max(1.0, stop_time):
@@ -83,39 +86,40 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     recorder = Recorder(columns, n + 1)
     gauss_seidel = algorithm == "gauss-seidel"
     # Gauss-Seidel reads a direct-feedthrough component's outputs again once its inputs are set.
-    order = [(c, out_ports[c.name], in_ports.get(c.name), links[c.name], gauss_seidel and c.direct_feedthrough)
-             for c in components]
+    order = [(c, out_ports[c.name], gauss_seidel and c.direct_feedthrough) for c in components]
     # The read at the top of the step is needed only for outputs that something uses before the
     # reread: an earlier component in the order (or the component itself) fed by them. Skipping
     # the others saves, for the controller, a second evaluation of its law per step.
-    early_reads = []
-    for position, (c, out_port, _, _, reread) in enumerate(order):
+    actions = []  # the calls of one communication point, in order
+    for position, (c, out_port, reread) in enumerate(order):
         earlier = {other.name for other in components[: position + 1]}
         consumers = {target.partition(".")[0] for source, target in connections if source.partition(".")[0] == c.name}
         if not reread or consumers & earlier:
-            early_reads.append(out_port)
-    do_steps = [checked_call(c.slave, "fmi2DoStep") for c in components]
-    recorded = [out_ports[c.name].array for c in components]
+            actions.append(out_port.read)
+    for c, out_port, reread in order:
+        if c.name in in_ports:
+            if c.name in feeders:
+                actions.append(feeders[c.name])
+            actions.append(in_ports[c.name].write)
+        if reread:
+            actions.append(out_port.read)
+    stepper = StepCaller(components, step)
+    record = recorder.record
     k = 0
     try:
         for k in range(n + 1):
             t = start_time + k * step
             for port, index, fn in drivers:
                 port.array[index] = fn(t)
-            for out_port in early_reads:
-                out_port.read()
-            for _, out_port, in_port, comp_links, reread in order:
-                if in_port is not None:
-                    for link in comp_links:
-                        link.copy()
-                    in_port.write()
-                if reread:
-                    out_port.read()
-            recorder.record(k, t, *recorded, [port.array[index] for port, index, _ in drivers])
+            for action in actions:
+                action()
+            if drivers:
+                record(k, t, outputs_array, [port.array[index] for port, index, _ in drivers])
+            else:
+                record(k, t, outputs_array)
             if k == n:
                 break
-            for do_step in do_steps:
-                do_step(t, step, 1)
+            stepper.step_all(t)
             if progress is not None and k % 50 == 0:
                 progress(k, n)
     except FMICallException as error:

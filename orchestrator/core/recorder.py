@@ -13,11 +13,14 @@ class Recorder:
         """Row k: time t (s), then the blocks of values in column order."""
         row = self.rows[k]
         row[0] = t
-        start = 1
-        for block in blocks:
-            end = start + len(block)
-            row[start:end] = block
-            start = end
+        if len(blocks) == 1:  # the stepping loop's case: every value in one array
+            row[1:] = blocks[0]
+        else:
+            start = 1
+            for block in blocks:
+                end = start + len(block)
+                row[start:end] = block
+                start = end
         self.count = k + 1
 
     def result(self) -> np.ndarray:

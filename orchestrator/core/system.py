@@ -170,41 +170,71 @@ class Component:
             self.slave = None
 
 
-def checked_call(slave, name: str):
-    """fn(*args) calling the FMU's C function `name` directly, raising FMICallException on a
-    status worse than fmi2Warning; skips fmpy's per-call Python wrapper in the stepping loop."""
-    raw = slave._functions[name]
-    handle = slave.component
-
-    def call(*args):
-        status = raw(handle, *args)
-        if status > 1:
-            raise FMICallException(function=name, status=status)
-
-    return call
+def unconverted_function(slave, name: str):
+    """The FMU's C function `name` with no ctypes argument conversion (argtypes None, restype
+    int): the caller passes ctypes objects of exactly the C types. fmpy's prototyped function
+    converts every argument on every call, about 0.5 us of a 0.9 us call on the benchmark
+    machine (docs/performance.md). A new function object: fmpy's own stays as it is."""
+    function = slave.dll[name]
+    function.restype = ctypes.c_int
+    return function
 
 
 class RealPort:
     """Preallocated ctypes buffers for reading or writing a fixed list of Real variables fast
-    (the component must be instantiated)."""
+    (the component must be instantiated). `buffer` (optional) is where the values live, e.g. a
+    slice of a larger ctypes array that the master records in one copy."""
 
-    def __init__(self, component: Component, names):
+    def __init__(self, component: Component, names, buffer=None):
         self.component = component
         self.names = list(names)
         n = len(self.names)
         self.vrs = (ctypes.c_uint * n)(*[component.variable(name).valueReference for name in self.names])
-        self.buffer = (ctypes.c_double * n)()
+        self.buffer = buffer if buffer is not None else (ctypes.c_double * n)()
+        if len(self.buffer) != n:
+            raise ValueError(f"RealPort of {n} variables given a buffer of {len(self.buffer)}")
         self.array = np.ctypeslib.as_array(self.buffer)
         self.n = n
-        self._get = checked_call(component.slave, "fmi2GetReal")
-        self._set = checked_call(component.slave, "fmi2SetReal")
+        # read / write are closures over their arguments: the stepping loop calls them 5 times a step.
+        get = unconverted_function(component.slave, "fmi2GetReal")
+        put = unconverted_function(component.slave, "fmi2SetReal")
+        handle, vrs, count, buffer, array = ctypes.c_void_p(component.slave.component), self.vrs, ctypes.c_size_t(n), self.buffer, self.array
 
-    def read(self):
-        self._get(self.vrs, self.n, self.buffer)
-        return self.array
+        def read():
+            """fmi2GetReal into the buffer; returns the array; FMICallException if worse than fmi2Warning."""
+            status = get(handle, vrs, count, buffer)
+            if status > 1:
+                raise FMICallException(function="fmi2GetReal", status=status)
+            return array
 
-    def write(self):
-        self._set(self.vrs, self.n, self.buffer)
+        def write():
+            """fmi2SetReal from the buffer; FMICallException if worse than fmi2Warning."""
+            status = put(handle, vrs, count, buffer)
+            if status > 1:
+                raise FMICallException(function="fmi2SetReal", status=status)
+
+        self.read, self.write = read, write
+
+
+class StepCaller:
+    """fmi2DoStep of several components from one communication point t over one step h,
+    with the arguments built once (see unconverted_function)."""
+
+    def __init__(self, components, step: float):
+        self._calls = [(unconverted_function(c.slave, "fmi2DoStep"), ctypes.c_void_p(c.slave.component))
+                       for c in components]
+        self._time = ctypes.c_double()
+        self._step = ctypes.c_double(step)
+        self._no_set_state_prior = ctypes.c_int(1)  # fmi2True: the master never rolls back
+
+    def step_all(self, t: float) -> None:
+        """Raises FMICallException on a status worse than fmi2Warning."""
+        time, step, flag = self._time, self._step, self._no_set_state_prior
+        time.value = t
+        for do_step, handle in self._calls:
+            status = do_step(handle, time, step, flag)
+            if status > 1:
+                raise FMICallException(function="fmi2DoStep", status=status)
 
 
 def default_connections(components: dict, explicit) -> list:
