@@ -100,8 +100,11 @@ class SpecSlave(Fmi2Slave):
                 store[name] = value
                 continue
             setter = setters.get(vr)
-            if setter is None:
-                super().set_real([vr], [value])  # pythonfmu's error for a reference that is not a settable Real
+            if setter is None and vr in self._real_getters:
+                name = self.vars[vr].name
+                self.report_error(f"{name} is an {self.specs[name].causality}: it cannot be set ({value!r} rejected)")
+            elif setter is None:
+                super().set_real([vr], [value])  # pythonfmu's TypeError for a reference that is not a Real
             else:
                 setter(value)  # parameters, and inputs to reject: set_value says why
         self.inputs_changed()

@@ -395,3 +395,315 @@ def test_c_host_steps_the_real_hydraulic_arm(fmu_dir, tmp_path):
                              start_values={"M": 30.0, "i_valve": 5.0}, output=["theta"])
     assert float(r["fmu0 y"]) == pytest.approx(reference["theta"][-1], abs=1e-12)
     assert r["fmu0 terminate"] == "0" and "done" in p.stdout
+
+
+# --------------------------------------------------------------------------- every status path
+# tests/data/layer_probe_slave.py: plain pythonfmu methods, so the layer's compatibility rules.
+PROBE_ID = "LayerProbe"
+VR_X, VR_MODE = 0, 1
+OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
+
+
+@pytest.fixture(scope="module")
+def probe_dir(tmp_path_factory) -> Path:
+    if _cc() is None:
+        pytest.skip("no C compiler (cc / $CC) available to build the native layer")
+    fmu = _build_probe(tmp_path_factory.mktemp("layer_probe"), DATA / "layer_probe_slave.py")
+    assert install_native_shim(fmu, PROBE_ID) is True
+    return _extract(fmu, tmp_path_factory.mktemp("layer_probe_x"))
+
+
+class RawSlave:
+    """An instance of an FMU's binary called through ctypes with the statuses returned, not raised,
+    and every logged message kept as (status, category, text)."""
+
+    def __init__(self, unzipdir: Path, model_id: str, name: str, logging_on: bool = False):
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.logging import addLoggerProxy
+
+        self.messages: list[tuple[int, str, str]] = []
+
+        def logger(env, instance, status, category, message):
+            self.messages.append((status, category.decode(), message.decode("utf-8", "replace")))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(cb))
+        self._callbacks = cb
+        self.fmu = FMU2Slave(guid=_guid(unzipdir), unzipDirectory=str(unzipdir), modelIdentifier=model_id, instanceName=name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        self.c = ctypes.c_void_p(self.fmu.component)
+
+    def __call__(self, function: str, *args) -> int:
+        f = self.fmu.dll[function]  # unprototyped: the arguments are ctypes objects
+        f.restype = ctypes.c_int
+        return f(self.c, *args)
+
+    def start(self):
+        assert self("fmi2SetupExperiment", 0, ctypes.c_double(0.0), ctypes.c_double(0.0), 0, ctypes.c_double(0.0)) == OK
+        assert self("fmi2EnterInitializationMode") == OK
+        assert self("fmi2ExitInitializationMode") == OK
+
+    def step(self, t: float, h: float = 0.1) -> int:
+        return self("fmi2DoStep", ctypes.c_double(t), ctypes.c_double(h), 1)
+
+    def set_mode(self, mode: int) -> int:
+        return self("fmi2SetInteger", (ctypes.c_uint * 1)(VR_MODE), ctypes.c_size_t(1), (ctypes.c_int * 1)(mode))
+
+    def get_x(self):
+        value = (ctypes.c_double * 1)()
+        status = self("fmi2GetReal", (ctypes.c_uint * 1)(VR_X), ctypes.c_size_t(1), value)
+        return status, value[0]
+
+    def set_debug_logging(self, on: bool, *categories: str) -> int:
+        array = (ctypes.c_char_p * max(1, len(categories)))(*[c.encode() for c in categories])
+        return self("fmi2SetDebugLogging", int(on), ctypes.c_size_t(len(categories)), array)
+
+    def take_messages(self):
+        out, self.messages[:] = list(self.messages), []
+        return out
+
+    def free(self):
+        self.fmu.freeInstance()
+
+
+@pytest.fixture
+def probe(probe_dir, request):
+    slave = RawSlave(probe_dir, PROBE_ID, request.node.name[:40])
+    slave.start()
+    yield slave
+    slave.free()
+
+
+def test_ok_step_and_last_successful_time(probe):
+    assert probe.step(0.0) == OK and probe.step(0.1) == OK
+    assert probe.get_x() == (OK, pytest.approx(0.2))
+    status, t = ctypes.c_int(-1), ctypes.c_double()
+    assert probe("fmi2GetStatus", 0, ctypes.byref(status)) == OK and status.value == OK  # fmi2DoStepStatus
+    assert probe("fmi2GetRealStatus", 2, ctypes.byref(t)) == OK and t.value == pytest.approx(0.2)  # fmi2LastSuccessfulTime
+    terminated = ctypes.c_int(-1)
+    assert probe("fmi2GetBooleanStatus", 3, ctypes.byref(terminated)) == OK and terminated.value == 0
+
+
+def test_logging_categories(probe):
+    """loggingOn=False: errors only; then all, one category, logAll, an unknown one, off."""
+    probe.step(0.0)
+    assert probe.take_messages() == []  # info and warning filtered, no error
+    assert probe.set_debug_logging(True) == OK
+    probe.step(0.1)
+    assert [(s, c) for s, c, _ in probe.take_messages()] == [(OK, "logAll"), (WARNING, "logStatusWarning")]
+    assert probe.set_debug_logging(True, "logStatusWarning") == OK
+    probe.step(0.2)
+    assert [(s, c) for s, c, _ in probe.take_messages()] == [(WARNING, "logStatusWarning")]
+    assert probe.set_debug_logging(True, "logAll") == OK
+    probe.step(0.3)
+    assert len(probe.take_messages()) == 2
+    # a category the FMU does not declare: fmi2Warning, said so, and ignored
+    assert probe.set_debug_logging(True, "noSuchCategory") == WARNING
+    assert probe.take_messages() == [(WARNING, "logStatusWarning", "fmi2SetDebugLogging: unknown log category 'noSuchCategory' ignored")]
+    probe.step(0.4)
+    assert probe.take_messages() == []
+    # off: an error still reaches the host
+    assert probe.set_debug_logging(False) == OK
+    assert probe.set_mode(3) == OK
+    assert probe.step(0.5) == ERROR
+    assert probe.take_messages() == [(ERROR, "logStatusError", "probe error at t=0.5")]
+
+
+def test_logged_error_is_fmi2error(probe):
+    assert probe.set_mode(3) == OK
+    assert probe.step(0.0) == ERROR
+    status = ctypes.c_int(-1)
+    assert probe("fmi2GetStatus", 0, ctypes.byref(status)) == OK and status.value == ERROR
+
+
+def test_false_without_error_is_discard_and_terminated(probe):
+    assert probe.set_mode(2) == OK
+    assert probe.step(0.0) == DISCARD
+    terminated, t = ctypes.c_int(-1), ctypes.c_double(-1.0)
+    assert probe("fmi2GetBooleanStatus", 3, ctypes.byref(terminated)) == OK and terminated.value == 1
+    assert probe("fmi2GetRealStatus", 2, ctypes.byref(t)) == OK and t.value == 0.0
+
+
+def test_exception_is_fmi2error_with_its_text_and_the_instance_goes_on(probe):
+    assert probe.set_mode(1) == OK
+    assert probe.step(0.0) == ERROR
+    (status, category, text), = probe.take_messages()
+    assert (status, category) == (ERROR, "logStatusError")
+    assert text.startswith("fmi2DoStep: do_step raised Traceback") and "ZeroDivisionError: probe failure at t=0.0" in text
+    assert probe.set_mode(0) == OK and probe.step(0.0) == OK
+
+
+def test_bad_value_reference_is_fmi2error(probe):
+    value = (ctypes.c_double * 1)()
+    assert probe("fmi2GetReal", (ctypes.c_uint * 1)(99), ctypes.c_size_t(1), value) == ERROR
+    assert "KeyError: 99" in probe.take_messages()[-1][2]
+    assert probe("fmi2GetReal", None, ctypes.c_size_t(1), value) == ERROR  # NULL array
+    assert probe.take_messages()[-1][2] == "fmi2GetReal: NULL array for 1 value references"
+
+
+def test_unsupported_functions_and_status_kinds(probe):
+    nothing = ctypes.c_size_t(0)
+    calls = {"fmi2GetDirectionalDerivative": (None, nothing, None, nothing, None, None),
+             "fmi2SetRealInputDerivatives": (None, nothing, None, None),
+             "fmi2GetRealOutputDerivatives": (None, nothing, None, None),
+             "fmi2CancelStep": ()}
+    for function, args in calls.items():
+        assert probe(function, *args) == ERROR, function
+        assert f"{function} is not supported" in probe.take_messages()[-1][2]
+    value = ctypes.c_int()
+    assert probe("fmi2GetIntegerStatus", 0, ctypes.byref(value)) == DISCARD
+    assert probe("fmi2GetStatus", 1, ctypes.byref(value)) == DISCARD  # fmi2PendingStatus: never pending
+    text = ctypes.c_char_p()
+    assert probe("fmi2GetStringStatus", 1, ctypes.byref(text)) == DISCARD
+
+
+def test_state_get_set_serialize_and_bad_state(probe):
+    state = ctypes.c_void_p()
+    probe.step(0.0)
+    assert probe("fmi2GetFMUstate", ctypes.byref(state)) == OK and state.value
+    probe.step(0.1)
+    assert probe("fmi2SetFMUstate", state) == OK and probe.get_x() == (OK, 0.1)
+    probe.step(0.1)
+    again = state.value
+    assert probe("fmi2GetFMUstate", ctypes.byref(state)) == OK and state.value == again  # overwritten in place
+    size = ctypes.c_size_t()
+    assert probe("fmi2SerializedFMUstateSize", state, ctypes.byref(size)) == OK and size.value > 0
+    blob = (ctypes.c_char * size.value)()
+    assert probe("fmi2SerializeFMUstate", state, blob, ctypes.c_size_t(size.value - 1)) == ERROR  # too small
+    assert probe("fmi2SerializeFMUstate", state, blob, size) == OK
+    copy = ctypes.c_void_p()
+    assert probe("fmi2DeSerializeFMUstate", blob, size, ctypes.byref(copy)) == OK
+    probe.step(0.2)
+    assert probe("fmi2SetFMUstate", copy) == OK and probe.get_x() == (OK, 0.2)
+    assert probe("fmi2DeSerializeFMUstate", b"not json", ctypes.c_size_t(8), ctypes.byref(ctypes.c_void_p())) == ERROR
+    not_a_state = ctypes.create_string_buffer(64)
+    assert probe("fmi2SetFMUstate", not_a_state) == ERROR
+    assert probe.take_messages()[-1][2] == "fmi2SetFMUstate: not an FMU state of this FMU"
+    for s in (state, copy):
+        assert probe("fmi2FreeFMUstate", ctypes.byref(s)) == OK and s.value is None
+    assert probe("fmi2FreeFMUstate", ctypes.byref(ctypes.c_void_p())) == OK  # NULL: nothing to do
+
+
+def test_failed_reset_leaves_the_instance_unusable_until_a_good_reset(probe, monkeypatch):
+    monkeypatch.setenv("LAYER_PROBE_REFUSE", "1")
+    assert probe("fmi2Reset") == ERROR
+    assert "LayerProbe refuses to be constructed" in probe.take_messages()[-1][2]
+    assert probe.step(0.0) == ERROR
+    assert probe.take_messages()[-1][2].startswith("fmi2DoStep refused: fmi2Reset failed")
+    monkeypatch.delenv("LAYER_PROBE_REFUSE")
+    assert probe("fmi2Reset") == OK
+    probe.start()
+    assert probe.step(0.0) == OK and probe.get_x() == (OK, pytest.approx(0.1))
+
+
+def test_instantiate_failures_are_null_with_a_reason(c_host, probe_dir, tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(probe_dir, broken)
+    so = broken / "binaries/linux64" / f"{PROBE_ID}.so"
+    (broken / "resources" / "slavemodule.txt").write_text("no_such_module_anywhere\n")
+    p = _run_host(c_host, [(so, broken / "resources", _guid(broken), 1, 1, 1, 0.1)], tmp_path)
+    assert p.returncode == 4 and "fmu0 instantiate=NULL" in p.stdout, p.stdout + p.stderr
+    assert ("msg=fmi2Instantiate: import no_such_module_anywhere raised ModuleNotFoundError: "
+            "No module named 'no_such_module_anywhere'") in p.stdout
+    (broken / "resources" / "slavemodule.txt").write_text("layer_probe_slave\n")
+    renamed = so.with_name("NoSuchClass.so")
+    so.rename(renamed)
+    p = _run_host(c_host, [(renamed, broken / "resources", _guid(broken), 1, 1, 1, 0.1)], tmp_path)
+    assert p.returncode == 4, p.stdout + p.stderr
+    assert "has no class NoSuchClass (the model identifier)" in p.stdout
+    p = _run_host(c_host, [(renamed, tmp_path / "nowhere", _guid(broken), 1, 1, 1, 0.1)], tmp_path)
+    assert p.returncode == 4 and "cannot read the slave module's name from" in p.stdout, p.stdout
+
+
+def test_c_host_sees_fatal_once_the_host_finalized_python(c_host, shim_dir, tmp_path):
+    """fmi2Fatal is for a broken interpreter only: the host finalizes Python, the next call says so."""
+    so = shim_dir / "binaries/linux64" / f"{MODEL_ID}.so"
+    env = _clean_env(tmp_path)
+    env["HOST_FINALIZE_PYTHON_AFTER_INIT"] = "1"
+    p = subprocess.run([str(c_host), str(so), str(shim_dir / "resources"), _guid(shim_dir), "1", "1", "2", "0.1"],
+                       capture_output=True, text=True, env=env, timeout=60)
+    assert p.returncode == 0, p.stdout + p.stderr
+    r = _parse_host(p.stdout)
+    assert r["host finalizePython"] == "ok"
+    assert r["fmu0 doStep[0]"] == "4"
+    assert "status=4 category=logStatusFatal msg=fmi2DoStep: the Python interpreter of this process is no longer running" in p.stdout
+
+
+# --------------------------------------------------------------------------- our slaves' protocol
+# tests/data/spec_probe_slave.py is a SpecSlave: the fmi2_* calls return the status themselves.
+@pytest.fixture(scope="module")
+def spec_probe_dir(tmp_path_factory) -> Path:
+    if _cc() is None:
+        pytest.skip("no C compiler (cc / $CC) available to build the native layer")
+    fmu = _build_probe(tmp_path_factory.mktemp("spec_probe"), DATA / "spec_probe_slave.py",
+                       project_files=[REPO / "slave_support"])
+    assert install_native_shim(fmu, "SpecProbe") is True
+    return _extract(fmu, tmp_path_factory.mktemp("spec_probe_x"))
+
+
+@pytest.fixture
+def spec_probe(spec_probe_dir, request):
+    slave = RawSlave(spec_probe_dir, "SpecProbe", request.node.name[:40], logging_on=True)
+    slave.start()
+    vr = {v.name: v.valueReference for v in __import__("fmpy").read_model_description(str(spec_probe_dir)).modelVariables}
+    slave.vr = vr
+    yield slave
+    slave.free()
+
+
+def _set_real(slave, names, values):
+    n = len(names)
+    return slave("fmi2SetReal", (ctypes.c_uint * n)(*[slave.vr[x] for x in names]), ctypes.c_size_t(n),
+                 (ctypes.c_double * n)(*values))
+
+
+def _get_real(slave, names):
+    n = len(names)
+    out = (ctypes.c_double * n)()
+    status = slave("fmi2GetReal", (ctypes.c_uint * n)(*[slave.vr[x] for x in names]), ctypes.c_size_t(n), out)
+    return status, list(out)
+
+
+def test_protocol_ok_and_warning(spec_probe):
+    assert _set_real(spec_probe, ["u"], [2.0]) == OK
+    assert spec_probe.step(0.0) == OK
+    assert _get_real(spec_probe, ["y", "u"]) == (OK, [0.2, 2.0])
+    assert _set_real(spec_probe, ["u"], [20.0]) == OK
+    assert spec_probe.step(0.1) == WARNING  # the slave logged a warning: the call says so
+    assert (WARNING, "logStatusWarning", "u = 20.0 is large") in spec_probe.take_messages()
+
+
+@pytest.mark.parametrize("names,values,expected", [
+    (["u"], [math.nan], "input u = nan rejected: must be finite; keeping 0.0"),
+    (["y"], [1.0], "y is an output: it cannot be set (1.0 rejected)"),
+])
+def test_protocol_bad_set_is_fmi2error_naming_the_variable(spec_probe, names, values, expected):
+    assert _set_real(spec_probe, names, values) == ERROR
+    assert (ERROR, "logStatusError", expected) in spec_probe.take_messages()
+    assert _get_real(spec_probe, ["u", "y"]) == (OK, [0.0, 0.0])  # old values kept
+
+
+def test_protocol_fixed_parameter_after_initialization(spec_probe):
+    assert _set_real(spec_probe, ["k"], [2.0]) == ERROR
+    assert spec_probe.take_messages()[-1] == (ERROR, "logStatusError", "parameter k is fixed after initialization; 2.0 rejected")
+
+
+def test_protocol_bad_value_reference(spec_probe):
+    out = (ctypes.c_double * 1)()
+    assert spec_probe("fmi2GetReal", (ctypes.c_uint * 1)(77), ctypes.c_size_t(1), out) == ERROR
+    assert "TypeError: value reference 77 is not a Real variable of SpecProbe" in spec_probe.take_messages()[-1][2]
+
+
+def test_protocol_step_failures(spec_probe):
+    assert _set_real(spec_probe, ["u"], [-20.0]) == OK
+    assert spec_probe.step(0.0) == ERROR  # step returned False without a message: the adapter says so
+    assert spec_probe.take_messages()[-1] == (ERROR, "logStatusError", "doStep at t = 0.0 s failed")
+    assert _set_real(spec_probe, ["u"], [-5.0]) == OK
+    assert spec_probe.step(0.0) == ERROR  # an exception: its text
+    assert "ZeroDivisionError: division by zero" in spec_probe.take_messages()[-1][2]
+    assert _set_real(spec_probe, ["u"], [1.0]) == OK and spec_probe.step(0.0) == OK

@@ -10,7 +10,8 @@
  * (value reference 2, set before initialisation); y (value reference 1) is
  * printed.  If a doStep returns fmi2Error or worse, fmi2Reset is called and
  * the instance is re-initialised with u=0 and stepped once to prove it is
- * still usable.  All output is "key=value" lines; exit code 0 means the host
+ * still usable.  HOST_FINALIZE_PYTHON_AFTER_INIT=1 makes the host finalize the Python
+ * interpreter after initialisation.  All output is "key=value" lines; exit code 0 means the host
  * itself ran to completion (statuses are printed, not judged).
  */
 #include <dlfcn.h>
@@ -191,6 +192,20 @@ int main(int argc, char** argv)
         }
         printf("fmu%d instantiate=ok\n", i);
         init(f, f->k, f->u);
+    }
+    /* HOST_FINALIZE_PYTHON_AFTER_INIT=1: the host ends the interpreter the FMUs run in (as a
+       host that embeds Python itself might); every later call must then say fmi2Fatal. */
+    if (getenv("HOST_FINALIZE_PYTHON_AFTER_INIT") != NULL) {
+        int (*gil_ensure)(void);
+        int (*finalize)(void);
+        *(void**)(&gil_ensure) = dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+        *(void**)(&finalize) = dlsym(RTLD_DEFAULT, "Py_FinalizeEx");
+        if (gil_ensure == NULL || finalize == NULL) {
+            printf("host finalizePython=no Python in the process\n");
+        } else {
+            gil_ensure();
+            printf("host finalizePython=%s\n", finalize() == 0 ? "ok" : "failed");
+        }
     }
     for (step = 0; step < maxsteps; ++step) {
         for (i = 0; i < n; ++i) {
