@@ -3,9 +3,10 @@
 pythonfmu 0.7.0's Linux binary does not link libpython, so C/C++ importers that
 dlopen the FMU with RTLD_LOCAL fail with ``undefined symbol: _Py_NoneStruct``.
 :func:`install_native_shim` replaces ``binaries/linux64/<id>.so`` with a
-compiled copy of ``native/fmi2_python_shim.c`` (which loads libpython with
-RTLD_GLOBAL on demand and forwards every FMI call) and keeps pythonfmu's
-original library as ``binaries/linux64/<id>_pythonfmu.so``.
+compiled copy of ``native/fmi2_python_shim.c`` (which finds a CPython at run time
+with ``native/python_runtime.c``, loads it with RTLD_GLOBAL on demand and forwards
+every FMI call) and keeps pythonfmu's original library as
+``binaries/linux64/<id>_pythonfmu.so``.
 
 The shim also maps "fmi2Error logged during a call" to an ``fmi2Error`` return
 status, because pythonfmu itself can only return OK / Discard / Fatal.
@@ -25,7 +26,10 @@ from pathlib import Path
 
 __all__ = ["find_libpython", "install_native_shim", "compile_shim", "SHIM_SOURCE", "INNER_SUFFIX"]
 
-SHIM_SOURCE = Path(__file__).parent / "native" / "fmi2_python_shim.c"
+NATIVE_DIR = Path(__file__).parent / "native"
+SHIM_SOURCE = NATIVE_DIR / "fmi2_python_shim.c"
+# Finds, loads and initialises a CPython at run time; shared with every native FMI layer of ours.
+PYTHON_RUNTIME_SOURCES = (NATIVE_DIR / "python_runtime.c", NATIVE_DIR / "python_runtime.h")
 INNER_SUFFIX = "_pythonfmu.so"
 _PLATFORM_DIR = "binaries/linux64"
 _CFLAGS = ["-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden"]
@@ -33,11 +37,6 @@ _CFLAGS = ["-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden"]
 
 class NativeShimError(RuntimeError):
     """The shim cannot be built for this interpreter."""
-
-
-def _libpython_soname() -> str:
-    soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY") or ""
-    return str(soname)
 
 
 def find_libpython() -> Path:
@@ -88,15 +87,35 @@ def _cache_dir() -> Path:
     return d
 
 
-def compile_shim(libpython: Path, dest: Path | None = None, python_executable: str | None = None) -> Path:
-    """Compile the shim for ``libpython``; returns the path of the .so.
+def building_interpreter_defines(libpython: Path | None) -> list[str]:
+    """-D flags naming the building interpreter, the second candidate of python_runtime.c.
 
-    ``python_executable`` (default ``sys.executable``, possibly a venv's
-    python) is baked in and handed to ``Py_SetProgramName`` when the shim
-    starts Python in a non-Python host, so ``sys.prefix``/site-packages match
-    the build environment.  The result is cached per (source hash, libpython,
-    interpreter, compiler) in a temp/cache directory.  The shim is independent of the model identifier (it
-    locates its inner library from its own file name at run time).
+    The base interpreter, never a venv's python: at run time the FMU gets the installation's own
+    prefix and standard library, the same as on any other machine."""
+
+    def c_str(s: str) -> str:
+        return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    if libpython is None:
+        return []  # no shared libpython here: the runtime skips this candidate
+    base_executable = getattr(sys, "_base_executable", "") or sys.executable
+    return [
+        f"-DHYDROARM_BUILD_PYTHON={c_str(sys.executable)}",
+        f"-DHYDROARM_BUILD_LIBPYTHON={c_str(str(libpython))}",
+        f"-DHYDROARM_BUILD_HOME={c_str(sys.base_prefix)}",
+        f"-DHYDROARM_BUILD_PROGRAM={c_str(base_executable)}",
+        f"-DHYDROARM_BUILD_VERSION={c_str('%d.%d' % sys.version_info[:2])}",
+    ]
+
+
+def compile_shim(libpython: Path | None, dest: Path | None = None) -> Path:
+    """Compile the shim; returns the path of the .so.
+
+    ``libpython`` (the building interpreter's, or None if it has no shared one) is the first
+    interpreter the shim tries after $HYDROARM_PYTHON; any CPython 3.10..3.13 found at run time
+    will do (native/python_runtime.c).  The result is cached per (sources, defines, compiler)
+    in a temp/cache directory.  The shim is independent of the model identifier (it locates its
+    inner library from its own file name at run time).
     Raises :class:`NativeShimError` if no compiler is available or compilation fails.
     """
     cc = _find_compiler()
@@ -104,35 +123,23 @@ def compile_shim(libpython: Path, dest: Path | None = None, python_executable: s
         raise NativeShimError(
             f"no C compiler found (CC={os.environ.get('CC')!r}; tried cc, gcc, clang on PATH)"
         )
-    source = SHIM_SOURCE.read_bytes()
-    soname = _libpython_soname()
-    exe = python_executable or sys.executable
-    home = sys.base_prefix
+    sources = [SHIM_SOURCE, *PYTHON_RUNTIME_SOURCES]
+    defines = building_interpreter_defines(libpython) + [f'-DSHIM_INNER_SUFFIX="{INNER_SUFFIX}"']
     key = hashlib.sha256(
-        b"\0".join(x.encode() if isinstance(x, str) else x for x in (source, str(libpython), soname, exe, home, cc))
+        b"\0".join([p.read_bytes() for p in sources] + [d.encode() for d in defines] + [cc.encode()])
     ).hexdigest()[:16]
     out = dest if dest is not None else _cache_dir() / f"fmi2_python_shim-{key}.so"
     if dest is None and out.is_file():
         return out
     tmp_out = out.with_name(out.name + f".tmp{os.getpid()}")
-
-    def c_str(s: str) -> str:
-        return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
     cmd = (
         cc.split()
         + _CFLAGS
-        + [
-            f"-DSHIM_LIBPYTHON_PATH={c_str(str(libpython))}",
-            f"-DSHIM_LIBPYTHON_SONAME={c_str(soname)}",
-            f"-DSHIM_PYTHON_EXECUTABLE={c_str(exe)}",
-            f"-DSHIM_PYTHON_HOME={c_str(home)}",
-            f"-DSHIM_INNER_SUFFIX={c_str(INNER_SUFFIX)}",
-            "-o",
-            str(tmp_out),
-            str(SHIM_SOURCE),
-            "-ldl",
-        ]
+        + [f"-I{NATIVE_DIR}"]
+        + defines
+        + ["-o", str(tmp_out)]
+        + [str(p) for p in sources if p.suffix == ".c"]
+        + ["-ldl"]
     )
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
@@ -153,7 +160,7 @@ def install_native_shim(fmu_path: Path, model_identifier: str) -> bool:
     ``binaries/linux64/<id>.so`` becomes ``binaries/linux64/<id>_pythonfmu.so``
     and the compiled shim is added as ``binaries/linux64/<id>.so``.
     Returns True on success.  If the shim cannot be built (no compiler,
-    compile error, no shared libpython) the FMU is left unchanged, a warning
+    compile error) the FMU is left unchanged, a warning
     is emitted and False is returned.  Installing twice is a no-op (True).
     """
     fmu_path = Path(fmu_path)
@@ -168,7 +175,11 @@ def install_native_shim(fmu_path: Path, model_identifier: str) -> bool:
         raise FileNotFoundError(f"{fmu_path}: no {outer} in the FMU (wrong model identifier?)")
 
     try:
-        shim = compile_shim(find_libpython())
+        libpython = find_libpython()
+    except NativeShimError:
+        libpython = None  # the FMU will find a CPython at run time
+    try:
+        shim = compile_shim(libpython)
     except NativeShimError as exc:
         warnings.warn(
             f"{fmu_path.name}: native FMI shim not installed ({exc}). The FMU keeps pythonfmu's plain "

@@ -108,11 +108,11 @@ def c_host(tmp_path_factory) -> Path:
     return exe
 
 
-def _run_host(c_host: Path, specs: list[tuple], tmp: Path) -> subprocess.CompletedProcess:
+def _run_host(c_host: Path, specs: list[tuple], tmp: Path, **extra_env: str) -> subprocess.CompletedProcess:
     args = [str(c_host)]
     for so, resdir, guid, k, u, nsteps, dt in specs:
         args += [str(so), str(resdir), guid, str(k), str(u), str(nsteps), str(dt)]
-    return subprocess.run(args, capture_output=True, text=True, env=_clean_env(tmp), timeout=60)
+    return subprocess.run(args, capture_output=True, text=True, env={**_clean_env(tmp), **extra_env}, timeout=60)
 
 
 # --------------------------------------------------------------------------- packaging
@@ -183,19 +183,31 @@ def test_c_host_nan_input_gives_fmi2error_and_reset_works(c_host, shim_dir, tmp_
     assert "done" in p.stdout
 
 
-def test_c_host_missing_libpython_is_reported_not_a_crash(c_host, tmp_path, monkeypatch):
+def test_c_host_without_the_building_interpreter_uses_python3_on_path(c_host, tmp_path, monkeypatch):
+    """The building interpreter's libpython is gone: the shim asks the python3 on PATH instead."""
     import fmu_build.native_shim as ns
 
-    missing = Path("/nonexistent/hydroarm/libpython3.11.so.1.0")
-    monkeypatch.setattr(ns, "find_libpython", lambda: missing)
-    monkeypatch.setattr(ns, "_libpython_soname", lambda: "libpython-hydroarm-missing.so.1.0")
+    if shutil.which("python3", path=CLEAN_ENV_BASE["PATH"]) is None:
+        pytest.skip(f"no python3 on {CLEAN_ENV_BASE['PATH']} (Debian package python3)")
+    monkeypatch.setattr(ns, "find_libpython", lambda: Path("/nonexistent/hydroarm/libpython3.11.so.1.0"))
     fmu = _build_probe(tmp_path / "b")
     assert ns.install_native_shim(fmu, MODEL_ID) is True
     d = _extract(fmu, tmp_path / "x")
-    p = _run_host(c_host, [(d / "binaries/linux64" / f"{MODEL_ID}.so", d / "resources", _guid(d), 1, 1, 1, 0.1)], tmp_path)
+    so = d / "binaries/linux64" / f"{MODEL_ID}.so"
+    p = _run_host(c_host, [(so, d / "resources", _guid(d), 2.0, 0.5, 10, 0.1)], tmp_path, HYDROARM_PYTHON_VERBOSE="1")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "via python3 on PATH, initialised by this FMU" in p.stderr, p.stderr
+    assert float(_parse_host(p.stdout)["fmu0 y"]) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_c_host_unusable_python_is_reported_not_a_crash(c_host, shim_dir, tmp_path):
+    so = shim_dir / "binaries/linux64" / f"{MODEL_ID}.so"
+    p = _run_host(c_host, [(so, shim_dir / "resources", _guid(shim_dir), 1, 1, 1, 0.1)], tmp_path,
+                  HYDROARM_PYTHON="/nonexistent/hydroarm/python3")
     assert p.returncode == 4, p.stdout + p.stderr  # fmi2Instantiate returned NULL, no crash
     assert "fmu0 instantiate=NULL" in p.stdout
-    assert f"status=3 category=logStatusError msg=fmi2_python_shim: cannot load libpython '{missing}'" in p.stdout
+    assert ("status=3 category=logStatusError msg=fmi2_python_shim: no usable CPython 3.10..3.13 found; tried: "
+            "HYDROARM_PYTHON=/nonexistent/hydroarm/python3: no such executable") in p.stdout, p.stdout
 
 
 def test_c_host_two_different_shimmed_fmus_in_one_process(c_host, shim_dir, tmp_path):

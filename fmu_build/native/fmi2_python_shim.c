@@ -7,22 +7,20 @@
  * Why: pythonfmu's libpythonfmu-export.so does not link libpython.  Inside a
  * Python process that is fine, but a C/C++ importer that dlopens the FMU with
  * RTLD_LOCAL gets "undefined symbol: _Py_NoneStruct".  This shim
- *   1. on first fmi2Instantiate, if the process has no Python yet, dlopens
- *      libpython with RTLD_NOW|RTLD_GLOBAL (so CPython's own extension modules
- *      can resolve their symbols too),
+ *   1. on first fmi2Instantiate makes sure a CPython runtime is loaded
+ *      (RTLD_GLOBAL, so CPython's own extension modules can resolve their
+ *      symbols too) and initialised: the host's own Python if it has one, else
+ *      one found at run time (python_runtime.c: $HYDROARM_PYTHON, the building
+ *      interpreter, python3 on PATH, libpython3.1x.so.1.0; CPython 3.10..3.13),
  *   2. dlopens the inner pythonfmu library (RTLD_NOW|RTLD_LOCAL) found next to
  *      this shim (via dladdr) and forwards every fmi2 call to it,
  *   3. wraps the host's logger and maps "fmi2Error logged during a call that
  *      returned OK/Warning/Discard" to fmi2Error (pythonfmu itself can only
  *      return OK/Discard/Fatal).
+ * If no usable Python is found, fmi2Instantiate logs every candidate tried
+ * (fmi2Error) and returns NULL.
  *
- * Compile-time defines:
- *   SHIM_LIBPYTHON_PATH    absolute path of libpython (tried first)
- *   SHIM_LIBPYTHON_SONAME  soname fallback, e.g. "libpython3.11.so.1.0"
- *   SHIM_PYTHON_EXECUTABLE build interpreter (sys.executable, may be a venv's
- *                          python): passed to Py_SetProgramName so sys.prefix
- *                          and site-packages match the build environment
- *   SHIM_PYTHON_HOME       sys.base_prefix, PYTHONHOME fallback for 3.13+
+ * Compile-time defines: those of python_runtime.c (the building interpreter), and
  *   SHIM_INNER_SUFFIX      suffix of the inner library (default "_pythonfmu.so")
  *
  * Not thread-safe (FMI 2.0 does not require it).  Only the C library and
@@ -35,20 +33,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <wchar.h>
 
-#ifndef SHIM_LIBPYTHON_PATH
-#define SHIM_LIBPYTHON_PATH ""
-#endif
-#ifndef SHIM_LIBPYTHON_SONAME
-#define SHIM_LIBPYTHON_SONAME ""
-#endif
-#ifndef SHIM_PYTHON_EXECUTABLE
-#define SHIM_PYTHON_EXECUTABLE ""
-#endif
-#ifndef SHIM_PYTHON_HOME
-#define SHIM_PYTHON_HOME ""
-#endif
+#include "python_runtime.h"
+
 #ifndef SHIM_INNER_SUFFIX
 #define SHIM_INNER_SUFFIX "_pythonfmu.so"
 #endif
@@ -180,7 +167,6 @@ typedef struct {
 } InnerApi;
 
 static InnerApi g_inner;              /* all NULL until loaded */
-static void* g_libpython = NULL;       /* handle if *we* loaded libpython */
 static char g_error[8448];             /* last load error, for the logger */
 
 /* ------------------------------------------------------------------------- */
@@ -259,79 +245,12 @@ static void shim_fail(const fmi2CallbackFunctions* cb, fmi2String instanceName, 
     }
 }
 
-/*
- * Point the not-yet-initialised interpreter at the Python installation the
- * FMU was built with.  Without this, an embedded CPython derives sys.prefix
- * from "python3" on $PATH (e.g. /usr/bin/python3 of the distribution) and
- * then fails with "No module named 'math'"; it would also miss the build
- * venv's site-packages (numpy, scipy, ...).  Py_SetProgramName(<build
- * interpreter>) makes CPython's getpath find pyvenv.cfg / the right prefix,
- * exactly like running that executable.  Py_SetProgramName is deprecated in
- * 3.11/3.12 and gone in 3.13; there we fall back to PYTHONHOME (only if the
- * host has not set it).
- */
-static void configure_python_paths(void)
-{
-    static int done = 0;
-    typedef int (*fp_IsInit)(void);
-    typedef void (*fp_SetProgramName)(const wchar_t*);
-    typedef wchar_t* (*fp_DecodeLocale)(const char*, size_t*);
-    fp_IsInit isInit;
-    fp_SetProgramName setProgramName;
-    fp_DecodeLocale decodeLocale;
-    const char* exe = SHIM_PYTHON_EXECUTABLE;
-    const char* home = SHIM_PYTHON_HOME;
-
-    if (done) return;
-    done = 1;
-    *(void**)(&isInit) = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    if (isInit == NULL || isInit()) return; /* host's interpreter: leave it alone */
-    *(void**)(&setProgramName) = dlsym(RTLD_DEFAULT, "Py_SetProgramName");
-    *(void**)(&decodeLocale) = dlsym(RTLD_DEFAULT, "Py_DecodeLocale");
-    if (exe[0] != '\0' && setProgramName != NULL && decodeLocale != NULL) {
-        /* the string must stay valid for the life of the interpreter: never freed */
-        wchar_t* wexe = decodeLocale(exe, NULL);
-        if (wexe != NULL) {
-            setProgramName(wexe);
-            return;
-        }
-    }
-    if (home[0] != '\0' && getenv("PYTHONHOME") == NULL) setenv("PYTHONHOME", home, 0);
-}
-
 /* Returns 0 on success, sets g_error otherwise. */
-static int ensure_libpython(void)
+static int ensure_python(void)
 {
-    const char* path = SHIM_LIBPYTHON_PATH;
-    const char* soname = SHIM_LIBPYTHON_SONAME;
-    char err1[1024] = "";
-    char err2[1024] = "";
-
-    if (g_libpython != NULL) return 0;
-    /* Already a Python process (python executable / host that links libpython
-       globally): nothing to load, the inner library resolves against it. */
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) {
-        configure_python_paths();
-        return 0;
-    }
-
-    if (path[0] != '\0') {
-        g_libpython = dlopen(path, RTLD_NOW | RTLD_GLOBAL);
-        if (g_libpython == NULL) snprintf(err1, sizeof err1, "%s", dlerror());
-    }
-    if (g_libpython == NULL && soname[0] != '\0') {
-        g_libpython = dlopen(soname, RTLD_NOW | RTLD_GLOBAL);
-        if (g_libpython == NULL) snprintf(err2, sizeof err2, "%s", dlerror());
-    }
-    if (g_libpython == NULL) {
-        snprintf(g_error, sizeof g_error,
-                 "fmi2_python_shim: cannot load libpython '%s' (soname fallback '%s'); "
-                 "this FMU needs that Python installation: %s%s%s",
-                 path, soname, err1, (err1[0] && err2[0]) ? "; " : "", err2);
-        return -1;
-    }
-    configure_python_paths();
-    return 0;
+    static const char prefix[] = "fmi2_python_shim: ";
+    memcpy(g_error, prefix, sizeof prefix);
+    return hydroarm_python_ensure(g_error + sizeof prefix - 1, sizeof g_error - (sizeof prefix - 1));
 }
 
 #define RESOLVE(field, name)                                                      \
@@ -461,9 +380,13 @@ SHIM_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     ShimInstance* s;
     fmi2Component inner;
 
-    if (ensure_libpython() != 0) {
+    if (ensure_python() != 0) {
         shim_fail(functions, instanceName, "%s", g_error);
         return NULL;
+    }
+    if (loggingOn && functions != NULL && functions->logger != NULL) {
+        /* which Python runs this FMU: the first question when an FMU behaves differently elsewhere */
+        host_log(functions, instanceName, fmi2OK, "logAll", g_error);
     }
     if (ensure_inner() != 0) {
         shim_fail(functions, instanceName, "%s", g_error);
