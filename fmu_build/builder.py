@@ -8,10 +8,13 @@ So each FMU gets its own copy of the packages under a private top-level package 
 carries the model identifier and a hash of the sources, with the imports rewritten to it.
 """
 import hashlib
+import os
 import re
 import sys
 import tempfile
 import warnings
+import zipfile
+from xml.sax.saxutils import quoteattr, unescape
 from pathlib import Path
 from typing import NamedTuple
 
@@ -23,6 +26,13 @@ REPO = Path(__file__).resolve().parent.parent
 # Packed into every FMU's resources: the slaves import only these and the standard library.
 PACKAGES = ("slave_support", "plant_fmu", "controller_fmu")
 _IMPORT = re.compile(r"^(\s*)(from|import)\s+(" + "|".join(PACKAGES) + r")\b", re.MULTILINE)
+
+
+# Appended to every modelDescription's description when the FMU carries our native library:
+# the first thing a user of another machine needs to know (docs/interop.md).
+RUNTIME_NOTE = ("Runs in any CPython 3.10 to 3.13 found at run time: $HYDROARM_PYTHON, else the building "
+                "interpreter, else python3 on PATH, else libpython3.13 ... 3.10 (docs/interop.md).")
+_ROOT_DESCRIPTION = re.compile(r"""(<fmiModelDescription\b[^>]*?\sdescription=)("[^"]*"|'[^']*')""")
 
 
 class FmuRecipe(NamedTuple):
@@ -91,8 +101,37 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
                 del sys.modules[name]
             while str(staging) in sys.path:
                 sys.path.remove(str(staging))
-    install_native_shim(dest, recipe.model_identifier)
+    if install_native_shim(dest, recipe.model_identifier):
+        add_runtime_note(dest)
     return dest
+
+
+def add_runtime_note(fmu_path: Path) -> None:
+    """Append RUNTIME_NOTE to the description of the FMU's modelDescription.xml (in place).
+
+    Only the attribute's text changes: the file is otherwise kept byte for byte."""
+    fmu_path = Path(fmu_path)
+    with zipfile.ZipFile(fmu_path) as zin:
+        xml = zin.read("modelDescription.xml").decode("utf-8")
+    match = _ROOT_DESCRIPTION.search(xml)
+    if match is None:
+        raise ValueError(f"{fmu_path}: modelDescription.xml has no description attribute")
+    old = unescape(match.group(2)[1:-1], {"&quot;": '"', "&apos;": "'"})
+    if RUNTIME_NOTE in old:
+        return
+    new_text = f"{old.rstrip().rstrip('.')}. {RUNTIME_NOTE}" if old.strip() else RUNTIME_NOTE
+    xml = xml[: match.start(2)] + quoteattr(new_text) + xml[match.end(2):]
+    fd, tmp_name = tempfile.mkstemp(prefix=fmu_path.name + ".", suffix=".tmp", dir=str(fmu_path.parent))
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp_name, "w", zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                data = xml.encode("utf-8") if item.filename == "modelDescription.xml" else zin.read(item.filename)
+                zout.writestr(item, data)
+        os.replace(tmp_name, fmu_path)
+    except BaseException:
+        Path(tmp_name).unlink(missing_ok=True)
+        raise
 
 
 def build_all(out_dir: Path) -> list:

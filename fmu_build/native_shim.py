@@ -14,7 +14,9 @@ status, because pythonfmu itself can only return OK / Discard / Fatal.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -24,7 +26,8 @@ import warnings
 import zipfile
 from pathlib import Path
 
-__all__ = ["find_libpython", "install_native_shim", "compile_shim", "SHIM_SOURCE", "INNER_SUFFIX"]
+__all__ = ["find_libpython", "find_c_compiler", "c_compiler_env", "install_native_shim", "compile_shim", "SHIM_SOURCE",
+           "INNER_SUFFIX"]
 
 NATIVE_DIR = Path(__file__).parent / "native"
 SHIM_SOURCE = NATIVE_DIR / "fmi2_python_shim.c"
@@ -68,16 +71,36 @@ def find_libpython() -> Path:
     )
 
 
-def _find_compiler() -> str | None:
+# The ziglang package's clang, targeting what binaries/linux64 means (x86_64, glibc).
+ZIG_TARGET = "x86_64-linux-gnu"
+
+
+def find_c_compiler() -> list[str] | None:
+    """The C compiler command: $CC if set, else cc, gcc or clang on PATH, else the clang of the
+    ``ziglang`` package (a dependency of hydroarm, so no system compiler is needed); None if
+    there is none (then $CC names no program, or the machine is not x86_64 Linux)."""
     cc = os.environ.get("CC")
     if cc:
-        # CC may contain flags ("gcc -m64"); only the first word is the program.
-        prog = cc.split()[0]
-        return cc if shutil.which(prog) else None
+        # CC may contain flags ("gcc -m64"); only the first word is the program. An explicit
+        # CC is never replaced by another compiler.
+        return cc.split() if shutil.which(cc.split()[0]) else None
     for name in ("cc", "gcc", "clang"):
         if shutil.which(name):
-            return name
+            return [name]
+    if sys.platform.startswith("linux") and platform.machine() == "x86_64" and importlib.util.find_spec("ziglang"):
+        return [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGET]
     return None
+
+
+def c_compiler_env(cc: list[str]) -> dict[str, str]:
+    """Environment to run ``cc`` in: zig keeps its cache under $HOME, which a CI runner or a
+    sandbox may not have; give it ours unless the user chose one."""
+    env = dict(os.environ)
+    if cc[1:3] == ["-m", "ziglang"]:
+        zig_cache = str(_cache_dir() / "zig")
+        env.setdefault("ZIG_GLOBAL_CACHE_DIR", zig_cache)
+        env.setdefault("ZIG_LOCAL_CACHE_DIR", zig_cache)
+    return env
 
 
 def _cache_dir() -> Path:
@@ -118,22 +141,23 @@ def compile_shim(libpython: Path | None, dest: Path | None = None) -> Path:
     inner library from its own file name at run time).
     Raises :class:`NativeShimError` if no compiler is available or compilation fails.
     """
-    cc = _find_compiler()
+    cc = find_c_compiler()
     if cc is None:
         raise NativeShimError(
-            f"no C compiler found (CC={os.environ.get('CC')!r}; tried cc, gcc, clang on PATH)"
+            f"no C compiler found (CC={os.environ.get('CC')!r}; tried cc, gcc, clang on PATH and the "
+            "ziglang package, which needs x86_64 Linux)"
         )
     sources = [SHIM_SOURCE, *PYTHON_RUNTIME_SOURCES]
     defines = building_interpreter_defines(libpython) + [f'-DSHIM_INNER_SUFFIX="{INNER_SUFFIX}"']
     key = hashlib.sha256(
-        b"\0".join([p.read_bytes() for p in sources] + [d.encode() for d in defines] + [cc.encode()])
+        b"\0".join([p.read_bytes() for p in sources] + [d.encode() for d in defines] + [c.encode() for c in cc])
     ).hexdigest()[:16]
     out = dest if dest is not None else _cache_dir() / f"fmi2_python_shim-{key}.so"
     if dest is None and out.is_file():
         return out
     tmp_out = out.with_name(out.name + f".tmp{os.getpid()}")
     cmd = (
-        cc.split()
+        cc
         + _CFLAGS
         + [f"-I{NATIVE_DIR}"]
         + defines
@@ -142,7 +166,7 @@ def compile_shim(libpython: Path | None, dest: Path | None = None) -> Path:
         + ["-ldl"]
     )
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=c_compiler_env(cc))
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise NativeShimError(f"running the C compiler failed: {' '.join(cmd)}: {exc}") from exc
     if proc.returncode != 0 or not tmp_out.is_file():
@@ -185,7 +209,8 @@ def install_native_shim(fmu_path: Path, model_identifier: str) -> bool:
             f"{fmu_path.name}: native FMI shim not installed ({exc}). The FMU keeps pythonfmu's plain "
             f"binary {outer}, which works from Python hosts (fmpy) but C/C++ hosts cannot load "
             "without LD_PRELOAD=libpythonX.Y.so, and errors are reported as fmi2Discard/fmi2Fatal "
-            "instead of fmi2Error.",
+            "instead of fmi2Error. This fallback is for exotic platforms only: on x86_64 Linux the "
+            "ziglang package (a hydroarm dependency: pip install ziglang) provides the compiler.",
             RuntimeWarning,
             stacklevel=2,
         )

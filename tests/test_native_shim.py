@@ -24,7 +24,13 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"
 sys.path.insert(0, str(REPO))
 
-from fmu_build.native_shim import INNER_SUFFIX, find_libpython, install_native_shim  # noqa: E402
+from fmu_build.native_shim import (  # noqa: E402
+    INNER_SUFFIX,
+    c_compiler_env,
+    find_c_compiler,
+    find_libpython,
+    install_native_shim,
+)
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the native shim is Linux-only")
 
@@ -34,9 +40,13 @@ CLEAN_ENV_BASE = {"PATH": "/usr/bin:/bin"}
 
 
 # --------------------------------------------------------------------------- helpers
-def _cc() -> str | None:
-    cc = os.environ.get("CC", "cc")
-    return cc if shutil.which(cc.split()[0]) else None
+def _cc() -> list[str] | None:
+    """The compiler the build uses: a system one, else the ziglang package's."""
+    return find_c_compiler()
+
+
+def _compile(cc: list[str], *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(cc + list(args), capture_output=True, text=True, env=c_compiler_env(cc), timeout=300)
 
 
 def _build_probe(dest: Path, script: Path = DATA / "shim_probe_slave.py", **build_kw) -> Path:
@@ -79,7 +89,7 @@ def _clean_env(tmp: Path) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def shim_fmu(tmp_path_factory) -> Path:
     if _cc() is None:
-        pytest.skip("no C compiler (cc / $CC) available to build the native shim")
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build the native shim")
     d = tmp_path_factory.mktemp("probe")
     fmu = _build_probe(d)
     with warnings.catch_warnings():
@@ -97,14 +107,10 @@ def shim_dir(shim_fmu, tmp_path_factory) -> Path:
 def c_host(tmp_path_factory) -> Path:
     cc = _cc()
     if cc is None:
-        pytest.skip("no C compiler (cc / $CC) available to build tests/data/fmi2_host.c")
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build tests/data/fmi2_host.c")
     exe = tmp_path_factory.mktemp("host") / "fmi2_host"
-    subprocess.run(
-        cc.split() + ["-O1", "-Wall", "-Wextra", "-o", str(exe), str(DATA / "fmi2_host.c"), "-ldl", "-lm"],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
+    build = _compile(cc, "-O1", "-Wall", "-Wextra", "-o", str(exe), str(DATA / "fmi2_host.c"), "-ldl", "-lm")
+    assert build.returncode == 0, build.stderr
     return exe
 
 
@@ -383,14 +389,13 @@ def test_c_host_steps_the_real_hydraulic_arm(fmu_dir, tmp_path):
 
     cc = _cc()
     if cc is None:
-        pytest.skip("no C compiler (cc / $CC) available to build tests/data/fmi2_host.c")
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build tests/data/fmi2_host.c")
     fmu = fmu_dir / "HydraulicArm.fmu"
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     exe = tmp_path / "arm_host"
-    build = subprocess.run(cc.split() + ["-O1", "-Wall", f"-DHOST_VR_U={vr['i_valve']}", f"-DHOST_VR_Y={vr['theta']}",
-                                         f"-DHOST_VR_K={vr['M']}", "-o", str(exe), str(DATA / "fmi2_host.c"),
-                                         "-ldl", "-lm"], capture_output=True, text=True)
+    build = _compile(cc, "-O1", "-Wall", f"-DHOST_VR_U={vr['i_valve']}", f"-DHOST_VR_Y={vr['theta']}",
+                     f"-DHOST_VR_K={vr['M']}", "-o", str(exe), str(DATA / "fmi2_host.c"), "-ldl", "-lm")
     assert build.returncode == 0, build.stderr
     unzipdir = _extract(fmu, tmp_path / "arm")
     so = unzipdir / "binaries/linux64" / f"{md.coSimulation.modelIdentifier}.so"

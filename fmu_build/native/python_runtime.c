@@ -556,12 +556,15 @@ static int try_interpreter(const char* python, char* err, size_t errsize)
        reports Py_ENABLE_SHARED=0 (its python3 is static) although libpython3.X.so.1.0 is there. */
 #define ADD_CANDIDATE(...)                                                               \
     do {                                                                                 \
+        int dup_;                                                                        \
         snprintf(candidates[ncand], sizeof candidates[ncand], __VA_ARGS__);              \
-        ++ncand;                                                                         \
+        for (dup_ = 0; dup_ < ncand && strcmp(candidates[dup_], candidates[ncand]); ++dup_) \
+            ;                                                                            \
+        if (dup_ == ncand) ++ncand;                                                      \
     } while (0)
     if (strstr(r.instsoname, ".so") != NULL) ADD_CANDIDATE("%s/%s", r.libdir, r.instsoname);
     if (strstr(r.instsoname, ".so") != NULL && r.multiarch[0] != '\0')
-        ADD_CANDIDATE("%s/%s/%s", r.libdir, r.multiarch, r.instsoname);
+        ADD_CANDIDATE("%s/%s/%s", r.libdir, r.multiarch, r.instsoname); /* LIBDIR=/usr/lib (older Debian) */
     if (strstr(r.ldlibrary, ".so") != NULL) ADD_CANDIDATE("%s/%s", r.libdir, r.ldlibrary);
     ADD_CANDIDATE("%s/libpython3.%d.so.1.0", r.libdir, minor);
     if (r.multiarch[0] != '\0') ADD_CANDIDATE("%s/%s/libpython3.%d.so.1.0", r.libdir, r.multiarch, minor);
