@@ -96,10 +96,18 @@ def piston_position(params: dict, theta: float) -> float:
     return cylinder_length(params, theta) - retracted_length(params)
 
 
+# Past an end stop the piston keeps moving with the rod (the stop is a stiff spring) and shrinks
+# a chamber below its dead volume V0. Floor: the smallest chamber volume, as a fraction of V0,
+# that keeps the pressure equation finite; reaching it takes a stop force of about
+# 0.9 V0 / A k_stop (2e7 N with the defaults, 350 times the largest cylinder force Ps A1).
+MIN_VOLUME_FRACTION = 0.1
+
+
 def chamber_volumes(params: dict, x: float) -> tuple:
-    """(V1, V2) in m3, eq. (12); x is clamped to the stroke so that no volume falls below V0."""
-    xc = min(max(x, 0.0), params["L0"])
-    return params["V0"] + params["A1"] * xc, params["V0"] + params["A2"] * (params["L0"] - xc)
+    """(V1, V2) in m3, eq. (12), at piston position x (m, not clamped: past a stop a chamber
+    shrinks below V0), each held at or above MIN_VOLUME_FRACTION V0."""
+    V0, floor = params["V0"], MIN_VOLUME_FRACTION * params["V0"]
+    return max(V0 + params["A1"] * x, floor), max(V0 + params["A2"] * (params["L0"] - x), floor)
 
 
 def inertia_and_gravity(params: dict) -> tuple:
@@ -145,6 +153,7 @@ def make_derivatives(params: dict):
     p_lam = params["p_laminar"]
     inv_sqrt_p_lam = 1.0 / math.sqrt(p_lam)
     k_stop, c_stop = params["k_stop"], params["c_stop"]
+    V_floor = MIN_VOLUME_FRACTION * V0
     y_min = retracted_length(params)
     sqrt, cos, sin, tanh = math.sqrt, math.cos, math.sin, math.tanh
 
@@ -155,21 +164,21 @@ def make_derivatives(params: dict):
         lever = ll0 * sin(phase) / y
         x = y - y_min
         y_dot = lever * omega
-        # End stops: a stiff spring-damper pushing the piston back into the stroke; the chamber
-        # volumes use the clamped position so they never fall below the dead volume V0.
+        # End stops: a stiff spring-damper pushing the piston back into the stroke (no sticking).
         if x < 0.0:
             f_stop = -k_stop * x - c_stop * y_dot
             f_stop = f_stop if f_stop > 0.0 else 0.0
-            xc = 0.0
         elif x > L0:
             f_stop = -k_stop * (x - L0) - c_stop * y_dot
             f_stop = f_stop if f_stop < 0.0 else 0.0
-            xc = L0
         else:
             f_stop = 0.0
-            xc = x
-        V1 = V0 + A1 * xc
-        V2 = V0 + A2 * (L0 - xc)
+        # The piston moves with the rod, past a stop too: the chambers see every bit of its
+        # motion, so the oil force does no work that the oil does not pay for (docs/model.md).
+        V1 = V0 + A1 * x
+        V2 = V0 + A2 * (L0 - x)
+        V1 = V1 if V1 > V_floor else V_floor
+        V2 = V2 if V2 > V_floor else V_floor
         # Orifice flows, eq. (11): signed square root (the flow reverses, rather than becoming
         # NaN, when a pressure leaves [Pr, Ps]), linear below p_laminar so that the slope stays
         # finite at dp = 0. Written out, not called: this is the innermost loop of every run.
@@ -185,10 +194,9 @@ def make_derivatives(params: dict):
         friction = b1 * tanh(omega / w_coulomb) + b2 * omega
         omega_dot = ((force + f_stop) * lever - C2 * cos(theta) - friction + tau_ext) * inv_C1
         leak = Clm * (p1 - p2)
-        # Continuity, eq. (12); the piston velocity is zero while it sits on an end stop.
-        v_piston = y_dot if xc == x else 0.0
-        p1_dot = beta / V1 * (q1 - A1 * v_piston - leak)
-        p2_dot = beta / V2 * (A2 * v_piston - q2 + leak)
+        # Continuity, eq. (12), with the piston velocity y' (x = y - y_retracted).
+        p1_dot = beta / V1 * (q1 - A1 * y_dot - leak)
+        p2_dot = beta / V2 * (A2 * y_dot - q2 + leak)
         # Cavitation floor: the pressure stops at p_vapor while the chamber would expand further.
         if p1 <= p_vapor and p1_dot < 0.0:
             p1_dot = 0.0

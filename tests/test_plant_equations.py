@@ -241,8 +241,12 @@ def test_chamber_volumes():
     assert arm_model.chamber_volumes(p, 0.5) == pytest.approx((5e-4 + 0.002 * 0.5, 5e-4 + 0.001 * 0.5), rel=1e-14)
     assert arm_model.chamber_volumes(p, 0.0) == pytest.approx((5e-4, 1.5e-3), rel=1e-14)
     assert arm_model.chamber_volumes(p, 1.0) == pytest.approx((2.5e-3, 5e-4), rel=1e-14)
-    assert arm_model.chamber_volumes(p, -0.1) == pytest.approx((5e-4, 1.5e-3), rel=1e-14)   # clamped
-    assert arm_model.chamber_volumes(p, 1.2) == pytest.approx((2.5e-3, 5e-4), rel=1e-14)    # clamped
+    # Past a stop the piston keeps moving with the rod: a chamber shrinks below V0 ...
+    assert arm_model.chamber_volumes(p, -0.1) == pytest.approx((5e-4 - 2e-4, 1.5e-3 + 1e-4), rel=1e-14)
+    assert arm_model.chamber_volumes(p, 1.2) == pytest.approx((2.5e-3 + 4e-4, 5e-4 - 2e-4), rel=1e-14)
+    # ... down to a floor of V0 / 10, so that no volume reaches zero.
+    assert arm_model.chamber_volumes(p, -0.3) == pytest.approx((5e-5, 1.8e-3), rel=1e-14)
+    assert arm_model.chamber_volumes(p, 1.6) == pytest.approx((3.7e-3, 5e-5), rel=1e-14)
 
 
 def test_internal_leakage_at_rest():
@@ -327,10 +331,14 @@ def test_retracted_stop_pushes_back_with_spring_and_damper():
     # Moving further in adds the damper: omega = -0.1 rad/s, y' = lever * omega.
     (_, d_omega, *_), d = rates(params, theta=theta, omega=-0.1)
     assert d["f_stop"] == pytest.approx(-1e8 * x - 1e5 * lever * -0.1, rel=1e-10)
-    # On the stop the chambers are at their end volumes and do not see the piston move.
+    # Past the stop the piston still moves with the rod: the head chamber is smaller than V0
+    # by A1 |x| and keeps being compressed (until docs/model.md's fix it was frozen, and the
+    # oil force did work for nothing: tests/test_plant_properties.py).
     (_, _, d_p1, d_p2, _), d = rates(plant(Clm=0.0), theta=theta, omega=-0.1, p1=50e5, p2=50e5)
-    assert d["V1"] == pytest.approx(5e-4, rel=1e-14) and d["V2"] == pytest.approx(1.5e-3, rel=1e-14)
-    assert d_p1 == 0.0 and d_p2 == 0.0
+    V1, V2 = 5e-4 + 0.002 * x, 5e-4 + 0.001 * (1.0 - x)
+    assert d["V1"] == pytest.approx(V1, rel=1e-12) and d["V2"] == pytest.approx(V2, rel=1e-12)
+    assert d_p1 == pytest.approx(-BETA * 0.002 * lever * -0.1 / V1, rel=1e-11)
+    assert d_p2 == pytest.approx(+BETA * 0.001 * lever * -0.1 / V2, rel=1e-11)
 
 
 def test_stop_does_not_stick():
@@ -357,8 +365,9 @@ def test_extended_stop():
     (_, d_omega, d_p1, _, _), d = rates(params, theta=50 * DEG, omega=0.02, p1=50e5, p2=50e5)
     assert d["f_stop"] == pytest.approx(-1e8 * (x - 0.3) - 1e5 * lever * 0.02, rel=1e-10)
     assert d_omega == pytest.approx(d["f_stop"] * lever / C1_NOMINAL + (50e5 * 0.002 - 50e5 * 0.001) * lever / C1_NOMINAL, rel=1e-10)
-    assert d["V1"] == pytest.approx(5e-4 + 0.002 * 0.3, rel=1e-14) and d["V2"] == pytest.approx(5e-4, rel=1e-14)
-    assert d_p1 == 0.0
+    assert d["V1"] == pytest.approx(5e-4 + 0.002 * x, rel=1e-12)
+    assert d["V2"] == pytest.approx(5e-4 + 0.001 * (0.3 - x), rel=1e-12)
+    assert d_p1 == pytest.approx(-BETA * 0.002 * lever * 0.02 / d["V1"], rel=1e-11)
     # Leaving it fast: no pull.
     (_, _, _, _, _), d = rates(params, theta=50 * DEG, omega=-2.0 * 1e8 * (x - 0.3) / (1e5 * lever))
     assert d["f_stop"] == 0.0

@@ -95,7 +95,8 @@ def test_non_physical_parameters_are_rejected(name, value):
 
 
 def test_end_stop_keeps_volumes_positive():
-    """Drive the arm hard towards x = 0: volumes stay >= V0, no NaN, the stop force appears."""
+    """Drive the arm hard towards x = 0: no NaN, the stop force appears, and the head chamber
+    is compressed below V0 only by the stop's compliance (about F / k_stop, far from zero)."""
     params = nominal(theta0=math.radians(-20))
     arm = ArmIntegrator(params)
     for _ in range(400):
@@ -104,7 +105,9 @@ def test_end_stop_keeps_volumes_positive():
     out = arm.outputs(-200.0, 0.0)
     assert out["x_cyl"] < 0.0  # pressed into the stop
     assert out["f_stop"] > 0.0
-    assert out["V1"] >= params["V0"] and out["V2"] >= params["V0"]
+    assert out["V1"] == pytest.approx(params["V0"] + params["A1"] * out["x_cyl"], rel=1e-12)
+    assert 0.99 * params["V0"] < out["V1"] < params["V0"]
+    assert out["V2"] > params["V0"]
 
 
 def test_cavitation_floor_holds():
