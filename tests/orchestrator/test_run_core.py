@@ -202,9 +202,13 @@ def test_metrics_by_hand():
     assert m["max_abs_error_deg"] == pytest.approx(1.0)
     assert m["max_abs_error_after_settle_deg"] == 0.0
     assert m["settling_time_s"] == pytest.approx(0.5)
-    assert m["iae_deg_s"] == pytest.approx(0.495, abs=0.006)
-    assert m["current_total_variation_per_s"] == pytest.approx(2.0)
-    assert m["control_effort"] == pytest.approx(4 * 0.495, abs=0.03)
+    # |e| = 1 deg on the 50 points before 0.5 s: 49 whole intervals of 10 ms and one half one.
+    assert m["iae_deg_s"] == pytest.approx(0.495, rel=1e-12)
+    assert m["ise_deg2_s"] == pytest.approx(0.495, rel=1e-12)
+    assert m["itae_deg_s2"] == pytest.approx(1e-4 * (48 * 49 / 2 + 49 * 0.5) + 0.01 * 0.49 / 2, rel=1e-12)
+    assert m["rms_error_deg"] == pytest.approx(math.sqrt(50 / 101), rel=1e-12)
+    assert m["current_total_variation_per_s"] == pytest.approx(2.0, rel=1e-12)
+    assert m["control_effort"] == pytest.approx(4 * 0.495, rel=1e-12)
     assert m["min_pressure_pa"] == 1e6 and m["max_pressure_pa"] == 2e6
 
 
