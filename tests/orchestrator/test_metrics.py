@@ -204,3 +204,27 @@ def test_nan_propagates_into_the_metrics_it_touches():
     for key in ("max_abs_error_deg", "rms_error_deg", "iae_deg_s", "ise_deg2_s", "itae_deg_s2"):
         assert math.isnan(m[key]), key
     assert m["control_effort"] == pytest.approx(1.0, rel=1e-12)
+
+
+def test_two_samples():
+    """The shortest run with an interval: one trapezoid, one current step over 0.2 s."""
+    m = compute_metrics(record([1.0, 1.2], [0.1, 0.3], current=np.array([1.0, 4.0])), settle_time=0.1)
+    assert m["iae_deg_s"] == pytest.approx(0.2 * (0.1 + 0.3) / 2, rel=1e-12)
+    assert m["control_effort"] == pytest.approx(0.2 * (1.0 + 16.0) / 2, rel=1e-12)
+    assert m["current_total_variation_per_s"] == pytest.approx(3.0 / 0.2, rel=1e-12)
+    assert m["max_abs_error_after_settle_deg"] == pytest.approx(0.3, rel=1e-12)
+
+
+def test_default_settle_time_is_half_a_second():
+    t = np.linspace(0.0, 1.0, 11)
+    m = compute_metrics(record(t, np.where(t < 0.45, 1.0, 0.25 * t)))
+    assert m["settle_time_s"] == 0.5
+    assert m["max_abs_error_after_settle_deg"] == pytest.approx(0.25, rel=1e-12)   # at t = 1 s
+
+
+def test_an_error_on_the_band_edge_counts_as_settled():
+    """|e| <= 0.02 deg is inside the band: e = 0.02 deg exactly (0 deg reference, so that the
+    degree-radian round trip is exact) settles at once; just above it never does."""
+    t = np.linspace(0.0, 1.0, 11)
+    assert compute_metrics(record(t, np.full(11, 0.02), ref_deg=0.0))["settling_time_s"] == 0.0
+    assert compute_metrics(record(t, np.full(11, 0.0200001), ref_deg=0.0))["settling_time_s"] is None

@@ -1,0 +1,152 @@
+"""Mutation testing of the physics, the metrics, the master and the control laws (issue 14).
+
+    .venv/bin/pip install -e '.[test,mutation]'
+    nice .venv/bin/python -m bench.mutation                 # every target
+    nice .venv/bin/python -m bench.mutation plant metrics   # some of them
+
+Each target is run by mutmut in its own scratch copy of the tracked files (build/mutation/<target>/),
+so the work tree is never touched and each target has its own test selection: the fast tests
+that pin that module, not the whole suite. mutmut records which of those tests reach each
+mutated function and runs only those per mutant. Conftest is off (--noconftest): the selected
+tests need no FMU, and the suite's conftest ends the process after the run (process_exit),
+which would end mutmut's own process too.
+
+The output is the table and the surviving mutants' diffs that docs/testing.md reproduces.
+Not part of CI: a full run takes tens of minutes on two cores.
+"""
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+SCRATCH = REPO / "build" / "mutation"
+PACKAGES = ["plant_fmu", "controller_fmu", "orchestrator", "slave_support", "fmu_build", "bench"]
+
+# target -> (files to mutate, pytest arguments selecting the tests that pin them)
+TARGETS = {
+    "plant": (["plant_fmu/arm_model.py", "plant_fmu/ode_solvers.py", "plant_fmu/arm_integration.py"],
+              ["tests/test_plant_equations.py", "tests/test_plant_properties.py", "tests/test_plant_model.py",
+               "tests/test_ode_solvers.py"]),
+    "metrics": (["orchestrator/core/metrics.py"],
+                ["tests/orchestrator/test_metrics.py"]),
+    "master": (["orchestrator/core/algorithm.py"],
+               ["tests/orchestrator/test_master_algorithm.py"]),
+    "laws": (["controller_fmu/sliding_mode_law.py", "controller_fmu/pid_law.py"],
+             ["tests/test_control_laws.py"]),
+}
+
+STATUS_RE = re.compile(r"^\s+(\S+): (.+)$")
+DETECTED = ("killed", "timeout", "segfault", "caught by type check")
+
+
+def scratch_copy(target: str, files, tests) -> Path:
+    """A fresh copy of the tracked files with a [tool.mutmut] section for this target."""
+    root = SCRATCH / target
+    if root.exists():
+        shutil.rmtree(root)
+    tracked = subprocess.run(["git", "ls-files"], cwd=REPO, check=True, capture_output=True, text=True).stdout.split()
+    for name in tracked:
+        source = REPO / name
+        if source.is_file():
+            (root / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, root / name)
+    for name in tests:  # a new test file not yet committed is still wanted
+        if (REPO / name).is_file():
+            shutil.copy2(REPO / name, root / name)
+    config = "\n".join([
+        "", "[tool.mutmut]",
+        f"source_paths = {PACKAGES!r}",
+        f"only_mutate = {files!r}",
+        f"pytest_add_cli_args = {['--noconftest', '-p', 'no:cacheprovider', '-q']!r}",
+        f"pytest_add_cli_args_test_selection = {tests!r}",
+        "use_git_change_detection = false",
+        "",
+    ])
+    with open(root / "pyproject.toml", "a") as handle:
+        handle.write(config.replace("'", '"'))
+    return root
+
+
+def mutmut(root: Path, *args, capture=True):
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    command = [sys.executable, "-m", "mutmut", *args]
+    return subprocess.run(command, cwd=root, env=env, text=True, capture_output=capture)
+
+
+def run_target(target: str, max_children: int) -> dict:
+    files, tests = TARGETS[target]
+    missing = [name for name in files if not (REPO / name).is_file()]
+    tests = [name for name in tests if (REPO / name.split("::")[0]).is_file()]
+    if missing or not tests:
+        return {"target": target, "files": files, "missing": missing or ["its tests"]}
+    root = scratch_copy(target, files, tests)
+    start = time.monotonic()
+    run = mutmut(root, "run", "--max-children", str(max_children))
+    elapsed = time.monotonic() - start
+    if run.returncode != 0:
+        print(run.stdout[-3000:], run.stderr[-3000:], sep="\n")
+        raise SystemExit(f"mutmut run failed for {target} (exit {run.returncode})")
+    statuses = {}
+    for line in mutmut(root, "results", "--all", "true").stdout.splitlines():
+        match = STATUS_RE.match(line)
+        if match:
+            statuses[match.group(1)] = match.group(2).strip()
+    survivors = {name: mutmut(root, "show", name).stdout for name, status in sorted(statuses.items())
+                 if status not in DETECTED}
+    return {"target": target, "files": files, "statuses": statuses, "survivors": survivors, "seconds": elapsed}
+
+
+def per_file(report: dict) -> dict:
+    """file -> (mutants, detected)"""
+    counts = {}
+    for name, status in report["statuses"].items():
+        module = name.split(".x_")[0].split(".xǁ")[0]
+        entry = counts.setdefault(module, [0, 0])
+        entry[0] += 1
+        entry[1] += status in DETECTED
+    return counts
+
+
+def print_report(reports) -> None:
+    print("| target | module | mutants | killed | survived | score |")
+    print("|---|---|---|---|---|---|")
+    for report in reports:
+        if "missing" in report:
+            print(f"| {report['target']} | {', '.join(report['files'])} | pending: {', '.join(report['missing'])} missing | | | |")
+            continue
+        for module, (total, detected) in sorted(per_file(report).items()):
+            score = 100.0 * detected / total if total else float("nan")
+            print(f"| {report['target']} | {module} | {total} | {detected} | {total - detected} | {score:.1f} % |")
+        total = len(report["statuses"])
+        detected = sum(status in DETECTED for status in report["statuses"].values())
+        score = 100.0 * detected / total if total else float("nan")
+        print(f"| **{report['target']}** | all ({report['seconds']:.0f} s) | {total} | {detected} | {total - detected} | **{score:.1f} %** |")
+    for report in reports:
+        for name, diff in report.get("survivors", {}).items():
+            status = report["statuses"][name]
+            lines = [line for line in diff.splitlines() if line[:1] in "+-" and not line.startswith(("+++", "---"))]
+            print(f"\n{name} ({status})")
+            for line in lines:
+                print("    " + line.strip())
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("targets", nargs="*", help=f"some of {', '.join(TARGETS)} (default: all)")
+    parser.add_argument("--max-children", type=int, default=2, help="parallel mutant runs (default 2)")
+    args = parser.parse_args(argv)
+    unknown = [target for target in args.targets if target not in TARGETS]
+    if unknown:
+        parser.error(f"unknown target {unknown[0]!r}: choose from {', '.join(TARGETS)}")
+    reports = [run_target(target, args.max_children) for target in (args.targets or list(TARGETS))]
+    print_report(reports)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
