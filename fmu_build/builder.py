@@ -32,6 +32,7 @@ _IMPORT = re.compile(r"^(\s*)(from|import)\s+(" + "|".join(PACKAGES) + r")\b", r
 # the first thing a user of another machine needs to know (docs/interop.md).
 RUNTIME_NOTE = ("Runs in any CPython 3.10 to 3.13 found at run time: $HYDROARM_PYTHON, else the building "
                 "interpreter, else python3 on PATH, else libpython3.13 ... 3.10 (docs/interop.md).")
+_ROOT_ELEMENT = re.compile(r"<fmiModelDescription\b")
 _ROOT_DESCRIPTION = re.compile(r"""(<fmiModelDescription\b[^>]*?\sdescription=)("[^"]*"|'[^']*')""")
 
 
@@ -115,12 +116,17 @@ def add_runtime_note(fmu_path: Path) -> None:
         xml = zin.read("modelDescription.xml").decode("utf-8")
     match = _ROOT_DESCRIPTION.search(xml)
     if match is None:
-        raise ValueError(f"{fmu_path}: modelDescription.xml has no description attribute")
-    old = unescape(match.group(2)[1:-1], {"&quot;": '"', "&apos;": "'"})
-    if RUNTIME_NOTE in old:
-        return
-    new_text = f"{old.rstrip().rstrip('.')}. {RUNTIME_NOTE}" if old.strip() else RUNTIME_NOTE
-    xml = xml[: match.start(2)] + quoteattr(new_text) + xml[match.end(2):]
+        # A slave without a description (pythonfmu then writes no attribute): the note is all of it.
+        root = _ROOT_ELEMENT.search(xml)
+        if root is None:
+            raise ValueError(f"{fmu_path}: modelDescription.xml has no fmiModelDescription element")
+        xml = xml[: root.end()] + f" description={quoteattr(RUNTIME_NOTE)}" + xml[root.end():]
+    else:
+        old = unescape(match.group(2)[1:-1], {"&quot;": '"', "&apos;": "'"})
+        if RUNTIME_NOTE in old:
+            return
+        new_text = f"{old.rstrip().rstrip('.')}. {RUNTIME_NOTE}" if old.strip() else RUNTIME_NOTE
+        xml = xml[: match.start(2)] + quoteattr(new_text) + xml[match.end(2):]
     fd, tmp_name = tempfile.mkstemp(prefix=fmu_path.name + ".", suffix=".tmp", dir=str(fmu_path.parent))
     os.close(fd)
     try:

@@ -339,8 +339,9 @@ def _fmpy_venv(python: str, minor: int, cache_root: Path) -> Path:
 
 
 @pytest.mark.slow
-def test_fmpy_in_process_under_two_other_pythons(request, foreign, other_pythons, fmu_dir, home_results, tmp_path):
-    cache_root = Path(request.config.cache.mkdir("hydroarm_fmpy_venvs"))
+def test_fmpy_in_process_under_two_other_pythons(request, tmp_path_factory, foreign, other_pythons, fmu_dir, home_results, tmp_path):
+    cache = getattr(request.config, "cache", None)  # absent under -p no:cacheprovider
+    cache_root = Path(cache.mkdir("hydroarm_fmpy_venvs")) if cache else tmp_path_factory.mktemp("fmpy_venvs")
     runs = json.dumps({name: (str(fmu_dir / f"{name}.fmu"), run) for name, run in RUNS.items()})
     for other in other_pythons[:2]:
         py = _fmpy_venv(other["python"], other["minor"], cache_root)
