@@ -25,6 +25,7 @@ DATA = Path(__file__).resolve().parent / "data"
 sys.path.insert(0, str(REPO))
 
 from fmu_build.native_shim import INNER_SUFFIX, find_libpython, install_native_shim  # noqa: E402
+from system_packages import require_library  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the native shim is Linux-only")
 
@@ -79,7 +80,7 @@ def _clean_env(tmp: Path) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def shim_fmu(tmp_path_factory) -> Path:
     if _cc() is None:
-        pytest.skip("no C compiler (cc / $CC) available to build the native shim")
+        pytest.skip("no C compiler (cc / $CC) to build the native shim: needs the Debian package gcc (apt-get install gcc)")
     d = tmp_path_factory.mktemp("probe")
     fmu = _build_probe(d)
     with warnings.catch_warnings():
@@ -97,7 +98,7 @@ def shim_dir(shim_fmu, tmp_path_factory) -> Path:
 def c_host(tmp_path_factory) -> Path:
     cc = _cc()
     if cc is None:
-        pytest.skip("no C compiler (cc / $CC) available to build tests/data/fmi2_host.c")
+        pytest.skip("no C compiler (cc / $CC) to build tests/data/fmi2_host.c: needs the Debian package gcc (apt-get install gcc)")
     exe = tmp_path_factory.mktemp("host") / "fmi2_host"
     subprocess.run(
         cc.split() + ["-O1", "-Wall", "-Wextra", "-o", str(exe), str(DATA / "fmi2_host.c"), "-ldl", "-lm"],
@@ -321,6 +322,7 @@ def _ecos_exe(tmp: Path) -> Path | None:
 
 @pytest.fixture(scope="module")
 def ecos(tmp_path_factory) -> Path:
+    require_library("libtbb.so.12", "libtbb12")  # before importing ecospy, which loads it
     exe = _ecos_exe(tmp_path_factory.mktemp("ecos"))
     if exe is None:
         pytest.skip("ecos executable not available (pip install ecospy; needs libtbb12)")
@@ -371,7 +373,7 @@ def test_c_host_steps_the_real_hydraulic_arm(fmu_dir, tmp_path):
 
     cc = _cc()
     if cc is None:
-        pytest.skip("no C compiler (cc / $CC) available to build tests/data/fmi2_host.c")
+        pytest.skip("no C compiler (cc / $CC) to build tests/data/fmi2_host.c: needs the Debian package gcc (apt-get install gcc)")
     fmu = fmu_dir / "HydraulicArm.fmu"
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}

@@ -23,6 +23,7 @@ import pytest
 
 from orchestrator.core.scenario import ScenarioError
 from orchestrator.core.simulation import resolve_scenario, simulate
+from system_packages import require_library
 
 STOP = 2.0
 ENGINE_TOL = 1e-5  # rad
@@ -164,6 +165,7 @@ def test_libcosim_runs_the_ssp_like_jacobi(ssp_file, jacobi):
 # ----------------------------------------------------------------------------------- Ecos
 
 def test_ecos_python_runs_the_ssp_like_jacobi(ssp_file, jacobi, scenario):
+    require_library("libtbb.so.12", "libtbb12")  # before importing ecospy, which loads it
     _import_or_skip("ecospy")
     from ecospy.EcosSimulation import EcosSimulation
     from ecospy.lib import EcosLib
@@ -187,6 +189,7 @@ def test_ecos_python_runs_the_ssp_like_jacobi(ssp_file, jacobi, scenario):
 
 
 def test_ecos_cli_runs_the_ssp(ssp_file, jacobi, tmp_path, scenario):
+    require_library("libtbb.so.12", "libtbb12")
     package = _import_or_skip("ecospy")
     shipped = Path(package.__file__).parent / "binaries" / "ecos"
     if not shipped.is_file():
@@ -200,8 +203,6 @@ def test_ecos_cli_runs_the_ssp(ssp_file, jacobi, tmp_path, scenario):
     done = subprocess.run([str(ecos), "simulate", "--path", str(ssp_file), "--stepSize", repr(scenario.step),
                            "--stopTime", repr(STOP), "--noParallel", "--parameterSet", "scenario", "-l", "warn"],
                           cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    if done.returncode != 0 and "libtbb" in done.stderr:
-        pytest.skip(f"ecos needs libtbb12: {done.stderr.strip()}")
     assert done.returncode == 0, done.stderr
     rows = list(csv.reader(open(tmp_path / "sine.csv")))
     header = [h.strip() for h in rows[0]]
