@@ -14,6 +14,7 @@ from orchestrator.options import CliError, parse_sets
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a command ended by Ctrl-C
 
 
 def _fmus_arg(args) -> dict:
@@ -50,6 +51,8 @@ def cmd_simulate(args):
                 "max_abs_current", "current_total_variation_per_s"):
         if key in metrics:
             print(f"  {key:34s} {metrics[key]}")
+    if run.interrupted:  # Ctrl-C: main() says where the run stopped and exits 130
+        raise KeyboardInterrupt(f"{run.message} (results up to that point are in {folder}, marked INCOMPLETE)")
     if not run.complete:
         raise CliError(f"{run.message} (results up to that point are in {folder}, marked INCOMPLETE)")
 
@@ -180,9 +183,11 @@ def main(argv=None) -> int:
     except (CliError, ScenarioError, SystemConfigError, RunError) as error:
         print(f"hydroarm {args.command}: error: {error}", file=sys.stderr)
         return EXIT_FAILED
-    except KeyboardInterrupt:
-        print(f"hydroarm {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as interrupt:
+        if sys.stderr.isatty():
+            print(file=sys.stderr)  # end the progress bar's line (and the terminal's ^C)
+        print(f"hydroarm {args.command}: {str(interrupt) or 'interrupted'}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 0
 
 

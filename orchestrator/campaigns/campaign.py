@@ -335,6 +335,8 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
                 worst_info[label] = {"sample": entry["worst_sample"], "error": row["error"]}
                 continue
             run = row["_run"]
+            if run.interrupted:  # Ctrl-C during the re-run stops the campaign, as it did before the run caught it
+                raise KeyboardInterrupt(run.message)
             metrics = {k: row[k] for k in METRIC_KEYS}
             write_run_folder(run, metrics, out_dir / f"worst_{label}")
             worst_runs[f"{label} (sample {entry['worst_sample']})"] = run.result

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from orchestrator.core.interrupt import InterruptFlag
 from orchestrator.core.recorder import Recorder
 from orchestrator.core.system import RealPort, checked_call
 
@@ -27,6 +28,7 @@ class RunOutcome:
     result: object  # structured array
     complete: bool
     message: str = ""
+    interrupted: bool = False  # stopped by Ctrl-C (SIGINT)
 
 
 class _Link:
@@ -97,6 +99,7 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     do_steps = [checked_call(c.slave, "fmi2DoStep") for c in components]
     recorded = [out_ports[c.name].array for c in components]
     k = 0
+    interrupt = InterruptFlag().install()  # Ctrl-C stops the run between two steps (core/interrupt.py)
     try:
         for k in range(n + 1):
             t = start_time + k * step
@@ -114,6 +117,8 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
             recorder.record(k, t, *recorded, [port.array[index] for port, index, _ in drivers])
             if k == n:
                 break
+            if interrupt.requested:
+                return RunOutcome(recorder.result(), False, f"interrupted at t = {t:.6g} s", interrupted=True)
             for do_step in do_steps:
                 do_step(t, step, 1)
             if progress is not None and k % 50 == 0:
@@ -122,6 +127,8 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
         culprit = next((c for c in components if c.last_error), None)
         detail = f": {culprit.name} says {culprit.last_error}" if culprit else ""
         return RunOutcome(recorder.result(), False, f"run stopped at t = {start_time + k * step:.6g} s, {error}{detail}")
+    finally:
+        interrupt.restore()
     if progress is not None:
         progress(n, n)
     return RunOutcome(recorder.result(), True)

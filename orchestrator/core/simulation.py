@@ -35,6 +35,7 @@ class SimulationRun:
     fmus: dict = field(default_factory=dict)  # component -> {path, sha256, guid, modelIdentifier}
     parameters: dict = field(default_factory=dict)  # component -> {name: value actually used}
     connections: list = field(default_factory=list)
+    interrupted: bool = False  # stopped by Ctrl-C: incomplete, with the rows up to that step
 
 
 def default_fmu_dir() -> Path:
@@ -99,7 +100,8 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
 
     fmus: {component: path} replacing the scenario's FMUs; overrides: {component: {name: value}}
     applied over the scenario's values. Raises ScenarioError / SystemConfigError / RunError before the
-    run starts; a run that stops early returns complete=False with the rows recorded so far.
+    run starts; a run that stops early returns complete=False with the rows recorded so far, and
+    Ctrl-C (SIGINT, main thread) during the stepping loop stops it so too, with interrupted=True.
     """
     sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir)
     components, connections = load_system(sc)
@@ -147,7 +149,7 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
                        "modelIdentifier": c.model_description.coSimulation.modelIdentifier}
                 for comp, c in components.items()}
     return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
-                         [list(c) for c in connections])
+                         [list(c) for c in connections], outcome.interrupted)
 
 
 __all__ = ["simulate", "SimulationRun", "RunError", "ScenarioError", "SystemConfigError", "resolve_scenario"]

@@ -1,0 +1,34 @@
+"""Ctrl-C during a run: a SIGINT handler that only raises a flag, which the stepping loop reads
+once per communication step, so that the run stops between two FMU calls.
+
+Python runs a signal handler in the main thread at the next bytecode, which during a run is as
+likely as not inside an FMU's own Python code (pythonfmu slaves run in this interpreter): a
+KeyboardInterrupt raised there becomes pythonfmu's "Fatal py exception encountered: [doStep]
+PyObject_CallMethod KeyboardInterrupt()" and an fmi2Fatal. A flag raised there harms nothing.
+"""
+import signal
+import threading
+
+
+class InterruptFlag:
+    """While installed (main thread only), SIGINT sets `requested` instead of raising
+    KeyboardInterrupt; restore() puts the previous handler back. Elsewhere (a worker thread,
+    or a caller that ignores SIGINT) install() changes nothing and `requested` stays False."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        self.requested = True
+
+    def install(self) -> "InterruptFlag":
+        if threading.current_thread() is threading.main_thread():
+            if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # who ignores Ctrl-C keeps ignoring it
+                self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
