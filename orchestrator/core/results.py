@@ -55,7 +55,8 @@ def write_run_folder(run: SimulationRun, metrics: dict, out_dir) -> Path:
         if not run.complete:
             (tmp / "INCOMPLETE").write_text(run.message + "\n")
         if len(run.result) > 1:
-            plot_runs({run.scenario.name: run.result}, tmp, title=run.scenario.name)
+            plot_runs({run.scenario.name: run.result}, tmp, title=run.scenario.name,
+                      settle_time_s=run.scenario.settle_time)
         if out_dir.exists():
             shutil.rmtree(out_dir)
         os.replace(tmp, out_dir)
