@@ -369,6 +369,9 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
     from orchestrator.core.results import write_json
 
     write_json(out_dir / "manifest.json", manifest)
+    from orchestrator.campaigns.html_report import write_sweep_report
+
+    write_sweep_report(out_dir, manifest, rows, summary, plots)
     result = CampaignResult(out_dir, rows, summary, manifest, interrupted)
     if interrupted:
         raise KeyboardInterrupt

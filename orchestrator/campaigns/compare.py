@@ -1,8 +1,10 @@
 """Swap and compare: several controller FMUs on the same scenarios; one table row per
-(controller, scenario), written as markdown and CSV, with overlaid plots per scenario."""
+(controller, scenario), written as markdown and CSV, with overlaid plots per scenario, and all
+of it in one report.html (html_report.py)."""
 import csv
 from pathlib import Path
 
+from orchestrator.campaigns.html_report import write_compare_report
 from orchestrator.core.metrics import compute_metrics
 from orchestrator.core.plots import plot_runs
 from orchestrator.core.results import write_run_folder
@@ -26,9 +28,10 @@ def compare(scenarios, controllers, out_dir: Path, overrides=None, algorithm=Non
     """Run each controller FMU on each scenario; returns the markdown table (also written)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows = []
+    rows, overlays, settle_times = [], {}, {}
     for scenario_path in scenarios:
-        name = load_scenario(scenario_path).name
+        scenario = load_scenario(scenario_path)
+        name = scenario.name
         overlay = {}
         for controller in controllers:
             label = Path(controller).stem
@@ -36,12 +39,15 @@ def compare(scenarios, controllers, out_dir: Path, overrides=None, algorithm=Non
                            algorithm=algorithm, stop_time=stop_time, fmu_dir=fmu_dir)
             metrics = compute_metrics(run.result, run.scenario.settle_time)
             write_run_folder(run, metrics, out_dir / f"{name}__{label}")
+            if run.interrupted:  # Ctrl-C: stop the comparison here (the CLI exits 130)
+                raise KeyboardInterrupt(f"{run.message} ({label} on {name}; its run folder is marked INCOMPLETE)")
             overlay[label] = run.result
             rows.append({"scenario": name, "controller": label, "complete": run.complete,
                          **{k: metrics[k] for k in TABLE_METRICS}})
         scenario_dir = out_dir / f"{name}__overlay"
         scenario_dir.mkdir(exist_ok=True)
-        plot_runs(overlay, scenario_dir, title=name)
+        overlays[name] = plot_runs(overlay, scenario_dir, title=name, settle_time_s=scenario.settle_time)
+        settle_times[name] = scenario.settle_time
     header = ["scenario", "controller", "complete", *TABLE_METRICS]
     with open(out_dir / "compare.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=header)
@@ -51,4 +57,5 @@ def compare(scenarios, controllers, out_dir: Path, overrides=None, algorithm=Non
     lines += ["| " + " | ".join(_fmt(row[h]) for h in header) + " |" for row in rows]
     table = "\n".join(lines)
     (out_dir / "compare.md").write_text(table + "\n")
+    write_compare_report(out_dir, rows, TABLE_METRICS, overlays, settle_times)
     return table
