@@ -3,13 +3,16 @@ or more controllers on dask.distributed (see docs/campaigns.md).
 
 Samples are drawn on the client (numpy Generator, PCG64, seeded), so the same seed gives the
 same samples and - the runs being deterministic - the same metrics, bit for bit, whatever the
-cluster. Each task is one (sample, controller) run: `simulate()` in the worker process, whose
-per-process cache extracts each FMU file once; every run makes fresh FMU instances. A Python
-error inside a run becomes a 'failed' row; only the death of a worker process makes Dask run a
-task again (once, on a LocalCluster started here).
+cluster. The FMUs travel to the workers as data (fmu_shipping.py), the scenario as a Scenario
+object: the workers need the hydroarm package, not the client's files. Each task is one
+(sample, controller) run: `simulate()` in the worker process, whose per-process cache extracts
+each FMU once; every run makes fresh FMU instances. A Python error inside a run becomes a
+'failed' row; only the death of a worker process makes Dask run a task again.
 
-Output folder: samples.csv, summary.csv, summary.md, campaign_*.png, worst_<controller>/ (the
-worst sample re-run, a normal run folder), manifest.json.
+Output folder: campaign.json (the definition, written first), samples.csv (appended as runs
+finish; a rerun on the folder runs only the missing samples, resume.py), summary.csv,
+summary.md, campaign_*.png, worst_<controller>/ (the worst sample re-run, a normal run
+folder), manifest.json.
 """
 import copy
 import logging
@@ -26,9 +29,13 @@ import numpy as np
 
 from orchestrator.campaigns.campaign_report import (PRIMARY_METRIC, STATUSES, SamplesFile, format_cell, plot_campaign,
                                          row_order_key, summarize, write_summary)
+from orchestrator.campaigns.fmu_shipping import ShippedFmu, local_fmu_path, ship_fmus
+from orchestrator.campaigns.resume import LOST_RUN, definition_record, finished_rows, open_campaign_folder
 from orchestrator.core.metrics import METRIC_KEYS, compute_metrics
 from orchestrator.core.progress import ProgressBar
-from orchestrator.campaigns.sampling import CampaignDefinition, CampaignError, generate_samples, make_definition, parse_grid, parse_vary
+from orchestrator.campaigns.sampling import (DISTURBANCE, CampaignDefinition, CampaignError, apply_disturbance,
+                                             check_disturbance_keys, generate_samples, make_definition, parse_grid,
+                                             parse_vary)
 from orchestrator.core.scenario import COMPONENTS, ScenarioError
 from orchestrator.core.simulation import RunError, SystemConfigError, package_versions, resolve_scenario, simulate
 
@@ -56,8 +63,10 @@ def _non_finite(result) -> str:
     return f"non-finite values (NaN/inf) in {', '.join(bad[:4])}{' ...' if len(bad) > 4 else ''} from t = {result['time'][first]:.6g} s"
 
 
-def run_sample(scenario, fmus: dict, overrides: dict, expected_sha: dict = None, keep_result: bool = False) -> dict:
+def run_sample(scenario, fmus: dict, overrides: dict, keep_result: bool = False) -> dict:
     """One (sample, controller) run -> a row dict; never raises for a failure of the run itself.
+    fmus: {component: ShippedFmu (on a worker) or path (on the client)} replacing the scenario's;
+    overrides: {component: {name: value}}, with 'disturbance' for the scenario's disturbance.
     keep_result: also return the SimulationRun as row['_run'] (the client's re-run of the worst case).
 
     Runs in a Dask worker; simulate() reuses the FMUs extracted in this process.
@@ -72,12 +81,9 @@ def run_sample(scenario, fmus: dict, overrides: dict, expected_sha: dict = None,
     metrics = {}
     started = time.perf_counter()
     try:
-        run = simulate(copy.deepcopy(scenario), fmus=fmus, overrides=overrides)
-        if expected_sha:
-            for comp, sha in expected_sha.items():
-                if run.fmus[comp]["sha256"] != sha:
-                    raise RunError(f"{comp}: {run.fmus[comp]['path']} on this worker is not the client's file "
-                                   f"(sha256 {run.fmus[comp]['sha256'][:12]} != {sha[:12]})")
+        fmus = {comp: local_fmu_path(f) if isinstance(f, ShippedFmu) else f for comp, f in fmus.items()}
+        scenario = copy.deepcopy(scenario)
+        run = simulate(scenario, fmus=fmus, overrides=apply_disturbance(scenario, overrides))
         if len(run.result) > 1:
             with np.errstate(all="ignore"):
                 metrics = compute_metrics(run.result, run.scenario.settle_time)
@@ -163,9 +169,12 @@ def _check_names(scenario, fmus, definition, fixed):
     """Every varied or fixed name must be a parameter/input of its FMU (fails before the cluster starts)."""
     from orchestrator.core.system import Component
 
+    check_disturbance_keys(definition.keys, scenario)
     loaded = {}
     for key in definition.keys + [f"{c}.{n}" for c, names in (fixed or {}).items() for n in names]:
         comp, _, name = key.partition(".")
+        if comp == DISTURBANCE:
+            continue
         paths = fmus["controller"] if comp == "controller" else [fmus[comp]]
         for path in paths:
             c = loaded.setdefault(str(path), Component.load(comp, path))
@@ -221,12 +230,20 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     samples = generate_samples(definition)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for stale in ["samples.csv", "summary.csv", "summary.md", "manifest.json", "INTERRUPTED"] + \
+    record = definition_record(sc, fixed, labels, fmu_records, definition, SamplesFile.columns(definition.keys))
+    resumed = open_campaign_folder(out_dir, record)
+    for stale in ["summary.csv", "summary.md", "manifest.json", "INTERRUPTED"] + \
             [p.name for p in out_dir.glob("campaign_*.png")]:
         (out_dir / stale).unlink(missing_ok=True)
+    samples_file = SamplesFile(out_dir / "samples.csv", definition.keys, keep_rows=resumed)
+    rows = finished_rows(samples_file.kept, samples, labels)  # [] for a new campaign
+    n_resumed = len(rows)
+    done = {(r["sample"], r["controller"]) for r in rows}
+    todo = [(sample_id, overrides, flat, label, path) for sample_id, overrides, flat in samples
+            for label, path in zip(labels, controllers) if (sample_id, label) not in done]
 
     total = len(samples) * len(controllers)
-    rows, futures = [], {}
+    futures = {}
     interrupted = False
     client = cluster = None
     cluster_info = {}
@@ -236,31 +253,36 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     if not logging.getLogger().isEnabledFor(logging.INFO):  # hydroarm -v shows the cluster's messages
         for name, _ in quiet:
             logging.getLogger(name).setLevel(logging.ERROR)
-    samples_file = SamplesFile(out_dir / "samples.csv", definition.keys)
     bar = CampaignProgress("sweep", total, stream=progress_stream)
     t0 = time.monotonic()
     t_submit = t_done = None
-    cluster = None
     try:
         from distributed import as_completed
 
-        client, cluster, cluster_info = start_cluster(scheduler, workers)
+        if todo:
+            client, cluster, cluster_info = start_cluster(scheduler, workers)
+        else:
+            cluster_info = {"kind": "none: every run was already in the folder"}
         t_submit = bar.started = time.monotonic()
-        scenario_future = client.scatter(sc, broadcast=True)
-        for sample_id, overrides, flat in samples:
-            for label, path in zip(labels, controllers):
-                sha = {comp: fmu_records[label][comp]["sha256"] for comp in COMPONENTS}
-                future = client.submit(run_sample, scenario_future, {"controller": str(path), "plant": str(sc.fmus["plant"]),
-                                                                     "trajectory": str(sc.fmus["trajectory"])},
-                                       overrides, sha, pure=False, retries=1, key=f"sample-{sample_id}-{label}-{os.urandom(4).hex()}")
-                futures[future] = {"sample": sample_id, "controller": label, **flat}
-        failed = 0
+        if todo:
+            shipped = ship_fmus(client, [sc.fmus["trajectory"], sc.fmus["plant"], *controllers])
+            worker_sc = copy.deepcopy(sc)
+            worker_sc.fmus = {}  # the workers get the FMUs as data; no client path travels
+            scenario_future = client.scatter(worker_sc, broadcast=True)
+        for sample_id, overrides, flat, label, path in todo:
+            fmus = {"trajectory": shipped[str(sc.fmus["trajectory"])], "plant": shipped[str(sc.fmus["plant"])],
+                    "controller": shipped[str(path)]}
+            future = client.submit(run_sample, scenario_future, fmus, overrides, pure=False,
+                                   key=f"sample-{sample_id}-{label}-{os.urandom(4).hex()}")
+            futures[future] = {"sample": sample_id, "controller": label, **flat}
+        failed = sum(r["status"] != "ok" for r in rows)
+        bar.update(len(rows), failed)
         for future in as_completed(list(futures)):
             base = futures.pop(future)
             try:
                 row = future.result()
-            except Exception as error:  # KilledWorker (the worker died twice) or a task that could not run
-                row = {"status": "failed", "error": f"{type(error).__name__}: {error}",
+            except Exception as error:  # KilledWorker (workers died on it) or its data lost: run again on resume
+                row = {"status": "failed", "error": f"{LOST_RUN}{type(error).__name__}: {error}",
                        **{k: None for k in METRIC_KEYS}}
             row.update(base)
             rows.append(row)
@@ -291,15 +313,16 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
             samples_file.rewrite(rows)
         finally:
             _restore_sigint(sigint)
+    finish = dict(cluster_info=cluster_info, t0=t0, t_submit=t_submit, t_done=t_done, n_resumed=n_resumed)
     if interrupted:
         sigint = _ignore_sigint()
         try:
             return _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total,
-                           cluster_info, t0, t_submit, t_done, True, False)
+                           interrupted=True, rerun_worst=False, **finish)
         finally:
             _restore_sigint(sigint)
     return _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total,
-                   cluster_info, t0, t_submit, t_done, False, rerun_worst)
+                   interrupted=False, rerun_worst=rerun_worst, **finish)
 
 
 def _ignore_sigint():
@@ -313,8 +336,8 @@ def _restore_sigint(previous):
         signal.signal(signal.SIGINT, previous)
 
 
-def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total, cluster_info,
-            t0, t_submit, t_done, interrupted, rerun_worst):
+def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total, *, cluster_info,
+            t0, t_submit, t_done, n_resumed, interrupted, rerun_worst):
     """Summary, worst-case re-runs, plots and manifest; raises KeyboardInterrupt at the end if interrupted."""
     if interrupted:
         (out_dir / "INTERRUPTED").write_text(f"interrupted after {len(rows)} of {total} runs; samples.csv has those\n")
@@ -354,10 +377,11 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
         "fmus": fmu_records,
         "sweep": definition.to_dict(),
         "seed": definition.seed,
-        "runs": {"total": total, "done": len(rows), **{s: sum(r["status"] == s for r in rows) for s in STATUSES}},
+        "runs": {"total": total, "done": len(rows), **{s: sum(r["status"] == s for r in rows) for s in STATUSES},
+                 "from_the_folder": n_resumed, "run_now": len(rows) - n_resumed},
         "cluster": cluster_info,
         "timing": {"wall_s": time.monotonic() - t0, "compute_s": compute_s,
-                   "runs_per_s": len(rows) / compute_s if compute_s > 0 else None,
+                   "runs_per_s": (len(rows) - n_resumed) / compute_s if compute_s > 0 else None,
                    "mean_run_s": float(np.mean([r["_elapsed_s"] for r in rows if "_elapsed_s" in r])) if rows else None,
                    "worker_processes_used": len({r["_pid"] for r in rows if "_pid" in r})},
         "worst": worst_info,

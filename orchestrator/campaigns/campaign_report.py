@@ -3,10 +3,12 @@
 import csv
 import math
 import os
+import time
 from pathlib import Path
 
 import numpy as np
 
+from orchestrator.campaigns.sampling import CampaignError
 from orchestrator.core.metrics import METRIC_KEYS
 
 STATUSES = ("ok", "failed", "incomplete")
@@ -14,12 +16,13 @@ PRIMARY_METRIC = "max_abs_error_after_settle_deg"  # the "max error" of the plot
 LOWER_IS_WORSE = {"min_pressure_pa"}  # every other metric: higher is worse
 
 
-def _cell(value):
+def csv_cell(value):
     if value is None:
         return ""
     if isinstance(value, float):
         return repr(value)  # shortest round-trip: bit-for-bit in the file
-    return str(value)
+    # one physical line per row, so that a line cut short by a killed client is recognisable
+    return str(value).replace("\r", " ").replace("\n", " ")
 
 
 def row_order_key(row, controller_order):
@@ -27,19 +30,52 @@ def row_order_key(row, controller_order):
 
 
 class SamplesFile:
-    """samples.csv, appended as rows arrive (a hard kill keeps them) and rewritten sorted at the end."""
+    """samples.csv, one line per row: appended as each run finishes (flushed at once, so a killed
+    client keeps every finished row; fsynced at most once a second, so a machine crash loses at
+    most that second) and rewritten sorted at the end.
 
-    def __init__(self, path: Path, parameter_keys):
+    keep_rows: a resumed campaign's file is kept; a last line without its newline (a write cut
+    by the kill) is cut off, and the rows before it are in `kept` (dicts of strings)."""
+
+    FSYNC_INTERVAL_S = 1.0
+
+    @staticmethod
+    def columns(parameter_keys) -> list:
+        return ["sample", "controller", *parameter_keys, *METRIC_KEYS, "status", "error", "warnings"]
+
+    def __init__(self, path: Path, parameter_keys, keep_rows=False):
         self.path = Path(path)
-        self.header = ["sample", "controller", *parameter_keys, *METRIC_KEYS, "status", "error", "warnings"]
-        self.handle = open(self.path, "w", newline="")
+        self.header = self.columns(parameter_keys)
+        self.kept = []
+        if keep_rows and self.path.is_file() and self.path.stat().st_size:
+            self.kept = self._read_kept()
+            self.handle = open(self.path, "a", newline="")
+        else:
+            self.handle = open(self.path, "w", newline="")
+            csv.writer(self.handle).writerow(self.header)
         self.writer = csv.writer(self.handle)
-        self.writer.writerow(self.header)
         self.handle.flush()
+        self.synced = 0.0
+
+    def _read_kept(self):
+        data = self.path.read_bytes()
+        whole = data[: data.rfind(b"\n") + 1]
+        if len(whole) != len(data):
+            os.truncate(self.path, len(whole))
+        lines = whole.decode("utf-8").splitlines()
+        header = next(csv.reader(lines[:1]), [])
+        if header != self.header:
+            raise CampaignError(f"{self.path}: its columns ({', '.join(header) or 'none'}) are not this campaign's "
+                             f"({', '.join(self.header)})")
+        return [dict(zip(self.header, cells)) for cells in csv.reader(lines[1:]) if len(cells) == len(self.header)]
 
     def append(self, row):
-        self.writer.writerow([_cell(row.get(h)) for h in self.header])
+        self.writer.writerow([csv_cell(row.get(h)) for h in self.header])
         self.handle.flush()
+        now = time.monotonic()
+        if now - self.synced >= self.FSYNC_INTERVAL_S:
+            os.fsync(self.handle.fileno())
+            self.synced = now
 
     def rewrite(self, rows):
         self.handle.close()
@@ -48,7 +84,9 @@ class SamplesFile:
             writer = csv.writer(handle)
             writer.writerow(self.header)
             for row in rows:
-                writer.writerow([_cell(row.get(h)) for h in self.header])
+                writer.writerow([csv_cell(row.get(h)) for h in self.header])
+            handle.flush()
+            os.fsync(handle.fileno())
         os.replace(tmp, self.path)
 
 
@@ -116,7 +154,7 @@ def write_summary(summary, out_dir: Path) -> str:
         writer = csv.writer(handle)
         writer.writerow(SUMMARY_COLUMNS)
         for entry in summary:
-            writer.writerow([_cell(entry[c]) for c in SUMMARY_COLUMNS])
+            writer.writerow([csv_cell(entry[c]) for c in SUMMARY_COLUMNS])
     lines = []
     for controller in dict.fromkeys(e["controller"] for e in summary):
         mine = [e for e in summary if e["controller"] == controller]

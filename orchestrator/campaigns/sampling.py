@@ -8,9 +8,13 @@ from itertools import product
 
 import numpy as np
 
-from orchestrator.core.scenario import parse_assignment, parse_text_value
+from orchestrator.core.scenario import Disturbance, parse_assignment, parse_text_value
 
 DISTRIBUTIONS = ("uniform", "normal")
+# The scenario's external torque (plant.tau_ext, driven by the master) can be varied too, as
+# disturbance.<field>: it is not an FMU variable but a field of the scenario's [disturbance].
+DISTURBANCE = "disturbance"
+DISTURBANCE_FIELDS = ("magnitude", "start", "duration", "frequency")
 _NUMBER = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
 _DIST = re.compile(rf"^\s*([a-z_]+)\s*\({_NUMBER},{_NUMBER}\)\s*$")
 
@@ -86,12 +90,24 @@ class CampaignDefinition:
                 "seed": self.seed, "rng": "numpy.random.default_rng(seed) (PCG64); one column per --vary, in order"}
 
 
+def _split(option: str, item: str, usage: str):
+    """(component, name, text) of a --vary/--grid item; component 'disturbance' names a field of
+    the scenario's [disturbance] (N.m, s, Hz), every other one an FMU variable."""
+    key, eq, text = item.partition("=")
+    comp, _, name = key.strip().partition(".")
+    if eq and comp == DISTURBANCE:
+        if name.strip() not in DISTURBANCE_FIELDS:
+            raise CampaignError(f"{option} {item!r}: the disturbance has the fields {', '.join(DISTURBANCE_FIELDS)}, "
+                                f"not {name.strip()!r}")
+        return comp, name.strip(), text
+    return parse_assignment(option, item, usage, CampaignError)
+
+
 def parse_vary(items) -> list:
     """['plant.M=uniform(22,33)', 'plant.beta_e=normal(15e9,1.5e9)'] -> [Vary]."""
     out = []
     for item in items or []:
-        comp, name, text = parse_assignment("--vary", item, "component.name=uniform(low,high) or normal(mean,std)",
-                                            CampaignError)
+        comp, name, text = _split("--vary", item, "component.name=uniform(low,high) or normal(mean,std)")
         match = _DIST.match(text)
         if not match:
             raise CampaignError(f"--vary {item!r}: {text.strip()!r} is not uniform(low,high) or normal(mean,std) "
@@ -122,8 +138,10 @@ def parse_grid(items) -> list:
     """['plant.b1=0,2,4'] -> [GridAxis('plant', 'b1', [0, 2, 4])] (numbers, true/false, '<x>deg', strings)."""
     out = []
     for item in items or []:
-        comp, name, text = parse_assignment("--grid", item, "component.name=v1,v2,..., e.g. plant.b1=0,2,4", CampaignError)
+        comp, name, text = _split("--grid", item, "component.name=v1,v2,..., e.g. plant.b1=0,2,4")
         values = [_grid_value(item, f"{comp}.{name}", v) for v in text.split(",")]
+        if comp == DISTURBANCE and not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise CampaignError(f"--grid {item!r}: disturbance.{name} takes numbers")
         if len(set(map(repr, values))) != len(values):
             raise CampaignError(f"--grid {item!r}: repeated value")
         out.append(GridAxis(comp, name, values))
@@ -152,6 +170,25 @@ def make_definition(samples=0, vary=(), grid=(), seed=0, fixed=None) -> Campaign
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise CampaignError(f"--seed {seed!r}: must be a non-negative integer")
     return CampaignDefinition(int(samples), vary, grid, int(seed))
+
+
+def apply_disturbance(scenario, overrides: dict) -> dict:
+    """Set the sample's disturbance.* values on `scenario` (a copy the caller owns); returns the
+    FMU overrides left. The scenario must have a disturbance to vary (checked before the run)."""
+    fields = overrides.get(DISTURBANCE)
+    if not fields:
+        return overrides
+    for name, value in fields.items():
+        setattr(scenario.disturbance, name, float(value))
+    return {comp: values for comp, values in overrides.items() if comp != DISTURBANCE}
+
+
+def check_disturbance_keys(keys, scenario) -> None:
+    """disturbance.* may be varied only on a scenario that has a disturbance (its type stays)."""
+    varied = [k for k in keys if k.startswith(DISTURBANCE + ".")]
+    if varied and scenario.disturbance.kind == Disturbance().kind:
+        raise CampaignError(f"{', '.join(varied)} varied, but the scenario has no disturbance: give it a "
+                            "[disturbance] table with a type (step, pulse or sine)")
 
 
 def generate_samples(definition: CampaignDefinition) -> list:

@@ -119,7 +119,8 @@ def test_small_campaign(first):
                                                                for m in METRIC_KEYS}
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["seed"] == 7 and manifest["sweep"]["total_samples"] == 10
-    assert manifest["runs"] == {"total": 20, "done": 20, "ok": 20, "failed": 0, "incomplete": 0}
+    assert manifest["runs"] == {"total": 20, "done": 20, "ok": 20, "failed": 0, "incomplete": 0, "from_the_folder": 0,
+                                "run_now": 20}
     assert len(manifest["fmus"]["PIDController"]["plant"]["sha256"]) == 64
     assert manifest["cluster"]["kind"] == "LocalCluster" and manifest["cluster"]["workers"] == 2
     assert manifest["versions"]["distributed"]

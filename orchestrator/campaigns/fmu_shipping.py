@@ -1,0 +1,80 @@
+"""FMUs shipped to the Dask workers by content, so that a campaign needs no disk shared with
+the client (see docs/campaigns.md, "Where it runs").
+
+The client reads each FMU file once and scatters its bytes to every worker under the key
+`hydroarm-fmu-<sha256>` (`Client.scatter(..., broadcast=True)`); every task lists those keys
+as arguments, so Dask's own data plane brings them to a worker that joins later (a nanny's
+replacement after a crash, an adaptive dask-jobqueue worker) from a peer, once. On the worker,
+`local_fmu_path` checks the sha256 of the bytes and writes them once into the worker's local
+directory; `orchestrator.core.system.extracted_fmu` then extracts that file once per process,
+keyed by the same sha256, as for any other FMU file.
+"""
+import hashlib
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from orchestrator.core.system import SystemConfigError, file_sha256
+
+KEY_PREFIX = "hydroarm-fmu-"
+
+
+@dataclass(frozen=True)
+class ShippedFmu:
+    """An FMU file as data: its name (for messages and the run's manifest), sha256 and bytes."""
+
+    file_name: str
+    sha256: str
+    data: bytes
+
+    @classmethod
+    def read(cls, path) -> "ShippedFmu":
+        path = Path(path)
+        data = path.read_bytes()
+        return cls(path.name, hashlib.sha256(data).hexdigest(), data)
+
+    def __repr__(self):  # the bytes would flood a traceback or a dashboard
+        return f"ShippedFmu({self.file_name!r}, sha256={self.sha256[:12]}, {len(self.data)} bytes)"
+
+
+def ship_fmus(client, paths) -> dict:
+    """{str(path): future of its ShippedFmu}, each distinct file scattered once to every worker.
+    Two paths holding the same bytes share one key (and one extraction per worker)."""
+    by_sha, futures = {}, {}
+    for path in dict.fromkeys(str(Path(p)) for p in paths):
+        fmu = ShippedFmu.read(path)
+        if fmu.sha256 not in by_sha:
+            key = KEY_PREFIX + fmu.sha256
+            by_sha[fmu.sha256] = client.scatter({key: fmu}, broadcast=True, hash=False)[key]
+        futures[path] = by_sha[fmu.sha256]
+    return futures
+
+
+def _local_folder() -> Path:
+    """The Dask worker's local directory (Dask removes it with the worker, and a later worker on
+    the host removes those of killed workers); outside a worker, a folder of this process."""
+    try:
+        from distributed import get_worker
+
+        return Path(get_worker().local_directory) / "hydroarm-fmus"
+    except (ImportError, ValueError):
+        return Path(tempfile.gettempdir()) / f"hydroarm-fmus-{os.getpid()}"
+
+
+def local_fmu_path(fmu: ShippedFmu) -> Path:
+    """The path of `fmu` on this machine, written from its bytes the first time (hash checked
+    before and after writing: a corrupted transfer or disk fails the sample, naming the file)."""
+    path = _local_folder() / fmu.sha256 / fmu.file_name
+    if path.is_file():
+        return path
+    if hashlib.sha256(fmu.data).hexdigest() != fmu.sha256:
+        raise SystemConfigError(f"{fmu.file_name}: the bytes received do not have the client's sha256 {fmu.sha256[:12]}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f"{fmu.file_name}.{os.getpid()}.part")
+    partial.write_bytes(fmu.data)
+    if file_sha256(partial) != fmu.sha256:
+        partial.unlink(missing_ok=True)
+        raise SystemConfigError(f"{fmu.file_name}: written to {path.parent} but reads back with another sha256")
+    os.replace(partial, path)  # atomic: a concurrent task of the same process never sees half a file
+    return path
