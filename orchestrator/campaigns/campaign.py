@@ -29,7 +29,7 @@ import numpy as np
 
 from orchestrator.campaigns.campaign_report import (PRIMARY_METRIC, STATUSES, SamplesFile, format_cell, plot_campaign,
                                          row_order_key, summarize, write_summary)
-from orchestrator.campaigns.fmu_shipping import ShippedFmu, local_fmu_path, ship_fmus
+from orchestrator.campaigns.fmu_shipping import ShippedFmu, local_fmu_path, shared_value, ship_fmus
 from orchestrator.campaigns.resume import LOST_RUN, definition_record, finished_rows, open_campaign_folder
 from orchestrator.core.metrics import METRIC_KEYS, compute_metrics
 from orchestrator.core.progress import ProgressBar
@@ -130,9 +130,10 @@ class CampaignResult:
 class CampaignProgress(ProgressBar):
     """ProgressBar with done / total, failed and the rate; a plain line every 10 % when not on a terminal."""
 
-    def __init__(self, label, total, stream=None, enabled=True):
+    def __init__(self, label, total, stream=None, enabled=True, already_done=0):
         super().__init__(label, delay_s=0.5, stream=stream, enabled=enabled)
         self.total = total
+        self.already_done = already_done  # rows of a resumed campaign: not part of the rate
         self.plain = enabled and not self.enabled and stream is not None
         self.next_plain = 0.1
 
@@ -140,7 +141,7 @@ class CampaignProgress(ProgressBar):
         extra = f"{done}/{self.total} done, {failed} failed"
         self(done, self.total, extra)
         if self.plain and self.total and done / self.total >= self.next_plain - 1e-12:
-            rate = done / max(time.monotonic() - self.started, 1e-9)
+            rate = (done - self.already_done) / max(time.monotonic() - self.started, 1e-9)
             self.stream.write(f"{self.label}: {extra}, {rate:.2f}/s\n")
             self.stream.flush()
             self.next_plain += 0.1
@@ -253,7 +254,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     if not logging.getLogger().isEnabledFor(logging.INFO):  # hydroarm -v shows the cluster's messages
         for name, _ in quiet:
             logging.getLogger(name).setLevel(logging.ERROR)
-    bar = CampaignProgress("sweep", total, stream=progress_stream)
+    bar = CampaignProgress("sweep", total, stream=progress_stream, already_done=n_resumed)
     t0 = time.monotonic()
     t_submit = t_done = None
     try:
@@ -268,7 +269,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
             shipped = ship_fmus(client, [sc.fmus["trajectory"], sc.fmus["plant"], *controllers])
             worker_sc = copy.deepcopy(sc)
             worker_sc.fmus = {}  # the workers get the FMUs as data; no client path travels
-            scenario_future = client.scatter(worker_sc, broadcast=True)
+            scenario_future = shared_value(client, worker_sc, f"hydroarm-scenario-{os.urandom(8).hex()}")
         for sample_id, overrides, flat, label, path in todo:
             fmus = {"trajectory": shipped[str(sc.fmus["trajectory"])], "plant": shipped[str(sc.fmus["plant"])],
                     "controller": shipped[str(path)]}
@@ -277,7 +278,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
             futures[future] = {"sample": sample_id, "controller": label, **flat}
         failed = sum(r["status"] != "ok" for r in rows)
         bar.update(len(rows), failed)
-        for future in as_completed(list(futures)):
+        for future in as_completed(list(futures)) if futures else ():
             base = futures.pop(future)
             try:
                 row = future.result()
@@ -382,7 +383,8 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
         "cluster": cluster_info,
         "timing": {"wall_s": time.monotonic() - t0, "compute_s": compute_s,
                    "runs_per_s": (len(rows) - n_resumed) / compute_s if compute_s > 0 else None,
-                   "mean_run_s": float(np.mean([r["_elapsed_s"] for r in rows if "_elapsed_s" in r])) if rows else None,
+                   "mean_run_s": float(np.mean(elapsed)) if (elapsed := [r["_elapsed_s"] for r in rows if "_elapsed_s" in r])
+                   else None,
                    "worker_processes_used": len({r["_pid"] for r in rows if "_pid" in r})},
         "worst": worst_info,
         "plots": [p.name for p in plots],

@@ -1,13 +1,18 @@
 """FMUs shipped to the Dask workers by content, so that a campaign needs no disk shared with
 the client (see docs/campaigns.md, "Where it runs").
 
-The client reads each FMU file once and scatters its bytes to every worker under the key
-`hydroarm-fmu-<sha256>` (`Client.scatter(..., broadcast=True)`); every task lists those keys
-as arguments, so Dask's own data plane brings them to a worker that joins later (a nanny's
-replacement after a crash, an adaptive dask-jobqueue worker) from a peer, once. On the worker,
-`local_fmu_path` checks the sha256 of the bytes and writes them once into the worker's local
-directory; `orchestrator.core.system.extracted_fmu` then extracts that file once per process,
-keyed by the same sha256, as for any other FMU file.
+The client reads each FMU file once and submits it as a tiny task under the key
+`hydroarm-fmu-<sha256>` whose result is the file's bytes (`shared_value`); every run lists those
+keys as arguments, so Dask's own data plane brings them to each worker that runs a sample, from
+a peer, once while it holds them (a worker that joins later - a nanny's replacement after a
+crash, an adaptive dask-jobqueue worker - included). Because the bytes are the task's own
+definition, held by the scheduler, a copy lost with a worker is recomputed, not lost: data
+scattered with `Client.scatter` cannot be (and the scheduler's active memory manager drops the
+extra replicas of a broadcast, so one killed worker lost it in the test). The scheduler forgets
+the bytes when the client releases them or disconnects. On the worker, `local_fmu_path` checks
+the sha256 of the bytes and writes them once into the worker's local directory;
+`orchestrator.core.system.extracted_fmu` then extracts that file once per process, keyed by the
+same sha256, as for any other FMU file.
 """
 import hashlib
 import os
@@ -38,15 +43,24 @@ class ShippedFmu:
         return f"ShippedFmu({self.file_name!r}, sha256={self.sha256[:12]}, {len(self.data)} bytes)"
 
 
+def _value(value):
+    return value
+
+
+def shared_value(client, value, key: str):
+    """A future of `value` under `key` that every task can take as an argument: a task
+    returning it, so a copy lost with a worker is recomputed from the scheduler's definition."""
+    return client.submit(_value, value, key=key, pure=False)
+
+
 def ship_fmus(client, paths) -> dict:
-    """{str(path): future of its ShippedFmu}, each distinct file scattered once to every worker.
-    Two paths holding the same bytes share one key (and one extraction per worker)."""
+    """{str(path): future of its ShippedFmu}, one key per distinct content: two paths holding
+    the same bytes share one key (and one extraction per worker)."""
     by_sha, futures = {}, {}
     for path in dict.fromkeys(str(Path(p)) for p in paths):
         fmu = ShippedFmu.read(path)
         if fmu.sha256 not in by_sha:
-            key = KEY_PREFIX + fmu.sha256
-            by_sha[fmu.sha256] = client.scatter({key: fmu}, broadcast=True, hash=False)[key]
+            by_sha[fmu.sha256] = shared_value(client, fmu, KEY_PREFIX + fmu.sha256)
         futures[path] = by_sha[fmu.sha256]
     return futures
 
