@@ -13,7 +13,9 @@ about 2 us a call (docs/performance.md).
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -23,12 +25,14 @@ import warnings
 import zipfile
 from pathlib import Path
 
-__all__ = ["find_libpython", "install_native_shim", "compile_shim", "LAYER_SOURCES", "LAYER_MARKER"]
+__all__ = ["find_libpython", "find_c_compiler", "c_compiler_env", "install_native_shim", "compile_shim", "LAYER_SOURCE",
+           "LAYER_MARKER"]
 
-_NATIVE = Path(__file__).parent / "native"
-# The FMI layer and the interpreter discovery it calls (python_runtime.h).
-LAYER_SOURCES = (_NATIVE / "fmi2_slave_layer.c", _NATIVE / "python_runtime.c")
-_LAYER_HEADERS = (_NATIVE / "python_runtime.h",)
+NATIVE_DIR = Path(__file__).parent / "native"
+# Every FMI 2.0 function, implemented on the Python slave (pythonfmu's Linux library replaced).
+LAYER_SOURCE = NATIVE_DIR / "fmi2_slave_layer.c"
+# Finds, loads and initialises a CPython at run time; shared with every native FMI layer of ours.
+PYTHON_RUNTIME_SOURCES = (NATIVE_DIR / "python_runtime.c", NATIVE_DIR / "python_runtime.h")
 LAYER_MARKER = b"hydroarm-fmi2-slave-layer 1"  # a string in the layer's binary: already installed
 _PLATFORM_DIR = "binaries/linux64"
 # -z nodelete: the library stays mapped after dlclose, because Python objects made while it ran
@@ -38,11 +42,6 @@ _CFLAGS = ["-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden",
 
 class NativeShimError(RuntimeError):
     """The shim cannot be built for this interpreter."""
-
-
-def _libpython_soname() -> str:
-    soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY") or ""
-    return str(soname)
 
 
 def find_libpython() -> Path:
@@ -74,16 +73,36 @@ def find_libpython() -> Path:
     )
 
 
-def _find_compiler() -> str | None:
+# The ziglang package's clang, targeting what binaries/linux64 means (x86_64, glibc).
+ZIG_TARGET = "x86_64-linux-gnu"
+
+
+def find_c_compiler() -> list[str] | None:
+    """The C compiler command: $CC if set, else cc, gcc or clang on PATH, else the clang of the
+    ``ziglang`` package (a dependency of hydroarm, so no system compiler is needed); None if
+    there is none (then $CC names no program, or the machine is not x86_64 Linux)."""
     cc = os.environ.get("CC")
     if cc:
-        # CC may contain flags ("gcc -m64"); only the first word is the program.
-        prog = cc.split()[0]
-        return cc if shutil.which(prog) else None
+        # CC may contain flags ("gcc -m64"); only the first word is the program. An explicit
+        # CC is never replaced by another compiler.
+        return cc.split() if shutil.which(cc.split()[0]) else None
     for name in ("cc", "gcc", "clang"):
         if shutil.which(name):
-            return name
+            return [name]
+    if sys.platform.startswith("linux") and platform.machine() == "x86_64" and importlib.util.find_spec("ziglang"):
+        return [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGET]
     return None
+
+
+def c_compiler_env(cc: list[str]) -> dict[str, str]:
+    """Environment to run ``cc`` in: zig keeps its cache under $HOME, which a CI runner or a
+    sandbox may not have; give it ours unless the user chose one."""
+    env = dict(os.environ)
+    if cc[1:3] == ["-m", "ziglang"]:
+        zig_cache = str(_cache_dir() / "zig")
+        env.setdefault("ZIG_GLOBAL_CACHE_DIR", zig_cache)
+        env.setdefault("ZIG_LOCAL_CACHE_DIR", zig_cache)
+    return env
 
 
 def _cache_dir() -> Path:
@@ -93,54 +112,63 @@ def _cache_dir() -> Path:
     return d
 
 
-def compile_shim(libpython: Path, dest: Path | None = None, python_executable: str | None = None) -> Path:
-    """Compile the shim for ``libpython``; returns the path of the .so.
+def building_interpreter_defines(libpython: Path | None) -> list[str]:
+    """-D flags naming the building interpreter, the second candidate of python_runtime.c.
 
-    ``python_executable`` (default ``sys.executable``, possibly a venv's
-    python) is baked in and handed to ``Py_SetProgramName`` when the shim
-    starts Python in a non-Python host, so ``sys.prefix``/site-packages match
-    the build environment.  The result is cached per (source hash, libpython,
-    interpreter, compiler) in a temp/cache directory.  The shim is independent of the model identifier (it
-    locates its inner library from its own file name at run time).
+    The base interpreter, never a venv's python: at run time the FMU gets the installation's own
+    prefix and standard library, the same as on any other machine."""
+
+    def c_str(s: str) -> str:
+        return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    if libpython is None:
+        return []  # no shared libpython here: the runtime skips this candidate
+    base_executable = getattr(sys, "_base_executable", "") or sys.executable
+    return [
+        f"-DHYDROARM_BUILD_PYTHON={c_str(sys.executable)}",
+        f"-DHYDROARM_BUILD_LIBPYTHON={c_str(str(libpython))}",
+        f"-DHYDROARM_BUILD_HOME={c_str(sys.base_prefix)}",
+        f"-DHYDROARM_BUILD_PROGRAM={c_str(base_executable)}",
+        f"-DHYDROARM_BUILD_VERSION={c_str('%d.%d' % sys.version_info[:2])}",
+    ]
+
+
+def compile_shim(libpython: Path | None, dest: Path | None = None) -> Path:
+    """Compile the native FMI layer; returns the path of the .so.
+
+    ``libpython`` (the building interpreter's, or None if it has no shared one) is the first
+    interpreter the layer tries after $HYDROARM_PYTHON; any CPython 3.10..3.13 found at run time
+    will do (native/python_runtime.c).  The result is cached per (sources, defines, compiler)
+    in a temp/cache directory.  The layer is independent of the model identifier (it takes it
+    from its own file name at run time).
     Raises :class:`NativeShimError` if no compiler is available or compilation fails.
     """
-    cc = _find_compiler()
+    cc = find_c_compiler()
     if cc is None:
         raise NativeShimError(
-            f"no C compiler found (CC={os.environ.get('CC')!r}; tried cc, gcc, clang on PATH)"
+            f"no C compiler found (CC={os.environ.get('CC')!r}; tried cc, gcc, clang on PATH and the "
+            "ziglang package, which needs x86_64 Linux)"
         )
-    source = b"\0".join(path.read_bytes() for path in LAYER_SOURCES + _LAYER_HEADERS)
-    soname = _libpython_soname()
-    exe = python_executable or sys.executable
-    home = sys.base_prefix
+    sources = [LAYER_SOURCE, *PYTHON_RUNTIME_SOURCES]
+    defines = building_interpreter_defines(libpython)
     key = hashlib.sha256(
-        b"\0".join(x.encode() if isinstance(x, str) else x for x in (source, str(libpython), soname, exe, home, cc))
+        b"\0".join([p.read_bytes() for p in sources] + [d.encode() for d in defines] + [c.encode() for c in cc])
     ).hexdigest()[:16]
     out = dest if dest is not None else _cache_dir() / f"fmi2_slave_layer-{key}.so"
     if dest is None and out.is_file():
         return out
     tmp_out = out.with_name(out.name + f".tmp{os.getpid()}")
-
-    def c_str(s: str) -> str:
-        return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
     cmd = (
-        cc.split()
+        cc
         + _CFLAGS
-        + [
-            f"-DSHIM_LIBPYTHON_PATH={c_str(str(libpython))}",
-            f"-DSHIM_LIBPYTHON_SONAME={c_str(soname)}",
-            f"-DSHIM_PYTHON_EXECUTABLE={c_str(exe)}",
-            f"-DSHIM_PYTHON_HOME={c_str(home)}",
-            f"-I{_NATIVE}",
-            "-o",
-            str(tmp_out),
-            *map(str, LAYER_SOURCES),
-            "-ldl",
-        ]
+        + [f"-I{NATIVE_DIR}"]
+        + defines
+        + ["-o", str(tmp_out)]
+        + [str(p) for p in sources if p.suffix == ".c"]
+        + ["-ldl"]
     )
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=c_compiler_env(cc))
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise NativeShimError(f"running the C compiler failed: {' '.join(cmd)}: {exc}") from exc
     if proc.returncode != 0 or not tmp_out.is_file():
@@ -157,7 +185,7 @@ def install_native_shim(fmu_path: Path, model_identifier: str) -> bool:
 
     The compiled layer replaces pythonfmu's ``binaries/linux64/<id>.so`` (which is not kept:
     nothing uses it). Returns True on success. If the layer cannot be built (no compiler,
-    compile error, no shared libpython) the FMU is left unchanged, a warning is emitted and
+    compile error) the FMU is left unchanged, a warning is emitted and
     False is returned. Installing twice is a no-op (True).
     """
     fmu_path = Path(fmu_path)
@@ -170,13 +198,18 @@ def install_native_shim(fmu_path: Path, model_identifier: str) -> bool:
             return True  # already installed
 
     try:
-        layer = compile_shim(find_libpython())
+        libpython = find_libpython()
+    except NativeShimError:
+        libpython = None  # the FMU will find a CPython at run time
+    try:
+        layer = compile_shim(libpython)
     except NativeShimError as exc:
         warnings.warn(
             f"{fmu_path.name}: native FMI layer not installed ({exc}). The FMU keeps pythonfmu's plain "
             f"binary {binary}, which works from Python hosts (fmpy) but C/C++ hosts cannot load "
             "without LD_PRELOAD=libpythonX.Y.so, and errors are reported as fmi2Discard/fmi2Fatal "
-            "instead of fmi2Error.",
+            "instead of fmi2Error. This fallback is for exotic platforms only: on x86_64 Linux the "
+            "ziglang package (a hydroarm dependency: pip install ziglang) provides the compiler.",
             RuntimeWarning,
             stacklevel=2,
         )

@@ -851,7 +851,7 @@ LAYER_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmu
     }
     message[0] = '\0';
     if (hydroarm_python_ensure(message, sizeof message) != 0 || resolve_python_api(message, sizeof message) != 0) {
-        instance_logf(s, fmi2Error, "fmi2Instantiate: no usable Python: %s", message);
+        instance_logf(s, fmi2Error, "fmi2Instantiate: %s", message);
         free_instance_memory(s);
         return NULL;
     }

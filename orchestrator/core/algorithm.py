@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from orchestrator.core.interrupt import InterruptFlag
 from orchestrator.core.recorder import Recorder
 from orchestrator.core.system import RealPort, StepCaller
 
@@ -28,6 +29,7 @@ class RunOutcome:
     result: object  # structured array
     complete: bool
     message: str = ""
+    interrupted: bool = False  # stopped by Ctrl-C (SIGINT)
 
 
 def _feeder(outputs, source_index, target):
@@ -106,6 +108,7 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     stepper = StepCaller(components, step)
     record = recorder.record
     k = 0
+    interrupt = InterruptFlag().install()  # Ctrl-C stops the run between two steps (core/interrupt.py)
     try:
         for k in range(n + 1):
             t = start_time + k * step
@@ -119,6 +122,8 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
                 record(k, t, outputs_array)
             if k == n:
                 break
+            if interrupt.requested:
+                return RunOutcome(recorder.result(), False, f"interrupted at t = {t:.6g} s", interrupted=True)
             stepper.step_all(t)
             if progress is not None and k % 50 == 0:
                 progress(k, n)
@@ -126,6 +131,8 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
         culprit = next((c for c in components if c.last_error), None)
         detail = f": {culprit.name} says {culprit.last_error}" if culprit else ""
         return RunOutcome(recorder.result(), False, f"run stopped at t = {start_time + k * step:.6g} s, {error}{detail}")
+    finally:
+        interrupt.restore()
     if progress is not None:
         progress(n, n)
     return RunOutcome(recorder.result(), True)
