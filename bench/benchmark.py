@@ -24,12 +24,11 @@ import numpy as np
 
 from orchestrator.core.monolithic import simulate_monolithic
 from orchestrator.core.simulation import simulate
-from orchestrator.core.system import RealPort
+from orchestrator.core import system
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = REPO / "scenarios" / "sine.toml"
 STEP = 0.005  # s, the scenario's communication step
-COMPONENT_NAMES = ("trajectory", "controller", "plant")
 CLI = [sys.executable, "-c", "import sys; from orchestrator.cli import main; sys.exit(main())"]  # = `hydroarm`
 
 
@@ -76,36 +75,41 @@ def mono(stop_time, plant=None):
 
 
 class CallCounter:
-    """Counts the master's FMI calls of one run (RealPort reads/writes and doSteps), untimed."""
+    """Counts the master's FMI calls of one run (every fmi2GetReal, fmi2SetReal and fmi2DoStep
+    of the stepping loop, which makes them through system.unconverted_function), untimed."""
+
+    NAMES = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
 
     def __enter__(self):
-        self.counts = {"fmi2GetReal": 0, "fmi2SetReal": 0, "fmi2DoStep": 0}
-        self._read, self._write = RealPort.read, RealPort.write
-        counts, read, write = self.counts, self._read, self._write
+        self.counts = dict.fromkeys(self.NAMES, 0)
+        self._original = system.unconverted_function
+        counts, original = self.counts, self._original
 
-        def counted_read(port):
-            counts["fmi2GetReal"] += 1
-            return read(port)
+        def counting(slave, name):
+            function = original(slave, name)
+            if name not in counts:
+                return function
 
-        def counted_write(port):
-            counts["fmi2SetReal"] += 1
-            return write(port)
+            def counted(*args):
+                counts[name] += 1
+                return function(*args)
 
-        RealPort.read, RealPort.write = counted_read, counted_write
+            return counted
+
+        system.unconverted_function = counting
         return self
 
     def __exit__(self, *exc):
-        RealPort.read, RealPort.write = self._read, self._write
+        system.unconverted_function = self._original
 
 
 def fmi_calls_per_step(stop_time) -> dict:
-    """FMI calls per macro step: get/set counted over a run (per communication point), and one
-    doStep per component and step (the loop in orchestrator/core/algorithm.py)."""
+    """FMI calls per macro step, counted over a run: gets and sets happen at every
+    communication point (steps + 1 of them), doSteps once per step."""
     with CallCounter() as counter:
         result = cosim(stop_time)
-    per_row = {k: v / len(result) for k, v in counter.counts.items()}
-    per_row["fmi2DoStep"] = float(len(COMPONENT_NAMES))
-    return per_row
+    points = len(result)
+    return {k: v / (points - 1 if k == "fmi2DoStep" else points) for k, v in counter.counts.items()}
 
 
 # --- accuracy reference (as tests/test_plant_accuracy.py) ---------------------------------------
