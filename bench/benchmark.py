@@ -33,10 +33,18 @@ CLI = [sys.executable, "-c", "import sys; from orchestrator.cli import main; sys
 
 
 # --- timing helpers ----------------------------------------------------------------------------
-def wall(fn):
-    start = time.perf_counter()
+# The clock of the in-process figures (--clock): "cpu" is this process's CPU time, which other
+# jobs on a shared machine do not inflate (ours runs in one thread: the FMUs run in this
+# interpreter); "wall" is elapsed time. The other engines run in subprocesses with their own
+# threads and processes (Ecos's proxyfmu), so they are always timed by the wall clock.
+CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
+clock = CLOCKS["cpu"]
+
+
+def timed(fn):
+    start = clock()
     value = fn()
-    return time.perf_counter() - start, value
+    return clock() - start, value
 
 
 def interleaved(variants: dict, repeat: int) -> dict:
@@ -44,7 +52,7 @@ def interleaved(variants: dict, repeat: int) -> dict:
     times = {name: [] for name in variants}
     for _ in range(repeat):
         for name, fn in variants.items():
-            times[name].append(wall(fn)[0])
+            times[name].append(timed(fn)[0])
     return times
 
 
@@ -110,6 +118,52 @@ def fmi_calls_per_step(stop_time) -> dict:
         result = cosim(stop_time)
     points = len(result)
     return {k: v / (points - 1 if k == "fmi2DoStep" else points) for k, v in counter.counts.items()}
+
+
+def single_fmi_calls(repeat, calls) -> dict:
+    """{what: s per call} of single FMI calls as the stepping loop makes them (RealPort,
+    StepCaller), each the median of `repeat` rounds of `calls` calls."""
+    from orchestrator.core.simulation import default_fmu_dir
+
+    components = {}
+    for name in ("HydraulicArm", "Trajectory", "SlidingModeController"):
+        component = system.Component.load(name, default_fmu_dir() / f"{name}.fmu")
+        component.instantiate(name)
+        component.slave.setupExperiment(startTime=0.0)
+        component.slave.enterInitializationMode()
+        component.slave.exitInitializationMode()
+        components[name] = component
+    plant, trajectory, controller = components["HydraulicArm"], components["Trajectory"], components["SlidingModeController"]
+    real_outputs = lambda c: [v.name for v in c.outputs if v.type == "Real"]  # noqa: E731
+    controller_inputs = system.RealPort(controller, [v.name for v in controller.inputs])
+    controller_inputs.array[:] = [0.0, 0.0, 0.0, 0.0, 0.26, 0.0, 200e5, 300e5]  # theta_ref.. jerk_ref, theta, omega, p1, p2
+    stepper, clock_t = system.StepCaller([trajectory], STEP), [0.0]
+
+    def trajectory_step():
+        stepper.step_all(clock_t[0])
+        clock_t[0] += STEP
+
+    cases = {
+        "fmi2GetReal, 1 plant output (the bare crossing)": system.RealPort(plant, ["theta"]).read,
+        "fmi2GetReal, 14 plant outputs": system.RealPort(plant, real_outputs(plant)).read,
+        "fmi2SetReal, 2 plant inputs": system.RealPort(plant, ["i_valve", "tau_ext"]).write,
+        "fmi2SetReal, 8 controller inputs": controller_inputs.write,
+        "fmi2DoStep, trajectory (one reference evaluation)": trajectory_step,
+    }
+    out = {}
+    try:
+        for what, call in cases.items():
+            rounds = []
+            for _ in range(repeat):
+                start = clock()
+                for _ in range(calls):
+                    call()
+                rounds.append((clock() - start) / calls)
+            out[what] = med(rounds)
+    finally:
+        for component in components.values():
+            component.free()
+    return out
 
 
 # --- accuracy reference (as tests/test_plant_accuracy.py) ---------------------------------------
@@ -275,7 +329,11 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="smoke version: tiny stop times, 1 repetition")
     parser.add_argument("--repeat", type=int, help="runs per figure (default 5; 1 with --quick)")
     parser.add_argument("--skip-engines", action="store_true", help="leave out libcosimpy and ecospy")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="cpu",
+                        help="clock of the in-process figures (default cpu: this process's CPU time)")
     args = parser.parse_args(argv)
+    global clock
+    clock = CLOCKS[args.clock]
     quick = args.quick
     repeat = args.repeat or (1 if quick else 5)
     headline_stop = 0.05 if quick else 10.0
@@ -285,12 +343,12 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     table = Table()
     print(f"hydroarm benchmark{' (quick)' if quick else ''}: {machine()}; median of {repeat} run(s)", file=sys.stderr)
-    clock = [started]
+    section_start = [started]
 
     def section(name):
         now = time.perf_counter()
-        print(f"  [{name}: {now - clock[0]:.1f} s]", file=sys.stderr, flush=True)
-        clock[0] = now
+        print(f"  [{name}: {now - section_start[0]:.1f} s]", file=sys.stderr, flush=True)
+        section_start[0] = now
 
     # Warm up once: FMU extraction (once per process) and imports are not what we measure.
     cosim(0.01)
@@ -301,7 +359,7 @@ def main(argv=None) -> int:
     headline = med(times["cosim"])
     same = float(np.max(np.abs(cosim(headline_stop)["plant.theta"] - mono(headline_stop)["theta"])))
     table.add(f"sine {headline_stop:g} s via simulate() (3 FMUs, dopri5 rtol 1e-6, 5 ms)", fmt_s(headline))
-    table.add("  real-time factor (simulated s per wall s)", f"{headline_stop / headline:.1f}x", ">= 50x")
+    table.add(f"  real-time factor (simulated s per {args.clock} s)", f"{headline_stop / headline:.1f}x", ">= 50x")
     table.add("monolithic loop, same physics and law", fmt_s(med(times["mono"])))
     table.add("  co-simulation / monolithic", f"{median_ratio(times, 'cosim', 'mono'):.2f}", "<= 1.3")
     table.add("  max |theta_cosim - theta_mono|", f"{same:.1e} rad", "~1e-12")
@@ -322,6 +380,8 @@ def main(argv=None) -> int:
     table.add("overhead per macro step (cosim - mono, plant rk4 x1)", f"{per_step * 1e6:.0f} us")
     table.add(f"  FMI calls per step ({', '.join(f'{v:g} {k[4:]}' for k, v in calls.items())})", f"{n_calls:g}")
     table.add("  overhead per FMI call (incl. the FMU-side plumbing)", f"{per_step / n_calls * 1e6:.1f} us")
+    for what, cost in single_fmi_calls(repeat, 200 if quick else 5000).items():
+        table.add(f"  {what}", f"{cost * 1e6:.2f} us")
     section("overhead")
 
     # 4: other engines on the same SSP.
@@ -406,7 +466,8 @@ def main(argv=None) -> int:
 
     print()
     print(f"hydroarm benchmark{' (quick)' if quick else ''} - {machine()}")
-    print(f"median of {repeat} run(s) per figure; total benchmark time {time.perf_counter() - started:.0f} s")
+    print(f"median of {repeat} run(s) per figure, in-process times by the {args.clock} clock; "
+          f"total benchmark time {time.perf_counter() - started:.0f} s (wall)")
     print()
     table.print()
     return 0

@@ -33,11 +33,21 @@ class RunOutcome:
 
 
 def _feeder(outputs, source_index, target):
-    """fn() copying outputs[source_index] into target (a contiguous array) in one numpy call."""
-    take, index = np.take, np.asarray(source_index, dtype=np.intp)
+    """fn() copying outputs[source_index] into target (ctypes arrays), element by element: for
+    the few inputs a component has, faster than one numpy call (0.1 us an element against 1 us
+    for np.take with out=, on the benchmark machine)."""
+    pairs = tuple(enumerate(source_index))
+    if len(pairs) == 1:
+        (_, only), = pairs
+
+        def feed_one():
+            target[0] = outputs[only]
+
+        return feed_one
 
     def feed():
-        take(outputs, index, None, target, "clip")  # "clip": unbuffered; the indices are valid
+        for t, s in pairs:
+            target[t] = outputs[s]
 
     return feed
 
@@ -55,7 +65,8 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     """
     by_name = {c.name: c for c in components}
     # Every component's Real outputs live in one ctypes array (each output port reads into its
-    # slice): one numpy copy records a step, and one np.take feeds a component from any sources.
+    # slice): one numpy copy records a step, and a component's inputs are fed from any sources
+    # by one function.
     out_names = {c.name: [v.name for v in c.outputs if v.type == "Real"] for c in components}
     outputs = (ctypes.c_double * sum(map(len, out_names.values())))()
     outputs_array = np.ctypeslib.as_array(outputs)
@@ -76,8 +87,7 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     for comp, var, _ in input_drivers:
         fed_names[comp].append(var)
     in_ports = {name: RealPort(by_name[name], names) for name, names in fed_names.items() if names}
-    feeders = {name: _feeder(outputs_array, sources[name], in_ports[name].array[: len(sources[name])])
-               for name in in_ports if sources[name]}
+    feeders = {name: _feeder(outputs, sources[name], in_ports[name].buffer) for name in in_ports if sources[name]}
     drivers = [(in_ports[comp], in_ports[comp].names.index(var), fn) for comp, var, fn in input_drivers]
 
     columns = [f"{c.name}.{name}" for c in components for name in out_names[c.name]]
