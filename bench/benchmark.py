@@ -474,6 +474,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from orchestrator.core.process_exit import exit_after_fmus
-
-    exit_after_fmus(main() or 0)
+    sys.exit(main())

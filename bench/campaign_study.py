@@ -89,7 +89,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from orchestrator.core.process_exit import exit_after_fmus
-
     main()
-    exit_after_fmus(0)

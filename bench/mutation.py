@@ -8,8 +8,7 @@ Each target is run by mutmut in its own scratch copy of the tracked files (build
 so the work tree is never touched and each target has its own test selection: the fast tests
 that pin that module, not the whole suite. mutmut records which of those tests reach each
 mutated function and runs only those per mutant. Conftest is off (--noconftest): the selected
-tests need no FMU, and the suite's conftest ends the process after the run (process_exit),
-which would end mutmut's own process too.
+tests need no FMU.
 
 The output is the table and the surviving mutants' diffs that docs/testing.md reproduces.
 Not part of CI: a full run takes tens of minutes on two cores.

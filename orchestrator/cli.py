@@ -7,7 +7,6 @@ import logging
 import sys
 from pathlib import Path
 
-from orchestrator.core.process_exit import exit_after_fmus
 from orchestrator.core.scenario import ALGORITHMS, ScenarioError
 from orchestrator.core.simulation import RunError, SystemConfigError
 from orchestrator.options import CliError, parse_sets
@@ -193,7 +192,7 @@ def main(argv=None) -> int:
 
 def console_main() -> None:
     """Entry point of the `hydroarm` console script."""
-    exit_after_fmus(main())
+    sys.exit(main())
 
 
 if __name__ == "__main__":

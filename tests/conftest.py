@@ -22,17 +22,3 @@ def fmu_dir(tmp_path_factory):
 def scenarios_dir():
     return REPO / "scenarios"
 
-
-# The suite runs our FMUs in this process; end it like the `hydroarm` command does, so that
-# pythonfmu's teardown at process exit cannot turn a finished run into an abort
-# (orchestrator.core.process_exit.exit_after_fmus). The summary line is printed by then.
-def pytest_sessionfinish(session, exitstatus):
-    session.config.hydroarm_exit_status = int(exitstatus)
-
-
-def pytest_unconfigure(config):
-    status = getattr(config, "hydroarm_exit_status", None)
-    if status is not None:
-        from orchestrator.core.process_exit import exit_after_fmus
-
-        exit_after_fmus(status)

@@ -315,7 +315,6 @@ for name, (fmu, run) in runs.items():
                        start_values={run["k"][0]: run["k"][1], run["u"][0]: run["u"][1]}, output=[run["y"]])
     out[name] = float(res[run["y"]][-1])
 print(json.dumps(out), flush=True)
-os._exit(0)  # skip the C-level teardown, as the hydroarm command does (docs/interop.md)
 """
 
 
