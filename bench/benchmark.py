@@ -408,11 +408,11 @@ def main(argv=None) -> int:
                 table.add(f"ours on the SSP (subprocess, load + run {headline_stop:g} s)", fmt_s(med(engine_times["hydroarm"])))
                 for name in ("libcosimpy", "ecospy"):
                     if name in failures:
-                        table.add(f"{name} / ours", f"n/a ({failures[name]})", ">= 1")
+                        table.add(f"{name} / ours", f"n/a ({failures[name]})", ">= 1.5")
                     else:
                         ratio = median_ratio(engine_times, name, "hydroarm")
                         table.add(f"{name} / ours (final theta {finals[name]:.6f} vs {finals['hydroarm']:.6f})",
-                                  f"{ratio:.2f}", ">= 1")
+                                  f"{ratio:.2f}", ">= 1.5")
             except (RuntimeError, subprocess.TimeoutExpired) as error:
                 table.add("libcosimpy / ours, ecospy / ours", f"n/a ({error})")
         section("engines")
