@@ -348,6 +348,6 @@ def test_fmpy_in_process_under_two_other_pythons(request, foreign, other_pythons
         assert p.returncode == 0, f"Python 3.{other['minor']}: exit {p.returncode}\n{p.stdout}\n{p.stderr}"
         got = json.loads(p.stdout.strip().splitlines()[-1])
         assert got["version"] == f"3.{other['minor']}"
-        assert f"the host process's Python 3.{other['minor']}" in p.stderr, p.stderr
+        assert f"the Python 3.{other['minor']} already running in this process" in p.stderr, p.stderr
         for name in RUNS:
             assert got[name] == home_results[name], (other["minor"], name)  # same host, same times: bit for bit

@@ -339,8 +339,9 @@ static int probe_interpreter(const char* python, ProbeResult* r, char* err, size
         snprintf(err, errsize, "did not answer within %d s", PROBE_TIMEOUT_MS / 1000);
         return -1;
     }
-    /* split into lines */
-    p = out;
+    /* split into lines, from our marker on: a python3 may print warnings to stderr first */
+    p = strstr(out, "hydroarm-probe\n");
+    if (p == NULL) p = out;
     while (nlines < (int)(sizeof lines / sizeof lines[0]) && *p != '\0') {
         char* nl = strchr(p, '\n');
         lines[nlines++] = p;
@@ -619,14 +620,15 @@ static int try_host_python(fp_IsInitialized isInitialized, Trail* trail)
     if (isInitialized()) {
         /* The host chose its Python; only a version too old for the packed code is refused. */
         if ((version >> 8) != 3 || (int)(version & 0xff) < HYDROARM_PY_MINOR_MIN) {
-            trail_add(trail, "the host process's own Python %u.%u: older than 3.%d", version >> 8, version & 0xff,
+            trail_add(trail, "the Python already running in this process: %u.%u is older than 3.%d", version >> 8, version & 0xff,
                       HYDROARM_PY_MINOR_MIN);
             return -1;
         }
         g_handle = RTLD_DEFAULT;
         g_version = version;
         g_owned = 0;
-        snprintf(g_origin, sizeof g_origin, "the host process's Python %u.%u", version >> 8, version & 0xff);
+        snprintf(g_origin, sizeof g_origin, "the Python %u.%u already running in this process", version >> 8,
+                 version & 0xff);
         return 0;
     }
     /* Loaded but not initialised: a second libpython in the same process would clash, so this
