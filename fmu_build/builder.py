@@ -114,13 +114,17 @@ def add_runtime_note(fmu_path: Path) -> None:
     with zipfile.ZipFile(fmu_path) as zin:
         xml = zin.read("modelDescription.xml").decode("utf-8")
     match = _ROOT_DESCRIPTION.search(xml)
-    if match is None:
-        raise ValueError(f"{fmu_path}: modelDescription.xml has no description attribute")
-    old = unescape(match.group(2)[1:-1], {"&quot;": '"', "&apos;": "'"})
-    if RUNTIME_NOTE in old:
-        return
-    new_text = f"{old.rstrip().rstrip('.')}. {RUNTIME_NOTE}" if old.strip() else RUNTIME_NOTE
-    xml = xml[: match.start(2)] + quoteattr(new_text) + xml[match.end(2):]
+    if match is None:  # no description yet: the note becomes it
+        root = re.search(r"<fmiModelDescription\b", xml)
+        if root is None:
+            raise ValueError(f"{fmu_path}: modelDescription.xml has no fmiModelDescription element")
+        xml = xml[: root.end()] + f" description={quoteattr(RUNTIME_NOTE)}" + xml[root.end():]
+    else:
+        old = unescape(match.group(2)[1:-1], {"&quot;": '"', "&apos;": "'"})
+        if RUNTIME_NOTE in old:
+            return
+        new_text = f"{old.rstrip().rstrip('.')}. {RUNTIME_NOTE}" if old.strip() else RUNTIME_NOTE
+        xml = xml[: match.start(2)] + quoteattr(new_text) + xml[match.end(2):]
     fd, tmp_name = tempfile.mkstemp(prefix=fmu_path.name + ".", suffix=".tmp", dir=str(fmu_path.parent))
     os.close(fd)
     try:

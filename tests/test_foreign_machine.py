@@ -23,7 +23,14 @@ from pathlib import Path
 
 import pytest
 
-from fmu_build.native_shim import c_compiler_env, find_c_compiler, find_libpython
+from fmu_build.native_shim import (
+    NATIVE_DIR,
+    PYTHON_RUNTIME_SOURCES,
+    building_interpreter_defines,
+    c_compiler_env,
+    find_c_compiler,
+    find_libpython,
+)
 from test_native_shim import DATA, _extract, _parse_host
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="mount namespaces and the shim are Linux-only")
@@ -233,6 +240,33 @@ def test_every_model_description_says_where_its_python_comes_from(fmu_dir):
         assert description.endswith(". " + RUNTIME_NOTE) and description.count(RUNTIME_NOTE) == 1, description
 
 
+@pytest.mark.parametrize("root, expected", [
+    ('<fmiModelDescription fmiVersion="2.0" modelName="A">', None),
+    ('<fmiModelDescription fmiVersion="2.0" description="Arm &amp; &quot;valve&quot;" modelName="A">', 'Arm & "valve". '),
+])
+def test_runtime_note_is_added_once_and_nothing_else_changes(root, expected, tmp_path):
+    import zipfile
+
+    from fmpy import read_model_description
+
+    from fmu_build.builder import RUNTIME_NOTE, add_runtime_note
+
+    fmu = tmp_path / "A.fmu"
+    xml = f'<?xml version="1.0" encoding="UTF-8"?>\n{root}\n\t<CoSimulation modelIdentifier="A"/>\n\t<ModelVariables/>\n' \
+          '\t<ModelStructure/>\n</fmiModelDescription>\n'
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", xml)
+        z.writestr("resources/x.txt", "kept")
+    add_runtime_note(fmu)
+    add_runtime_note(fmu)  # idempotent
+    with zipfile.ZipFile(fmu) as z:
+        new_xml = z.read("modelDescription.xml").decode()
+        assert z.read("resources/x.txt") == b"kept"
+    assert read_model_description(str(fmu), validate=False).description == (expected or "") + RUNTIME_NOTE
+    assert new_xml.replace(new_xml[new_xml.index("<fmiModelDescription"):new_xml.index(">", new_xml.index("<fmiModelDescription"))], "") == \
+        xml.replace(root[:-1], "")  # only the root element's start tag changed
+
+
 def test_the_foreign_machine_hides_the_building_interpreter(foreign, tmp_path):
     p = _run(foreign, [sys.executable, "-c", "print(1)"], tmp_path)
     assert p.returncode != 0 and p.returncode != 97, p.stdout + p.stderr
@@ -302,6 +336,57 @@ def test_too_old_python_is_a_plain_error(foreign, arm_fmus, c_hosts, tmp_path):
     p = _run(foreign, _host_args("HydraulicArm", arm_fmus, c_hosts), tmp_path, HYDROARM_PYTHON=str(old))
     assert p.returncode == 4, p.stdout + p.stderr
     assert re.search(rf"HYDROARM_PYTHON={re.escape(str(old))}: Python 3\.\d is outside the supported 3\.10\.\.3\.13", p.stdout), p.stdout
+
+
+# --------------------------------------------------------------------------- python_runtime.c alone
+_SHOW = ("import sys, os, math, json, zlib, ctypes\n"  # extension modules resolve against the global libpython
+         "print('python', '%d.%d' % sys.version_info[:2], sys.prefix, sys.base_prefix, os.environ.get('PYTHONHOME'), "
+         "sep='|', flush=True)")
+
+
+@pytest.fixture(scope="module")
+def runtime_probe(tmp_path_factory) -> Path:
+    """tests/data/python_runtime_probe.c linked with python_runtime.c as the shim builds it."""
+    cc = find_c_compiler()
+    if cc is None:
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) to build tests/data/python_runtime_probe.c")
+    try:
+        libpython = find_libpython()
+    except Exception:  # noqa: BLE001 -- a static build: the runtime then skips that candidate
+        libpython = None
+    exe = tmp_path_factory.mktemp("rtprobe") / "python_runtime_probe"
+    runtime_c = [str(p) for p in PYTHON_RUNTIME_SOURCES if p.suffix == ".c"]
+    build = subprocess.run(cc + ["-O1", "-Wall", "-Wextra", f"-I{NATIVE_DIR}", *building_interpreter_defines(libpython),
+                                 "-o", str(exe), str(DATA / "python_runtime_probe.c"), *runtime_c, "-ldl"],
+                           capture_output=True, text=True, env=c_compiler_env(cc), timeout=300)
+    assert build.returncode == 0, build.stderr
+    return exe
+
+
+def _shown(p: subprocess.CompletedProcess) -> list[str]:
+    line = next((x for x in p.stdout.splitlines() if x.startswith("python|")), None)
+    assert p.returncode == 0 and line is not None, p.stdout + p.stderr
+    return line.split("|")[1:]
+
+
+def test_at_home_the_building_interpreter_runs_with_its_base_prefix_not_the_venv(runtime_probe, tmp_path):
+    p = _run([], [str(runtime_probe), _SHOW], tmp_path)
+    version, prefix, base_prefix, home_env = _shown(p)
+    assert version == "%d.%d" % sys.version_info[:2]
+    assert prefix == base_prefix == sys.base_prefix  # not sys.prefix of this (venv) process
+    assert "owned=1" in p.stdout and "via the building interpreter" in p.stderr, p.stdout + p.stderr
+
+
+def test_each_other_python_runs_with_its_own_prefix_despite_a_foreign_pythonhome(foreign, other_pythons, runtime_probe,
+                                                                                 tmp_path):
+    for other in other_pythons:
+        p = _run(foreign, [str(runtime_probe), _SHOW], tmp_path, HYDROARM_PYTHON=other["python"],
+                 PYTHONHOME="/nonexistent/home/of/another/python")
+        version, prefix, base_prefix, home_env = _shown(p)
+        assert version == f"3.{other['minor']}" and prefix == base_prefix == other["base_prefix"], p.stdout
+        assert home_env == "None", p.stdout  # the FMU's os.environ does not carry a PYTHONHOME of ours
+        assert "PYTHONHOME after=/nonexistent/home/of/another/python" in p.stdout  # the host's, restored
+        assert f"version=0x030{other['minor']:x}" in p.stdout and "owned=1" in p.stdout, p.stdout
 
 
 # --------------------------------------------------------------------------- fmpy in-process

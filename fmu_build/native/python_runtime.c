@@ -16,10 +16,10 @@
  *   3. the python3 on PATH (asked for its libpython with `python3 -I -S -c ...`);
  *   4. the sonames libpython3.13.so.1.0 ... libpython3.10.so.1.0 (the dynamic linker's search path).
  *
- * Each loaded runtime is initialised with its own prefix: PYTHONHOME is set to that installation's
- * base prefix for the duration of Py_InitializeEx (then restored), and the program name is that
- * installation's interpreter, never a virtual environment's (a venv's site-packages belong to
- * another interpreter, and the FMU does not need them).  A candidate is only initialised after its
+ * Each loaded runtime is initialised with its own prefix: Py_SetPythonHome(that installation's
+ * base prefix) (PYTHONHOME for the duration of Py_InitializeEx where Py_SetPythonHome is gone),
+ * and the program name is that installation's interpreter, never a virtual environment's (a
+ * venv's site-packages belong to another interpreter, and the FMU does not need them).  A candidate is only initialised after its
  * standard library was found on disk, because Py_InitializeEx aborts the process when it cannot
  * import the encodings module.  The PyConfig API is not used: its struct layout differs between
  * minor versions and we compile without Python headers.
@@ -391,14 +391,17 @@ static int initialise(void* handle, const char* home, const char* program, char*
     fp_InitializeEx initializeEx;
     fp_SaveThread saveThread;
     fp_SetProgramName setProgramName;
+    fp_SetProgramName setPythonHome; /* same signature */
     fp_DecodeLocale decodeLocale;
     char* saved_home = NULL;
     const char* old_home;
+    wchar_t* whome;
 
     *(void**)(&isInitialized) = sym(handle, "Py_IsInitialized");
     *(void**)(&initializeEx) = sym(handle, "Py_InitializeEx");
     *(void**)(&saveThread) = sym(handle, "PyEval_SaveThread");
     *(void**)(&setProgramName) = sym(handle, "Py_SetProgramName");
+    *(void**)(&setPythonHome) = sym(handle, "Py_SetPythonHome");
     *(void**)(&decodeLocale) = sym(handle, "Py_DecodeLocale");
     if (isInitialized == NULL || initializeEx == NULL || saveThread == NULL || sym(handle, "PyGILState_Ensure") == NULL) {
         snprintf(err, errsize, "not a CPython runtime (Py_InitializeEx/PyEval_SaveThread/PyGILState_Ensure missing)");
@@ -411,9 +414,18 @@ static int initialise(void* handle, const char* home, const char* program, char*
         wchar_t* wprogram = decodeLocale(program, NULL);
         if (wprogram != NULL) setProgramName(wprogram);
     }
+    /* Py_SetPythonHome (3.10 .. 3.13) leaves the environment, hence the FMU's os.environ and its
+       child processes, untouched; a PYTHONHOME of the host's would override it, so it is hidden
+       for the duration of the initialisation. Without Py_SetPythonHome, PYTHONHOME itself. */
     old_home = getenv("PYTHONHOME");
     if (old_home != NULL) saved_home = strdup(old_home);
-    setenv("PYTHONHOME", home, 1);
+    whome = (setPythonHome != NULL && decodeLocale != NULL) ? decodeLocale(home, NULL) : NULL;
+    if (whome != NULL) {
+        setPythonHome(whome); /* referenced for the interpreter's life: never freed */
+        unsetenv("PYTHONHOME");
+    } else {
+        setenv("PYTHONHOME", home, 1);
+    }
     initializeEx(0); /* 0: leave the host's signal handlers alone */
     if (saved_home != NULL) {
         setenv("PYTHONHOME", saved_home, 1);
