@@ -31,6 +31,7 @@ from fmu_build.native_shim import (  # noqa: E402
     find_libpython,
     install_native_shim,
 )
+from system_packages import require_library  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the native shim is Linux-only")
 
@@ -339,6 +340,7 @@ def _ecos_exe(tmp: Path) -> Path | None:
 
 @pytest.fixture(scope="module")
 def ecos(tmp_path_factory) -> Path:
+    require_library("libtbb.so.12", "libtbb12")  # before importing ecospy, which loads it
     exe = _ecos_exe(tmp_path_factory.mktemp("ecos"))
     if exe is None:
         pytest.skip("ecos executable not available (pip install ecospy; needs libtbb12)")

@@ -12,13 +12,14 @@ from pathlib import Path
 
 from fmpy.fmi1 import FMICallException
 
-from orchestrator.algorithm import run_fixed_step
-from orchestrator.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario
-from orchestrator.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
+from orchestrator.core.algorithm import run_fixed_step
+from orchestrator.core.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario
+from orchestrator.core.ssp_scenario import load_ssp_scenario
+from orchestrator.core.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
                                  default_connections)
 
 DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
-REPO_FMU_DIR = Path(__file__).resolve().parent.parent / "fmus"
+REPO_FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
 
 
 class RunError(RuntimeError):
@@ -34,6 +35,7 @@ class SimulationRun:
     fmus: dict = field(default_factory=dict)  # component -> {path, sha256, guid, modelIdentifier}
     parameters: dict = field(default_factory=dict)  # component -> {name: value actually used}
     connections: list = field(default_factory=list)
+    interrupted: bool = False  # stopped by Ctrl-C: incomplete, with the rows up to that step
 
 
 def default_fmu_dir() -> Path:
@@ -60,8 +62,6 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     if isinstance(scenario, Scenario):
         sc = scenario
     elif str(scenario).endswith(".ssp"):
-        from orchestrator.ssp import load_ssp_scenario
-
         sc = load_ssp_scenario(scenario)
     else:
         sc = load_scenario(scenario)
@@ -100,7 +100,8 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
 
     fmus: {component: path} replacing the scenario's FMUs; overrides: {component: {name: value}}
     applied over the scenario's values. Raises ScenarioError / SystemConfigError / RunError before the
-    run starts; a run that stops early returns complete=False with the rows recorded so far.
+    run starts; a run that stops early returns complete=False with the rows recorded so far, and
+    Ctrl-C (SIGINT, main thread) during the stepping loop stops it so too, with interrupted=True.
     """
     sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir)
     components, connections = load_system(sc)
@@ -148,7 +149,7 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
                        "modelIdentifier": c.model_description.coSimulation.modelIdentifier}
                 for comp, c in components.items()}
     return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
-                         [list(c) for c in connections])
+                         [list(c) for c in connections], outcome.interrupted)
 
 
 __all__ = ["simulate", "SimulationRun", "RunError", "ScenarioError", "SystemConfigError", "resolve_scenario"]

@@ -6,18 +6,18 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.algorithm import run_fixed_step
-from orchestrator.monolithic import simulate_monolithic
-from orchestrator.scenario import ScenarioError, load_scenario, scenario_from_dict
-from orchestrator.simulation import RunError, simulate
-from orchestrator.system import Component, SystemConfigError, check_connections, default_connections
+from orchestrator.core.algorithm import run_fixed_step
+from orchestrator.core.monolithic import simulate_monolithic
+from orchestrator.core.scenario import ScenarioError, load_scenario, scenario_from_dict
+from orchestrator.core.simulation import RunError, simulate
+from orchestrator.core.system import Component, SystemConfigError, check_connections, default_connections
 
 
 @pytest.fixture(scope="module")
 def timing_fmus(tmp_path_factory):
     import sys
 
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent / "data"))
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1] / "data"))
     from timing_probe_slaves import SOURCES
 
     from fmu_build.builder import FmuRecipe, build_fmu
@@ -148,8 +148,8 @@ def test_mismatched_fmu_in_controller_slot_is_rejected(fmu_dir, scenarios_dir):
 
 
 def test_failure_mid_run_keeps_the_rows_and_is_marked_incomplete(fmu_dir, scenarios_dir, tmp_path):
-    from orchestrator.metrics import compute_metrics
-    from orchestrator.results import write_run_folder
+    from orchestrator.core.metrics import compute_metrics
+    from orchestrator.core.results import write_run_folder
 
     # The disturbance torque becomes NaN after 0.1 s: the plant must refuse it with fmi2Error.
     sc = load_scenario(scenarios_dir / "sine.toml")
@@ -164,8 +164,8 @@ def test_failure_mid_run_keeps_the_rows_and_is_marked_incomplete(fmu_dir, scenar
 
 
 def test_run_folder_contents(fmu_dir, scenarios_dir, tmp_path):
-    from orchestrator.metrics import compute_metrics
-    from orchestrator.results import write_run_folder
+    from orchestrator.core.metrics import compute_metrics
+    from orchestrator.core.results import write_run_folder
 
     run = simulate(scenarios_dir / "step.toml", stop_time=1.0, fmu_dir=fmu_dir)
     folder = write_run_folder(run, compute_metrics(run.result, 0.5), tmp_path / "step")
@@ -188,7 +188,7 @@ def test_run_folder_contents(fmu_dir, scenarios_dir, tmp_path):
 
 
 def test_metrics_by_hand():
-    from orchestrator.metrics import compute_metrics
+    from orchestrator.core.metrics import compute_metrics
 
     t = np.linspace(0.0, 1.0, 101)
     dtype = [(n, float) for n in ("time", "plant.theta", "trajectory.theta_ref", "controller.i_valve", "plant.p1", "plant.p2")]
@@ -202,9 +202,13 @@ def test_metrics_by_hand():
     assert m["max_abs_error_deg"] == pytest.approx(1.0)
     assert m["max_abs_error_after_settle_deg"] == 0.0
     assert m["settling_time_s"] == pytest.approx(0.5)
-    assert m["iae_deg_s"] == pytest.approx(0.495, abs=0.006)
-    assert m["current_total_variation_per_s"] == pytest.approx(2.0)
-    assert m["control_effort"] == pytest.approx(4 * 0.495, abs=0.03)
+    # |e| = 1 deg on the 50 points before 0.5 s: 49 whole intervals of 10 ms and one half one.
+    assert m["iae_deg_s"] == pytest.approx(0.495, rel=1e-12)
+    assert m["ise_deg2_s"] == pytest.approx(0.495, rel=1e-12)
+    assert m["itae_deg_s2"] == pytest.approx(1e-4 * (48 * 49 / 2 + 49 * 0.5) + 0.01 * 0.49 / 2, rel=1e-12)
+    assert m["rms_error_deg"] == pytest.approx(math.sqrt(50 / 101), rel=1e-12)
+    assert m["current_total_variation_per_s"] == pytest.approx(2.0, rel=1e-12)
+    assert m["control_effort"] == pytest.approx(4 * 0.495, rel=1e-12)
     assert m["min_pressure_pa"] == 1e6 and m["max_pressure_pa"] == 2e6
 
 
