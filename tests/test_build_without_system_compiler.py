@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from fmu_build.builder import RECIPES
-from fmu_build.native_shim import INNER_SUFFIX, c_compiler_env, find_c_compiler
+from fmu_build.native_shim import LAYER_MARKER, c_compiler_env, find_c_compiler
 from test_native_shim import DATA, _extract, _parse_host
 
 REPO = Path(__file__).resolve().parents[1]
@@ -45,9 +45,8 @@ def zig_built_fmus(tmp_path_factory) -> Path:
 def test_every_fmu_carries_the_shim_compiled_by_zig(zig_built_fmus):
     for recipe in RECIPES:
         with zipfile.ZipFile(zig_built_fmus / f"{recipe.model_identifier}.fmu") as z:
-            names = z.namelist()
-            assert f"binaries/linux64/{recipe.model_identifier}{INNER_SUFFIX}" in names
             shim = z.read(f"binaries/linux64/{recipe.model_identifier}.so")
+        assert LAYER_MARKER in shim, recipe.model_identifier
         # the ELF .comment names the compiler: zig cc is clang, never the system's GCC here
         assert b"clang version" in shim and b"GCC: (" not in shim, recipe.model_identifier
 
