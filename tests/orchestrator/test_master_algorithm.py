@@ -1,0 +1,201 @@
+"""The master's stepping loop (orchestrator.core.algorithm) on plain-Python stand-ins for FMUs.
+
+The stand-ins offer exactly what the loop touches of an fmpy slave (its C functions fmi2GetReal,
+fmi2SetReal, fmi2DoStep by name) and of a Component (outputs, direct feedthrough, variables),
+so the timing of Gauss-Seidel and Jacobi, the input drivers, the progress calls and the
+failure path are checked by hand in milliseconds, without building FMUs. The same timing is
+checked through real FMUs in test_run_core.py.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from orchestrator.core.algorithm import run_fixed_step
+
+
+@dataclass
+class Variable:
+    name: str
+    valueReference: int
+    causality: str
+    type: str = "Real"
+
+
+class FakeSlave:
+    """Holds Real values by value reference; `on_step(t, h)` is the model."""
+
+    def __init__(self, values, on_step, fail_at=None):
+        self.values = values
+        self.on_step = on_step
+        self.fail_at = fail_at
+        self.component = object()
+        self.steps = []
+        self._functions = {"fmi2GetReal": self._get, "fmi2SetReal": self._set, "fmi2DoStep": self._do_step}
+
+    def _get(self, _handle, vrs, n, buffer):
+        for j in range(n):
+            buffer[j] = self.values[vrs[j]]
+        return 0
+
+    def _set(self, _handle, vrs, n, buffer):
+        for j in range(n):
+            self.values[vrs[j]] = buffer[j]
+        return 0
+
+    def _do_step(self, _handle, t, h, _new_step):
+        self.steps.append((t, h))
+        if self.fail_at is not None and t >= self.fail_at - 1e-12:
+            return 3  # fmi2Error
+        self.on_step(t, h)
+        return 0
+
+
+@dataclass
+class FakeComponent:
+    name: str
+    variables: dict
+    slave: FakeSlave
+    direct_feedthrough: bool = False
+    last_error: str = ""
+    outputs: list = field(default_factory=list)
+
+    def variable(self, name):
+        return self.variables[name]
+
+
+def component(name, inputs, outputs, start, on_step, feedthrough=False, fail_at=None):
+    variables = {}
+    for vr, (var, causality) in enumerate([(v, "input") for v in inputs] + [(v, "output") for v in outputs]):
+        variables[var] = Variable(var, vr, causality)
+    values = {variables[var].valueReference: start.get(var, 0.0) for var in variables}
+    slave = FakeSlave(values, None, fail_at)
+    comp = FakeComponent(name, variables, slave, feedthrough, outputs=[variables[v] for v in outputs])
+    slave.on_step = lambda t, h: on_step(comp, t, h)
+    return comp
+
+
+def value(comp, var):
+    return comp.slave.values[comp.variables[var].valueReference]
+
+
+def set_value(comp, var, x):
+    comp.slave.values[comp.variables[var].valueReference] = x
+
+
+def clock(name="clock", fail_at=None):
+    """y = the time of the last communication point."""
+    return component(name, [], ["y"], {"y": 0.0}, lambda c, t, h: set_value(c, "y", t + h), fail_at=fail_at)
+
+
+def echo(name="echo"):
+    """y = u at the same instant (direct feedthrough): copies on every write."""
+    comp = component(name, ["u"], ["y"], {}, lambda c, t, h: None, feedthrough=True)
+    slave = comp.slave
+    plain_set = slave._set
+
+    def set_and_echo(handle, vrs, n, buffer):
+        plain_set(handle, vrs, n, buffer)
+        set_value(comp, "y", value(comp, "u"))
+        return 0
+
+    slave._functions["fmi2SetReal"] = set_and_echo
+    return comp
+
+
+def sink(name="sink"):
+    """held = the u it had when it last stepped (what a plant integrates over a step)."""
+    return component(name, ["u"], ["held"], {"held": -1.0}, lambda c, t, h: set_value(c, "held", value(c, "u")))
+
+
+CHAIN = [("clock.y", "echo.u"), ("echo.y", "sink.u")]
+
+
+def test_gauss_seidel_timing():
+    """The sink holds over [t_k, t_k+1) the clock's t_k: the echo passes it on at once."""
+    r = run_fixed_step([clock(), echo(), sink()], CHAIN, 0.05, 0.01, "gauss-seidel").result
+    t = r["time"]
+    assert np.allclose(t, np.arange(6) * 0.01, rtol=0, atol=1e-15)
+    assert np.array_equal(r["clock.y"], t)
+    assert np.array_equal(r["echo.y"], t)
+    assert r["sink.held"][0] == -1.0
+    assert np.array_equal(r["sink.held"][1:], t[:-1])
+
+
+def test_jacobi_timing():
+    """A value crosses one connection per step: the echo lags one step, the sink two."""
+    r = run_fixed_step([clock(), echo(), sink()], CHAIN, 0.05, 0.01, "jacobi").result
+    t = r["time"]
+    assert r["echo.y"][0] == 0.0 and np.array_equal(r["echo.y"][1:], t[:-1])
+    assert r["sink.held"][:2].tolist() == [-1.0, 0.0]
+    assert np.array_equal(r["sink.held"][2:], t[:-2])
+
+
+def test_order_matters_for_gauss_seidel_only():
+    """Listed sink first, the sink reads the echo before the echo has this step's value."""
+    comps = [sink(), clock(), echo()]
+    r = run_fixed_step(comps, CHAIN, 0.03, 0.01, "gauss-seidel").result
+    assert r["sink.held"].tolist() == pytest.approx([-1.0, 0.0, 0.0, 0.01])
+
+
+def test_every_component_steps_once_per_period_from_the_start_time():
+    comps = [clock(), echo(), sink()]
+    run_fixed_step(comps, CHAIN, 1.05, 0.25, start_time=0.05)
+    for comp in comps:
+        assert [t for t, _ in comp.slave.steps] == pytest.approx([0.05 + 0.25 * k for k in range(4)], abs=1e-15)
+        assert [h for _, h in comp.slave.steps] == [0.25] * 4
+
+
+def test_start_time_offsets_the_time_column():
+    r = run_fixed_step([clock(), echo(), sink()], CHAIN, 2.5, 0.5, start_time=1.0).result
+    assert r["time"].tolist() == [1.0, 1.5, 2.0, 2.5]
+    assert r["clock.y"][1:].tolist() == [1.5, 2.0, 2.5]
+
+
+def test_input_drivers_are_set_and_recorded_at_each_point():
+    comps = [sink()]
+    r = run_fixed_step(comps, [], 0.4, 0.1, input_drivers=[("sink", "u", lambda t: 10.0 * t)]).result
+    assert r["sink.u"] == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0])
+    assert r["sink.held"] == pytest.approx([-1.0, 0.0, 1.0, 2.0, 3.0])
+
+
+def test_progress_is_reported_every_50_steps_and_at_the_end():
+    calls = []
+    run_fixed_step([clock()], [], 1.2, 0.01, progress=lambda k, n: calls.append((k, n)))
+    assert calls == [(0, 120), (50, 120), (100, 120), (120, 120)]
+
+
+def test_stop_time_must_be_a_whole_number_of_steps():
+    with pytest.raises(ValueError, match="not a whole number of steps"):
+        run_fixed_step([clock()], [], 0.055, 0.01)
+    with pytest.raises(ValueError, match="not a whole number of steps"):
+        run_fixed_step([clock()], [], 0.0, 0.01)
+    # Within rounding it is whole: 0.3 / 0.1 = 2.9999999999999996.
+    assert len(run_fixed_step([clock()], [], 0.3, 0.1).result) == 4
+
+
+def test_a_failing_step_ends_the_run_with_the_rows_so_far():
+    failing = clock(fail_at=0.03)
+    failing.last_error = "y went wrong"
+    outcome = run_fixed_step([failing, echo(), sink()], CHAIN, 0.1, 0.01)
+    assert not outcome.complete
+    assert outcome.result["time"][-1] == pytest.approx(0.03)
+    assert len(outcome.result) == 4
+    assert "run stopped at t = 0.03 s" in outcome.message
+    assert "clock says y went wrong" in outcome.message
+
+
+def test_complete_run_has_no_message():
+    outcome = run_fixed_step([clock()], [], 0.02, 0.01)
+    assert outcome.complete and outcome.message == ""
+
+
+def test_outputs_read_before_a_feedthrough_reread_only_when_used_earlier():
+    """The controller-like echo listed before its source: Gauss-Seidel must then read its
+    outputs at the top of the step too, else the sink sees a stale value."""
+    comps = [echo(), sink(), clock()]
+    connections = [("clock.y", "echo.u"), ("echo.y", "sink.u")]
+    r = run_fixed_step(comps, connections, 0.03, 0.01, "gauss-seidel").result
+    # echo reads clock.y from the top-of-step read: the clock's t_k.
+    assert r["echo.y"].tolist() == pytest.approx([0.0, 0.01, 0.02, 0.03])
+    assert r["sink.held"].tolist() == pytest.approx([-1.0, 0.0, 0.01, 0.02])
