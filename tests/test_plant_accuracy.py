@@ -57,14 +57,19 @@ def test_default_solver_within_1e6_rad_of_scipy(stop_time):
     reference = scipy_reference(params, stop_time)
     default = ours(params, stop_time)
     error = np.max(np.abs(default - reference))
-    assert error < 1e-6, f"max |theta - theta_scipy| = {error:.3g} rad"
+    # The requirement is 1e-6 rad (docs/model.md). Measured: 1.25e-8 rad (2 s), 1.4e-8 (10 s).
+    # The bound sits 4 times above that: a decade of lost accuracy (rtol 1e-5 instead of 1e-6,
+    # measured 1.3e-7 rad) fails it, while the requirement alone would let it pass.
+    assert error < 5e-8, f"max |theta - theta_scipy| = {error:.3g} rad"
 
 
 def test_paper_rk4_is_measurably_worse():
-    """The paper's plain RK4 at the 5 ms period: reported in docs/model.md; it must differ."""
+    """The paper's plain RK4 at the 5 ms period: reported in docs/model.md; it must differ, by
+    as much as measured (0.045 rad over 1 s): an rk4 option that quietly substeps (5 substeps:
+    4.6e-6 rad) or falls back on dopri5 (1e-8 rad) fails the 0.02 rad bound."""
     params = arm_model.default_parameters()
     reference = scipy_reference(params, 1.0)
     with np.errstate(all="ignore"):
         rk4 = ours(params, 1.0, solver="rk4")
     error = np.nanmax(np.abs(rk4 - reference)) if np.all(np.isfinite(rk4)) else math.inf
-    assert error > 1e-6
+    assert error > 0.02, f"max |theta - theta_scipy| = {error:.3g} rad"

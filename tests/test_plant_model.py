@@ -1,6 +1,8 @@
 """The plant's pure equations and integrators (plant_fmu.arm_model, arm_integration)."""
 import math
 
+import numpy as np
+
 import pytest
 
 from plant_fmu import arm_model
@@ -46,16 +48,39 @@ def test_static_equilibrium_stays_still():
     assert abs(q1 - p1) < 1.0 and abs(q2 - p2) < 1.0
 
 
-def test_equilibrium_is_not_trivially_still():
-    """The same run with 1 % too little head pressure must move: the test above can fail."""
+def test_unbalanced_arm_rings_on_the_oil_column():
+    """The same arm with 1 % too little head pressure must move (so the test above can fail),
+    and exactly as the oil column's spring says, worked out by hand at 15 deg:
+    k_h = beta (A1^2 / V1 + A2^2 / V2) = 5.77e7 N/m, K = k_h lever^2 = 1.38e7 N.m/rad; the missing
+    0.01 p1 A1 moves the equilibrium by d = -0.01 p1 A1 lever / K = -5.76e-6 rad, and the arm,
+    released at rest, swings undamped between 0 and 2 d at omega_h = sqrt(K / C1) = 346 rad/s.
+    Measured: peak 0.9998 x 2 d, half period 9.05 ms for 9.07 ms. A 1 % bound on each: a bulk
+    modulus, area, volume or inertia error of a few per cent moves one of them out."""
     theta0 = math.radians(15)
     params = nominal(Clm=0.0, b1=0.0)
     p1, p2 = balancing_pressures(params, theta0)
     params.update(theta0=theta0, p1_0=0.99 * p1, p2_0=p2)
-    arm = ArmIntegrator(params)
-    for _ in range(20):
-        arm.advance(0.005, 0.0, 0.0)
-    assert abs(arm.state[0] - theta0) > 1e-6
+    phase = theta0 + math.radians(100)
+    y = math.sqrt(0.98 ** 2 + 0.85 ** 2 - 2 * 0.98 * 0.85 * math.cos(phase))
+    lever = 0.98 * 0.85 * math.sin(phase) / y
+    y_mid = math.sqrt(0.98 ** 2 + 0.85 ** 2 - 2 * 0.98 * 0.85 * math.cos(math.radians(122.5)))
+    x = y - (y_mid - 0.5)
+    V1, V2 = 5e-4 + 0.002 * x, 5e-4 + 0.001 * (1.0 - x)
+    K = 15e9 * (0.002 ** 2 / V1 + 0.001 ** 2 / V2) * lever ** 2
+    shift = -0.01 * p1 * 0.002 * lever / K
+    omega_h = math.sqrt(K / ((22 + 20 / 3) * 2.0 ** 2))
+    arm = ArmIntegrator(params, rtol=1e-10)
+    dt = 0.00025
+    swing = [0.0]
+    for _ in range(200):  # 50 ms, about three periods
+        arm.advance(dt, 0.0, 0.0)
+        swing.append(arm.state[0] - theta0)
+    swing = np.array(swing)
+    assert min(swing) == pytest.approx(2 * shift, rel=0.01)
+    assert max(swing) <= 0.01 * abs(shift)
+    crossings = np.nonzero(np.diff(np.sign(swing - shift)))[0] * dt
+    half_period = (crossings[-1] - crossings[0]) / (len(crossings) - 1)
+    assert half_period == pytest.approx(math.pi / omega_h, rel=0.01)
 
 
 def test_chamber_mass_balance_with_valve_closed():
@@ -117,7 +142,8 @@ def test_cavitation_floor_holds():
     for _ in range(200):
         arm.advance(0.005, 100.0, 0.0)
         low = min(low, arm.state[2], arm.state[3])
-    assert low >= params["p_vapor"] - 1e-6
+    # The floor is reached (measured: exactly p_vapor) and never passed.
+    assert low == pytest.approx(params["p_vapor"], abs=1e-6)
 
 
 def test_rk4_option_matches_dopri_when_substepped():
@@ -127,4 +153,6 @@ def test_rk4_option_matches_dopri_when_substepped():
     for _ in range(100):
         a.advance(0.005, 2.0, 0.0)
         b.advance(0.005, 2.0, 0.0)
-    assert a.state[0] == pytest.approx(b.state[0], abs=1e-7)
+    # Measured 9.9e-12 rad: RK4's error at 1e-4 s steps. A wrong stage weight makes RK4 first
+    # or second order and moves this by orders of magnitude.
+    assert a.state[0] == pytest.approx(b.state[0], abs=1e-9)
