@@ -66,7 +66,8 @@ def test_default_solver_within_1e6_rad_of_scipy(stop_time):
 def test_paper_rk4_is_measurably_worse():
     """The paper's plain RK4 at the 5 ms period: reported in docs/model.md; it must differ, by
     as much as measured (0.045 rad over 1 s): an rk4 option that quietly substeps (5 substeps:
-    4.6e-6 rad) or falls back on dopri5 (1e-8 rad) fails the 0.02 rad bound."""
+    4.6e-6 rad over 10 s, docs/model.md) or falls back on dopri5 (1e-8 rad) fails the 0.02 rad
+    bound."""
     params = arm_model.default_parameters()
     reference = scipy_reference(params, 1.0)
     with np.errstate(all="ignore"):
