@@ -31,7 +31,9 @@ PACKAGES = ["plant_fmu", "controller_fmu", "orchestrator", "slave_support", "fmu
 TARGETS = {
     "plant": (["plant_fmu/arm_model.py", "plant_fmu/ode_solvers.py", "plant_fmu/arm_integration.py"],
               ["tests/test_plant_equations.py", "tests/test_plant_properties.py", "tests/test_plant_model.py",
-               "tests/test_ode_solvers.py"]),
+               "tests/test_ode_solvers.py",
+               # 11 s of stiff resting on an end stop; tests/test_plant_equations.py pins the stop.
+               "--deselect", "tests/test_plant_model.py::test_end_stop_keeps_volumes_positive"]),
     "metrics": (["orchestrator/core/metrics.py"],
                 ["tests/orchestrator/test_metrics.py"]),
     "master": (["orchestrator/core/algorithm.py"],
@@ -56,7 +58,7 @@ def scratch_copy(target: str, files, tests) -> Path:
             (root / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(source, root / name)
     for name in tests:  # a new test file not yet committed is still wanted
-        if (REPO / name).is_file():
+        if name.endswith(".py") and (REPO / name).is_file():
             shutil.copy2(REPO / name, root / name)
     config = "\n".join([
         "", "[tool.mutmut]",
@@ -81,8 +83,7 @@ def mutmut(root: Path, *args, capture=True):
 def run_target(target: str, max_children: int) -> dict:
     files, tests = TARGETS[target]
     missing = [name for name in files if not (REPO / name).is_file()]
-    tests = [name for name in tests if (REPO / name.split("::")[0]).is_file()]
-    if missing or not tests:
+    if missing or not any((REPO / name).is_file() for name in tests):
         return {"target": target, "files": files, "missing": missing or ["its tests"]}
     root = scratch_copy(target, files, tests)
     start = time.monotonic()
