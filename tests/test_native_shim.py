@@ -24,7 +24,14 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"
 sys.path.insert(0, str(REPO))
 
-from fmu_build.native_shim import INNER_SUFFIX, find_libpython, install_native_shim  # noqa: E402
+from fmu_build.native_shim import (  # noqa: E402
+    INNER_SUFFIX,
+    c_compiler_env,
+    find_c_compiler,
+    find_libpython,
+    install_native_shim,
+)
+from system_packages import require_library  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the native shim is Linux-only")
 
@@ -34,9 +41,13 @@ CLEAN_ENV_BASE = {"PATH": "/usr/bin:/bin"}
 
 
 # --------------------------------------------------------------------------- helpers
-def _cc() -> str | None:
-    cc = os.environ.get("CC", "cc")
-    return cc if shutil.which(cc.split()[0]) else None
+def _cc() -> list[str] | None:
+    """The compiler the build uses: a system one, else the ziglang package's."""
+    return find_c_compiler()
+
+
+def _compile(cc: list[str], *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(cc + list(args), capture_output=True, text=True, env=c_compiler_env(cc), timeout=300)
 
 
 def _build_probe(dest: Path, script: Path = DATA / "shim_probe_slave.py", **build_kw) -> Path:
@@ -79,7 +90,7 @@ def _clean_env(tmp: Path) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def shim_fmu(tmp_path_factory) -> Path:
     if _cc() is None:
-        pytest.skip("no C compiler (cc / $CC) available to build the native shim")
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build the native shim")
     d = tmp_path_factory.mktemp("probe")
     fmu = _build_probe(d)
     with warnings.catch_warnings():
@@ -97,22 +108,18 @@ def shim_dir(shim_fmu, tmp_path_factory) -> Path:
 def c_host(tmp_path_factory) -> Path:
     cc = _cc()
     if cc is None:
-        pytest.skip("no C compiler (cc / $CC) available to build tests/data/fmi2_host.c")
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build tests/data/fmi2_host.c")
     exe = tmp_path_factory.mktemp("host") / "fmi2_host"
-    subprocess.run(
-        cc.split() + ["-O1", "-Wall", "-Wextra", "-o", str(exe), str(DATA / "fmi2_host.c"), "-ldl", "-lm"],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
+    build = _compile(cc, "-O1", "-Wall", "-Wextra", "-o", str(exe), str(DATA / "fmi2_host.c"), "-ldl", "-lm")
+    assert build.returncode == 0, build.stderr
     return exe
 
 
-def _run_host(c_host: Path, specs: list[tuple], tmp: Path) -> subprocess.CompletedProcess:
+def _run_host(c_host: Path, specs: list[tuple], tmp: Path, **extra_env: str) -> subprocess.CompletedProcess:
     args = [str(c_host)]
     for so, resdir, guid, k, u, nsteps, dt in specs:
         args += [str(so), str(resdir), guid, str(k), str(u), str(nsteps), str(dt)]
-    return subprocess.run(args, capture_output=True, text=True, env=_clean_env(tmp), timeout=60)
+    return subprocess.run(args, capture_output=True, text=True, env={**_clean_env(tmp), **extra_env}, timeout=60)
 
 
 # --------------------------------------------------------------------------- packaging
@@ -183,19 +190,31 @@ def test_c_host_nan_input_gives_fmi2error_and_reset_works(c_host, shim_dir, tmp_
     assert "done" in p.stdout
 
 
-def test_c_host_missing_libpython_is_reported_not_a_crash(c_host, tmp_path, monkeypatch):
+def test_c_host_without_the_building_interpreter_uses_python3_on_path(c_host, tmp_path, monkeypatch):
+    """The building interpreter's libpython is gone: the shim asks the python3 on PATH instead."""
     import fmu_build.native_shim as ns
 
-    missing = Path("/nonexistent/hydroarm/libpython3.11.so.1.0")
-    monkeypatch.setattr(ns, "find_libpython", lambda: missing)
-    monkeypatch.setattr(ns, "_libpython_soname", lambda: "libpython-hydroarm-missing.so.1.0")
+    if shutil.which("python3", path=CLEAN_ENV_BASE["PATH"]) is None:
+        pytest.skip(f"no python3 on {CLEAN_ENV_BASE['PATH']} (Debian package python3)")
+    monkeypatch.setattr(ns, "find_libpython", lambda: Path("/nonexistent/hydroarm/libpython3.11.so.1.0"))
     fmu = _build_probe(tmp_path / "b")
     assert ns.install_native_shim(fmu, MODEL_ID) is True
     d = _extract(fmu, tmp_path / "x")
-    p = _run_host(c_host, [(d / "binaries/linux64" / f"{MODEL_ID}.so", d / "resources", _guid(d), 1, 1, 1, 0.1)], tmp_path)
+    so = d / "binaries/linux64" / f"{MODEL_ID}.so"
+    p = _run_host(c_host, [(so, d / "resources", _guid(d), 2.0, 0.5, 10, 0.1)], tmp_path, HYDROARM_PYTHON_VERBOSE="1")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "via python3 on PATH, initialised by this FMU" in p.stderr, p.stderr
+    assert float(_parse_host(p.stdout)["fmu0 y"]) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_c_host_unusable_python_is_reported_not_a_crash(c_host, shim_dir, tmp_path):
+    so = shim_dir / "binaries/linux64" / f"{MODEL_ID}.so"
+    p = _run_host(c_host, [(so, shim_dir / "resources", _guid(shim_dir), 1, 1, 1, 0.1)], tmp_path,
+                  HYDROARM_PYTHON="/nonexistent/hydroarm/python3")
     assert p.returncode == 4, p.stdout + p.stderr  # fmi2Instantiate returned NULL, no crash
     assert "fmu0 instantiate=NULL" in p.stdout
-    assert f"status=3 category=logStatusError msg=fmi2_python_shim: cannot load libpython '{missing}'" in p.stdout
+    assert ("status=3 category=logStatusError msg=fmi2_python_shim: no usable CPython 3.10..3.13 found; tried: "
+            "HYDROARM_PYTHON=/nonexistent/hydroarm/python3: no such executable") in p.stdout, p.stdout
 
 
 def test_c_host_two_different_shimmed_fmus_in_one_process(c_host, shim_dir, tmp_path):
@@ -321,6 +340,7 @@ def _ecos_exe(tmp: Path) -> Path | None:
 
 @pytest.fixture(scope="module")
 def ecos(tmp_path_factory) -> Path:
+    require_library("libtbb.so.12", "libtbb12")  # before importing ecospy, which loads it
     exe = _ecos_exe(tmp_path_factory.mktemp("ecos"))
     if exe is None:
         pytest.skip("ecos executable not available (pip install ecospy; needs libtbb12)")
@@ -371,14 +391,13 @@ def test_c_host_steps_the_real_hydraulic_arm(fmu_dir, tmp_path):
 
     cc = _cc()
     if cc is None:
-        pytest.skip("no C compiler (cc / $CC) available to build tests/data/fmi2_host.c")
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build tests/data/fmi2_host.c")
     fmu = fmu_dir / "HydraulicArm.fmu"
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     exe = tmp_path / "arm_host"
-    build = subprocess.run(cc.split() + ["-O1", "-Wall", f"-DHOST_VR_U={vr['i_valve']}", f"-DHOST_VR_Y={vr['theta']}",
-                                         f"-DHOST_VR_K={vr['M']}", "-o", str(exe), str(DATA / "fmi2_host.c"),
-                                         "-ldl", "-lm"], capture_output=True, text=True)
+    build = _compile(cc, "-O1", "-Wall", f"-DHOST_VR_U={vr['i_valve']}", f"-DHOST_VR_Y={vr['theta']}",
+                     f"-DHOST_VR_K={vr['M']}", "-o", str(exe), str(DATA / "fmi2_host.c"), "-ldl", "-lm")
     assert build.returncode == 0, build.stderr
     unzipdir = _extract(fmu, tmp_path / "arm")
     so = unzipdir / "binaries/linux64" / f"{md.coSimulation.modelIdentifier}.so"

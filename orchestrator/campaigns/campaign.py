@@ -359,6 +359,8 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
                 worst_info[label] = {"sample": entry["worst_sample"], "error": row["error"]}
                 continue
             run = row["_run"]
+            if run.interrupted:  # Ctrl-C during the re-run stops the campaign, as it did before the run caught it
+                raise KeyboardInterrupt(run.message)
             metrics = {k: row[k] for k in METRIC_KEYS}
             write_run_folder(run, metrics, out_dir / f"worst_{label}")
             worst_runs[f"{label} (sample {entry['worst_sample']})"] = run.result
@@ -393,6 +395,9 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
     from orchestrator.core.results import write_json
 
     write_json(out_dir / "manifest.json", manifest)
+    from orchestrator.campaigns.html_report import write_sweep_report
+
+    write_sweep_report(out_dir, manifest, rows, summary, plots)
     result = CampaignResult(out_dir, rows, summary, manifest, interrupted)
     if interrupted:
         raise KeyboardInterrupt
