@@ -91,6 +91,7 @@ def plot_error_cdf(ok, metric, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     import numpy as np
 
     fig, ax = plt.subplots(figsize=(6.5, 4.0))
@@ -100,6 +101,9 @@ def plot_error_cdf(ok, metric, path):
             ax.step(values, np.arange(1, len(values) + 1) / len(values), where="post", label=f"{controller} (n = {len(values)})")
     ax.axvline(BAND_DEG, color="k", linestyle="--", linewidth=0.8, label=f"paper's band {BAND_DEG} deg")
     ax.set_xscale("log")
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_ylim(0, 1.02)
     ax.set_xlabel(f"{metric} [deg]")
     ax.set_ylabel("fraction of samples at or below")
     ax.set_title("Error distribution over the samples")

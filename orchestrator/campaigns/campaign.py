@@ -233,7 +233,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     out_dir.mkdir(parents=True, exist_ok=True)
     record = definition_record(sc, fixed, labels, fmu_records, definition, SamplesFile.columns(definition.keys))
     resumed = open_campaign_folder(out_dir, record)
-    for stale in ["summary.csv", "summary.md", "manifest.json", "INTERRUPTED"] + \
+    for stale in ["summary.csv", "summary.md", "manifest.json", "report.html", "INTERRUPTED"] + \
             [p.name for p in out_dir.glob("campaign_*.png")]:
         (out_dir / stale).unlink(missing_ok=True)
     samples_file = SamplesFile(out_dir / "samples.csv", definition.keys, keep_rows=resumed)
