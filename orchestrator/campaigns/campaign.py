@@ -423,7 +423,8 @@ def run_sweep_command(args):
     runs = result.manifest["runs"]
     timing = result.manifest["timing"]
     print(f"campaign folder: {result.out_dir}")
-    print(f"  {runs['done']} runs: {runs['ok']} ok, {runs['failed']} failed, {runs['incomplete']} incomplete; "
+    resumed = f" ({runs['from_the_folder']} already in the folder, {runs['run_now']} run now)" if runs["from_the_folder"] else ""
+    print(f"  {runs['done']} runs{resumed}: {runs['ok']} ok, {runs['failed']} failed, {runs['incomplete']} incomplete; "
           f"{timing['runs_per_s'] or 0:.2f} runs/s on {result.manifest['cluster'].get('workers')} worker(s)")
     for e in result.summary:
         if e["metric"] == PRIMARY_METRIC:
