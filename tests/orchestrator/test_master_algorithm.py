@@ -29,9 +29,15 @@ class FakeSlave:
         self.values = values
         self.on_step = on_step
         self.fail_at = fail_at
-        self.component = object()
+        self.component = 0x1  # an fmi2Component handle: the master wraps it in ctypes.c_void_p
         self.steps = []
         self._functions = {"fmi2GetReal": self._get, "fmi2SetReal": self._set, "fmi2DoStep": self._do_step}
+
+    @property
+    def dll(self):
+        """What the master takes of an fmpy slave's library: its C functions by name, called
+        with ctypes objects of the C types (system.unconverted_function)."""
+        return {name: _CFunction(self, name) for name in self._functions}
 
     def _get(self, _handle, vrs, n, buffer):
         for j in range(n):
@@ -49,6 +55,17 @@ class FakeSlave:
             return 3  # fmi2Error
         self.on_step(t, h)
         return 0
+
+
+class _CFunction:
+    """A stand-in C function: unwraps the ctypes scalars the master passes (size_t, double)."""
+
+    def __init__(self, slave, name):
+        self.slave, self.name, self.restype = slave, name, None
+
+    def __call__(self, *args):
+        plain = [getattr(a, "value", a) if not hasattr(a, "__len__") else a for a in args]
+        return self.slave._functions[self.name](*plain)
 
 
 @dataclass
