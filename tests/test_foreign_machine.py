@@ -320,7 +320,7 @@ def test_no_usable_python_is_fmi2error_naming_every_candidate(bare_machine, arm_
     assert p.returncode == 4, f"exit {p.returncode} (4 = fmi2Instantiate returned NULL)\n{p.stdout}\n{p.stderr}"
     assert "fmu0 instantiate=NULL" in p.stdout
     log = next(line for line in p.stdout.splitlines() if line.startswith("LOG fmu0"))
-    assert "status=3 category=logStatusError msg=fmi2_python_shim: no usable CPython 3.10..3.13 found; tried: " in log
+    assert "status=3 category=logStatusError msg=fmi2Instantiate: no usable CPython 3.10..3.13 found; tried: " in log
     assert "HYDROARM_PYTHON: not set" in log
     assert re.search(r"the building interpreter \S+: \S+libpython3\.%d\S* is gone" % BUILD_MINOR, log), log
     assert "python3 on PATH" in log

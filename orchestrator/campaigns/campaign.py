@@ -233,7 +233,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     out_dir.mkdir(parents=True, exist_ok=True)
     record = definition_record(sc, fixed, labels, fmu_records, definition, SamplesFile.columns(definition.keys))
     resumed = open_campaign_folder(out_dir, record)
-    for stale in ["summary.csv", "summary.md", "manifest.json", "INTERRUPTED"] + \
+    for stale in ["summary.csv", "summary.md", "manifest.json", "report.html", "INTERRUPTED"] + \
             [p.name for p in out_dir.glob("campaign_*.png")]:
         (out_dir / stale).unlink(missing_ok=True)
     samples_file = SamplesFile(out_dir / "samples.csv", definition.keys, keep_rows=resumed)
@@ -423,7 +423,8 @@ def run_sweep_command(args):
     runs = result.manifest["runs"]
     timing = result.manifest["timing"]
     print(f"campaign folder: {result.out_dir}")
-    print(f"  {runs['done']} runs: {runs['ok']} ok, {runs['failed']} failed, {runs['incomplete']} incomplete; "
+    resumed = f" ({runs['from_the_folder']} already in the folder, {runs['run_now']} run now)" if runs["from_the_folder"] else ""
+    print(f"  {runs['done']} runs{resumed}: {runs['ok']} ok, {runs['failed']} failed, {runs['incomplete']} incomplete; "
           f"{timing['runs_per_s'] or 0:.2f} runs/s on {result.manifest['cluster'].get('workers')} worker(s)")
     for e in result.summary:
         if e["metric"] == PRIMARY_METRIC:
