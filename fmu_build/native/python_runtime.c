@@ -486,7 +486,7 @@ static int try_library(const char* lib, const char* home_hint, const char* progr
         return -1;
     }
     if (strstr(version_text, "free-threading") != NULL) {
-        snprintf(err, errsize, "free-threaded build (pythonfmu's binary needs the GIL ABI)");
+        snprintf(err, errsize, "free-threaded build (not supported: untested with our native FMI layer)");
         dlclose(handle);
         return -1;
     }
@@ -561,7 +561,7 @@ static int try_interpreter(const char* python, char* err, size_t errsize)
         return -1;
     }
     if (strcmp(r.gil_disabled, "1") == 0) {
-        snprintf(err, errsize, "free-threaded build (pythonfmu's binary needs the GIL ABI)");
+        snprintf(err, errsize, "free-threaded build (not supported: untested with our native FMI layer)");
         return -1;
     }
     minor = (int)(version & 0xff);
