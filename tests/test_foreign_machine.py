@@ -389,6 +389,28 @@ def test_each_other_python_runs_with_its_own_prefix_despite_a_foreign_pythonhome
         assert f"version=0x030{other['minor']:x}" in p.stdout and "owned=1" in p.stdout, p.stdout
 
 
+def test_a_host_that_links_a_libpython_gets_that_one_initialised(foreign, other_pythons, tmp_path):
+    """A C/C++ host linked against libpython but not starting it: a second libpython in the
+    process would clash, so the runtime initialises the one already there (and ignores PATH)."""
+    cc = find_c_compiler()
+    if cc is None:
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) to build tests/data/python_runtime_probe.c")
+    linked, on_path = other_pythons[-1], other_pythons[0]
+    libdir = Path(linked["libpython"]).parent
+    exe = tmp_path / "linked_probe"
+    runtime_c = [str(p) for p in PYTHON_RUNTIME_SOURCES if p.suffix == ".c"]
+    build = subprocess.run(cc + ["-O1", f"-I{NATIVE_DIR}", "-o", str(exe), str(DATA / "python_runtime_probe.c"), *runtime_c,
+                                 "-ldl", "-Wl,--no-as-needed", f"-L{libdir}", f"-lpython3.{linked['minor']}",
+                                 f"-Wl,-rpath,{libdir}",
+                                 # zig links for glibc 2.17; libpython's newer symbol versions are the loader's business
+                                 "-Wl,--allow-shlib-undefined"], capture_output=True, text=True, env=c_compiler_env(cc), timeout=300)
+    assert build.returncode == 0, build.stderr
+    p = _run(foreign, [str(exe), _SHOW], tmp_path, PATH=f"{Path(on_path['python']).parent}:/usr/bin:/bin")
+    version, prefix, base_prefix, _ = _shown(p)
+    assert version == f"3.{linked['minor']}" and prefix == linked["base_prefix"], p.stdout
+    assert "already loaded in the process" in p.stdout and "owned=1" in p.stdout, p.stdout
+
+
 # --------------------------------------------------------------------------- fmpy in-process
 _FMPY_SCRIPT = r"""
 import json, os, sys
