@@ -156,3 +156,111 @@ def test_rk4_option_matches_dopri_when_substepped():
     # Measured 9.9e-12 rad: RK4's error at 1e-4 s steps. A wrong stage weight makes RK4 first
     # or second order and moves this by orders of magnitude.
     assert a.state[0] == pytest.approx(b.state[0], abs=1e-9)
+
+
+@pytest.mark.parametrize("changes,name,message", [
+    ({"Ps": 0.0}, "Ps", "Ps = 0.0: supply pressure must exceed tank pressure Pr = 0.0"),
+    ({"Pr": 2e5, "Ps": 2e5, "p_vapor": -1e5}, "Ps", "Ps = 200000.0: supply pressure must exceed tank pressure Pr = 200000.0"),
+    ({"p_vapor": 1e4}, "p_vapor", "p_vapor = 10000.0: cavitation floor must not exceed tank pressure Pr = 0.0"),
+    ({"p1_0": -2e5}, "p1_0", "p1_0 = -200000.0: is below the cavitation floor p_vapor = -100000.0 Pa"),
+    ({"p2_0": -1.5e5}, "p2_0", "p2_0 = -150000.0: is below the cavitation floor p_vapor = -100000.0 Pa"),
+    ({"theta0": math.radians(-60)}, "theta0",
+     "theta0 = -1.0471975511965976: puts the piston at x = -0.467921 m, outside the stroke [0, 1.0] m"),
+])
+def test_cross_parameter_checks_name_the_variable_value_and_reason(changes, name, message):
+    with pytest.raises(ParameterError) as info:
+        arm_model.validate_parameters(nominal(**changes))
+    assert (info.value.name, str(info.value)) == (name, message)
+    assert info.value.value == changes[name]
+
+
+def test_retracted_length_must_be_positive():
+    """A 4 m stroke centred on 22.5 deg (y = 1.6056 m there) would start at y = -0.394 m."""
+    with pytest.raises(ParameterError) as info:
+        arm_model.validate_parameters(nominal(L0=4.0))
+    assert info.value.name == "theta_mid_stroke" and info.value.value == math.radians(22.5)
+    assert str(info.value).startswith(f"theta_mid_stroke = {math.radians(22.5)!r}: places the retracted cylinder length at -0.3943")
+    assert str(info.value).endswith(" m, which is not positive")
+    y_mid = arm_model.cylinder_length(nominal(), math.radians(22.5))
+    with pytest.raises(ParameterError, match="theta_mid_stroke"):  # exactly zero is not positive either
+        arm_model.validate_parameters(nominal(L0=2.0 * y_mid))
+    arm_model.validate_parameters(nominal(L0=1.4))  # y_retracted = 0.906 m: a valid, shorter geometry
+
+
+def test_boundaries_that_are_accepted():
+    """Equality is allowed where the model allows it: the floor at tank pressure, an initial
+    pressure at the floor, the piston starting exactly at either end of its stroke."""
+    arm_model.validate_parameters(nominal(p_vapor=0.0))
+    arm_model.validate_parameters(nominal(p1_0=-1e5, p2_0=-1e5))
+    params = nominal()
+    y_mid = arm_model.cylinder_length(params, params["theta_mid_stroke"])
+    y_15 = arm_model.cylinder_length(params, math.radians(15))
+    at_retracted_end = nominal(L0=2.0 * (y_mid - y_15))
+    assert arm_model.piston_position(at_retracted_end, math.radians(15)) == 0.0
+    arm_model.validate_parameters(at_retracted_end)
+    y_40 = arm_model.cylinder_length(params, math.radians(40))
+    at_extended_end = nominal(theta0=math.radians(40), L0=2.0 * (y_40 - y_mid))
+    assert arm_model.piston_position(at_extended_end, math.radians(40)) == at_extended_end["L0"]
+    arm_model.validate_parameters(at_extended_end)
+
+
+def test_unknown_solver_is_rejected_by_name():
+    with pytest.raises(ValueError) as info:
+        ArmIntegrator(nominal(), solver="euler")
+    assert str(info.value) == "solver = 'euler': must be one of dopri5, rk4"
+
+
+def test_integrator_bookkeeping():
+    """The step counters add up the integrator's own counts; the first step guess is 0.1 ms."""
+    from plant_fmu import arm_integration, ode_solvers
+
+    params = nominal()
+    arm = ArmIntegrator(params)
+    assert (arm.internal_steps, arm.rejected_steps, arm.h_next) == (0, 0, 1e-4)
+    f = arm_model.make_derivatives(params)
+    state, h_next, accepted, rejected, total = arm_model.initial_state(params), 1e-4, 0, 0, [0, 0]
+    for current in (40.0, -40.0):
+        state, h_next, accepted, rejected = ode_solvers.dopri5(
+            f, state, 0.005, 1e-6, arm_integration.ERROR_FLOORS, h_next, post_step=lambda s: arm_model.clamp_to_floor(params, s), args=(current, 0.0))
+        total = [total[0] + accepted, total[1] + rejected]
+        arm.advance(0.005, current, 0.0)
+        assert arm.state == state and arm.h_next == h_next
+    assert [arm.internal_steps, arm.rejected_steps] == total and total[1] > 0
+    rk = ArmIntegrator(params, solver="rk4", rk4_substeps=3)
+    rk.advance(0.005, 1.0, 0.0)
+    rk.advance(0.005, 1.0, 0.0)
+    assert (rk.internal_steps, rk.rejected_steps) == (6, 0)
+
+
+@pytest.mark.parametrize("solver", ["dopri5", "rk4"])
+def test_integrator_clamps_pressures_to_the_floor_after_each_step(solver):
+    """A state below the floor (as a step can overshoot to) is lifted back onto it."""
+    params = nominal()
+    for below in ((-3e5, 1e7), (1e7, -3e5)):
+        arm = ArmIntegrator(params, solver=solver)
+        arm.state = (0.3, 0.0) + below + (0.0,)
+        arm.advance(1e-6, 0.0, 0.0)
+        assert min(arm.state[2], arm.state[3]) == params["p_vapor"]
+
+
+def test_clamp_returns_the_same_state_when_nothing_is_below_the_floor():
+    """Identity matters: dopri5 reuses its last stage (FSAL) only when post_step returns the
+    very state it was given; a state exactly on the floor needs no clamp either."""
+    params = nominal()
+    state = (0.3, 0.0, -1e5, -1e5, 0.0)
+    assert arm_model.clamp_to_floor(params, state) is state
+    assert ArmIntegrator(params)._clamp(state) is state
+
+
+def test_outputs_are_the_state_and_the_derived_quantities():
+    params = nominal()
+    arm = ArmIntegrator(params)
+    arm.advance(0.005, 3.0, 10.0)
+    out = arm.outputs(3.0, 10.0)
+    assert [out[name] for name in ("theta", "omega", "p1", "p2", "x_spool")] == list(arm.state)
+    assert set(out) == {"theta", "omega", "p1", "p2", "x_spool", "y_cyl", "x_cyl", "lever", "q1", "q2", "force",
+                        "p_load", "V1", "V2", "friction", "f_stop"}
+    theta, _, p1, p2, x_spool = arm.state
+    assert out["force"] == pytest.approx(p1 * 0.002 - p2 * 0.001, rel=1e-14)
+    assert out["q1"] == pytest.approx(1.537e-5 * math.sqrt(315e5 - p1) * x_spool, rel=1e-12)
+    assert out["x_cyl"] == pytest.approx(arm_model.piston_position(params, theta), rel=1e-14)
