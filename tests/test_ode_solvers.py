@@ -198,3 +198,26 @@ def test_dopri5_rejects_nan_and_recovers():
     y, _, accepted, rejected = dopri5(stiff_guard, (1.0, 0, 0, 0, 0), 1.0, 1e-8, SCALE, 1.0)
     assert rejected >= 1
     assert y[0] == pytest.approx(math.exp(-10.0), abs=1e-8)
+
+
+def counted(f):
+    calls = []
+
+    def wrapped(y, *args):
+        calls.append(y)
+        return f(y, *args)
+
+    return wrapped, calls
+
+
+def test_dopri5_step_limit_counts_accepted_and_rejected_steps():
+    """max_steps = 3: three steps are tried (1 + 3 x 6 evaluations, FSAL), the fourth raises,
+    whether the steps were accepted or rejected."""
+    f, calls = counted(coupled)
+    with pytest.raises(StepFailure, match="more than 3 internal steps"):
+        dopri5(f, Y0, 1.0, 1e-12, SCALE, 1e-3, max_steps=3)   # accepted ones
+    assert len(calls) == 1 + 3 * 6
+    f, calls = counted(coupled)
+    with pytest.raises(StepFailure, match="more than 3 internal steps"):
+        dopri5(f, Y0, 1.0, 1e-12, SCALE, 1.0, max_steps=3)    # a 1 s first guess: rejected ones
+    assert len(calls) == 1 + 3 * 6
