@@ -91,11 +91,14 @@ def test_dopri5_step_is_the_dormand_prince_tableau():
     assert h_next == pytest.approx(5.0 * h, rel=1e-14)  # tiny error: the growth cap of 5
 
 
-def embedded_error(h):
-    """max_i |y5_i - y4_i| / (1 + |y5_i|), the tableau's own error estimate (rtol = 1)."""
-    high, _ = tableau_step(coupled, Y0, h, DP_A, DP_B)
-    low, _ = tableau_step(coupled, Y0, h, DP_A, DP_B_HAT)
-    return max(abs(a - b) / (1.0 + abs(a)) for a, b in zip(high, low))
+def embedded_error(h, scale=SCALE):
+    """max_i |y5_i - y4_i| / (scale_i + |y5_i|), the tableau's own error estimate (rtol = 1);
+    y5 - y4 = h sum (b_j - b_hat_j) k_j, summed from the stages to avoid cancellation."""
+    high, stages = tableau_step(coupled, Y0, h, DP_A, DP_B)
+    stages.append(coupled(high))  # FSAL: the 7th stage is f at the new state
+    weights = [b - b_hat for b, b_hat in zip(DP_B, DP_B_HAT)]
+    diff = [h * sum(w * k[i] for w, k in zip(weights, stages)) for i in range(5)]
+    return max(abs(d) / (s + abs(a)) for d, a, s in zip(diff, high, scale))
 
 
 @pytest.mark.parametrize("target_err", [0.5, 0.05])
@@ -106,15 +109,43 @@ def test_dopri5_step_size_control(target_err):
     rtol = embedded_error(h) / target_err
     y, h_next, accepted, rejected = single_step(h, rtol=rtol)
     assert (accepted, rejected) == (1, 0)
-    assert h_next == pytest.approx(h * 0.9 * target_err ** -0.2, rel=1e-9)
+    # rel 1e-6: both sums of the error estimate cancel to ~1e-8 of their terms, differently.
+    assert h_next == pytest.approx(h * 0.9 * target_err ** -0.2, rel=1e-6)
 
 
-def test_dopri5_rejects_a_step_with_too_large_an_error():
-    """Scaled error 4: rejected, retried with h * max(0.2, 0.9 * 4^(-1/5)) = 0.68 h."""
+@pytest.mark.parametrize("component", range(5))
+def test_dopri5_error_norm_of_each_component(component):
+    """Each state's error is measured against its own floor plus its own magnitude: with the
+    other floors huge, this component alone sets the next step."""
     h = 0.05
-    rtol = embedded_error(h) / 4.0
-    y, h_next, accepted, rejected = single_step(h, rtol=rtol)
+    scale = tuple(0.5 if i == component else 1e9 for i in range(5))
+    rtol = embedded_error(h, scale) / 0.5
+    _, h_next, accepted, rejected = dopri5(coupled, Y0, h, rtol, scale, h)
+    assert (accepted, rejected) == (1, 0)
+    assert h_next == pytest.approx(h * 0.9 * 0.5 ** -0.2, rel=1e-6)
+
+
+def test_dopri5_zero_error_grows_the_step_fivefold():
+    """A state at rest (all rates zero): the error is exactly 0 and the step grows by the cap."""
+    _, h_next, accepted, _ = dopri5(lambda y: (0.0,) * 5, Y0, 0.01, 1e-6, SCALE, 0.01)
+    assert (accepted, h_next) == (1, 0.05)
+
+
+@pytest.mark.parametrize("scaled_error", [4.0, 1.5])
+def test_dopri5_rejects_a_step_with_too_large_an_error(scaled_error):
+    """Scaled error 4 (or 1.5): rejected, retried with h * max(0.2, 0.9 err^(-1/5))."""
+    h = 0.05
+    rtol = embedded_error(h) / scaled_error
+    f, calls = counted(coupled)
+    y, h_next, accepted, rejected = dopri5(f, Y0, h, rtol, SCALE, h)
     assert rejected >= 1 and accepted >= 2
+    assert len(calls) == 1 + 6 * (accepted + rejected)
+    # The retry's second stage is evaluated at y0 + dt / 5 * k1: read the retried step off it.
+    k1 = coupled(Y0)
+    retried_dt = (calls[7][0] - Y0[0]) / (0.2 * k1[0])
+    assert retried_dt == pytest.approx(h * 0.9 * scaled_error ** -0.2, rel=1e-6)
+    if scaled_error != 4.0:
+        return
     first_retry = h * 0.9 * 4.0 ** -0.2
     expected, _ = tableau_step(coupled, Y0, first_retry, DP_A, DP_B)
     # The retried first step, from the same start, is what the run continued from: recompute the
@@ -184,8 +215,38 @@ def test_dopri5_failures():
     def explodes(y):
         return (math.nan,) * 5 if abs(y[0]) > 1e-300 else (0.0,) * 5
 
-    with pytest.raises(StepFailure, match="step size underflow"):
-        dopri5(explodes, (1.0, 0, 0, 0, 0), 1.0, 1e-6, SCALE, 1e-3)
+    # Every try is rejected and shrinks the step fivefold: 0.5 s * 0.2^k first falls below
+    # 1e-14 of the interval at k = 21.
+    with pytest.raises(StepFailure, match=f"step size underflow \\({0.5 * 0.2 ** 21:.3g} s\\) at 0 s into the step"):
+        dopri5(explodes, (1.0, 0, 0, 0, 0), 0.5, 1e-6, SCALE, 0.5)
+
+
+def test_dopri5_counts_every_rejection():
+    f, calls = counted(coupled)
+    _, _, accepted, rejected = dopri5(f, Y0, 1.0, 1e-9, SCALE, 1.0)  # a 1 s first guess
+    assert rejected >= 2
+    assert len(calls) == 1 + 6 * (accepted + rejected)
+
+
+def test_dopri5_restarts_from_the_state_post_step_returns():
+    """Two steps of 25 ms (loose rtol: both accepted, the second lands on h). After each, a cap
+    lowers y2: the second step must start from f(capped state), not from the last stage of the
+    first (FSAL), and must reuse that last stage when post_step leaves the state alone."""
+    def cap(state):
+        return state[:2] + (state[2] - 0.01,) + state[3:]
+
+    expected = list(Y0)
+    for _ in range(2):
+        expected, _ = tableau_step(coupled, expected, 0.025, DP_A, DP_B)
+        expected = cap(tuple(expected))
+    f, calls = counted(coupled)
+    y, _, accepted, _ = dopri5(f, Y0, 0.05, 1.0, SCALE, 0.025, post_step=cap)
+    assert accepted == 2
+    assert y == pytest.approx(expected, rel=1e-14, abs=1e-16)
+    assert len(calls) == 1 + 2 * 6 + 1   # one fresh evaluation after the changed state
+    f, calls = counted(coupled)
+    dopri5(f, Y0, 0.05, 1.0, SCALE, 0.025, post_step=lambda state: state)
+    assert len(calls) == 1 + 2 * 6       # unchanged state: the last stage is reused
 
 
 def test_dopri5_rejects_nan_and_recovers():
