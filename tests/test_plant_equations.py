@@ -402,3 +402,43 @@ def test_clamp_to_floor():
     assert arm_model.clamp_to_floor(p, (0.1, 0.2, 3e5, -3e5, 1e-4)) == (0.1, 0.2, 3e5, -1e5, 1e-4)
     assert arm_model.clamp_to_floor(p, (0.1, 0.2, -1e5, 5.0, 1e-4)) == (0.1, 0.2, -1e5, 5.0, 1e-4)
     assert arm_model.clamp_to_floor(plant(p_vapor=-5e4), (0.0, 0.0, -6e4, -7e4, 0.0)) == (0.0, 0.0, -5e4, -5e4, 0.0)
+
+
+def test_a_weak_stop_still_pushes_and_never_pulls():
+    """k_stop = 1 N/m: 5 cm past the retracted end the stop pushes with 0.05 N, and past the
+    extended end, leaving it, a net 0.5 N outwards from the damper is cut to zero."""
+    x = hand_y(0.98, 0.85, 70 * DEG) - Y_RETRACTED
+    _, d = rates(plant(k_stop=1.0, c_stop=0.0), theta=-30 * DEG)
+    assert d["f_stop"] == pytest.approx(-x, rel=1e-10)
+    y_retracted = Y_MID - 0.15
+    past = hand_y(0.98, 0.85, 150 * DEG) - y_retracted - 0.3
+    lever = hand_lever(0.98, 0.85, 150 * DEG)
+    leaving = -(0.5 + 1.0 * past) / (1e5 * lever)      # -k d - c y' = +0.5 N
+    _, d = rates(plant(L0=0.3, k_stop=1.0), theta=50 * DEG, omega=leaving)
+    assert d["f_stop"] == 0.0
+    _, d = rates(plant(L0=0.3, k_stop=1.0), theta=50 * DEG, omega=0.0)
+    assert d["f_stop"] == pytest.approx(-past, rel=1e-9)
+
+
+def test_chamber_volume_floor_far_past_a_stop():
+    """At -50 deg the piston would be 0.33 m past the retracted end: V0 + A1 x < 0, so the head
+    chamber is held at V0 / 10 (a guard against NaN, docs/model.md)."""
+    x = hand_y(0.98, 0.85, 50 * DEG) - Y_RETRACTED
+    assert 5e-4 + 0.002 * x < 0.0
+    _, d = rates(plant(), theta=-50 * DEG)
+    assert d["V1"] == pytest.approx(5e-5, rel=1e-14)
+    assert d["V2"] == pytest.approx(5e-4 + 0.001 * (1.0 - x), rel=1e-12)
+    # Far past the extended end of a short stroke, with a (made-up) wide annulus A2 = 0.01 m2:
+    # V0 + A2 (L0 - x) = 5e-4 - 0.01 * 0.074 < 0.
+    _, d = rates(plant(L0=0.3, A2=0.01), theta=80 * DEG)
+    assert d["V2"] == pytest.approx(5e-5, rel=1e-14)
+
+
+def test_a_chamber_at_the_floor_fills_however_slowly():
+    """A chamber at the floor with a tiny inflow (p1' = 0.5 Pa/s) rises; only a falling
+    pressure is held."""
+    xv = 0.5 * 1.5e-3 / BETA / (KQ * math.sqrt(PS + 1e5))
+    (_, _, d_p1, _, _), _ = rates(plant(Clm=0.0), p1=-1e5, p2=100e5, xv=xv)
+    assert d_p1 == pytest.approx(0.5, rel=1e-9)
+    (_, _, _, d_p2, _), _ = rates(plant(Clm=0.0), p1=100e5, p2=-1e5, xv=-xv)
+    assert d_p2 == pytest.approx(0.5 * 1.5e-3 / 1e-3, rel=1e-9)
