@@ -31,9 +31,12 @@ class FakeSlave:
         self.fail_at = fail_at
         self.component = object()
         self.steps = []
+        self.reads = 0
+        self.no_rollback_flags = set()
         self._functions = {"fmi2GetReal": self._get, "fmi2SetReal": self._set, "fmi2DoStep": self._do_step}
 
     def _get(self, _handle, vrs, n, buffer):
+        self.reads += 1
         for j in range(n):
             buffer[j] = self.values[vrs[j]]
         return 0
@@ -43,8 +46,9 @@ class FakeSlave:
             self.values[vrs[j]] = buffer[j]
         return 0
 
-    def _do_step(self, _handle, t, h, _new_step):
+    def _do_step(self, _handle, t, h, no_set_state_prior):
         self.steps.append((t, h))
+        self.no_rollback_flags.add(no_set_state_prior)
         if self.fail_at is not None and t >= self.fail_at - 1e-12:
             return 3  # fmi2Error
         self.on_step(t, h)
@@ -83,9 +87,9 @@ def set_value(comp, var, x):
     comp.slave.values[comp.variables[var].valueReference] = x
 
 
-def clock(name="clock", fail_at=None):
+def clock(name="clock", fail_at=None, output="y"):
     """y = the time of the last communication point."""
-    return component(name, [], ["y"], {"y": 0.0}, lambda c, t, h: set_value(c, "y", t + h), fail_at=fail_at)
+    return component(name, [], [output], {output: 0.0}, lambda c, t, h: set_value(c, output, t + h), fail_at=fail_at)
 
 
 def echo(name="echo"):
@@ -178,7 +182,7 @@ def test_a_failing_step_ends_the_run_with_the_rows_so_far():
     failing = clock(fail_at=0.03)
     failing.last_error = "y went wrong"
     outcome = run_fixed_step([failing, echo(), sink()], CHAIN, 0.1, 0.01)
-    assert not outcome.complete
+    assert outcome.complete is False
     assert outcome.result["time"][-1] == pytest.approx(0.03)
     assert len(outcome.result) == 4
     assert "run stopped at t = 0.03 s" in outcome.message
@@ -199,3 +203,54 @@ def test_outputs_read_before_a_feedthrough_reread_only_when_used_earlier():
     # echo reads clock.y from the top-of-step read: the clock's t_k.
     assert r["echo.y"].tolist() == pytest.approx([0.0, 0.01, 0.02, 0.03])
     assert r["sink.held"].tolist() == pytest.approx([-1.0, 0.0, 0.01, 0.02])
+
+
+def test_a_failing_step_without_a_logged_reason():
+    outcome = run_fixed_step([clock(fail_at=0.02)], [], 0.1, 0.01)
+    assert outcome.complete is False
+    assert outcome.message.startswith("run stopped at t = 0.02 s, ")
+    assert outcome.message == "run stopped at t = 0.02 s, fmi2DoStep failed with status 3 (error)."
+
+
+def test_gauss_seidel_is_the_default():
+    r = run_fixed_step([clock(), echo(), sink()], CHAIN, 0.03, 0.01).result
+    assert np.array_equal(r["sink.held"][1:], r["time"][:-1])
+
+
+def test_each_output_is_read_once_per_step():
+    """The feedthrough component's outputs are read after its inputs are set (Gauss-Seidel);
+    an extra read before that is needed only when something earlier in the order uses them,
+    which is not the case here: one read per component per communication point."""
+    comps = [clock(), echo(), sink()]
+    run_fixed_step(comps, CHAIN, 0.05, 0.01)
+    assert [c.slave.reads for c in comps] == [6, 6, 6]
+    comps = [echo(), sink(), clock()]  # the echo's consumer (the sink) comes after it: one read
+    run_fixed_step(comps, CHAIN, 0.05, 0.01)
+    assert [c.slave.reads for c in comps] == [6, 6, 6]
+    comps = [sink(), echo(), clock()]  # the echo feeds the sink listed before it: two reads
+    run_fixed_step(comps, CHAIN, 0.05, 0.01)
+    assert [c.slave.reads for c in comps] == [6, 12, 6]
+
+
+def test_steps_tell_the_fmus_no_rollback_will_come():
+    """fmi2DoStep's noSetFMUStatePriorCurrentPoint is fmi2True: this master never goes back."""
+    comps = [clock(), echo(), sink()]
+    run_fixed_step(comps, CHAIN, 0.03, 0.01)
+    assert all(c.slave.no_rollback_flags == {1} for c in comps)
+
+
+def test_variable_names_with_dots():
+    """FMI structured names ("pos.x") split at the first dot only: component, then variable."""
+    source = clock(output="pos.x")
+    r = run_fixed_step([source, sink()], [("clock.pos.x", "sink.u")], 0.03, 0.01).result
+    assert r["clock.pos.x"].tolist() == pytest.approx([0.0, 0.01, 0.02, 0.03])
+    assert r["sink.held"].tolist() == pytest.approx([-1.0, 0.0, 0.01, 0.02])
+
+
+def test_whole_step_check_tolerance_scales_with_the_stop_time():
+    """One step is a valid run; the stop time may be off a whole number of steps by rounding,
+    1e-9 of it (but at least 1e-9 s), no more."""
+    assert len(run_fixed_step([clock()], [], 0.01, 0.01).result) == 2
+    with pytest.raises(ValueError):
+        run_fixed_step([clock()], [], 1.0 + 1.5e-9, 0.5)
+    assert len(run_fixed_step([clock()], [], 10.0 + 5e-9, 0.5).result) == 21
