@@ -1,14 +1,26 @@
 """The FMI plumbing every hydroarm slave shares: variables from VariableSpecs, validation that
-ends in fmi2Error (through our native shim, see fmu_build/native_shim.py), FMU state, and a
-complete modelDescription (units, ModelStructure with dependencies, InitialUnknowns).
+ends in fmi2Error, FMU state, the calls of our native FMI layer, and a complete modelDescription
+(units, ModelStructure with dependencies, InitialUnknowns).
 
 Standard library and pythonfmu only: packed into every FMU's resources.
 
-Error protocol: a slave never raises on purpose (pythonfmu turns any exception into fmi2Fatal).
-It logs the reason with status fmi2Error, keeps its previous values, and returns False from
-do_step; the shim then returns fmi2Error for that call.
+Error protocol: a slave never raises on purpose. It logs the reason with status fmi2Error
+(report_error), keeps its previous values, and returns False from do_step.
+
+Native layer protocol (fmu_build/native/fmi2_slave_layer.c, the FMU's linux64 binary): the layer
+calls the fmi2_* methods below, once per FMI call. Those that change something return the
+call's fmi2 status as an int: the worst status the slave logged during the call (log() keeps
+it in call_status), so an error report becomes fmi2Error without the layer reading the log.
+The Real values (the hot path) go through fmi2_real_reader / fmi2_real_writer: given a tuple of
+value references they return the function the layer then calls for every fmi2GetReal /
+fmi2SetReal of those references (the layer keeps them): one itemgetter over self.values for
+outputs kept there, one dict update for finite inputs.
+pythonfmu's own methods (do_step, get_real, set_real, ...) stay as they were, for pythonfmu's
+win64 binary.
 """
 import math
+from functools import partial
+from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
@@ -21,6 +33,18 @@ from slave_support.specs import UNIT_DEFINITIONS, VariableSpec, check_value
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output, "local": Fmi2Causality.local}
 _FMI_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+_OK, _ERROR = int(Fmi2Status.ok), int(Fmi2Status.error)
+
+
+def _value_getter(values: dict, name: str):
+    """The getter of a variable kept in values: fmi2_real_reader reads such variables in one
+    itemgetter call instead of calling this."""
+    def get():
+        return values[name]
+    get.reads_value = name
+    return get
 
 
 class SpecSlave(Fmi2Slave):
@@ -36,6 +60,7 @@ class SpecSlave(Fmi2Slave):
     STEP_SIZE = 0.005  # s, DefaultExperiment
 
     def __init__(self, **kwargs):
+        self.call_status = _OK  # worst status logged in the current native-layer call
         super().__init__(**kwargs)
         self.author = "hydroarm"
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=self.STOP_TIME, step_size=self.STEP_SIZE)
@@ -53,6 +78,8 @@ class SpecSlave(Fmi2Slave):
         # vr -> name of the Real inputs: set_real checks and stores them without the setter call.
         self._real_inputs = {vr: var.name for vr, var in self.vars.items()
                              if isinstance(var, Real) and self.specs[var.name].causality == "input"}
+        # vr -> name of the Real variables whose getter only reads self.values.
+        self._plain_reals = {vr: getattr(getter, "reads_value", None) for vr, getter in self._real_getters.items()}
 
     # --- FMI access to Reals: the hot path of every communication step ----------------------
     # pythonfmu's get_real/set_real check each variable's type on every call; these look the
@@ -73,14 +100,96 @@ class SpecSlave(Fmi2Slave):
                 store[name] = value
                 continue
             setter = setters.get(vr)
-            if setter is None:
-                super().set_real([vr], [value])  # pythonfmu's error for a reference that is not a settable Real
+            if setter is None and vr in self._real_getters:
+                name = self.vars[vr].name
+                self.report_error(f"{name} is an {self.specs[name].causality}: it cannot be set ({value!r} rejected)")
+            elif setter is None:
+                super().set_real([vr], [value])  # pythonfmu's TypeError for a reference that is not a Real
             else:
                 setter(value)  # parameters, and inputs to reject: set_value says why
         self.inputs_changed()
 
     def inputs_changed(self) -> None:
         """Called after every fmi2SetReal; subclasses with lazily computed outputs mark them stale."""
+
+    # --- the native layer's calls (module docstring) -----------------------------------------
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        super().log(msg, status, category, debug)
+        if status > self.call_status:
+            self.call_status = int(status)
+
+    def _status_of(self, method, *args) -> int:
+        self.call_status = _OK
+        method(*args)
+        return self.call_status
+
+    def fmi2_setup_experiment(self, start_time, stop_time, tolerance):
+        return self._status_of(self.setup_experiment, start_time, stop_time, tolerance)
+
+    def fmi2_enter_initialization_mode(self):
+        return self._status_of(self.enter_initialization_mode)
+
+    def fmi2_exit_initialization_mode(self):
+        return self._status_of(self.exit_initialization_mode)
+
+    def fmi2_terminate(self):
+        return self._status_of(self.terminate)
+
+    def fmi2_do_step(self, current_time, step_size):
+        self.call_status = _OK
+        if not self.do_step(current_time, step_size) and self.call_status < _ERROR:
+            self.report_error(f"doStep at t = {current_time!r} s failed")
+        return self.call_status
+
+    def fmi2_real_reader(self, vrs):
+        """fn() -> the values of the Real variables vrs (a tuple of value references); the layer
+        asks once per tuple and then calls fn for every fmi2GetReal of those references."""
+        getters = self._real_getters
+        for vr in vrs:
+            if vr not in getters:
+                raise TypeError(f"value reference {vr!r} is not a Real variable of {type(self).__name__}")
+        names = [self._plain_reals[vr] for vr in vrs]
+        if len(names) > 1 and all(names):
+            return partial(itemgetter(*names), self.values)  # no Python frame per call
+        chosen = [getters[vr] for vr in vrs]
+        return lambda: [get() for get in chosen]
+
+    def fmi2_real_writer(self, vrs):
+        """fn(values) -> status, setting the Real variables vrs; made once per tuple, like the reader.
+        Finite values of inputs are stored in one dict update; anything else goes one by one
+        through set_real (which rejects a non-finite input, checks parameters, raises TypeError
+        for a reference that is not a settable Real)."""
+        inputs = self._real_inputs
+        one_by_one = partial(self._status_of, self.set_real, vrs)
+        if not vrs or not all(vr in inputs for vr in vrs):
+            return one_by_one
+        names, store, changed = tuple(inputs[vr] for vr in vrs), self.values, self.inputs_changed
+
+        def write(values):
+            total = sum(values)
+            if total - total != 0.0:  # a NaN or an infinity among them (or an overflowing sum)
+                return one_by_one(values)
+            store.update(zip(names, values))
+            changed()
+            return _OK
+
+        return write
+
+    def fmi2_set_integer(self, vrs, values):
+        return self._status_of(self.set_integer, vrs, values)
+
+    def fmi2_set_boolean(self, vrs, values):
+        return self._status_of(self.set_boolean, vrs, values)
+
+    def fmi2_set_string(self, vrs, values):
+        return self._status_of(self.set_string, vrs, values)
+
+    def fmi2_get_state(self):
+        return self._get_fmu_state()
+
+    def fmi2_set_state(self, state):
+        return self._status_of(self._set_fmu_state, state)
+
 
     # --- variables -------------------------------------------------------------------------
     def _make_variable(self, spec: VariableSpec):
@@ -106,9 +215,7 @@ class SpecSlave(Fmi2Slave):
 
     def getter_for(self, spec: VariableSpec):
         """The getter pythonfmu calls for this variable; subclasses may compute outputs lazily."""
-        values = self.values
-        name = spec.name
-        return lambda: values[name]
+        return _value_getter(self.values, spec.name)
 
     def set_value(self, name: str, value) -> None:
         """Setter of every input and parameter: rejects a bad value and keeps the old one."""
