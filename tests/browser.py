@@ -11,6 +11,7 @@ off (the machine's network is closed; a page that tries to load anything shows a
 import base64
 import json
 import os
+import signal
 import socket
 import struct
 import subprocess
@@ -23,7 +24,8 @@ from urllib.parse import urlparse
 
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--disable-default-apps", "--disable-extensions", "--remote-debugging-port=0")
+                  "--disable-default-apps", "--disable-extensions", "--disable-breakpad", "--disable-crash-reporter",
+                  "--remote-debugging-port=0")
 
 
 class _WebSocket:
@@ -109,8 +111,19 @@ class HeadlessChromium:
         # A fresh profile each time: no state, and no DevToolsActivePort left by an earlier browser.
         profile = Path(tempfile.mkdtemp(prefix="chromium-profile-", dir=self.scratch))
         self.log = open(profile / "chromium.log", "w")
+        # A session of its own: the browser's helper processes go with it (see __exit__), even
+        # when /usr/bin/chromium is a wrapper script that does not exec the browser.
         self.process = subprocess.Popen([self.executable, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "about:blank"],
-                                        stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+                                        stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                        start_new_session=True)
+        try:
+            self._connect(profile)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def _connect(self, profile: Path) -> None:
         port_file = profile / "DevToolsActivePort"
         deadline = time.monotonic() + self.timeout
         while not (port_file.is_file() and port_file.read_text().count("\n") >= 1):
@@ -123,18 +136,22 @@ class HeadlessChromium:
         self.ws = _WebSocket(pages[0]["webSocketDebuggerUrl"], self.timeout)
         for domain in ("Page", "Runtime", "Log", "Network"):
             self.call(f"{domain}.enable")
-        return self
 
     def __exit__(self, *exc):
         if self.ws is not None:
             self.ws.close()
         if self.process is not None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+            group = self.process.pid  # the session leader's pid is the group id
+            for sig in (signal.SIGTERM, signal.SIGKILL):  # SIGKILL: whatever of the group is left
+                try:
+                    os.killpg(group, sig)
+                except ProcessLookupError:
+                    break
+                try:
+                    self.process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    pass
+            self.process = None
         self.log.close()
         return False
 
