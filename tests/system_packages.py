@@ -1,10 +1,11 @@
 """The Debian packages some tests need, and the skips where one is missing.
 
-Everything else the suite needs comes from PyPI through the README's commands. A test that
+Everything else the suite needs comes from PyPI through the README's commands (a C compiler
+too: without gcc the ziglang package's clang builds the shim and the test hosts). A test that
 needs one of these skips with a message naming the package; README.md lists them in one line
 and .ci/run installs them, so that CI runs every test (tests/test_docs.py checks both lists).
-`.ci/run` also runs the suite once more with libtbb12 and chromium hidden
-(`.ci/without-packages`), which proves these skips.
+`.ci/run` also runs the suite once more with libtbb12, chromium and gcc hidden
+(`.ci/without-packages`), which proves these skips and that nothing else needs them.
 """
 import ctypes
 import shutil
@@ -13,7 +14,6 @@ import pytest
 
 DEBIAN_PACKAGES = {
     "libtbb12": "the Ecos host shipped in ecospy (its library and CLI load libtbb.so.12)",
-    "gcc": "the C hosts the tests compile (tests/data/fmi2_host.c)",
     "chromium": "the browser test of report.html",
 }
 

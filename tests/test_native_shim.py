@@ -425,7 +425,7 @@ OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 @pytest.fixture(scope="module")
 def probe_dir(tmp_path_factory) -> Path:
     if _cc() is None:
-        pytest.skip("no C compiler (cc / $CC) available to build the native layer")
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build the native layer")
     fmu = _build_probe(tmp_path_factory.mktemp("layer_probe"), DATA / "layer_probe_slave.py")
     assert install_native_shim(fmu, PROBE_ID) is True
     return _extract(fmu, tmp_path_factory.mktemp("layer_probe_x"))
@@ -657,7 +657,7 @@ def test_c_host_sees_fatal_once_the_host_finalized_python(c_host, shim_dir, tmp_
 @pytest.fixture(scope="module")
 def spec_probe_dir(tmp_path_factory) -> Path:
     if _cc() is None:
-        pytest.skip("no C compiler (cc / $CC) available to build the native layer")
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build the native layer")
     fmu = _build_probe(tmp_path_factory.mktemp("spec_probe"), DATA / "spec_probe_slave.py",
                        project_files=[REPO / "slave_support"])
     assert install_native_shim(fmu, "SpecProbe") is True
