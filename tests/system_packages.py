@@ -1,11 +1,11 @@
 """The Debian packages some tests need, and the skips where one is missing.
 
-Everything else the suite needs comes from PyPI through the README's commands (a C compiler
-too: without gcc the ziglang package's clang builds the shim and the test hosts). A test that
+Everything else the suite needs comes from PyPI through the README's commands (the C compiler
+too: without cc/gcc/clang, fmu_build.native_shim.find_c_compiler gives the ziglang package's). A test that
 needs one of these skips with a message naming the package; README.md lists them in one line
 and .ci/run installs them, so that CI runs every test (tests/test_docs.py checks both lists).
-`.ci/run` also runs the suite once more with libtbb12, chromium and gcc hidden
-(`.ci/without-packages`), which proves these skips and that nothing else needs them.
+`.ci/run` also runs the suite once more with libtbb12 and chromium hidden
+(`.ci/without-packages`), which proves these skips.
 """
 import ctypes
 import shutil
