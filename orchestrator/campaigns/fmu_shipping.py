@@ -17,6 +17,7 @@ same sha256, as for any other FMU file.
 import hashlib
 import os
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,10 +86,10 @@ def local_fmu_path(fmu: ShippedFmu) -> Path:
     if hashlib.sha256(fmu.data).hexdigest() != fmu.sha256:
         raise SystemConfigError(f"{fmu.file_name}: the bytes received do not have the client's sha256 {fmu.sha256[:12]}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f"{fmu.file_name}.{os.getpid()}.part")
+    partial = path.with_name(f"{fmu.file_name}.{os.getpid()}-{threading.get_ident()}.part")  # per worker thread
     partial.write_bytes(fmu.data)
     if file_sha256(partial) != fmu.sha256:
         partial.unlink(missing_ok=True)
         raise SystemConfigError(f"{fmu.file_name}: written to {path.parent} but reads back with another sha256")
-    os.replace(partial, path)  # atomic: a concurrent task of the same process never sees half a file
+    os.replace(partial, path)  # atomic: a concurrent task never sees half a file
     return path
