@@ -186,3 +186,27 @@ def test_cli_bad_definitions_exit_1_with_a_clear_message(extra, words, controlle
     for word in words:
         assert word in err
     assert not (tmp_path / "bad").exists()  # nothing started, nothing written
+
+
+def test_the_study_bench_fills_both_generated_blocks_of_the_doc(tmp_path):
+    """bench/campaign_study.py rewrites docs/campaigns.md between markers: they must be there, and
+    the tables must come from the study's numbers (a synthetic study here)."""
+    from bench.campaign_study import study_markdown, update_doc
+
+    doc = tmp_path / "campaigns.md"
+    doc.write_text((Path(__file__).resolve().parents[2] / "docs" / "campaigns.md").read_text())
+    stats = {"n_ok": 3, "n_failed": 0, "n_never": 0, "mean": 0.125, "std": 0.01, "p5": 0.1, "p50": 0.12, "p95": 0.15,
+             "worst": 0.16, "worst_sample": 2}
+    study = {"samples": 3, "seed": 1, "scenario": "scenarios/sine_disturbance.toml", "load_before": 1.0,
+             "load_after": 1.5, "wall_s": 10.0, "runs": {"ok": 6, "failed": 0, "incomplete": 0},
+             "summary": {c: {m: dict(stats) for m in METRIC_KEYS} for c in ("SMC", "PID")},
+             "within_band": {"SMC": 1 / 3, "PID": 0.0}, "rank_r2": {c: {"plant.M": 0.9} for c in ("SMC", "PID")},
+             "throughput": {"samples": 3, "rounds": [{"round": 0, "workers": w, "runs": 6, "compute_s": 6.0 / w,
+                                                      "runs_per_s": w * 1.0, "mean_run_s": 0.9, "load_before": 1.0,
+                                                      "load_after": 2.0} for w in (1, 2)],
+                            "speedup_2_over_1": 1.93, "speedup_per_round": [1.93]}}
+    update_doc(study_markdown(study), doc)
+    text = doc.read_text()
+    assert "| SMC | 0.125° | 0.1° | 0.12° | 0.15° | 0.16° (2) | 33% |" in text
+    assert "2 workers give **1.93x** the rate of 1" in text
+    assert text.count("campaign_study:begin") == 1 and text.count("campaign_throughput:end") == 1
