@@ -130,14 +130,18 @@ def run_throughput(args, common, out):
             rounds.append({"round": k, "workers": workers, "runs": r.manifest["runs"]["run_now"],
                            "ok": r.manifest["runs"]["ok"], "wall_s_incl_cluster_start": time.monotonic() - t,
                            "compute_s": r.manifest["timing"]["compute_s"], "runs_per_s": r.manifest["timing"]["runs_per_s"],
-                           "mean_run_s": r.manifest["timing"]["mean_run_s"], "load_before": load_before,
+                           "mean_run_s": r.manifest["timing"]["mean_run_s"],
+                           # cores' worth of CPU the workers got during the runs (the rest went to other jobs)
+                           "worker_cores_used": r.manifest["timing"]["worker_cpu_s"] / r.manifest["timing"]["compute_s"],
+                           "load_before": load_before,
                            "load_after": _load()})
             print(f"throughput round {k}, {workers} worker(s): {rounds[-1]['runs_per_s']:.3f} runs/s "
                   f"(load {load_before} -> {rounds[-1]['load_after']})", file=sys.stderr)
-    rate = {w: sorted(x["runs_per_s"] for x in rounds if x["workers"] == w) for w in (1, 2)}
-    median = {w: v[len(v) // 2] for w, v in rate.items()}
-    return {"samples": args.throughput_samples, "rounds": rounds, "median_runs_per_s": median,
-            "speedup_2_over_1": median[2] / median[1],
+    # pooled over the rounds (all runs / all compute time), which weighs each round by its length
+    pooled = {w: sum(x["runs"] for x in rounds if x["workers"] == w) / sum(x["compute_s"] for x in rounds if x["workers"] == w)
+              for w in (1, 2)}
+    return {"samples": args.throughput_samples, "rounds": rounds, "pooled_runs_per_s": pooled,
+            "speedup_2_over_1": pooled[2] / pooled[1],
             "speedup_per_round": [b["runs_per_s"] / a["runs_per_s"] for a, b in zip(rounds[::2], rounds[1::2])],
             "cpu_count": os.cpu_count()}
 
@@ -190,12 +194,14 @@ def study_markdown(study) -> dict:
         lines = [f"**Throughput**, measured side by side in one run (`--part throughput`): {t['samples']} samples x 2 "
                   f"controllers = {2 * t['samples']} runs of 10 s, on LocalClusters of 1 and 2 worker processes "
                   f"alternated, {os.cpu_count()} cores shared with other jobs:", "",
-                  "| round | workers | runs | compute time | runs/s | mean run | load average before -> after |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| round | workers | runs | compute time | runs/s | mean run (wall) | CPU the workers got | "
+                  "load average before -> after |", "|---|---|---|---|---|---|---|---|"]
         for x in t["rounds"]:
             lines.append(f"| {x['round']} | {x['workers']} | {x['runs']} | {x['compute_s']:.1f} s | {x['runs_per_s']:.3f} | "
-                         f"{x['mean_run_s']:.3f} s | {x['load_before']} -> {x['load_after']} |")
-        lines += ["", f"2 workers give **{t['speedup_2_over_1']:.2f}x** the rate of 1 (medians; per round: "
+                         f"{x['mean_run_s']:.3f} s | {x['worker_cores_used']:.2f} cores | "
+                         f"{x['load_before']} -> {x['load_after']} |")
+        lines += ["", f"2 workers give **{t['speedup_2_over_1']:.2f}x** the rate of 1 (all runs over all compute time "
+                  f"of each; per round: "
                   + ", ".join(f"{s:.2f}x" for s in t["speedup_per_round"]) + ").", ""]
         blocks["campaign_throughput"] = "\n".join(lines)
     return blocks
@@ -217,8 +223,9 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=("all", "study", "throughput"), default="all")
     parser.add_argument("--samples", type=int, default=200)
-    parser.add_argument("--throughput-samples", type=int, default=30)
-    parser.add_argument("--rounds", type=int, default=2, help="1-worker/2-worker pairs in the throughput part")
+    parser.add_argument("--throughput-samples", type=int, default=20)
+    parser.add_argument("--rounds", type=int, default=3, help="1-worker/2-worker pairs in the throughput part, "
+                        "alternated so that a change of the machine's load meanwhile hits both")
     parser.add_argument("--out", default=str(REPO / "runs" / "campaign_study"))
     parser.add_argument("--no-docs", action="store_true", help="leave docs/ alone")
     args = parser.parse_args(argv)

@@ -79,7 +79,7 @@ def run_sample(scenario, fmus: dict, overrides: dict, keep_result: bool = False)
     propagate, fmu_logger.propagate = fmu_logger.propagate, False
     row = {"status": "ok", "error": "", "warnings": ""}
     metrics = {}
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     try:
         fmus = {comp: local_fmu_path(f) if isinstance(f, ShippedFmu) else f for comp, f in fmus.items()}
         scenario = copy.deepcopy(scenario)
@@ -109,6 +109,7 @@ def run_sample(scenario, fmus: dict, overrides: dict, keep_result: bool = False)
     row["warnings"] = " | ".join(dict.fromkeys(m.strip() for m in handler.messages))[:500]
     row.update({k: metrics.get(k) for k in METRIC_KEYS})
     row["_elapsed_s"] = time.perf_counter() - started
+    row["_cpu_s"] = time.process_time() - cpu_started  # below _elapsed_s when the machine is shared
     row["_pid"] = os.getpid()
     row["_extracted"] = len(system._EXTRACTED)
     return row
@@ -387,6 +388,7 @@ def _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, sa
                    "runs_per_s": (len(rows) - n_resumed) / compute_s if compute_s > 0 else None,
                    "mean_run_s": float(np.mean(elapsed)) if (elapsed := [r["_elapsed_s"] for r in rows if "_elapsed_s" in r])
                    else None,
+                   "worker_cpu_s": float(sum(r["_cpu_s"] for r in rows if "_cpu_s" in r)),
                    "worker_processes_used": len({r["_pid"] for r in rows if "_pid" in r})},
         "worst": worst_info,
         "plots": [p.name for p in plots],
