@@ -140,7 +140,10 @@ def run_throughput(args, common, out):
     # pooled over the rounds (all runs / all compute time), which weighs each round by its length
     pooled = {w: sum(x["runs"] for x in rounds if x["workers"] == w) / sum(x["compute_s"] for x in rounds if x["workers"] == w)
               for w in (1, 2)}
+    cores = {w: sum(x["worker_cores_used"] * x["compute_s"] for x in rounds if x["workers"] == w)
+             / sum(x["compute_s"] for x in rounds if x["workers"] == w) for w in (1, 2)}
     return {"samples": args.throughput_samples, "rounds": rounds, "pooled_runs_per_s": pooled,
+            "pooled_worker_cores": cores, "runs_per_core_s": {w: pooled[w] / cores[w] for w in (1, 2)},
             "speedup_2_over_1": pooled[2] / pooled[1],
             "speedup_per_round": [b["runs_per_s"] / a["runs_per_s"] for a, b in zip(rounds[::2], rounds[1::2])],
             "cpu_count": os.cpu_count()}
@@ -202,7 +205,10 @@ def study_markdown(study) -> dict:
                          f"{x['load_before']} -> {x['load_after']} |")
         lines += ["", f"2 workers give **{t['speedup_2_over_1']:.2f}x** the rate of 1 (all runs over all compute time "
                   f"of each; per round: "
-                  + ", ".join(f"{s:.2f}x" for s in t["speedup_per_round"]) + ").", ""]
+                  + ", ".join(f"{s:.2f}x" for s in t["speedup_per_round"]) + "). The workers got "
+                  f"{t['pooled_worker_cores'][1]:.2f} cores' worth of CPU with 1 worker and {t['pooled_worker_cores'][2]:.2f} "
+                  f"with 2 ({t['pooled_worker_cores'][2] / t['pooled_worker_cores'][1]:.2f}x); per core-second of CPU they "
+                  f"ran {t['runs_per_core_s'][1]:.2f} and {t['runs_per_core_s'][2]:.2f} runs.", ""]
         blocks["campaign_throughput"] = "\n".join(lines)
     return blocks
 

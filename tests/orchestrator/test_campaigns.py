@@ -205,7 +205,8 @@ def test_the_study_bench_fills_both_generated_blocks_of_the_doc(tmp_path):
                                                       "runs_per_s": w * 1.0, "mean_run_s": 0.9, "load_before": 1.0,
                                                       "worker_cores_used": 0.9 * w,
                                                       "load_after": 2.0} for w in (1, 2)],
-                            "speedup_2_over_1": 1.93, "speedup_per_round": [1.93]}}
+                            "speedup_2_over_1": 1.93, "speedup_per_round": [1.93],
+                            "pooled_worker_cores": {1: 0.9, 2: 1.8}, "runs_per_core_s": {1: 1.1, 2: 1.1}}}
     update_doc(study_markdown(study), doc)
     text = doc.read_text()
     assert "| SMC | 0.125° | 0.1° | 0.12° | 0.15° | 0.16° (2) | 33% |" in text
