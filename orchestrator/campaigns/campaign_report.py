@@ -46,11 +46,11 @@ class SamplesFile:
     def __init__(self, path: Path, parameter_keys, keep_rows=False):
         self.path = Path(path)
         self.header = self.columns(parameter_keys)
-        self.kept = []
-        if keep_rows and self.path.is_file() and self.path.stat().st_size:
-            self.kept = self._read_kept()
+        self.kept = self._read_kept() if keep_rows and self.path.is_file() else None
+        if self.kept is not None:
             self.handle = open(self.path, "a", newline="")
-        else:
+        else:  # a new file, or one killed before its header line was complete
+            self.kept = []
             self.handle = open(self.path, "w", newline="")
             csv.writer(self.handle).writerow(self.header)
         self.writer = csv.writer(self.handle)
@@ -63,6 +63,8 @@ class SamplesFile:
         if len(whole) != len(data):
             os.truncate(self.path, len(whole))
         lines = whole.decode("utf-8").splitlines()
+        if not lines:
+            return None
         header = next(csv.reader(lines[:1]), [])
         if header != self.header:
             raise CampaignError(f"{self.path}: its columns ({', '.join(header) or 'none'}) are not this campaign's "

@@ -252,3 +252,7 @@ def test_samples_file_drops_a_torn_last_line(tmp_path):
     assert [(r["sample"], r["plant.M"], r["error"]) for r in again.kept] == [("0", "22.5", "a b")]
     assert path.read_bytes().endswith(b"a b,\r\n")
     again.handle.close()
+    path.write_bytes(b"sample,contr")  # killed while writing the header
+    fresh = SamplesFile(path, ["plant.M"], keep_rows=True)
+    fresh.handle.close()
+    assert fresh.kept == [] and path.read_bytes().startswith(b"sample,controller,plant.M,")
