@@ -114,14 +114,13 @@ def test_workers_that_cannot_see_the_fmus_match_the_local_cluster(tmp_path_facto
     problem = _mount_namespace_problem(hidden[0])
     if problem:
         pytest.skip(problem)
-    dask = Path(sys.executable).with_name("dask")
     scheduler = LocalCluster(n_workers=0, processes=True, dashboard_address=None, scheduler_kwargs={"dashboard": False})
     workers = []
     try:
         mounts = " && ".join(f"mount -t tmpfs -o size=1m hydroarm-hidden {shlex.quote(str(d))}" for d in hidden)
         for k in range(2):
-            script = (f"{mounts} && exec {shlex.quote(str(dask))} worker {scheduler.scheduler_address} --nthreads 1 "
-                      f"--no-dashboard --name hidden-{k} --local-directory /tmp")
+            script = (f"{mounts} && exec {shlex.quote(sys.executable)} -m distributed.cli.dask_worker "  # `dask worker`
+                      f"{scheduler.scheduler_address} --nthreads 1 --no-dashboard --name hidden-{k} --local-directory /tmp")
             workers.append(subprocess.Popen(["unshare", "-m", "--propagation", "private", "sh", "-c", script],
                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with Client(scheduler.scheduler_address) as client:
