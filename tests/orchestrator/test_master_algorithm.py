@@ -271,3 +271,59 @@ def test_whole_step_check_tolerance_scales_with_the_stop_time():
     with pytest.raises(ValueError):
         run_fixed_step([clock()], [], 1.0 + 1.5e-9, 0.5)
     assert len(run_fixed_step([clock()], [], 10.0 + 5e-9, 0.5).result) == 21
+
+
+def test_a_second_output_and_dotted_input_names_are_wired_by_name():
+    """A source with two outputs feeds its second one; the sink's input has a structured name."""
+    two = component("two", [], ["a", "b"], {"a": 0.0, "b": 0.0},
+                    lambda c, t, h: (set_value(c, "a", -1.0), set_value(c, "b", t + h)))
+    target = component("sink", ["in.u"], ["held"], {"held": -1.0}, lambda c, t, h: set_value(c, "held", value(c, "in.u")))
+    r = run_fixed_step([two, target], [("two.b", "sink.in.u")], 0.03, 0.01).result
+    assert r["sink.held"].tolist() == pytest.approx([-1.0, 0.0, 0.01, 0.02])
+
+
+def test_early_read_with_dotted_names():
+    """As in test_each_output_is_read_once_per_step's last case (the feedthrough component feeds
+    one listed before it), with structured names: the top-of-step read must still happen."""
+    relay = echo("relay")
+    relay.variables = {"in.u": Variable("in.u", 0, "input"), "out.y": Variable("out.y", 1, "output")}
+    relay.outputs = [relay.variables["out.y"]]
+    plain_set = FakeSlave._set.__get__(relay.slave)
+
+    def set_and_echo(handle, vrs, n, buffer):
+        plain_set(handle, vrs, n, buffer)
+        relay.slave.values[1] = relay.slave.values[0]
+        return 0
+
+    relay.slave._functions["fmi2SetReal"] = set_and_echo
+    target = sink()
+    source = clock(output="t.now")
+    connections = [("clock.t.now", "relay.in.u"), ("relay.out.y", "sink.u")]
+    r = run_fixed_step([target, relay, source], connections, 0.03, 0.01).result
+    assert r["sink.held"].tolist() == pytest.approx([-1.0, 0.0, 0.0, 0.01])
+    assert relay.slave.reads == 8
+
+
+def test_driven_runs_record_the_time():
+    r = run_fixed_step([sink()], [], 0.4, 0.1, start_time=0.2, input_drivers=[("sink", "u", lambda t: t)]).result
+    assert r["time"] == pytest.approx([0.2, 0.3, 0.4])
+
+
+def test_ctrl_c_stops_between_two_steps():
+    """SIGINT during a run (sent here from the progress callback at k = 50) stops it after the
+    next communication point is recorded; the previous SIGINT handler is back afterwards."""
+    import os
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+
+    def progress(k, n):
+        if k == 50:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    outcome = run_fixed_step([clock()], [], 1.0, 0.01, progress=progress)
+    assert (outcome.complete, outcome.interrupted) == (False, True)
+    assert outcome.message == "interrupted at t = 0.51 s"
+    assert len(outcome.result) == 52 and outcome.result["time"][-1] == pytest.approx(0.51)
+    assert signal.getsignal(signal.SIGINT) is before
+    assert run_fixed_step([clock()], [], 0.02, 0.01).interrupted is False
