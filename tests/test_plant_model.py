@@ -202,6 +202,10 @@ def test_boundaries_that_are_accepted():
     at_extended_end = nominal(theta0=math.radians(40), L0=2.0 * (y_40 - y_mid))
     assert arm_model.piston_position(at_extended_end, math.radians(40)) == at_extended_end["L0"]
     arm_model.validate_parameters(at_extended_end)
+    # The stroke is L0 (here 1.4 m), not the base distance l0 = 0.85 m: x0 = 0.905 m is inside.
+    long_stroke = nominal(L0=1.4, theta0=math.radians(60))
+    assert 0.85 < arm_model.piston_position(long_stroke, math.radians(60)) < 1.4
+    arm_model.validate_parameters(long_stroke)
 
 
 def test_unknown_solver_is_rejected_by_name():
