@@ -296,9 +296,9 @@ def test_early_read_with_dotted_names():
         return 0
 
     relay.slave._functions["fmi2SetReal"] = set_and_echo
-    target = sink()
+    target = component("sink", ["in.u"], ["held"], {"held": -1.0}, lambda c, t, h: set_value(c, "held", value(c, "in.u")))
     source = clock(output="t.now")
-    connections = [("clock.t.now", "relay.in.u"), ("relay.out.y", "sink.u")]
+    connections = [("clock.t.now", "relay.in.u"), ("relay.out.y", "sink.in.u")]
     r = run_fixed_step([target, relay, source], connections, 0.03, 0.01).result
     assert r["sink.held"].tolist() == pytest.approx([-1.0, 0.0, 0.0, 0.01])
     assert relay.slave.reads == 8
