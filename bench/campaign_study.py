@@ -229,7 +229,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=("all", "study", "throughput"), default="all")
     parser.add_argument("--samples", type=int, default=200)
-    parser.add_argument("--throughput-samples", type=int, default=20)
+    parser.add_argument("--throughput-samples", type=int, default=40)
     parser.add_argument("--rounds", type=int, default=3, help="1-worker/2-worker pairs in the throughput part, "
                         "alternated so that a change of the machine's load meanwhile hits both")
     parser.add_argument("--out", default=str(REPO / "runs" / "campaign_study"))
