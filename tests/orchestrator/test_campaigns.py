@@ -212,3 +212,21 @@ def test_the_study_bench_fills_both_generated_blocks_of_the_doc(tmp_path):
     assert "| SMC | 0.125° | 0.1° | 0.12° | 0.15° | 0.16° (2) | 33% |" in text
     assert "2 workers give **1.93x** the rate of 1" in text
     assert text.count("campaign_study:begin") == 1 and text.count("campaign_throughput:end") == 1
+
+
+def test_the_disturbance_can_be_varied(tmp_path, controllers, common, scheduler, scenarios_dir):
+    """disturbance.magnitude is a field of the scenario, not an FMU variable: the torque step of
+    sine_disturbance.toml (at 5 s) at 0 and 300 N.m moves the SMC's error after 5 s."""
+    with pytest.raises(CampaignError, match="fields magnitude, start, duration, frequency, not 'torque'"):
+        parse_grid(["disturbance.torque=0,300"])
+    definition = make_definition(0, [], ["disturbance.magnitude=0,300"])
+    with pytest.raises(CampaignError, match="the scenario has no disturbance"):
+        run_campaign(common["scenario"], controllers[:1], definition, tmp_path / "none", stop_time=STOP,
+                     plant=common["plant"], trajectory=common["trajectory"], scheduler=scheduler)
+    result = run_campaign(scenarios_dir / "sine_disturbance.toml", controllers[:1], definition, tmp_path / "torque",
+                          stop_time=6.0, plant=common["plant"], trajectory=common["trajectory"], scheduler=scheduler,
+                          rerun_worst=False)
+    without, with_step = (r["max_abs_error_after_settle_deg"] for r in result.rows)
+    assert [r["disturbance.magnitude"] for r in result.rows] == [0, 300]
+    # measured: 0.0055 deg without, 0.27 deg with the step (the SMC holds an offset under a constant torque)
+    assert without < 0.02 and with_step > 0.15, (without, with_step)
