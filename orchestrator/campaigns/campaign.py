@@ -426,8 +426,9 @@ def run_sweep_command(args):
     timing = result.manifest["timing"]
     print(f"campaign folder: {result.out_dir}")
     resumed = f" ({runs['from_the_folder']} already in the folder, {runs['run_now']} run now)" if runs["from_the_folder"] else ""
-    print(f"  {runs['done']} runs{resumed}: {runs['ok']} ok, {runs['failed']} failed, {runs['incomplete']} incomplete; "
-          f"{timing['runs_per_s'] or 0:.2f} runs/s on {result.manifest['cluster'].get('workers')} worker(s)")
+    rate = (f"{timing['runs_per_s'] or 0:.2f} runs/s on {result.manifest['cluster'].get('workers')} worker(s)"
+            if runs["run_now"] else "nothing left to run")
+    print(f"  {runs['done']} runs{resumed}: {runs['ok']} ok, {runs['failed']} failed, {runs['incomplete']} incomplete; {rate}")
     for e in result.summary:
         if e["metric"] == PRIMARY_METRIC:
             print(f"  {e['controller']:28s} {PRIMARY_METRIC}: p50 {format_cell(e['p50'])}  p95 {format_cell(e['p95'])}  worst {format_cell(e['worst'])} (sample {e['worst_sample']})")

@@ -202,7 +202,9 @@ def test_a_killed_client_resumes_with_only_the_missing_runs(cluster, setup, refe
         handle.write(b"7,PIDContro")
 
     code = main(sweep_args(setup, out, cluster.scheduler_address))
-    assert code == 0, capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    assert f"{TOTAL} runs ({kept} already in the folder, {TOTAL - kept} run now): {TOTAL} ok" in printed.out
     assert (out / "samples.csv").read_bytes() == reference
     import json
 
@@ -211,6 +213,7 @@ def test_a_killed_client_resumes_with_only_the_missing_runs(cluster, setup, refe
 
     # The same command once more: nothing left to run, no cluster needed, the same file.
     assert main(sweep_args(setup, out, "tcp://127.0.0.1:9")) == 0
+    assert "nothing left to run" in capsys.readouterr().out
     assert (out / "samples.csv").read_bytes() == reference
     assert json.loads((out / "manifest.json").read_text())["runs"]["run_now"] == 0
 
