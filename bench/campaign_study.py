@@ -124,7 +124,7 @@ def run_throughput(args, common, out):
         for workers in (1, 2):
             folder = out / f"throughput_{workers}w_{k}"
             shutil.rmtree(folder, ignore_errors=True)
-            load_before, t = _load(), time.monotonic()
+            load_before, t, client_cpu = _load(), time.monotonic(), time.process_time()
             r = run_campaign(REPO / SCENARIO, common["controllers"], definition, folder, workers=workers,
                              rerun_worst=False, fmu_dir=common["fmu_dir"], progress_stream=sys.stderr)
             rounds.append({"round": k, "workers": workers, "runs": r.manifest["runs"]["run_now"],
@@ -133,6 +133,8 @@ def run_throughput(args, common, out):
                            "mean_run_s": r.manifest["timing"]["mean_run_s"],
                            # cores' worth of CPU the workers got during the runs (the rest went to other jobs)
                            "worker_cores_used": r.manifest["timing"]["worker_cpu_s"] / r.manifest["timing"]["compute_s"],
+                           # this process: the client, the LocalCluster's scheduler and nannies, the outputs
+                           "client_cpu_s": time.process_time() - client_cpu,
                            "load_before": load_before,
                            "load_after": _load()})
             print(f"throughput round {k}, {workers} worker(s): {rounds[-1]['runs_per_s']:.3f} runs/s "
@@ -198,10 +200,10 @@ def study_markdown(study) -> dict:
                   f"controllers = {2 * t['samples']} runs of 10 s, on LocalClusters of 1 and 2 worker processes "
                   f"alternated, {os.cpu_count()} cores shared with other jobs:", "",
                   "| round | workers | runs | compute time | runs/s | mean run (wall) | CPU the workers got | "
-                  "load average before -> after |", "|---|---|---|---|---|---|---|---|"]
+                  "client CPU | load average before -> after |", "|---|---|---|---|---|---|---|---|---|"]
         for x in t["rounds"]:
             lines.append(f"| {x['round']} | {x['workers']} | {x['runs']} | {x['compute_s']:.1f} s | {x['runs_per_s']:.3f} | "
-                         f"{x['mean_run_s']:.3f} s | {x['worker_cores_used']:.2f} cores | "
+                         f"{x['mean_run_s']:.3f} s | {x['worker_cores_used']:.2f} cores | {x['client_cpu_s']:.1f} s | "
                          f"{x['load_before']} -> {x['load_after']} |")
         lines += ["", f"2 workers give **{t['speedup_2_over_1']:.2f}x** the rate of 1 (all runs over all compute time "
                   f"of each; per round: "

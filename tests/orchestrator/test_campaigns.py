@@ -203,7 +203,7 @@ def test_the_study_bench_fills_both_generated_blocks_of_the_doc(tmp_path):
              "within_band": {"SMC": 1 / 3, "PID": 0.0}, "rank_r2": {c: {"plant.M": 0.9} for c in ("SMC", "PID")},
              "throughput": {"samples": 3, "rounds": [{"round": 0, "workers": w, "runs": 6, "compute_s": 6.0 / w,
                                                       "runs_per_s": w * 1.0, "mean_run_s": 0.9, "load_before": 1.0,
-                                                      "worker_cores_used": 0.9 * w,
+                                                      "worker_cores_used": 0.9 * w, "client_cpu_s": 1.0,
                                                       "load_after": 2.0} for w in (1, 2)],
                             "speedup_2_over_1": 1.93, "speedup_per_round": [1.93],
                             "pooled_worker_cores": {1: 0.9, 2: 1.8}, "runs_per_core_s": {1: 1.1, 2: 1.1}}}
