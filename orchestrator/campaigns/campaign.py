@@ -211,6 +211,20 @@ def start_cluster(scheduler=None, workers=None):
                              "scheduler": cluster.scheduler_address, "allowed_failures": 1}
 
 
+def check_workers(client, version=None) -> None:
+    """Every worker connected now must have the client's hydroarm package (a task is one of its
+    functions): else CampaignError naming the workers, before any run. Workers that join later
+    are not checked; a run there that cannot start is a 'not run:' row."""
+    from importlib import metadata
+
+    mine = version or metadata.version("hydroarm")
+    theirs = client.run(metadata.version, "hydroarm", on_error="return")  # stdlib only: runs without hydroarm
+    wrong = {worker: ("not installed" if isinstance(v, Exception) else v) for worker, v in theirs.items() if v != mine}
+    if wrong:
+        raise CampaignError(f"the workers need the hydroarm package the client has ({mine}); "
+                            + ", ".join(f"{w}: {v}" for w, v in sorted(wrong.items())))
+
+
 def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir, fixed=None, stop_time=None,
                  plant=None, trajectory=None, fmu_dir=None, algorithm=None, scheduler=None, workers=None,
                  progress_stream=None, rerun_worst=True) -> CampaignResult:
@@ -263,6 +277,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
 
         if todo:
             client, cluster, cluster_info = start_cluster(scheduler, workers)
+            check_workers(client)
         else:
             cluster_info = {"kind": "none: every run was already in the folder"}
         t_submit = bar.started = time.monotonic()

@@ -258,3 +258,15 @@ def test_samples_file_drops_a_torn_last_line(tmp_path):
     fresh = SamplesFile(path, ["plant.M"], keep_rows=True)
     fresh.handle.close()
     assert fresh.kept == [] and path.read_bytes().startswith(b"sample,controller,plant.M,")
+
+
+def test_a_worker_without_hydroarm_is_named_before_any_run(cluster):
+    from distributed import Client
+
+    from orchestrator.campaigns.campaign import check_workers
+
+    with Client(cluster.scheduler_address) as client:
+        check_workers(client)  # the test's workers share the client's environment
+        with pytest.raises(CampaignError, match=r"the workers need the hydroarm package the client has \(9.9\); "
+                                                r"tcp://[0-9.:]+: 0\.\d+\.\d+, tcp://"):
+            check_workers(client, version="9.9")  # as if the client had another hydroarm
