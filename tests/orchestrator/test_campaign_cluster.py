@@ -202,7 +202,9 @@ def test_a_killed_client_resumes_with_only_the_missing_runs(cluster, setup, refe
         handle.write(b"7,PIDContro")
 
     code = main(sweep_args(setup, out, cluster.scheduler_address))
-    assert code == 0, capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    assert f"{TOTAL} runs ({kept} already in the folder, {TOTAL - kept} run now): {TOTAL} ok" in printed.out
     assert (out / "samples.csv").read_bytes() == reference
     import json
 
@@ -211,6 +213,7 @@ def test_a_killed_client_resumes_with_only_the_missing_runs(cluster, setup, refe
 
     # The same command once more: nothing left to run, no cluster needed, the same file.
     assert main(sweep_args(setup, out, "tcp://127.0.0.1:9")) == 0
+    assert "nothing left to run" in capsys.readouterr().out
     assert (out / "samples.csv").read_bytes() == reference
     assert json.loads((out / "manifest.json").read_text())["runs"]["run_now"] == 0
 
@@ -255,3 +258,15 @@ def test_samples_file_drops_a_torn_last_line(tmp_path):
     fresh = SamplesFile(path, ["plant.M"], keep_rows=True)
     fresh.handle.close()
     assert fresh.kept == [] and path.read_bytes().startswith(b"sample,controller,plant.M,")
+
+
+def test_a_worker_without_hydroarm_is_named_before_any_run(cluster):
+    from distributed import Client
+
+    from orchestrator.campaigns.campaign import check_workers
+
+    with Client(cluster.scheduler_address) as client:
+        check_workers(client)  # the test's workers share the client's environment
+        with pytest.raises(CampaignError, match=r"the workers need the hydroarm package the client has \(9.9\); "
+                                                r"tcp://[0-9.:]+: 0\.\d+\.\d+, tcp://"):
+            check_workers(client, version="9.9")  # as if the client had another hydroarm
