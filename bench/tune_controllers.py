@@ -1,11 +1,15 @@
 """Tuning and comparison of the SMC and PID laws on the monolithic loop (docs/controller.md).
 
-Regenerates the numbers of docs/controller.md (same equations as the FMUs, no FMI):
+Regenerates the numbers of docs/controller.md (same equations and timing as the FMUs, no FMI):
     python -m bench.tune_controllers table          # SMC vs PID, sine and step, beta_e 15e9 and 1.5e9
+    python -m bench.tune_controllers grid           # the envelope: plant M x beta_e (9 points) + b1 x3, both laws
+    python -m bench.tune_controllers disturbance    # recovery after the 200 N.m torque step of sine_disturbance
+    python -m bench.tune_controllers timing         # predictive vs same_instant, both laws, nominal
     python -m bench.tune_controllers robustness     # SMC with plant/controller mismatch
     python -m bench.tune_controllers reference-tv   # TV/s of the current the reference itself needs
-    python -m bench.tune_controllers smc-search [beta_e]   # the SMC grid search
-    python -m bench.tune_controllers pid-search [beta_e]   # the PID grid search
+    python -m bench.tune_controllers smc-envelope   # the SMC gain search over the envelope (section 7)
+    python -m bench.tune_controllers smc-search [beta_e]   # the old nominal SMC grid search
+    python -m bench.tune_controllers pid-search [beta_e]   # the PID grid search (predictive timing)
 """
 import itertools
 import math
@@ -55,6 +59,13 @@ def metrics(r, t_skip=0.5):
         "tv_per_s_2s": float(np.sum(np.abs(np.diff(i[late]))) / (t[-1] - 2.0)) if late.sum() > 1 else math.nan,
         "max_i": float(np.max(np.abs(i))),
     }
+
+
+# The envelope of issue 10: plant payload x plant bulk modulus, plus Coulomb friction x3; the
+# controller keeps its nominal model (M 22 kg, beta_e 15e9 Pa).
+GRID = tuple({"M": M, "beta_e": beta} for M in (11.0, 22.0, 33.0) for beta in (7.5e9, 15e9, 30e9)) + ({"b1": 6.0},)
+DISTURBANCE_START = 5.0  # s, scenarios/sine_disturbance.toml
+DISTURBANCE_TORQUE = 200.0  # N.m
 
 
 def run(shape, law="smc", controller=None, plant=None, Tc=0.005, stop=None, **kw):
@@ -180,6 +191,54 @@ def table():
                     law.upper(), beta, shape, m["max_err_after"], m["max_err_2s"], m["iae"], m["settle"], m["tv_per_s"], m["max_i"]))
 
 
+def grid_errors(law="smc", controller=None, timing="predictive", shapes=("sine", "step")):
+    """[(plant overrides, {shape: max error after 0.5 s in deg})] over GRID."""
+    return [(plant, {sh: metrics(run(sh, law=law, controller=controller, plant=plant, timing=timing))["max_err_after"]
+                     for sh in shapes}) for plant in GRID]
+
+
+def disturbance_recovery(law="smc", controller=None, timing="predictive", after=0.5):
+    """Max error (deg) from DISTURBANCE_START + after to the end of the sine with the torque step,
+    and the peak error after the step."""
+    r = run("sine", law=law, controller=controller, timing=timing,
+            tau_ext=lambda t: DISTURBANCE_TORQUE if t >= DISTURBANCE_START else 0.0)
+    e = np.abs(r["theta"] - r["theta_ref"]) / DEG
+    return float(np.max(e[r["time"] >= DISTURBANCE_START + after])), float(np.max(e[r["time"] >= DISTURBANCE_START]))
+
+
+def grid_table():
+    print("| plant | SMC sine | PID sine | SMC step | PID step |")
+    print("|---|---|---|---|---|")
+    smc, pid = grid_errors("smc"), grid_errors("pid")
+    for (plant, s), (_, p) in zip(smc, pid):
+        name = ", ".join("%s %.3g" % kv for kv in plant.items())
+        print("| %s | %.4f | %.4f | %.4f | %.4f |" % (name, s["sine"], p["sine"], s["step"], p["step"]))
+
+
+def _envelope_job(c):
+    errors = [[e["sine"], e["step"]] for _, e in grid_errors("smc", c)]
+    return c, errors, disturbance_recovery("smc", c)[0], metrics(run("sine", controller=c))["tv_per_s"]
+
+
+def smc_envelope_search():
+    """Rank SMC gains by the worst max error after 0.5 s over GRID (both scenarios); print the
+    M 11 kg / beta_e 30e9 corner on its own (it is beyond what 5 ms sampling controls, section 7)."""
+    grid = [dict(w1=2 * wn, w2=wn * wn, w3=W3 * w3_factor, lam=lam, phi=phi, K=1e4, tau_obs=tau_obs)
+            for wn, w3_factor, lam, phi, tau_obs in itertools.product((25, 30, 35, 40), (0.5, 1.0), (150, 200, 250), (50, 67, 100), (0.03, 0.05, 0.1))]
+    with Pool(2) as pool:
+        rows = pool.map(_envelope_job, grid, chunksize=4)
+    corner = GRID.index({"M": 11.0, "beta_e": 30e9})
+
+    def worst(errors):
+        return max(max(e) for i, e in enumerate(errors) if i != corner)
+
+    rows.sort(key=lambda r: worst(r[1]))
+    for c, errors, recovery, tv in rows[:20]:
+        print({k: c[k] for k in ("w1", "w2", "w3", "lam", "phi", "tau_obs")},
+              "worst %.4f | corner %.4f/%.4f | nominal %.4f/%.4f | recovery %.4f | TV %.1f" % (
+                  worst(errors), errors[corner][0], errors[corner][1], errors[4][0], errors[4][1], recovery, tv))
+
+
 ROBUSTNESS = {
     "nominal (15e9)": ({}, {}),
     "beta_e 1.5e9, controller 1.5e9": ({"beta_e": 1.5e9}, {"beta_e": 1.5e9}),
@@ -200,6 +259,18 @@ if __name__ == "__main__":
     beta_arg = float(sys.argv[2]) if len(sys.argv) > 2 else 15e9
     if cmd == "table":
         table()
+    elif cmd == "grid":
+        grid_table()
+    elif cmd == "disturbance":
+        for law in ("smc", "pid"):
+            print(law, "max error from 0.5 s after the step on: %.4f deg, peak after the step: %.4f deg" % disturbance_recovery(law))
+    elif cmd == "timing":
+        for law in ("smc", "pid"):
+            for timing in ("predictive", "same_instant"):
+                for shape in ("sine", "step"):
+                    print(law, timing, shape, fmt(metrics(run(shape, law=law, timing=timing))))
+    elif cmd == "smc-envelope":
+        smc_envelope_search()
     elif cmd == "robustness":
         robustness()
     elif cmd == "reference-tv":

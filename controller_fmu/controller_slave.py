@@ -1,9 +1,15 @@
 """The FMI adapter shared by every controller FMU (interface: docs/controller-interface.md).
 
-Timing: the output i_valve has direct feedthrough. After the inputs of the sample at t are
-set, getting i_valve returns the law's current for those inputs (computed lazily, once per
-change of inputs); doStep(t, Tc) commits that sample (integrators, filters) and the current is
-meant to be held over [t, t + Tc). doStep must be called with h = Tc.
+Timing (parameter `timing`, controller_interface.py):
+- predictive (default): doStep(t_k, Tc) commits the inputs set at t_k and computes the current
+  held over [t_k+1, t_k+2); getting i_valve returns the held current whatever the inputs set
+  since, so every master computes the same thing. It is 0 over [t_0, t_1).
+- same_instant: getting i_valve after the inputs of t_k are set returns the law's current for
+  those inputs (computed lazily, once per change of inputs), meant to be held over [t_k, t_k+1);
+  doStep commits that sample.
+The modelDescription declares i_valve (and the analysis outputs) dependent on every input: it
+cannot depend on a parameter, and it must hold for same_instant. For predictive the dependency is
+declared but not used: setting an input does not change an output. doStep must be called with h = Tc.
 """
 from controller_fmu.controller_interface import COMMON_PARAMETERS, INPUTS, OUTPUT, SampledController
 from slave_support.adapter import SpecSlave
@@ -16,7 +22,7 @@ class ControllerSlave(SpecSlave):
     """Subclasses set LAW, a control-law class of the controller_interface shape."""
 
     LAW = None
-    DIRECT_FEEDTHROUGH = True
+    DIRECT_FEEDTHROUGH = True  # true for timing = same_instant; over-declared for predictive (see above)
     DISCRETE_OUTPUTS = True
 
     @classmethod
@@ -64,7 +70,7 @@ class ControllerSlave(SpecSlave):
         v = self.values
         validate_values(COMMON_PARAMETERS, v)
         params = {name: v[name] for name in self._law_parameter_names}
-        self.controller = SampledController(self.LAW(params, v["Tc"]), v["i_max"], v["omega_source"])
+        self.controller = SampledController(self.LAW(params, v["Tc"]), v["i_max"], v["omega_source"], v["timing"])
         self._refresh_outputs()
 
     def step(self, current_time, step_size):

@@ -12,10 +12,13 @@ Law, one sample k every Tc seconds, e = theta_ref - theta (rad):
           derivative_on = measurement, which avoids the derivative kick at a reference step)
     i_ff = Kff * omega_ref (optional velocity feed-forward; 0 by default)
     i = i_p + i_i + i_d + i_ff   (saturated to +-i_max by controller_interface.SampledController)
-Anti-windup uses the applied (saturated) current that advance() receives:
-    back_calculation: i_i += Ki Tc e + (Tc / Tt) (i_applied - i)
+Anti-windup uses the applied (saturated) current and the requested one that advance() receives:
+    back_calculation: i_i += Ki Tc e + (Tc / Tt) (i_applied - i_requested)
     clamping: the integral is not advanced while saturated and e would drive further into it
     none: i_i += Ki Tc e
+One-period prediction (for the predictive timing of controller_interface.SampledController): the
+PID has no model of the plant; it extrapolates the angle with the velocity it is given,
+theta(t + Tc) = theta + Tc omega, and keeps the other measurements.
 """
 from slave_support.specs import ParameterError, VariableSpec, validate_values
 
@@ -92,9 +95,13 @@ class PIDController:
         i, _, _, _, outputs = self._evaluate(ref, meas)
         return i, outputs
 
-    def advance(self, ref, meas, i_applied):
+    def advance(self, ref, meas, i_applied, i_requested=None):
+        """Commit the sample; i_requested (mA) is the command before saturation that produced
+        i_applied (default: this sample's own command). Returns the predicted measurements at t + Tc."""
         p = self.params
         i, e, y, d, _ = self._evaluate(ref, meas)
+        if i_requested is not None:
+            i = i_requested
         i_int = self.state[0]
         step = p["Ki"] * self.Tc * e
         mode = p["anti_windup"]
@@ -107,3 +114,5 @@ class PIDController:
         else:
             i_int += step
         self.state = (i_int, d, y, self.state[3] + 1.0)
+        theta, omega, p1, p2 = meas
+        return theta + self.Tc * omega, omega, p1, p2

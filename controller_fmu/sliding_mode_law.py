@@ -8,13 +8,23 @@ Readings of the printed equations (see docs/controller.md):
 - (17) is read s = de_c/dt + lambda * e_c, as the proof of the theorem (eq. 24) requires;
 - (22) x3d = (C1 alpha_d + C2 cos theta_d + f_c C1 gamma) / (A1 dy/dtheta(theta_d));
 - (27a) is re-derived from ds/dt = 0 on the nominal model, valve lag neglected (x_v = K_I I).
+
+Added to the paper's law (docs/controller.md, sections 1 and 7):
+- a one-period prediction of the measurements with the controller's own model (advance returns
+  it), which lets the current for the next period be computed from the samples of this one;
+- a lumped-torque estimate tau_est (N.m, acting on the arm like the plant's tau_ext) from the
+  residual of that prediction of omega, low-passed with time constant tau_obs; it enters the
+  desired load pressure (22) and the model, so that a constant model error (payload, friction,
+  an external torque) leaves no steady angle error.
 """
 import math
 
 from plant_fmu import arm_model
+from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
 
 SWITCHING = ("sign", "sat", "tanh")
+TAU_OBS_DEFAULT = 0.05  # s, see docs/controller.md section 7
 INTEGRATOR_INIT = ("surface", "zero")
 VALVE_MODELS = ("static", "first_order", "first_order_end")
 
@@ -25,11 +35,13 @@ MODEL_PARAMETERS = tuple(
     spec._replace(description="Controller model: " + spec.description[0].lower() + spec.description[1:])
     for spec in arm_model.PARAMETERS if spec.name in MODEL_PARAMETER_NAMES)
 
+# Defaults chosen over the envelope of issue 10 (plant M 11..33 kg x beta_e 7.5e9..30e9, b1 x3),
+# not the nominal plant: bench/tune_controllers.py smc-envelope, docs/controller.md section 7.
 GAINS = (
-    VariableSpec("w1", "parameter", "", 50.0, "Weight of the angle error e1 in e_c (eq. 18)", "nonnegative"),
-    VariableSpec("w2", "parameter", "1/s", 625.0, "Weight of the integral of e1 in e_c (eq. 18)", "nonnegative"),
-    VariableSpec("w3", "parameter", "1/Pa", 7.6e-6, "Weight of the integral of the load-pressure error e3 in e_c (eq. 18)", "positive"),
-    VariableSpec("lam", "parameter", "1/s", 200.0, "Sliding surface slope lambda: s = de_c/dt + lambda e_c", "positive"),
+    VariableSpec("w1", "parameter", "", 70.0, "Weight of the angle error e1 in e_c (eq. 18)", "nonnegative"),
+    VariableSpec("w2", "parameter", "1/s", 1225.0, "Weight of the integral of e1 in e_c (eq. 18)", "nonnegative"),
+    VariableSpec("w3", "parameter", "1/Pa", 3.8e-6, "Weight of the integral of the load-pressure error e3 in e_c (eq. 18)", "positive"),
+    VariableSpec("lam", "parameter", "1/s", 150.0, "Sliding surface slope lambda: s = de_c/dt + lambda e_c", "positive"),
     VariableSpec("K", "parameter", "1/s", 1e4, "Switching gain K (eq. 27b), in units of ds/dt", "nonnegative"),
     VariableSpec("phi", "parameter", "", 100.0, "Boundary-layer width of the sat and tanh switching functions, in units of s", "positive"),
     VariableSpec("switching", "parameter", "", "sat", "Switching function: sign (as printed), sat (boundary layer phi) or tanh", "choice", SWITCHING),
@@ -38,7 +50,11 @@ GAINS = (
     VariableSpec("integrator_init", "parameter", "", "surface", "Start of the error integrals: surface (integral of e3 set so that s(0) = 0) or zero", "choice", INTEGRATOR_INIT),
     VariableSpec("valve_model", "parameter", "", "static", "Valve model in the law: static (paper: x_v = K_I I), first_order (spool lag tau_v compensated: mean spool over the period on target) or first_order_end (spool at the end of the period on target)", "choice", VALVE_MODELS),
     VariableSpec("valve_comp", "parameter", "", 1.0, "Fraction in [0, 1] of the first_order/first_order_end valve-lag compensation applied (0 = static)", "nonnegative"),
-    VariableSpec("tau_v", "parameter", "s", 0.0025, "Controller model: servo valve time constant (used when valve_model = first_order)", "positive"),
+    VariableSpec("tau_v", "parameter", "s", 0.0025, "Controller model: servo valve time constant (spool estimate, one-period prediction, valve_model = first_order)", "positive"),
+    VariableSpec("tau_obs", "parameter", "s", TAU_OBS_DEFAULT, "Time constant of the lumped-torque estimate tau_est from the one-period prediction residual of omega; 0 switches the estimate off (the paper's law)", "nonnegative"),
+    VariableSpec("tau_est_max", "parameter", "N.m", 1000.0, "Bound on |tau_est| (the estimate is clipped to it; the reaching condition needs the true lumped torque within it)", "nonnegative"),
+    VariableSpec("pressure_gain", "parameter", "", 1.0, "Weight in (0, 1] of the measured pressures against the controller's one-period prediction of them (1: the measurements; lower: a model-based pressure estimate that follows the measurements with that gain per sample)", "positive"),
+    VariableSpec("predictor_substeps", "parameter", "", 4, "RK4 steps of the one-period prediction with the controller's model", "positive"),
 )
 
 # Keeps the orifice square roots real when a measured pressure leaves [Pr, Ps].
@@ -57,17 +73,23 @@ def validate_parameters(params: dict) -> None:
         raise ParameterError("f_c", params["f_c"], "must lie in [0, 1]")
     if params["valve_comp"] > 1.0:
         raise ParameterError("valve_comp", params["valve_comp"], "must lie in [0, 1]")
+    if params["pressure_gain"] > 1.0:
+        raise ParameterError("pressure_gain", params["pressure_gain"], "must lie in (0, 1]")
+    substeps = params["predictor_substeps"]
+    if substeps != int(substeps) or not 1 <= substeps <= 1000:
+        raise ParameterError("predictor_substeps", substeps, "must be a whole number in [1, 1000]")
 
 
 def make_law(params: dict, Tc: float):
-    """Return law(ref, meas, integrals, x_spool_est, first_sample) -> (i_valve_mA, integrals, outputs).
+    """Return law(ref, meas, integrals, x_spool_est, first_sample, tau_est) -> (i_valve_mA, integrals, outputs).
 
     ref = (theta_d, omega_d, alpha_d, jerk_d); meas = (theta, omega, p1, p2);
     integrals = (int_e1 in rad.s, int_e3 in Pa.s). The returned integrals are those in force for
     this sample (changed only by the 'surface' start on the first sample); the caller advances
     them by e * Tc after the sample, which makes the integrals forward-Euler sums of the samples.
     x_spool_est (m) is the controller's own estimate of the spool position at this sample (see
-    spool_estimate_after), used by valve_model = first_order; Tc (s) is the sample period.
+    spool_estimate_after), used by valve_model = first_order; Tc (s) is the sample period;
+    tau_est (N.m) is the lumped external torque on the arm the law compensates (0: the paper's law).
     """
     validate_parameters(params)
     C1, C2 = arm_model.inertia_and_gravity(params)
@@ -109,7 +131,7 @@ def make_law(params: dict, Tc: float):
         def sw(s):
             return math.tanh(s / phi)
 
-    def law(ref, meas, integrals, x_spool_est, first_sample):
+    def law(ref, meas, integrals, x_spool_est, first_sample, tau_est):
         theta_d, omega_d, alpha_d, jerk_d = ref
         theta, omega, p1, p2 = meas
         int_e1, int_e3 = integrals
@@ -120,8 +142,9 @@ def make_law(params: dict, Tc: float):
         V1 = V0 + A1 * xc
         V2 = V0 + A2 * (L0 - xc)
         _, J_d, dJ_d = geometry(params, theta_d)
-        # Desired load pressure, eq. (22), and its exact time derivative along the reference.
-        num = C1 * alpha_d + C2 * cos(theta_d) + friction_offset
+        # Desired load pressure, eq. (22) with the estimated lumped torque, and its exact time
+        # derivative along the reference (tau_est is held constant over the period).
+        num = C1 * alpha_d + C2 * cos(theta_d) + friction_offset - tau_est
         den = A1 * J_d
         p_load_ref = num / den
         num_dot = C1 * jerk_d - C2 * sin(theta_d) * omega_d
@@ -138,7 +161,7 @@ def make_law(params: dict, Tc: float):
         e_c = w1 * e1 + w2 * int_e1 + w3 * int_e3
         s = e_c_dot + lam * e_c
         # Nominal drift of the arm acceleration and of the load-pressure rate (valve closed).
-        accel = (-C2 * cos(theta) + A1 * J * p1 - A2 * J * p2) / C1
+        accel = (-C2 * cos(theta) + A1 * J * p1 - A2 * J * p2 + tau_est) / C1
         leak = Clm * (p1 - p2)
         p1_rate = beta / V1 * (-A1 * J * omega - leak)
         p2_rate = beta / V2 * (A2 * J * omega + leak)
@@ -160,10 +183,37 @@ def make_law(params: dict, Tc: float):
         # position is credited to i_eq.
         i_eq = lag_gain * (v_eq / b - lag_memory * x_spool_est / K_I)
         i_sw = lag_gain * v_sw / b
-        outputs = {"s": s, "e1": e1, "e3": e3, "i_eq": i_eq, "i_sw": i_sw, "p_load_ref": p_load_ref}
+        outputs = {"s": s, "e1": e1, "e3": e3, "i_eq": i_eq, "i_sw": i_sw, "p_load_ref": p_load_ref, "tau_est": tau_est}
         return i_eq + i_sw, (int_e1, int_e3), outputs
 
     return law
+
+
+def model_parameters(params: dict) -> dict:
+    """The plant-model parameters of the controller's one-period prediction: the plant's defaults
+    (end stops, cavitation floor, orifice regularisation) overridden by the controller's own
+    model values; friction is left out (b1 = b2 = 0): the lumped-torque estimate carries it."""
+    model = arm_model.default_parameters()
+    model.update({name: params[name] for name in MODEL_PARAMETER_NAMES})
+    model.update(tau_v=params["tau_v"], b1=0.0, b2=0.0)
+    return model
+
+
+def make_predictor(params: dict, Tc: float):
+    """Return predict(meas, x_spool_est, i_valve, tau_est) -> (theta, omega, p1, p2, x_spool) one
+    period Tc (s) later, by the controller's model (the plant's equations, model_parameters) with
+    the current i_valve (mA) and the torque tau_est (N.m) held: RK4 with predictor_substeps steps."""
+    model = model_parameters(params)
+    derivatives = arm_model.make_derivatives(model)
+    substeps = int(params["predictor_substeps"])
+
+    def clamp(state):
+        return arm_model.clamp_to_floor(model, state)
+
+    def predict(meas, x_spool_est, i_valve, tau_est):
+        return rk4(derivatives, tuple(meas) + (x_spool_est,), Tc, substeps, post_step=clamp, args=(i_valve, tau_est))
+
+    return predict
 
 
 def spool_estimate_after(params: dict, Tc: float, x_spool_est: float, i_valve: float) -> float:
@@ -176,8 +226,15 @@ class SlidingModeController:
     """The law with its own state, in the shape every controller module here offers.
 
     compute(ref, meas) -> (i_valve_mA before saturation, analysis outputs) changes nothing;
-    advance(ref, meas, i_applied) commits one sample: the error integrals and the spool estimate.
-    state is a tuple of floats (int_e1 rad.s, int_e3 Pa.s, spool estimate m, samples taken).
+    advance(ref, meas, i_applied, i_requested) commits one sample (error integrals, spool and torque
+    estimates) and returns the predicted measurements one period later. state is a tuple of
+    floats (int_e1 rad.s, int_e3 Pa.s, spool estimate m, samples taken, tau_est N.m: the torque
+    estimate in force before this sample, omega_pred rad/s: the prediction of this sample's omega).
+
+    The torque estimate: with the residual r = omega - omega_pred of the one-period prediction,
+    tau_est += g C1 r / Tc with g = 1 - exp(-Tc / tau_obs): a constant torque error dtau
+    makes r = dtau Tc / C1 (less the hydraulic stiffness' share within the period), so the estimate
+    converges to it with a time constant of about tau_obs. Clipped to +-tau_est_max.
     """
 
     PARAMETERS = MODEL_PARAMETERS + GAINS
@@ -187,29 +244,60 @@ class SlidingModeController:
         VariableSpec("e3", "output", "Pa", 0.0, "Load-pressure error p_load - p_load_ref"),
         VariableSpec("i_eq", "output", "mA", 0.0, "Equivalent control I_eq (before saturation)"),
         VariableSpec("i_sw", "output", "mA", 0.0, "Switching control I_sw (before saturation)"),
-        VariableSpec("p_load_ref", "output", "Pa", 0.0, "Desired load pressure x3d of eq. (22)"),
+        VariableSpec("p_load_ref", "output", "Pa", 0.0, "Desired load pressure x3d of eq. (22), with the torque estimate"),
+        VariableSpec("tau_est", "output", "N.m", 0.0, "Lumped external torque on the arm estimated by the controller (model error, friction, disturbance)"),
     )
 
     def __init__(self, params: dict, Tc: float):
         self.params = dict(params)
         self.Tc = Tc
         self.law = make_law(self.params, Tc)
-        self.state = (0.0, 0.0, 0.0, 0.0)
+        self.predict = make_predictor(self.params, Tc)
+        C1, _ = arm_model.inertia_and_gravity(self.params)
+        tau_obs = self.params["tau_obs"]
+        gain = 0.0 if tau_obs == 0.0 else 1.0 - math.exp(-Tc / tau_obs)
+        self._residual_to_torque = gain * C1 / Tc  # N.m per rad/s of omega residual
+        self._tau_max = self.params["tau_est_max"]
+        self._pressure_gain = self.params["pressure_gain"]
+        self.state = (0.0,) * 8
         self._last = (None, None)  # (arguments, result) of the last evaluation: compute then advance
+
+    def _torque_estimate(self, omega):
+        samples, tau_est, omega_pred = self.state[3:6]
+        if samples == 0.0:
+            return tau_est
+        tau_est += self._residual_to_torque * (omega - omega_pred)
+        return max(-self._tau_max, min(self._tau_max, tau_est))
+
+    def _estimated(self, meas):
+        """The measurements with the pressures blended with their prediction (pressure_gain)."""
+        gain = self._pressure_gain
+        if gain == 1.0 or self.state[3] == 0.0:
+            return meas
+        theta, omega, p1, p2 = meas
+        p1_pred, p2_pred = self.state[6], self.state[7]
+        return theta, omega, p1_pred + gain * (p1 - p1_pred), p2_pred + gain * (p2 - p2_pred)
 
     def _evaluate(self, ref, meas):
         key = (ref, meas, self.state)
         if self._last[0] != key:
-            int_e1, int_e3, x_spool_est, samples = self.state
-            self._last = key, self.law(ref, meas, (int_e1, int_e3), x_spool_est, samples == 0.0)
+            int_e1, int_e3, x_spool_est, samples = self.state[:4]
+            tau_est = self._torque_estimate(meas[1])
+            estimated = self._estimated(meas)
+            self._last = key, (estimated, self.law(ref, estimated, (int_e1, int_e3), x_spool_est, samples == 0.0, tau_est))
         return self._last[1]
 
     def compute(self, ref, meas):
-        i, _, outputs = self._evaluate(ref, meas)
+        i, _, outputs = self._evaluate(ref, meas)[1]
         return i, outputs
 
-    def advance(self, ref, meas, i_applied):
-        _, (int_e1, int_e3), outputs = self._evaluate(ref, meas)
+    def advance(self, ref, meas, i_applied, i_requested=None):
+        estimated, (_, (int_e1, int_e3), outputs) = self._evaluate(ref, meas)
         Tc = self.Tc
+        tau_est = outputs["tau_est"]
+        x_spool_est = self.state[2]
+        predicted = self.predict(estimated, x_spool_est, i_applied, tau_est)
         self.state = (int_e1 + outputs["e1"] * Tc, int_e3 + outputs["e3"] * Tc,
-                      spool_estimate_after(self.params, Tc, self.state[2], i_applied), self.state[3] + 1.0)
+                      spool_estimate_after(self.params, Tc, x_spool_est, i_applied), self.state[3] + 1.0,
+                      tau_est, predicted[1], predicted[2], predicted[3])
+        return predicted[:4]

@@ -1,7 +1,7 @@
 """The closed loop without FMI: the pure plant, law and trajectory modules in one plain loop.
 
-A reference for the co-simulation (same equations, same integrator, same sampling: the
-controller's current, computed from the samples at t, is held over [t, t+Tc)), used by the
+A reference for the co-simulation (same equations, same integrator, same sampling and timing:
+controller_interface.SampledController, predictive by default), used by the
 accuracy tests, the benchmark's FMI-overhead figure and controller tuning.
 """
 import math
@@ -19,12 +19,14 @@ LAWS = {"smc": sliding_mode_law.SlidingModeController, "pid": pid_law.PIDControl
 def simulate_monolithic(stop_time: float = 10.0, Tc: float = 0.005, law: str = "smc",
                         plant: dict = None, controller: dict = None, trajectory: dict = None,
                         solver: str = "dopri5", rtol: float = 1e-6, rk4_substeps: int = 1,
-                        i_max: float = 200.0, omega_source: str = "measured", tau_ext=None):
+                        i_max: float = 200.0, omega_source: str = "measured", tau_ext=None,
+                        timing: str = "predictive"):
     """Run the closed loop; returns a structured array with time, the references, the plant
     state, the current and the law's analysis outputs, one row per sample (including t = stop).
 
     plant/controller/trajectory are parameter overrides by name; tau_ext is None or a function
-    of time (s) giving the external torque (N.m) held over each period.
+    of time (s) giving the external torque (N.m) held over each period; timing is the
+    controller's (controller_interface.TIMINGS).
     """
     plant_params = arm_model.default_parameters()
     plant_params.update(plant or {})
@@ -36,7 +38,7 @@ def simulate_monolithic(stop_time: float = 10.0, Tc: float = 0.005, law: str = "
 
     reference = trajectory_shapes.make_reference(traj_params)
     arm = ArmIntegrator(plant_params, solver=solver, rtol=rtol, rk4_substeps=rk4_substeps)
-    ctrl = SampledController(law_cls(law_params, Tc), i_max, omega_source)
+    ctrl = SampledController(law_cls(law_params, Tc), i_max, omega_source, timing)
     extra_names = [spec.name for spec in law_cls.OUTPUTS]
     n = int(round(stop_time / Tc))
     names = ["time", "theta_ref", "theta", "omega", "p1", "p2", "x_spool", "i_valve"] + extra_names

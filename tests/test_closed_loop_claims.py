@@ -1,6 +1,9 @@
-"""What issue 3 asks to be shown, through the FMUs and the orchestrator: nominal plant,
-beta_e = 15e9 as printed, 5 ms period. A claim that does not hold is an xfail(strict) with
-the measured numbers in docs/controller.md, so that it is noticed the day it starts to hold."""
+"""What issues 3 and 10 ask to be shown, through the FMUs and the orchestrator: the paper's
+scenarios (nominal plant, beta_e = 15e9 as printed, 5 ms period), the envelope of plant
+payload, bulk modulus and friction with the controllers at their nominal model, and a torque
+step. Shipped defaults throughout (predictive timing, docs/controller.md). A claim that does not
+hold is an xfail(strict) with the measured numbers in docs/controller.md, so that it is noticed
+the day it starts to hold. Bounds are the issue's; the measured values are in the docstrings."""
 import numpy as np
 import pytest
 
@@ -8,30 +11,72 @@ from bench.tune_controllers import reference_current
 from orchestrator.metrics import compute_metrics
 from orchestrator.simulation import simulate
 
-BOUND_DEG = 0.02
+PAPER_BOUND_DEG = 0.02  # the paper's band, also the envelope bound of issue 10
+NOMINAL_BOUND_DEG = 0.01  # issue 10: nominal plant, every master
+SINE_LATE_BOUND_DEG = 0.006  # issue 10: sine after 2 s
+CONTROLLERS = (("smc", "SlidingModeController.fmu"), ("pid", "PIDController.fmu"))
+
+
+def _run(fmu_dir, scenarios_dir, scenario, label, algorithm=None, overrides=None):
+    fmu = dict(CONTROLLERS)[label]
+    run = simulate(scenarios_dir / f"{scenario}.toml", fmus={"controller": fmu_dir / fmu}, fmu_dir=fmu_dir,
+                   algorithm=algorithm, overrides=overrides)
+    assert run.complete, run.message
+    return run.result, compute_metrics(run.result, 0.5)
 
 
 @pytest.fixture(scope="module")
 def runs(fmu_dir, scenarios_dir):
-    out = {}
-    for scenario in ("sine", "step"):
-        for label, fmu in (("smc", "SlidingModeController.fmu"), ("pid", "PIDController.fmu")):
-            run = simulate(scenarios_dir / f"{scenario}.toml", fmus={"controller": fmu_dir / fmu}, fmu_dir=fmu_dir)
-            assert run.complete, run.message
-            out[scenario, label] = (run.result, compute_metrics(run.result, 0.5))
-    return out
+    return {(scenario, label): _run(fmu_dir, scenarios_dir, scenario, label)
+            for scenario in ("sine", "step") for label, _ in CONTROLLERS}
+
+
+def _error_after(result, t_from):
+    keep = result["time"] > t_from
+    return float(np.max(np.abs(result["plant.theta"] - result["trajectory.theta_ref"])[keep]) * 180.0 / np.pi)
 
 
 @pytest.mark.parametrize("scenario", ["sine", "step"])
-def test_smc_error_after_half_a_second_within_paper_bound(runs, scenario):
+def test_smc_nominal_error_after_half_a_second(runs, scenario):
+    """Measured: sine 0.0022 deg, step 0.0099 deg (settling 0.34 s and 0.465 s)."""
     _, m = runs[scenario, "smc"]
-    assert m["max_abs_error_after_settle_deg"] <= BOUND_DEG
+    assert m["max_abs_error_after_settle_deg"] <= NOMINAL_BOUND_DEG
     assert m["settling_time_s"] is not None and m["settling_time_s"] < 0.5
+
+
+@pytest.mark.parametrize("scenario", ["sine", "step"])
+def test_smc_nominal_jacobi_is_gauss_seidel(runs, fmu_dir, scenarios_dir, scenario):
+    """The predictive timing makes the master's order irrelevant: jacobi gives the same numbers
+    bit for bit (with the same_instant timing jacobi gave 3.88 deg on the step, 1.36 on the sine)."""
+    result, _ = _run(fmu_dir, scenarios_dir, scenario, "smc", algorithm="jacobi")
+    assert np.array_equal(result["plant.theta"], runs[scenario, "smc"][0]["plant.theta"])
+
+
+def test_smc_sine_error_after_two_seconds(runs):
+    """Measured 0.0022 deg."""
+    assert _error_after(runs["sine", "smc"][0], 2.0) <= SINE_LATE_BOUND_DEG
 
 
 def test_smc_current_unsaturated(runs):
     for key in (("sine", "smc"), ("step", "smc")):
         assert runs[key][1]["max_abs_current"] < 200.0
+
+
+def _min_pressure(result, t_from):
+    keep = result["time"] >= t_from
+    return float(min(result["plant.p1"][keep].min(), result["plant.p2"][keep].min()))
+
+
+@pytest.mark.parametrize("scenario", ["sine", "step"])
+def test_no_cavitation_after_the_initial_transient(runs, scenario):
+    """From 0.5 s on both chambers stay above 0 Pa gauge (the floor is -1e5 Pa); measured minimum
+    28 bar (sine) and 27 bar (step)."""
+    assert _min_pressure(runs[scenario, "smc"][0], 0.5) > 0.0
+
+
+@pytest.mark.xfail(strict=True, reason="p1 sits at the cavitation floor from 0.07 to 0.11 s while the envelope gains remove the initial 7.5 deg error (docs/controller.md section 8)")
+def test_no_cavitation_on_the_nominal_sine(runs):
+    assert _min_pressure(runs["sine", "smc"][0], 0.0) > 0.0
 
 
 def _tv_per_s(result, t_from):
@@ -49,26 +94,109 @@ def _reference_tv(t_from):
 
 def test_sine_current_smooth_after_settle(runs):
     """From the settle time (0.5 s) on, the current varies no more than twice as much as the
-    current the reference itself needs (measured: 1.0x)."""
+    current the reference itself needs (measured 5.88 against 5.88 mA/s, 1.0x; a chattering law
+    is at 100x)."""
     result, _ = runs["sine", "smc"]
     assert _tv_per_s(result, 0.5) <= 2.0 * _reference_tv(0.5)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2.4x: removing the initial 7.5 deg error in the first 0.5 s costs current variation (docs/controller.md)")
+@pytest.mark.xfail(strict=True, reason="measured 3.3x (18.96 vs 5.77 mA/s; 2.4x with the paper's gains): removing the initial 7.5 deg error in the first 0.34 s costs current variation (docs/controller.md)")
 def test_sine_current_smooth_including_initial_transient(runs):
     result, _ = runs["sine", "smc"]
     assert _tv_per_s(result, 0.0) <= 2.0 * _reference_tv(1e-9)
 
 
-@pytest.mark.parametrize("scenario", ["sine", "step"])
-def test_smc_beats_pid_on_max_error(runs, scenario):
-    assert runs[scenario, "smc"][1]["max_abs_error_after_settle_deg"] < runs[scenario, "pid"][1]["max_abs_error_after_settle_deg"]
+def test_smc_current_variation_within_twice_the_pid(runs):
+    """Issue 10: on the nominal sine the SMC's current TV is at most 2x the PID's (measured
+    18.96 against 26.91 mA/s: 0.70x)."""
+    assert runs["sine", "smc"][1]["current_total_variation_per_s"] <= 2.0 * runs["sine", "pid"][1]["current_total_variation_per_s"]
 
 
-def test_smc_beats_pid_on_iae_sine(runs):
-    assert runs["sine", "smc"][1]["iae_deg_s"] < runs["sine", "pid"][1]["iae_deg_s"]
+# Where the SMC loses a tracking metric of `hydroarm compare` (docs/controller.md section 9): the
+# squared and time-weighted errors are dominated by the first 0.3 s, where the PID's proportional
+# kick (up to 199 mA on the step) closes the initial error faster than the SMC's surface dynamics.
+TRACKING_LOSSES = {
+    ("rms_error_deg", "sine"): "SMC 0.509 deg vs PID 0.446: the initial 7.5 deg error is removed more slowly",
+    ("rms_error_deg", "step"): "SMC 1.486 deg vs PID 1.453: the PID's 199 mA kick closes the 15 deg gap faster",
+    ("ise_deg2_s", "sine"): "SMC 2.45 vs PID 1.85 deg2.s: as the RMS",
+    ("ise_deg2_s", "step"): "SMC 10.49 vs PID 10.00 deg2.s: as the RMS",
+    ("itae_deg_s2", "step"): "SMC 0.0971 vs PID 0.0964 deg.s2",
+}
 
 
-@pytest.mark.xfail(strict=True, reason="measured: PID step IAE 1.13 deg.s < SMC 1.54 deg.s (docs/controller.md)")
-def test_smc_beats_pid_on_iae_step(runs):
-    assert runs["step", "smc"][1]["iae_deg_s"] < runs["step", "pid"][1]["iae_deg_s"]
+def _tracking_cases():
+    cases = []
+    for metric in ("max_abs_error_after_settle_deg", "iae_deg_s", "rms_error_deg", "ise_deg2_s", "itae_deg_s2", "overshoot_deg"):
+        for scenario in ("sine", "step"):
+            reason = TRACKING_LOSSES.get((metric, scenario))
+            marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+            cases.append(pytest.param(metric, scenario, id=f"{metric}-{scenario}", marks=marks))
+    return cases
+
+
+@pytest.mark.parametrize("metric, scenario", _tracking_cases())
+def test_smc_beats_pid_on_tracking(runs, metric, scenario):
+    """Was an xfail(strict) for the step's IAE (PID 1.13 < SMC 1.54 deg.s with the paper's gains);
+    now SMC 1.190 < PID 1.216 deg.s."""
+    assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
+
+
+@pytest.mark.parametrize("scenario", [
+    "sine", pytest.param("step", marks=pytest.mark.xfail(strict=True, reason="SMC 0.465 s vs PID 0.37 s into +-0.02 deg"))])
+def test_smc_settles_before_pid(runs, scenario):
+    smc, pid = runs[scenario, "smc"][1]["settling_time_s"], runs[scenario, "pid"][1]["settling_time_s"]
+    assert smc is not None and (pid is None or smc < pid)
+
+
+# --- the envelope of issue 10: plant M x beta_e (3 x 3) and b1 x3, controllers nominal ----------
+# Measured max error after 0.5 s (deg), SMC / PID: docs/controller.md section 9. Where the SMC
+# misses the issue's bound or loses to the PID the case is an xfail(strict) with the number.
+
+GRID = {f"M{M:g}-beta{beta:.2g}": {"M": M, "beta_e": beta} for M in (11.0, 22.0, 33.0) for beta in (7.5e9, 15e9, 30e9)}
+GRID["b1x3"] = {"b1": 6.0}
+MISSES = {
+    ("M11-beta3e+10", "sine"): "0.56 deg (PID 0.13): the hydraulic mode (541 rad/s) is at 0.86 of the 5 ms Nyquist frequency; 0.020 deg at Tc = 2.5 ms",
+    ("M11-beta3e+10", "step"): "0.081 deg (PID 0.0087): the same hydraulic mode near the Nyquist frequency",
+    ("M11-beta1.5e+10", "step"): "0.024 deg (PID 0.0087): with the light payload the step's transient is not over at 0.5 s",
+    ("M22-beta3e+10", "step"): "0.0108 deg, within the bound, but the PID has 0.0102",
+    ("M33-beta7.5e+09", "step"): "0.030 deg (PID 0.36): the soft oil and heavy payload slow the step's transient",
+    ("M33-beta1.5e+10", "step"): "0.021 deg (PID 0.13): the heavy payload's step transient ends just after 0.5 s",
+    ("M33-beta3e+10", "step"): "0.021 deg (PID 0.074): the heavy payload's step transient ends just after 0.5 s",
+}
+FAST_POINTS = ("M11-beta7.5e+09", "M33-beta3e+10", "M33-beta7.5e+09", "b1x3")  # corners, run by default
+
+
+def _grid_cases(fast):
+    cases = []
+    for name, plant in GRID.items():
+        if (name in FAST_POINTS) != fast:
+            continue
+        for scenario in ("sine", "step"):
+            reason = MISSES.get((name, scenario))
+            marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+            cases.append(pytest.param(plant, scenario, id=f"{name}-{scenario}", marks=marks))
+    return cases
+
+
+def _check_grid_point(fmu_dir, scenarios_dir, plant, scenario):
+    errors = {label: _run(fmu_dir, scenarios_dir, scenario, label, overrides={"plant": plant})[1]["max_abs_error_after_settle_deg"]
+              for label, _ in CONTROLLERS}
+    assert errors["smc"] <= PAPER_BOUND_DEG and errors["smc"] < errors["pid"], errors
+
+
+@pytest.mark.parametrize("plant, scenario", _grid_cases(fast=True))
+def test_envelope_corners(fmu_dir, scenarios_dir, plant, scenario):
+    _check_grid_point(fmu_dir, scenarios_dir, plant, scenario)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant, scenario", _grid_cases(fast=False))
+def test_envelope(fmu_dir, scenarios_dir, plant, scenario):
+    _check_grid_point(fmu_dir, scenarios_dir, plant, scenario)
+
+
+def test_torque_step_recovered_within_half_a_second(fmu_dir, scenarios_dir):
+    """scenarios/sine_disturbance.toml (200 N.m at 5 s): back within 0.02 deg from 5.5 s on
+    (measured 0.0023 deg; peak 0.023 deg just after the step); the paper's law stayed at 0.187 deg."""
+    result, _ = _run(fmu_dir, scenarios_dir, "sine_disturbance", "smc")
+    assert _error_after(result, 5.5) <= PAPER_BOUND_DEG

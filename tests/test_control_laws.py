@@ -18,9 +18,10 @@ def smc(**overrides):
 
 
 def _equivalent_only(Tc, **controller):
+    """The paper's law alone: same-instant timing, no torque estimate."""
     return simulate_monolithic(0.02, Tc, law="smc", plant={"tau_v": 1e-5, "b1": 0.0, "b2": 0.0},
-                               controller=smc(K=0.0, valve_model="static", integrator_init="surface", **controller),
-                               trajectory={"shape": "sine"})
+                               controller=smc(K=0.0, valve_model="static", integrator_init="surface", tau_obs=0.0, **controller),
+                               trajectory={"shape": "sine"}, timing="same_instant")
 
 
 def test_equivalent_control_holds_the_surface():
@@ -48,12 +49,12 @@ def test_switching_function_values():
         ref = (20.0 * DEG, 0.0, 0.0, 0.0)
         ratios = []
         for target in (50.0, 300.0):
-            ctrl.state = (0.0, 0.0, 0.0, 1.0)
+            ctrl.state = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
             _, out0 = ctrl.compute(ref, (20.0 * DEG, 0.0, 150e5, 150e5))
             # Shift s by the int_e1 term: s = ... + lam w2 int_e1 (s > 0 side, one flow direction).
             p = ctrl.params
             int_e1 = (target - out0["s"]) / (p["lam"] * p["w2"])
-            ctrl.state = (int_e1, 0.0, 0.0, 1.0)
+            ctrl.state = (int_e1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
             _, out = ctrl.compute(ref, (20.0 * DEG, 0.0, 150e5, 150e5))
             assert out["s"] == pytest.approx(target)
             ratios.append(out["i_sw"])
@@ -71,7 +72,7 @@ def pid(**overrides):
 def run_pid_saturated(anti_windup, n=400):
     """A PID driven with a large constant error and a saturation of +-10 mA via SampledController."""
     law = pid_law.PIDController(pid(Kp=100.0, Ki=1000.0, Kd=0.0, anti_windup=anti_windup, Tt=0.05), 0.005)
-    ctrl = SampledController(law, 10.0, "measured")
+    ctrl = SampledController(law, 10.0, "measured", "same_instant")
     ref = (30.0 * DEG, 0.0, 0.0, 0.0)
     for _ in range(n):
         ctrl.advance(ref, 15.0 * DEG, 0.0, 150e5, 150e5)
@@ -96,7 +97,7 @@ def test_pid_anti_windup_recovers_faster():
     """After a saturated phase the error changes sign: the wound-up PID keeps pushing longer."""
     def push_then_reverse(mode):
         law = pid_law.PIDController(pid(Kp=100.0, Ki=1000.0, Kd=0.0, anti_windup=mode), 0.005)
-        ctrl = SampledController(law, 10.0, "measured")
+        ctrl = SampledController(law, 10.0, "measured", "same_instant")
         for _ in range(200):
             ctrl.advance((30.0 * DEG, 0.0, 0.0, 0.0), 15.0 * DEG, 0.0, 150e5, 150e5)
         i, _ = ctrl.command((30.0 * DEG, 0.0, 0.0, 0.0), 30.5 * DEG, 0.0, 150e5, 150e5)
@@ -171,3 +172,109 @@ def test_pid_step_closed_loop():
     e = np.abs(r["theta"] - r["theta_ref"]) / DEG
     assert np.max(np.abs(r["i_valve"])) < 200.0
     assert np.max(e[r["time"] > 1.5]) < 0.02
+
+
+# --- timing, one-period prediction, torque estimate (issue 10, docs/controller.md sections 1 and 7)
+
+def test_reference_extrapolation_is_exact_for_a_cubic():
+    from controller_fmu.controller_interface import extrapolate_reference
+
+    c0, c1, c2, c3, t, Tc = 0.3, 0.2, -0.5, 0.7, 0.4, 0.005
+
+    def cubic(t):
+        return (c0 + c1 * t + c2 * t ** 2 + c3 * t ** 3, c1 + 2 * c2 * t + 3 * c3 * t ** 2, 2 * c2 + 6 * c3 * t, 6 * c3)
+
+    assert extrapolate_reference(cubic(t), Tc) == pytest.approx(cubic(t + Tc), rel=1e-12, abs=1e-15)
+
+
+@pytest.mark.parametrize("law_cls, params", [(sliding_mode_law.SlidingModeController, smc()),
+                                             (pid_law.PIDController, pid())])
+def test_predictive_command_does_not_depend_on_the_inputs_of_the_same_instant(law_cls, params):
+    """The predictive timing: 0 mA over the first period, then the command read at t_k is the one
+    computed in the step from t_k-1, whatever inputs are set at t_k (what makes every master agree)."""
+    ctrl = SampledController(law_cls(params, 0.005), 200.0, "measured", "predictive")
+    ref = (20.0 * DEG, 0.1, 0.0, 0.0)
+    assert ctrl.command(ref, 15.0 * DEG, 0.0, 200e5, 300e5)[0] == 0.0
+    ctrl.advance(ref, 15.0 * DEG, 0.0, 200e5, 300e5)
+    held = ctrl.command(ref, 15.0 * DEG, 0.0, 200e5, 300e5)
+    assert held[0] != 0.0
+    assert ctrl.command((25.0 * DEG, 0.0, 0.0, 0.0), 10.0 * DEG, 1.0, 100e5, 100e5) == held
+    same = SampledController(law_cls(params, 0.005), 200.0, "measured", "same_instant")
+    assert same.command(ref, 15.0 * DEG, 0.0, 200e5, 300e5)[0] != same.command(ref, 10.0 * DEG, 0.0, 200e5, 300e5)[0]
+
+
+def test_sampled_controller_rejects_an_unknown_timing():
+    with pytest.raises(ValueError, match="timing"):
+        SampledController(pid_law.PIDController(pid(), 0.005), 200.0, "measured", "late")
+
+
+def test_smc_prediction_is_the_nominal_plant_one_period_ahead():
+    """The law's prediction integrates the plant's own equations (controller model, friction left
+    to the torque estimate) with RK4: against the plant integrator (b1 = b2 = 0, same torque) the
+    difference is RK4's error (measured with 4 steps: 2.3e-8 rad, 3.5e-5 rad/s, 365 Pa on a 1e6 Pa
+    change), and it falls as h^4 with the number of steps (8 steps: 13x to 17x smaller). A wrong
+    term in the model (a missing torque, a wrong area) would not converge."""
+    from plant_fmu import arm_model
+    from plant_fmu.arm_integration import ArmIntegrator
+
+    meas, x_spool, i, tau = (20.0 * DEG, 0.05, 120e5, 220e5), 1e-3, 3.0, -40.0
+    plant = arm_model.default_parameters()
+    plant.update(b1=0.0, b2=0.0)
+    arm = ArmIntegrator(plant, rtol=1e-10)
+    arm.state = meas + (x_spool,)
+    exact = arm.advance(0.005, i, tau)
+    errors = {}
+    for substeps in (4, 8):
+        law = sliding_mode_law.SlidingModeController(smc(predictor_substeps=substeps), 0.005)
+        errors[substeps] = np.abs(np.subtract(law.predict(meas, x_spool, i, tau), exact))
+    assert np.all(errors[4][:4] < (5e-8, 1e-4, 1e3, 1e3))
+    assert np.all(errors[8][:4] < errors[4][:4] / 8.0)
+    assert abs(exact[2] - meas[2]) > 1e5  # the pressures do move over the period: the check has teeth
+
+
+def test_smc_torque_estimate_finds_a_constant_torque():
+    """A constant 200 N.m on the arm (plant tau_ext), nominal plant otherwise: tau_est converges to
+    it plus the friction it also carries (b2 omega + b1 sign omega, a few N.m), and the angle error
+    goes back to the nominal level; without the estimate (tau_obs = 0) the error is the one the
+    paper's surface leaves, e1 = -w3 dp_L / w2 with dp_L = -200 N.m / (A1 J(theta)): 0.041 deg
+    with the default gains (measured within 3 % of it)."""
+    from plant_fmu import arm_model
+
+    on = simulate_monolithic(3.0, 0.005, law="smc", tau_ext=lambda t: 200.0)
+    off = simulate_monolithic(3.0, 0.005, law="smc", controller={"tau_obs": 0.0}, tau_ext=lambda t: 200.0)
+    late = on["time"] > 2.0
+    assert np.abs(on["tau_est"][late] - 200.0).max() < 10.0
+    assert np.max(np.abs(on["theta"] - on["theta_ref"])[late]) / DEG < 0.01
+    p = smc()
+    lever = np.array([arm_model.cylinder_lever(p, th) for th in off["theta"][late]])
+    predicted = p["w3"] * 200.0 / (p["A1"] * lever) / p["w2"]
+    assert np.allclose(off["theta"][late] - off["theta_ref"][late], predicted, rtol=0.1)
+
+
+def test_smc_state_roundtrip_and_compute_changes_nothing():
+    law = sliding_mode_law.SlidingModeController(smc(), 0.005)
+    ref, meas = (0.4, 0.1, 0.0, 0.0), (0.39, 0.08, 120e5, 220e5)
+    law.advance(ref, meas, 5.0, 5.0)
+    law.advance(ref, (0.392, 0.09, 121e5, 219e5), 6.0, 6.0)
+    saved = law.state
+    first = law.compute(ref, meas)
+    assert law.compute(ref, meas) == first and law.state == saved
+    other = sliding_mode_law.SlidingModeController(smc(), 0.005)
+    other.state = saved
+    assert other.compute(ref, meas) == first
+    assert all(isinstance(v, float) for v in saved)
+
+
+@pytest.mark.parametrize("name, value", [("tau_obs", -0.01), ("tau_est_max", -1.0), ("pressure_gain", 1.5),
+                                         ("pressure_gain", 0.0), ("predictor_substeps", 0), ("predictor_substeps", 2.5)])
+def test_smc_rejects_bad_new_parameters(name, value):
+    from slave_support.specs import ParameterError
+
+    with pytest.raises(ParameterError) as info:
+        sliding_mode_law.SlidingModeController(smc(**{name: value}), 0.005)
+    assert info.value.name == name and info.value.value == value
+
+
+def test_pid_prediction_extrapolates_the_angle():
+    law = pid_law.PIDController(pid(), 0.005)
+    assert law.advance((0.3, 0.0, 0.0, 0.0), (0.25, 0.2, 1e7, 2e7), 10.0, 10.0) == pytest.approx((0.251, 0.2, 1e7, 2e7))

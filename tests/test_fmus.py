@@ -175,11 +175,14 @@ def test_every_controller_runs_its_own_law_in_one_process(fmu_dir):
         got = {}
         for name, comp in comps.items():
             comp.slave.setReal(vr(comp, "theta_ref", "omega_ref", "alpha_ref", "jerk_ref", "theta", "omega", "p1", "p2"), list(ref + meas))
+            comp.slave.doStep(0.0, 0.005)  # predictive timing: the current for the next period
             got[name] = comp.slave.getReal(vr(comp, "i_valve"))[0]
         expected = {}
         for name, law in (("SlidingModeController", sliding_mode_law.SlidingModeController), ("PIDController", pid_law.PIDController)):
             params = {spec.name: spec.start for spec in law.PARAMETERS}
-            expected[name] = SampledController(law(params, 0.005), 200.0, "measured").command(ref, *meas)[0]
+            ctrl = SampledController(law(params, 0.005), 200.0, "measured")
+            ctrl.advance(ref, *meas)
+            expected[name] = ctrl.command(ref, *meas)[0]
         assert got == pytest.approx(expected, rel=1e-12)
         assert got["SlidingModeController"] != pytest.approx(got["PIDController"])
     finally:

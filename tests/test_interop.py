@@ -1,14 +1,15 @@
 """SSP export/import, libcosim, Ecos and the FMU container against the orchestrator (docs/interop.md).
 
-Every test runs the sine scenario shortened to 2 s (400 steps). Engines that are not installed
-are skipped with the reason. Tolerances (plant.theta, rad):
+Every test but the slow ones runs the sine scenario shortened to 2 s (400 steps). Engines that
+are not installed are skipped with the reason. Tolerances (plant.theta, rad):
 - libcosim, Ecos vs orchestrator jacobi: 1e-5 rad. Measured 5e-8 (libcosim) and 2e-7 (Ecos):
   the engines compute the communication times differently (libcosim in integer nanoseconds,
   Ecos by adding the step to a double), and the plant's adaptive integrator (rtol 1e-6 by default)
   turns those last-bit differences into ~1e-8..1e-7 rad. A one-step timing difference would
-  show as ~8e-3 rad and gauss-seidel as ~7e-2 rad, so the tolerance separates the conventions.
-- the container (fmpy.simulate_fmu) vs orchestrator jacobi with the controller's reference
-  inputs starting at the trajectory's t = 0 values: 1e-9 rad (measured 0: same arithmetic).
+  show as ~8e-3 rad, so the tolerance separates the conventions.
+- the container (fmpy.simulate_fmu) vs orchestrator jacobi: 1e-9 rad (measured 0: same arithmetic).
+- with the controllers' predictive timing (the default, docs/controller.md section 1) the
+  orchestrator's gauss-seidel and jacobi are the same computation: compared bit for bit.
 """
 import csv
 import shutil
@@ -27,7 +28,6 @@ from orchestrator.simulation import resolve_scenario, simulate
 STOP = 2.0
 ENGINE_TOL = 1e-5  # rad
 CONTAINER_TOL = 1e-9  # rad
-REFS = ("theta_ref", "omega_ref", "alpha_ref", "jerk_ref")
 
 
 def _import_or_skip(name):
@@ -241,26 +241,138 @@ def test_container_passes_hydroarm_validation(container_fmu):
     assert done.returncode == 0 and "no problems found" in done.stdout, done.stdout + done.stderr
 
 
-def test_container_is_jacobi_with_initialized_references(container_fmu, scenario, jacobi, tmp_path):
-    """The container propagates the acyclic trajectory -> controller links during initialization;
-    the orchestrator's jacobi does not (the controller's first current uses its inputs' start
-    values). With the controller's reference inputs starting at the trajectory's t = 0 values,
-    the two are the same computation."""
+def _run_container(container_fmu, stop_time, step, out, outputs=("plant.theta", "controller.i_valve")):
     # fmpy.simulate_fmu in a subprocess: in a process where libcosim/Ecos have already loaded
     # the same FMUs, loading them again through the container's binary crashes (segfault).
     import sys
 
-    out = tmp_path / "container.npy"
     code = ("import sys, numpy; from fmpy import simulate_fmu; "
             "r = simulate_fmu(sys.argv[1], stop_time=float(sys.argv[2]), output_interval=float(sys.argv[3]), "
-            "output=['plant.theta', 'controller.i_valve']); numpy.save(sys.argv[4], r)")
-    done = subprocess.run([sys.executable, "-c", code, str(container_fmu), repr(STOP), repr(scenario.step), str(out)],
-                          capture_output=True, text=True, timeout=120)
+            "output=sys.argv[5].split(',')); numpy.save(sys.argv[4], r)")
+    done = subprocess.run([sys.executable, "-c", code, str(container_fmu), repr(stop_time), repr(step), str(out), ",".join(outputs)],
+                          capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stdout + done.stderr
-    result = np.load(out)
+    return np.load(out)
+
+
+def test_container_is_jacobi(container_fmu, scenario, jacobi, tmp_path):
+    """The container propagates the acyclic trajectory -> controller links during initialization
+    and the orchestrator's jacobi does not; with the controller's predictive timing the current
+    of the first period is 0 mA whatever the inputs at initialization, so the two are the same
+    computation (with the same_instant timing they differed in the first current)."""
+    result = _run_container(container_fmu, STOP, scenario.step, tmp_path / "container.npy")
     assert len(result) == len(jacobi)
-    initial_refs = {name: float(jacobi[f"trajectory.{name}"][0]) for name in REFS}
-    matched = simulate(scenario, algorithm="jacobi", overrides={"controller": initial_refs}).result
-    assert np.abs(result["plant.theta"] - matched["plant.theta"]).max() < CONTAINER_TOL
-    assert np.abs(result["controller.i_valve"] - matched["controller.i_valve"]).max() < 1e-6
-    assert result["controller.i_valve"][0] != pytest.approx(jacobi["controller.i_valve"][0])
+    assert np.abs(result["plant.theta"] - jacobi["plant.theta"]).max() < CONTAINER_TOL
+    assert np.abs(result["controller.i_valve"] - jacobi["controller.i_valve"]).max() < 1e-6
+    assert result["controller.i_valve"][0] == jacobi["controller.i_valve"][0] == 0.0
+
+
+def test_gauss_seidel_equals_jacobi_bit_for_bit(scenario, jacobi):
+    """Predictive timing: the controller's output at t_k does not depend on its inputs at t_k, so
+    reading it again after setting them (gauss-seidel) changes nothing. With the same_instant
+    timing gauss-seidel gives the paper's zero-delay loop and differs by ~1e-1 rad."""
+    gauss_seidel = simulate(scenario, algorithm="gauss-seidel").result
+    assert np.array_equal(gauss_seidel["plant.theta"], jacobi["plant.theta"])
+    assert np.array_equal(gauss_seidel["controller.i_valve"], jacobi["controller.i_valve"])
+    same_instant = {"controller": {"timing": "same_instant"}}
+    gs_zoh = simulate(scenario, algorithm="gauss-seidel", overrides=same_instant).result
+    jacobi_zoh = simulate(scenario, algorithm="jacobi", overrides=same_instant).result
+    assert np.abs(gs_zoh["plant.theta"] - jacobi_zoh["plant.theta"]).max() > 1e-3
+
+
+# ------------------------------------------- the paper's scenarios in every master (slow)
+# Issue 10: nominal plant, h = 5 ms, SMC defaults; max |theta - theta_ref| after 0.5 s <= 0.01 deg
+# in every master, and the masters agree within 1e-3 deg. Measured (docs/controller.md section 8):
+# the engines agree with the orchestrator to ~1e-5 deg; the bound 1e-3 deg is what a timing
+# difference of a master (one period: ~0.5 deg) or an uninitialised input would break.
+
+PAPER_BOUND_DEG = 0.01
+AGREE_DEG = 1e-3
+DEG = np.pi / 180.0
+
+
+@pytest.fixture(scope="module", params=["sine", "step"])
+def paper_scenario(request, fmu_dir, scenarios_dir, tmp_path_factory):
+    from orchestrator.ssp import export_ssp
+
+    sc = resolve_scenario(scenarios_dir / f"{request.param}.toml", fmu_dir=fmu_dir)
+    runs = {algorithm: simulate(sc, algorithm=algorithm).result for algorithm in ("gauss-seidel", "jacobi")}
+    ssp = export_ssp(sc, tmp_path_factory.mktemp("paper_ssp") / f"{request.param}.ssp")
+    return request.param, sc, runs, ssp
+
+
+def _error_after(time, theta, theta_ref, t_from=0.5):
+    keep = np.asarray(time) > t_from
+    return float(np.max(np.abs(np.asarray(theta) - np.asarray(theta_ref))[keep]) / DEG)
+
+
+def _assert_paper_accuracy_and_agreement(name, theta, paper_scenario):
+    _, sc, runs, _ = paper_scenario
+    gs = runs["gauss-seidel"]
+    assert len(theta) == len(gs)
+    error = _error_after(gs["time"], theta, gs["trajectory.theta_ref"])
+    assert error <= PAPER_BOUND_DEG, f"{name}: {error:.4f} deg"
+    assert np.abs(np.asarray(theta) - gs["plant.theta"]).max() / DEG < AGREE_DEG, name
+
+
+@pytest.mark.slow
+def test_paper_scenarios_in_our_masters(paper_scenario):
+    shape, _, runs, _ = paper_scenario
+    for algorithm, result in runs.items():
+        _assert_paper_accuracy_and_agreement(algorithm, result["plant.theta"], paper_scenario)
+    if shape == "sine":
+        gs = runs["gauss-seidel"]
+        assert _error_after(gs["time"], gs["plant.theta"], gs["trajectory.theta_ref"], 2.0) <= 0.006
+
+
+@pytest.mark.slow
+def test_paper_scenarios_in_libcosim(paper_scenario):
+    _import_or_skip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    _, sc, runs, ssp = paper_scenario
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_ssp_file(str(ssp))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {s.name.decode(): s.index for s in execution.slave_infos()}
+    refs = {v.name.decode(): v.reference for v in execution.slave_variables(index["plant"])}
+    theta = [runs["gauss-seidel"]["plant.theta"][0]]
+    for _ in range(len(runs["gauss-seidel"]) - 1):
+        execution.step(1)
+        theta.append(observer.last_real_values(index["plant"], [refs["theta"]])[0])
+    _assert_paper_accuracy_and_agreement("libcosim", theta, paper_scenario)
+
+
+@pytest.mark.slow
+def test_paper_scenarios_in_ecos(paper_scenario):
+    _import_or_skip("ecospy")
+    from ecospy.EcosSimulation import EcosSimulation
+    from ecospy.lib import EcosLib
+
+    _, sc, runs, ssp = paper_scenario
+    EcosLib.set_log_level("err")
+    sim = EcosSimulation(sc.step, ssp_path=str(ssp))
+    try:
+        sim.init(parameter_set="scenario")
+        theta = [sim.get_real("plant::theta")]
+        for _ in range(len(runs["gauss-seidel"]) - 1):
+            sim.step(1)
+            theta.append(sim.get_real("plant::theta"))
+    finally:
+        sim.terminate()
+        sim.free()
+    _assert_paper_accuracy_and_agreement("ecos", theta, paper_scenario)
+
+
+@pytest.mark.slow
+def test_paper_scenarios_in_the_container(paper_scenario, tmp_path):
+    _import_or_skip("fmu_manipulation_toolbox")
+    from orchestrator.container import export_fmu
+
+    _, sc, runs, _ = paper_scenario
+    container = export_fmu(sc, tmp_path / "ClosedLoop.fmu")
+    result = _run_container(container, sc.stop_time, sc.step, tmp_path / "container.npy", ("plant.theta",))
+    _assert_paper_accuracy_and_agreement("container", result["plant.theta"], paper_scenario)

@@ -75,8 +75,11 @@ def test_cosimulation_equals_monolithic_loop(fmu_dir, scenarios_dir):
 
 
 def test_jacobi_differs_by_a_delay(fmu_dir, scenarios_dir):
-    gs = simulate(scenarios_dir / "sine.toml", stop_time=1.0, fmu_dir=fmu_dir).result
-    ja = simulate(scenarios_dir / "sine.toml", stop_time=1.0, fmu_dir=fmu_dir, algorithm="jacobi").result
+    """With a controller that has direct feedthrough (timing = same_instant); with the default
+    predictive timing the two are equal (tests/test_interop.py)."""
+    same_instant = {"controller": {"timing": "same_instant"}}
+    gs = simulate(scenarios_dir / "sine.toml", stop_time=1.0, fmu_dir=fmu_dir, overrides=same_instant).result
+    ja = simulate(scenarios_dir / "sine.toml", stop_time=1.0, fmu_dir=fmu_dir, algorithm="jacobi", overrides=same_instant).result
     assert not np.allclose(gs["plant.theta"], ja["plant.theta"])
 
 
@@ -97,7 +100,8 @@ def test_explicit_mapping_serves_other_names(fmu_dir, scenarios_dir):
     """Cross-wire theta_ref from the plant angle: the map must be used, so the error stays 0."""
     sc = load_scenario(scenarios_dir / "sine.toml")
     sc.connections = [("plant.theta", "controller.theta_ref")]
-    run = simulate(sc, stop_time=0.1, fmu_dir=fmu_dir)
+    # same_instant: e1 is then the error of the sample itself (predictive reports the predicted one)
+    run = simulate(sc, stop_time=0.1, fmu_dir=fmu_dir, overrides={"controller": {"timing": "same_instant"}})
     assert np.all(run.result["controller.e1"] == 0.0)
 
 

@@ -15,9 +15,18 @@ TC = 0.005
 ATOL = np.array([1e-12, 1e-11, 1e-3, 1e-3, 1e-15])
 
 
+# The loop this test integrates: the SMC with the gains and timing it had before issue 10, under
+# which the paper's sine has no cavitation. The shipped defaults drop p1 to the cavitation floor
+# at 0.07 s (docs/controller.md), and the non-smooth floor, amplified by the loop, lets the
+# default solver differ from scipy by 2.4e-5 rad: that measures the event, not the integrator.
+LOOP_WITHOUT_CAVITATION = {"w1": 50.0, "w2": 625.0, "w3": 7.6e-6, "lam": 200.0, "tau_obs": 0.0}
+
+
 def closed_loop(advance, state0, stop_time):
-    law = sliding_mode_law.SlidingModeController(sliding_mode_law.default_parameters(), TC)
-    ctrl = SampledController(law, 200.0, "measured")
+    params = sliding_mode_law.default_parameters()
+    params.update(LOOP_WITHOUT_CAVITATION)
+    law = sliding_mode_law.SlidingModeController(params, TC)
+    ctrl = SampledController(law, 200.0, "measured", "same_instant")
     ref = trajectory_shapes.make_reference(trajectory_shapes.default_parameters())  # the paper's sine
     state = state0
     thetas = [state[0]]
