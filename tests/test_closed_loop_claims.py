@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from bench.tune_controllers import reference_current
-from orchestrator.metrics import compute_metrics
-from orchestrator.simulation import simulate
+from orchestrator.core.metrics import compute_metrics
+from orchestrator.core.simulation import simulate
 
 PAPER_BOUND_DEG = 0.02  # the paper's band, also the envelope bound of issue 10
 NOMINAL_BOUND_DEG = 0.01  # issue 10: nominal plant, every master

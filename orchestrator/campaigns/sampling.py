@@ -1,0 +1,210 @@
+"""Campaign definitions: Monte Carlo parameters (uniform, normal), full-factorial grid axes,
+fixed overrides, and the samples they give (drawn with a seeded numpy Generator on the client,
+so the same seed gives the same samples; see docs/campaigns.md)."""
+import math
+import re
+from dataclasses import dataclass, field
+from itertools import product
+
+import numpy as np
+
+from orchestrator.core.scenario import Disturbance, parse_assignment, parse_text_value
+
+DISTRIBUTIONS = ("uniform", "normal")
+# The scenario's external torque (plant.tau_ext, driven by the master) can be varied too, as
+# disturbance.<field>: it is not an FMU variable but a field of the scenario's [disturbance].
+DISTURBANCE = "disturbance"
+DISTURBANCE_FIELDS = ("magnitude", "start", "duration", "frequency")
+_NUMBER = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
+_DIST = re.compile(rf"^\s*([a-z_]+)\s*\({_NUMBER},{_NUMBER}\)\s*$")
+
+
+class CampaignError(ValueError):
+    """A campaign definition that cannot be run; the message names the option and the value."""
+
+
+# ----------------------------------------------------------------------------- definition
+
+@dataclass
+class Vary:
+    """A random parameter: uniform(a = low, b = high) or normal(a = mean, b = std)."""
+
+    component: str
+    name: str
+    dist: str
+    a: float
+    b: float
+
+    @property
+    def key(self):
+        return f"{self.component}.{self.name}"
+
+    def spec(self):
+        return f"{self.key}={self.dist}({self.a!r},{self.b!r})"
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        if self.dist == "uniform":
+            return rng.uniform(self.a, self.b, n)
+        return rng.normal(self.a, self.b, n)
+
+
+@dataclass
+class GridAxis:
+    component: str
+    name: str
+    values: list
+
+    @property
+    def key(self):
+        return f"{self.component}.{self.name}"
+
+
+@dataclass
+class CampaignDefinition:
+    samples: int = 0  # Monte Carlo samples
+    vary: list = field(default_factory=list)  # [Vary]
+    grid: list = field(default_factory=list)  # [GridAxis]
+    seed: int = 0
+
+    @property
+    def keys(self):
+        return [v.key for v in self.vary] + [g.key for g in self.grid]
+
+    def grid_points(self):
+        return list(product(*[axis.values for axis in self.grid])) if self.grid else [()]
+
+    def size(self) -> int:
+        if not (self.vary or self.grid):
+            return 0
+        return (self.samples if self.vary else 1) * len(self.grid_points())
+
+    def to_dict(self) -> dict:
+        return {"monte_carlo_samples": self.samples,
+                "vary": [{"parameter": v.key, "distribution": v.dist,
+                          **({"low": v.a, "high": v.b} if v.dist == "uniform" else {"mean": v.a, "std": v.b})}
+                         for v in self.vary],
+                "grid": [{"parameter": g.key, "values": g.values} for g in self.grid],
+                "combination": "each Monte Carlo sample with each grid point (full factorial); "
+                               "sample id = mc_index * grid_points + grid_index",
+                "grid_points": len(self.grid_points()), "total_samples": self.size(),
+                "seed": self.seed, "rng": "numpy.random.default_rng(seed) (PCG64); one column per --vary, in order"}
+
+
+def _split(option: str, item: str, usage: str):
+    """(component, name, text) of a --vary/--grid item; component 'disturbance' names a field of
+    the scenario's [disturbance] (N.m, s, Hz), every other one an FMU variable."""
+    key, eq, text = item.partition("=")
+    comp, _, name = key.strip().partition(".")
+    if eq and comp == DISTURBANCE:
+        if name.strip() not in DISTURBANCE_FIELDS:
+            raise CampaignError(f"{option} {item!r}: the disturbance has the fields {', '.join(DISTURBANCE_FIELDS)}, "
+                                f"not {name.strip()!r}")
+        return comp, name.strip(), text
+    return parse_assignment(option, item, usage, CampaignError)
+
+
+def parse_vary(items) -> list:
+    """['plant.M=uniform(22,33)', 'plant.beta_e=normal(15e9,1.5e9)'] -> [Vary]."""
+    out = []
+    for item in items or []:
+        comp, name, text = _split("--vary", item, "component.name=uniform(low,high) or normal(mean,std)")
+        match = _DIST.match(text)
+        if not match:
+            raise CampaignError(f"--vary {item!r}: {text.strip()!r} is not uniform(low,high) or normal(mean,std) "
+                                f"with two numbers")
+        dist, a, b = match.group(1), float(match.group(2)), float(match.group(3))
+        if dist not in DISTRIBUTIONS:
+            raise CampaignError(f"--vary {item!r}: unknown distribution {dist!r}; expected uniform(low,high) or normal(mean,std)")
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise CampaignError(f"--vary {item!r}: bounds must be finite")
+        if dist == "uniform" and not a < b:
+            raise CampaignError(f"--vary {item!r}: uniform(low,high) needs low < high, got {a!r} >= {b!r}")
+        if dist == "normal" and not b > 0:
+            raise CampaignError(f"--vary {item!r}: normal(mean,std) needs std > 0, got {b!r}")
+        out.append(Vary(comp, name, dist, a, b))
+    return out
+
+
+def _grid_value(item: str, key: str, text: str):
+    if not text.strip():
+        raise CampaignError(f"--grid {item!r}: empty value")
+    value = parse_text_value(key, text)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise CampaignError(f"--grid {item!r}: {text.strip()!r} is not finite")
+    return value  # a string stays a String parameter (e.g. plant.solver); the FMU checks it
+
+
+def parse_grid(items) -> list:
+    """['plant.b1=0,2,4'] -> [GridAxis('plant', 'b1', [0, 2, 4])] (numbers, true/false, '<x>deg', strings)."""
+    out = []
+    for item in items or []:
+        comp, name, text = _split("--grid", item, "component.name=v1,v2,..., e.g. plant.b1=0,2,4")
+        values = [_grid_value(item, f"{comp}.{name}", v) for v in text.split(",")]
+        if comp == DISTURBANCE and not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise CampaignError(f"--grid {item!r}: disturbance.{name} takes numbers")
+        if len(set(map(repr, values))) != len(values):
+            raise CampaignError(f"--grid {item!r}: repeated value")
+        out.append(GridAxis(comp, name, values))
+    return out
+
+
+def make_definition(samples=0, vary=(), grid=(), seed=0, fixed=None) -> CampaignDefinition:
+    """Check a campaign definition (vary/grid as parsed lists or as CLI strings)."""
+    vary = parse_vary(vary) if vary and isinstance(vary[0], str) else list(vary or [])
+    grid = parse_grid(grid) if grid and isinstance(grid[0], str) else list(grid or [])
+    if samples < 0:
+        raise CampaignError(f"--samples {samples}: must not be negative")
+    if vary and samples == 0:
+        raise CampaignError("--vary needs --samples N with N > 0 (the number of Monte Carlo samples)")
+    if samples and not vary:
+        raise CampaignError(f"--samples {samples} without --vary: nothing to sample (give --vary component.name=uniform(lo,hi))")
+    if not vary and not grid:
+        raise CampaignError("nothing to vary: give --samples N with --vary ..., and/or --grid ...")
+    keys = [v.key for v in vary] + [g.key for g in grid]
+    for key in keys:
+        if keys.count(key) > 1:
+            raise CampaignError(f"{key} is varied more than once (--vary/--grid)")
+        comp, _, name = key.partition(".")
+        if fixed and name in fixed.get(comp, {}):
+            raise CampaignError(f"{key} is both varied and fixed with --set")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise CampaignError(f"--seed {seed!r}: must be a non-negative integer")
+    return CampaignDefinition(int(samples), vary, grid, int(seed))
+
+
+def apply_disturbance(scenario, overrides: dict) -> dict:
+    """Set the sample's disturbance.* values on `scenario` (a copy the caller owns); returns the
+    FMU overrides left. The scenario must have a disturbance to vary (checked before the run)."""
+    fields = overrides.get(DISTURBANCE)
+    if not fields:
+        return overrides
+    for name, value in fields.items():
+        setattr(scenario.disturbance, name, float(value))
+    return {comp: values for comp, values in overrides.items() if comp != DISTURBANCE}
+
+
+def check_disturbance_keys(keys, scenario) -> None:
+    """disturbance.* may be varied only on a scenario that has a disturbance (its type stays)."""
+    varied = [k for k in keys if k.startswith(DISTURBANCE + ".")]
+    if varied and scenario.disturbance.kind == Disturbance().kind:
+        raise CampaignError(f"{', '.join(varied)} varied, but the scenario has no disturbance: give it a "
+                            "[disturbance] table with a type (step, pulse or sine)")
+
+
+def generate_samples(definition: CampaignDefinition) -> list:
+    """[(sample id, {component: {name: value}}, {'comp.name': value})], on the client, seeded."""
+    rng = np.random.default_rng(definition.seed)
+    n_mc = definition.samples if definition.vary else 1
+    columns = [v.draw(rng, n_mc) for v in definition.vary]
+    points = definition.grid_points()
+    out = []
+    for i in range(n_mc):
+        for j, point in enumerate(points):
+            flat = {v.key: float(col[i]) for v, col in zip(definition.vary, columns)}
+            flat.update({g.key: value for g, value in zip(definition.grid, point)})
+            overrides = {}
+            for key, value in flat.items():
+                comp, _, name = key.partition(".")
+                overrides.setdefault(comp, {})[name] = value
+            out.append((i * len(points) + j, overrides, flat))
+    return out

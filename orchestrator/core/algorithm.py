@@ -1,0 +1,148 @@
+"""Master algorithms: fixed-step Gauss-Seidel and Jacobi (docs/orchestrator.md, "Timing").
+
+Time is an integer step count k; t = t0 + k h, so no drift accumulates.
+
+gauss-seidel (default): at each t_k every component's outputs are read, then the components
+are visited in order (trajectory, controller, plant): each gets its inputs from the latest
+outputs and, if its modelDescription declares direct feedthrough (the controller's does), its
+outputs are read again so that they reflect this sample; then every component steps from t_k
+to t_k+1. The controller's current computed from the samples at t_k is
+held by the plant over [t_k, t_k+1): the paper's zero-order-hold sampled control.
+
+jacobi: at each t_k every component's outputs are read first, then every input is set from
+them, then all step: a value crosses a connection once per step, so the controller's output
+read at t_k was computed from the inputs of t_k-1 (one period of delay), as libcosim and Ecos do.
+"""
+import ctypes
+from dataclasses import dataclass
+
+import numpy as np
+from fmpy.fmi1 import FMICallException
+
+from orchestrator.core.interrupt import InterruptFlag
+from orchestrator.core.recorder import Recorder
+from orchestrator.core.system import RealPort, StepCaller
+
+
+@dataclass
+class RunOutcome:
+    result: object  # structured array
+    complete: bool
+    message: str = ""
+    interrupted: bool = False  # stopped by Ctrl-C (SIGINT)
+
+
+def _feeder(outputs, source_index, target):
+    """fn() copying outputs[source_index] into target (ctypes arrays), element by element: for
+    the few inputs a component has, faster than one numpy call (0.1 us an element against 1 us
+    for np.take with out=, on the benchmark machine)."""
+    pairs = tuple(enumerate(source_index))
+    if len(pairs) == 1:
+        (_, only), = pairs
+
+        def feed_one():
+            target[0] = outputs[only]
+
+        return feed_one
+
+    def feed():
+        for t, s in pairs:
+            target[t] = outputs[s]
+
+    return feed
+
+
+def run_fixed_step(components: list, connections, stop_time: float, step: float,
+                   algorithm: str = "gauss-seidel", start_time: float = 0.0,
+                   input_drivers=(), progress=None) -> RunOutcome:
+    """Step initialized components together; returns every Real output (and driven input) of
+    every component at every communication point.
+
+    components: ordered list of system.Component (instantiated and initialized).
+    connections: list of ('comp.var', 'comp.var'), already checked.
+    input_drivers: list of (component name, input name, function of t) set at each t_k.
+    progress: None or a callable(k, n) called now and then.
+    """
+    by_name = {c.name: c for c in components}
+    # Every component's Real outputs live in one ctypes array (each output port reads into its
+    # slice): one numpy copy records a step, and a component's inputs are fed from any sources
+    # by one function.
+    out_names = {c.name: [v.name for v in c.outputs if v.type == "Real"] for c in components}
+    outputs = (ctypes.c_double * sum(map(len, out_names.values())))()
+    outputs_array = np.ctypeslib.as_array(outputs)
+    out_ports, column_of, offset = {}, {}, 0
+    for c in components:
+        names = out_names[c.name]
+        view = (ctypes.c_double * len(names)).from_buffer(outputs, offset * ctypes.sizeof(ctypes.c_double))
+        out_ports[c.name] = RealPort(c, names, view)
+        column_of.update({f"{c.name}.{name}": offset + i for i, name in enumerate(names)})
+        offset += len(names)
+    # A component's inputs: the connected ones first (in connection order), then the driven ones.
+    fed_names = {c.name: [] for c in components}
+    sources = {c.name: [] for c in components}
+    for source, target in connections:
+        comp, _, var = target.partition(".")
+        fed_names[comp].append(var)
+        sources[comp].append(column_of[source])
+    for comp, var, _ in input_drivers:
+        fed_names[comp].append(var)
+    in_ports = {name: RealPort(by_name[name], names) for name, names in fed_names.items() if names}
+    feeders = {name: _feeder(outputs, sources[name], in_ports[name].buffer) for name in in_ports if sources[name]}
+    drivers = [(in_ports[comp], in_ports[comp].names.index(var), fn) for comp, var, fn in input_drivers]
+
+    columns = [f"{c.name}.{name}" for c in components for name in out_names[c.name]]
+    columns += [f"{comp}.{var}" for comp, var, _ in input_drivers]
+    n = int(round((stop_time - start_time) / step))
+    if n < 1 or abs(n * step - (stop_time - start_time)) > 1e-9 * max(1.0, stop_time):
+        raise ValueError(f"stop time {stop_time!r} s is not a whole number of steps of {step!r} s")
+    recorder = Recorder(columns, n + 1)
+    gauss_seidel = algorithm == "gauss-seidel"
+    # Gauss-Seidel reads a direct-feedthrough component's outputs again once its inputs are set.
+    order = [(c, out_ports[c.name], gauss_seidel and c.direct_feedthrough) for c in components]
+    # The read at the top of the step is needed only for outputs that something uses before the
+    # reread: an earlier component in the order (or the component itself) fed by them. Skipping
+    # the others saves, for the controller, a second evaluation of its law per step.
+    actions = []  # the calls of one communication point, in order
+    for position, (c, out_port, reread) in enumerate(order):
+        earlier = {other.name for other in components[: position + 1]}
+        consumers = {target.partition(".")[0] for source, target in connections if source.partition(".")[0] == c.name}
+        if not reread or consumers & earlier:
+            actions.append(out_port.read)
+    for c, out_port, reread in order:
+        if c.name in in_ports:
+            if c.name in feeders:
+                actions.append(feeders[c.name])
+            actions.append(in_ports[c.name].write)
+        if reread:
+            actions.append(out_port.read)
+    stepper = StepCaller(components, step)
+    record = recorder.record
+    k = 0
+    interrupt = InterruptFlag().install()  # Ctrl-C stops the run between two steps (core/interrupt.py)
+    try:
+        for k in range(n + 1):
+            t = start_time + k * step
+            for port, index, fn in drivers:
+                port.array[index] = fn(t)
+            for action in actions:
+                action()
+            if drivers:
+                record(k, t, outputs_array, [port.array[index] for port, index, _ in drivers])
+            else:
+                record(k, t, outputs_array)
+            if k == n:
+                break
+            if interrupt.requested:
+                return RunOutcome(recorder.result(), False, f"interrupted at t = {t:.6g} s", interrupted=True)
+            stepper.step_all(t)
+            if progress is not None and k % 50 == 0:
+                progress(k, n)
+    except FMICallException as error:
+        culprit = next((c for c in components if c.last_error), None)
+        detail = f": {culprit.name} says {culprit.last_error}" if culprit else ""
+        return RunOutcome(recorder.result(), False, f"run stopped at t = {start_time + k * step:.6g} s, {error}{detail}")
+    finally:
+        interrupt.restore()
+    if progress is not None:
+        progress(n, n)
+    return RunOutcome(recorder.result(), True)

@@ -1,0 +1,155 @@
+"""One closed-loop run, read straight: scenario -> system of FMUs -> stepping loop -> result.
+
+Python API: `simulate(...)` returns a SimulationRun whose `result` is a numpy structured array
+like fmpy's simulate_fmu (a 'time' field plus 'component.variable' fields), so that
+fmpy.util.plot_result and write_csv work on it.
+"""
+import os
+import platform
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+from fmpy.fmi1 import FMICallException
+
+from orchestrator.core.algorithm import run_fixed_step
+from orchestrator.core.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario
+from orchestrator.core.ssp_scenario import load_ssp_scenario
+from orchestrator.core.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
+                                 default_connections)
+
+DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
+REPO_FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
+
+
+class RunError(RuntimeError):
+    """The run could not start or stopped early; the message is meant for the user."""
+
+
+@dataclass
+class SimulationRun:
+    scenario: Scenario
+    result: object  # numpy structured array
+    complete: bool
+    message: str
+    fmus: dict = field(default_factory=dict)  # component -> {path, sha256, guid, modelIdentifier}
+    parameters: dict = field(default_factory=dict)  # component -> {name: value actually used}
+    connections: list = field(default_factory=list)
+    interrupted: bool = False  # stopped by Ctrl-C: incomplete, with the rows up to that step
+
+
+def default_fmu_dir() -> Path:
+    """$HYDROARM_FMU_DIR, else ./fmus if it exists, else the repository's fmus/ folder."""
+    env = os.environ.get("HYDROARM_FMU_DIR")
+    if env:
+        return Path(env)
+    local = Path("fmus")
+    return local if local.is_dir() else REPO_FMU_DIR
+
+
+def package_versions() -> dict:
+    versions = {"python": platform.python_version()}
+    for name in ("hydroarm", "fmpy", "pythonfmu", "numpy", "matplotlib", "dask", "distributed"):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None) -> Scenario:
+    """The scenario (object or path) with command-line choices applied and FMU paths resolved."""
+    if isinstance(scenario, Scenario):
+        sc = scenario
+    elif str(scenario).endswith(".ssp"):
+        sc = load_ssp_scenario(scenario)
+    else:
+        sc = load_scenario(scenario)
+    fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
+    for comp in COMPONENTS:
+        if fmus and fmus.get(comp):
+            sc.fmus[comp] = Path(fmus[comp])
+        elif comp not in sc.fmus:
+            sc.fmus[comp] = fmu_dir / DEFAULT_FMU_FILES[comp]
+    for comp, values in (overrides or {}).items():
+        if comp not in COMPONENTS:
+            raise ScenarioError(f"unknown component {comp!r} (components: {', '.join(COMPONENTS)})")
+        sc.parameters[comp].update(values)
+    if algorithm:
+        if algorithm not in ALGORITHMS:
+            raise ScenarioError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+        sc.algorithm = algorithm
+    if stop_time is not None:
+        if not stop_time > 0:
+            raise ScenarioError(f"stop time {stop_time!r} must be positive")
+        sc.stop_time = float(stop_time)
+    return sc
+
+
+def load_system(sc: Scenario):
+    """(components by name, checked connections) of a resolved scenario; nothing instantiated."""
+    components = {name: Component.load(name, Path(sc.fmus[name])) for name in COMPONENTS}
+    connections = default_connections(components, sc.connections)
+    check_connections(components, connections)
+    return components, connections
+
+
+def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
+             progress=None) -> SimulationRun:
+    """Run a scenario (a Scenario or a path to its TOML file).
+
+    fmus: {component: path} replacing the scenario's FMUs; overrides: {component: {name: value}}
+    applied over the scenario's values. Raises ScenarioError / SystemConfigError / RunError before the
+    run starts; a run that stops early returns complete=False with the rows recorded so far, and
+    Ctrl-C (SIGINT, main thread) during the stepping loop stops it so too, with interrupted=True.
+    """
+    sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir)
+    components, connections = load_system(sc)
+    drivers = []
+    if "tau_ext" in components["plant"].variables and not any(t == "plant.tau_ext" for _, t in connections):
+        drivers.append(("plant", "tau_ext", sc.disturbance.torque))
+    elif sc.disturbance.kind != "none":
+        raise ScenarioError("disturbance given but plant.tau_ext is missing or already connected")
+    check_all_inputs_fed(components, connections, [f"{comp}.{var}" for comp, var, _ in drivers])
+    values = {}
+    for comp in COMPONENTS:
+        model = components[comp].model_description.coSimulation.modelIdentifier
+        values[comp] = {**sc.parameters[comp], **sc.model_parameters[comp].get(model, {})}
+    controller_vars = components["controller"].variables
+    if "Tc" in controller_vars:
+        Tc = values["controller"].setdefault("Tc", sc.step)
+        if abs(Tc - sc.step) > 1e-12 * sc.step:
+            raise ScenarioError(f"controller.Tc = {Tc!r} s differs from the run's step {sc.step!r} s")
+    for comp in COMPONENTS:
+        for name in values[comp]:
+            components[comp].variable(name, "parameter or input")
+    started = []
+    try:
+        for comp in COMPONENTS:
+            c = components[comp]
+            try:
+                c.instantiate(comp)
+            except Exception as error:
+                raise RunError(f"{comp}: {c.path} could not be instantiated ({error}); see the FMU log above") from None
+            started.append(c)
+            c.slave.setupExperiment(startTime=0.0, stopTime=sc.stop_time)
+            try:
+                c.set_start_values(values[comp])
+                c.slave.enterInitializationMode()
+                c.slave.exitInitializationMode()
+            except FMICallException as error:
+                raise RunError(f"{comp} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
+        parameters = {comp: components[comp].start_values() for comp in COMPONENTS}
+        outcome = run_fixed_step([components[c] for c in COMPONENTS], connections, sc.stop_time, sc.step,
+                                 sc.algorithm, 0.0, drivers, progress)
+    finally:
+        for c in started:
+            c.free()
+    fmu_info = {comp: {"path": str(c.path.resolve()), "sha256": c.sha256, "guid": c.model_description.guid,
+                       "modelIdentifier": c.model_description.coSimulation.modelIdentifier}
+                for comp, c in components.items()}
+    return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
+                         [list(c) for c in connections], outcome.interrupted)
+
+
+__all__ = ["simulate", "SimulationRun", "RunError", "ScenarioError", "SystemConfigError", "resolve_scenario"]

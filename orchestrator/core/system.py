@@ -1,0 +1,290 @@
+"""The system: FMU components (known only through their modelDescription.xml) and connections.
+
+Each FMU file is extracted once per process (keyed by its sha256) and reused; an instance is
+created per run. FMU log messages go to Python logging ("hydroarm.fmu.<instance>").
+"""
+import ctypes
+import hashlib
+import logging
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy import calloc, free
+from fmpy.fmi1 import FMICallException
+from fmpy.logging import addLoggerProxy
+
+_LOG_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING, 3: logging.ERROR, 4: logging.CRITICAL, 5: logging.INFO}
+_EXTRACTED = {}  # sha256 -> unzip directory, shared by every run in this process
+
+
+class SystemConfigError(ValueError):
+    """The FMUs or connections cannot form a runnable system; the message says which and why."""
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def extracted_fmu(path: Path):
+    """(unzip directory, model description, sha256) of an FMU, extracted once per process."""
+    path = Path(path)
+    if not path.is_file():
+        raise SystemConfigError(f"FMU not found: {path}")
+    sha = file_sha256(path)
+    if sha not in _EXTRACTED:
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as error:  # fmpy raises plain Exceptions for broken archives/XML
+            raise SystemConfigError(f"{path}: not a readable FMU ({error})") from None
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise SystemConfigError(f"{path}: not an FMI 2.0 co-simulation FMU")
+        unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="hydroarm_fmu_"))
+        _EXTRACTED[sha] = (unzip_dir, md)
+    unzip_dir, md = _EXTRACTED[sha]
+    return unzip_dir, md, sha
+
+
+def forget_extracted():
+    """Remove every extracted FMU of this process (tests and long-lived workers)."""
+    for unzip_dir, _ in _EXTRACTED.values():
+        shutil.rmtree(unzip_dir, ignore_errors=True)
+    _EXTRACTED.clear()
+
+
+@dataclass
+class Component:
+    """One FMU instance in the system, with its variables by name."""
+
+    name: str
+    path: Path
+    unzip_dir: str
+    model_description: object
+    sha256: str
+    variables: dict = field(default_factory=dict)  # name -> fmpy ScalarVariable
+    slave: object = None
+    last_error: str = ""
+    _callbacks: object = None
+
+    @classmethod
+    def load(cls, name: str, path: Path) -> "Component":
+        unzip_dir, md, sha = extracted_fmu(path)
+        return cls(name, Path(path), unzip_dir, md, sha, {v.name: v for v in md.modelVariables})
+
+    @property
+    def direct_feedthrough(self) -> bool:
+        """True if any output depends on an input at the same instant (per ModelStructure)."""
+        return any(u.dependencies is None or len(u.dependencies) > 0 for u in self.model_description.outputs)
+
+    @property
+    def outputs(self):
+        return [v for v in self.model_description.modelVariables if v.causality == "output"]
+
+    @property
+    def inputs(self):
+        return [v for v in self.model_description.modelVariables if v.causality == "input"]
+
+    def variable(self, name: str, role: str = "variable"):
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise SystemConfigError(f"{self.name} ({self.path.name}) has no {role} named {name!r}") from None
+
+    def instantiate(self, instance_name: str):
+        logger = logging.getLogger(f"hydroarm.fmu.{instance_name}")
+
+        def log_message(_env, _instance, status, _category, message):
+            text = message.decode("utf-8", "replace")
+            if status >= 3:
+                self.last_error = text
+            logger.log(_LOG_LEVELS.get(status, logging.INFO), "%s", text)
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(log_message)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))
+        self._callbacks = callbacks  # keep the ctypes callbacks alive as long as the instance
+        md = self.model_description
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        self.slave.instantiate(callbacks=callbacks, loggingOn=True)
+
+    def set_start_values(self, values: dict):
+        """Set parameters/inputs by name before initialization (types checked against the XML)."""
+        for name, value in values.items():
+            var = self.variable(name, "parameter or input")
+            if var.causality not in ("parameter", "input"):
+                raise SystemConfigError(f"{self.name}.{name} is an {var.causality}, not a parameter or input: it cannot be set")
+            vr = [var.valueReference]
+            if var.type == "Real":
+                if isinstance(value, (bool, str)):
+                    raise SystemConfigError(f"{self.name}.{name} is Real; got {value!r}")
+                self.slave.setReal(vr, [float(value)])
+            elif var.type == "Integer":
+                if isinstance(value, bool) or not float(value).is_integer():
+                    raise SystemConfigError(f"{self.name}.{name} is Integer; got {value!r}")
+                self.slave.setInteger(vr, [int(value)])
+            elif var.type == "Boolean":
+                if not isinstance(value, bool):
+                    raise SystemConfigError(f"{self.name}.{name} is Boolean; got {value!r}")
+                self.slave.setBoolean(vr, [value])
+            elif var.type == "String":
+                if not isinstance(value, str):
+                    raise SystemConfigError(f"{self.name}.{name} is String; got {value!r}")
+                self.slave.setString(vr, [value])
+
+    def start_values(self) -> dict:
+        """Every parameter's value as the FMU reports it now (for the manifest)."""
+        out = {}
+        for var in self.model_description.modelVariables:
+            if var.causality != "parameter":
+                continue
+            vr = [var.valueReference]
+            if var.type == "Real":
+                out[var.name] = self.slave.getReal(vr)[0]
+            elif var.type == "Integer":
+                out[var.name] = self.slave.getInteger(vr)[0]
+            elif var.type == "Boolean":
+                out[var.name] = bool(self.slave.getBoolean(vr)[0])
+            elif var.type == "String":
+                out[var.name] = self.slave.getString(vr)[0].decode("utf-8")
+        return out
+
+    def free(self):
+        if self.slave is not None:
+            try:
+                self.slave.terminate()
+            except Exception:  # an FMU in error state may refuse; freeing still must happen
+                pass
+            self.slave.freeInstance()
+            self.slave = None
+
+
+def unconverted_function(slave, name: str):
+    """The FMU's C function `name` with no ctypes argument conversion (argtypes None, restype
+    int): the caller passes ctypes objects of exactly the C types. fmpy's prototyped function
+    converts every argument on every call, about 0.5 us of a 0.9 us call on the benchmark
+    machine (docs/performance.md). A new function object: fmpy's own stays as it is."""
+    function = slave.dll[name]
+    function.restype = ctypes.c_int
+    return function
+
+
+class RealPort:
+    """Preallocated ctypes buffers for reading or writing a fixed list of Real variables fast
+    (the component must be instantiated). `buffer` (optional) is where the values live, e.g. a
+    slice of a larger ctypes array that the master records in one copy."""
+
+    def __init__(self, component: Component, names, buffer=None):
+        self.component = component
+        self.names = list(names)
+        n = len(self.names)
+        self.vrs = (ctypes.c_uint * n)(*[component.variable(name).valueReference for name in self.names])
+        self.buffer = buffer if buffer is not None else (ctypes.c_double * n)()
+        if len(self.buffer) != n:
+            raise ValueError(f"RealPort of {n} variables given a buffer of {len(self.buffer)}")
+        self.array = np.ctypeslib.as_array(self.buffer)
+        self.n = n
+        # read / write are closures over their arguments: the stepping loop calls them 5 times a step.
+        get = unconverted_function(component.slave, "fmi2GetReal")
+        put = unconverted_function(component.slave, "fmi2SetReal")
+        handle, vrs, count, buffer, array = ctypes.c_void_p(component.slave.component), self.vrs, ctypes.c_size_t(n), self.buffer, self.array
+
+        def read():
+            """fmi2GetReal into the buffer; returns the array; FMICallException if worse than fmi2Warning."""
+            status = get(handle, vrs, count, buffer)
+            if status > 1:
+                raise FMICallException(function="fmi2GetReal", status=status)
+            return array
+
+        def write():
+            """fmi2SetReal from the buffer; FMICallException if worse than fmi2Warning."""
+            status = put(handle, vrs, count, buffer)
+            if status > 1:
+                raise FMICallException(function="fmi2SetReal", status=status)
+
+        self.read, self.write = read, write
+
+
+class StepCaller:
+    """fmi2DoStep of several components from one communication point t over one step h,
+    with the arguments built once (see unconverted_function)."""
+
+    def __init__(self, components, step: float):
+        self._calls = [(unconverted_function(c.slave, "fmi2DoStep"), ctypes.c_void_p(c.slave.component))
+                       for c in components]
+        self._time = ctypes.c_double()
+        self._step = ctypes.c_double(step)
+        self._no_set_state_prior = ctypes.c_int(1)  # fmi2True: the master never rolls back
+
+    def step_all(self, t: float) -> None:
+        """Raises FMICallException on a status worse than fmi2Warning."""
+        time, step, flag = self._time, self._step, self._no_set_state_prior
+        time.value = t
+        for do_step, handle in self._calls:
+            status = do_step(handle, time, step, flag)
+            if status > 1:
+                raise FMICallException(function="fmi2DoStep", status=status)
+
+
+def default_connections(components: dict, explicit) -> list:
+    """Connections (source 'comp.var', target 'comp.var'): the explicit ones, then every input
+    not explicitly fed matched by name to the one output of that name elsewhere in the system."""
+    connections = list(explicit)
+    fed = {target for _, target in connections}
+    for comp in components.values():
+        for var in comp.inputs:
+            target = f"{comp.name}.{var.name}"
+            if target in fed:
+                continue
+            sources = [f"{other.name}.{var.name}" for other in components.values()
+                       if other is not comp and var.name in other.variables and other.variables[var.name].causality == "output"]
+            if len(sources) > 1:
+                raise SystemConfigError(f"input {target} matches outputs {', '.join(sources)}: add an explicit [[connections]] entry")
+            if sources:
+                connections.append((sources[0], target))
+    return connections
+
+
+def check_connections(components: dict, connections) -> None:
+    """Raise SystemConfigError for an unknown name, a causality or type mismatch, or a doubly fed input."""
+    fed = set()
+    for source, target in connections:
+        s_comp, _, s_var = source.partition(".")
+        t_comp, _, t_var = target.partition(".")
+        for comp_name, text in ((s_comp, source), (t_comp, target)):
+            if comp_name not in components:
+                raise SystemConfigError(f"connection {source} -> {target}: no component {comp_name!r} in {text!r}")
+        src = components[s_comp].variable(s_var, "output")
+        dst = components[t_comp].variable(t_var, "input")
+        if src.causality != "output":
+            raise SystemConfigError(f"connection {source} -> {target}: {source} is an {src.causality}, not an output")
+        if dst.causality != "input":
+            raise SystemConfigError(f"connection {source} -> {target}: {target} is an {dst.causality}, not an input")
+        if src.type != dst.type:
+            raise SystemConfigError(f"connection {source} -> {target}: type mismatch ({src.type} -> {dst.type})")
+        if src.type != "Real":
+            raise SystemConfigError(f"connection {source} -> {target}: only Real connections are supported, not {src.type}")
+        if target in fed:
+            raise SystemConfigError(f"input {target} is fed by more than one connection")
+        fed.add(target)
+
+
+def check_all_inputs_fed(components: dict, connections, driven=()) -> None:
+    """Every input must be fed by a connection or by the master (driven: 'comp.var' names); an
+    FMU in the wrong slot or with other variable names shows up here, before the run."""
+    fed = {target for _, target in connections} | set(driven)
+    missing = [f"{c.name}.{v.name}" for c in components.values() for v in c.inputs if f"{c.name}.{v.name}" not in fed]
+    if missing:
+        raise SystemConfigError(f"input(s) not connected: {', '.join(missing)}; no output of that name elsewhere. "
+                           "Check that each FMU is in its slot, or map names with [[connections]]")
