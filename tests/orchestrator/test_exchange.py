@@ -294,7 +294,7 @@ DEG = np.pi / 180.0
 
 @pytest.fixture(scope="module", params=["sine", "step"])
 def paper_scenario(request, fmu_dir, scenarios_dir, tmp_path_factory):
-    from orchestrator.ssp import export_ssp
+    from orchestrator.exchange.ssp import export_ssp
 
     sc = resolve_scenario(scenarios_dir / f"{request.param}.toml", fmu_dir=fmu_dir)
     runs = {algorithm: simulate(sc, algorithm=algorithm).result for algorithm in ("gauss-seidel", "jacobi")}
@@ -371,7 +371,7 @@ def test_paper_scenarios_in_ecos(paper_scenario):
 @pytest.mark.slow
 def test_paper_scenarios_in_the_container(paper_scenario, tmp_path):
     _import_or_skip("fmu_manipulation_toolbox")
-    from orchestrator.container import export_fmu
+    from orchestrator.exchange.container import export_fmu
 
     _, sc, runs, _ = paper_scenario
     container = export_fmu(sc, tmp_path / "ClosedLoop.fmu")
