@@ -247,7 +247,8 @@ def smc_envelope_search():
 
 ROBUSTNESS = {
     "nominal (15e9)": ({}, {}),
-    "beta_e 1.5e9, controller 1.5e9": ({"beta_e": 1.5e9}, {"beta_e": 1.5e9}),
+    "beta_e 1.5e9, controller 1.5e9 (soft-oil gains)": ({"beta_e": 1.5e9}, SMC_SOFT_OIL),
+    "beta_e 1.5e9, controller 1.5e9 (default gains: chatter)": ({"beta_e": 1.5e9}, {"beta_e": 1.5e9}),
     "plant M +50%": ({"M": 33.0}, {}),
     "plant beta_e -30%": ({"beta_e": 10.5e9}, {}),
     "plant b1, b2 x3": ({"b1": 6.0, "b2": 9.0}, {}),
