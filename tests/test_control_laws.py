@@ -278,3 +278,18 @@ def test_smc_rejects_bad_new_parameters(name, value):
 def test_pid_prediction_extrapolates_the_angle():
     law = pid_law.PIDController(pid(), 0.005)
     assert law.advance((0.3, 0.0, 0.0, 0.0), (0.25, 0.2, 1e7, 2e7), 10.0, 10.0) == pytest.approx((0.251, 0.2, 1e7, 2e7))
+
+
+def test_smc_tracks_a_users_point_to_point_move():
+    """A move that is not one of the paper's: quintic 15 -> 30 deg in 1 s from t = 0.5 s (monolithic
+    loop, defaults). Measured max error 0.0101 deg from 0.5 s on (the PID 0.334); the bound 0.015
+    deg catches a predictive controller that does not extrapolate the reference (measured 0.030)
+    or extrapolates it without alpha_ref and jerk_ref (0.019). docs/controller.md section 9 has the
+    faster moves, which do not hold 0.02 deg."""
+    traj = {"shape": "quintic", "theta_start": 15.0 * DEG, "theta_end": 30.0 * DEG, "duration": 1.0, "t_start": 0.5}
+    errors = {}
+    for law in ("smc", "pid"):
+        r = simulate_monolithic(3.0, 0.005, law=law, trajectory=traj)
+        errors[law] = np.max(np.abs(r["theta"] - r["theta_ref"])[r["time"] > 0.5]) / DEG
+    assert errors["smc"] < 0.015
+    assert errors["pid"] > 10.0 * errors["smc"]
