@@ -14,6 +14,7 @@ The output is the table and the surviving mutants' diffs that docs/testing.md re
 Not part of CI: a full run takes tens of minutes on two cores.
 """
 import argparse
+import importlib.util
 import os
 import re
 import shutil
@@ -140,6 +141,8 @@ def main(argv=None) -> int:
     parser.add_argument("targets", nargs="*", help=f"some of {', '.join(TARGETS)} (default: all)")
     parser.add_argument("--max-children", type=int, default=2, help="parallel mutant runs (default 2)")
     args = parser.parse_args(argv)
+    if importlib.util.find_spec("mutmut") is None:
+        parser.error("mutmut is not installed: pip install -e '.[test,mutation]'")
     unknown = [target for target in args.targets if target not in TARGETS]
     if unknown:
         parser.error(f"unknown target {unknown[0]!r}: choose from {', '.join(TARGETS)}")
