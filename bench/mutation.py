@@ -38,8 +38,9 @@ TARGETS = {
                 ["tests/orchestrator/test_metrics.py"]),
     "master": (["orchestrator/core/algorithm.py"],
                ["tests/orchestrator/test_master_algorithm.py"]),
-    "laws": (["controller_fmu/sliding_mode_law.py", "controller_fmu/pid_law.py"],
-             ["tests/test_control_laws.py"]),
+    "laws": (["controller_fmu/sliding_mode_law.py", "controller_fmu/pid_law.py", "controller_fmu/controller_interface.py"],
+             # the hand-worked values (milliseconds each) and the laws' behaviour tests (3 s)
+             ["tests/test_smc_law_values.py", "tests/test_pid_and_interface_values.py", "tests/test_control_laws.py"]),
 }
 
 STATUS_RE = re.compile(r"^\s+(\S+): (.+)$")

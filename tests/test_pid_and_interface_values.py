@@ -1,0 +1,240 @@
+"""The PID law and the shared controller interface against values worked out by hand (issue 14).
+
+The PID: each term of the law in pid_law's docstring (P, I with each anti-windup, D with its
+filter, feed-forward) at chosen samples, the bookkeeping of its state, its one-period
+prediction and each parameter check. The interface (controller_interface.SampledController):
+the symmetric saturation, the backward-difference velocity, the predictive timing's sequence
+(commit, predict, extrapolate, evaluate, hold) and its state. Plain arithmetic, milliseconds.
+"""
+import math
+
+import pytest
+
+from controller_fmu import pid_law
+from controller_fmu.controller_interface import SampledController, extrapolate_reference
+from slave_support.specs import ParameterError
+
+TC = 0.005  # s
+
+
+def pid(**overrides):
+    params = pid_law.default_parameters()
+    params.update(overrides)
+    return params
+
+
+def law(**overrides):
+    return pid_law.PIDController(pid(**overrides), TC)
+
+
+# --- the terms ---------------------------------------------------------------------------------
+
+def test_proportional_feed_forward_and_the_error_output():
+    ctrl = law(Kp=300.0, Ki=0.0, Kd=0.0, Kff=20.0)
+    i, out = ctrl.compute((0.5, 0.3, 0.0, 0.0), (0.4, -0.2, 1e7, 2e7))
+    assert out["i_p"] == pytest.approx(300.0 * 0.1, rel=1e-12)
+    assert out["i_ff"] == pytest.approx(20.0 * 0.3, rel=1e-12)  # omega_ref, not the measured omega
+    assert out["i_i"] == 0.0 and out["i_d"] == 0.0
+    assert out["e1"] == pytest.approx(-0.1, rel=1e-12)  # theta - theta_ref, as the SMC
+    assert i == pytest.approx(36.0, rel=1e-12)
+
+
+def test_integral_is_the_sum_of_the_past_errors_without_anti_windup():
+    """i_i in force at sample k = Ki Tc sum_{j<k} e_j (forward: this sample's error counts from
+    the next one)."""
+    ctrl = law(Kp=0.0, Ki=2000.0, Kd=0.0, anti_windup="none")
+    errors = (0.1, -0.04, 0.25)
+    for e in errors:
+        ctrl.advance((e, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 1e6)  # applied far from requested: ignored
+    i, out = ctrl.compute((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
+    assert out["i_i"] == pytest.approx(2000.0 * TC * sum(errors), rel=1e-12)
+    assert i == out["i_i"]
+
+
+def test_back_calculation_one_step_by_hand():
+    """i_i += Ki Tc e + (Tc/Tt)(i_applied - i_requested); i_requested defaults to the sample's own
+    command."""
+    ctrl = law(Kp=100.0, Ki=1000.0, Kd=0.0, anti_windup="back_calculation", Tt=0.02)
+    ref, meas = (0.3, 0.0, 0.0, 0.0), (0.1, 0.0, 0.0, 0.0)
+    ctrl.advance(ref, meas, 12.0, 25.0)
+    assert ctrl.state[0] == pytest.approx(1000.0 * TC * 0.2 + TC / 0.02 * (12.0 - 25.0), rel=1e-12)
+    own = law(Kp=100.0, Ki=1000.0, Kd=0.0, anti_windup="back_calculation", Tt=0.02)
+    own.advance(ref, meas, 12.0)  # requested = its own 100 * 0.2 = 20 mA
+    assert own.state[0] == pytest.approx(1000.0 * TC * 0.2 + TC / 0.02 * (12.0 - 20.0), rel=1e-12)
+
+
+@pytest.mark.parametrize("applied, requested, e, integrates", [
+    (10.0, 20.0, 0.2, False),   # saturated and the error drives further into the saturation
+    (-10.0, -20.0, -0.2, False),
+    (10.0, 20.0, -0.2, True),   # saturated, but the error pulls back out of it
+    (-10.0, -20.0, 0.2, True),
+    (20.0, 20.0, 0.2, True),    # not saturated
+])
+def test_clamping_integrates_unless_saturated_and_winding_further(applied, requested, e, integrates):
+    ctrl = law(Kp=0.0, Ki=1000.0, Kd=0.0, anti_windup="clamping")
+    ctrl.state = (3.0, 0.0, 0.0, 1.0)
+    ctrl.advance((e, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), applied, requested)
+    assert ctrl.state[0] == pytest.approx(3.0 + (1000.0 * TC * e if integrates else 0.0), rel=1e-12)
+
+
+def test_clamping_uses_the_own_command_when_none_is_given():
+    ctrl = law(Kp=100.0, Ki=1000.0, Kd=0.0, anti_windup="clamping")
+    ctrl.advance((0.2, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 10.0)  # own command 20 mA: saturated
+    assert ctrl.state[0] == 0.0
+    ctrl.advance((0.2, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 20.0)  # applied as requested
+    assert ctrl.state[0] == pytest.approx(1000.0 * TC * 0.2, rel=1e-12)
+
+
+@pytest.mark.parametrize("on", ["error", "measurement"])
+def test_filtered_derivative_two_samples_by_hand(on):
+    """d_k = a d_k-1 + (1 - a)(y_k - y_k-1)/Tc, a = tau_d/(tau_d + Tc), y = e or -theta; the state
+    keeps (d, y) of the last committed sample and counts the samples."""
+    tau_d = 0.015
+    a = tau_d / (tau_d + TC)
+    ctrl = law(Kp=0.0, Ki=0.0, Kd=2.0, tau_d=tau_d, derivative_on=on)
+    samples = [((0.2, 0.0, 0.0, 0.0), (0.1, 0.0, 0.0, 0.0)), ((0.25, 0.0, 0.0, 0.0), (0.12, 0.0, 0.0, 0.0)),
+               ((0.27, 0.0, 0.0, 0.0), (0.11, 0.0, 0.0, 0.0))]
+    y = [(r[0] - m[0]) if on == "error" else -m[0] for r, m in samples]
+    d = [0.0]
+    for k in (1, 2):
+        d.append(a * d[-1] + (1.0 - a) * (y[k] - y[k - 1]) / TC)
+    for k, (ref, meas) in enumerate(samples):
+        _, out = ctrl.compute(ref, meas)
+        assert out["i_d"] == pytest.approx(2.0 * d[k], rel=1e-12, abs=1e-15)
+        ctrl.advance(ref, meas, 0.0, 0.0)
+        assert ctrl.state[1:] == pytest.approx((d[k], y[k], k + 1.0), rel=1e-12, abs=1e-15)
+
+
+def test_prediction_extrapolates_the_angle_and_keeps_the_rest():
+    ctrl = law()
+    assert ctrl.advance((0.0,) * 4, (0.3, -0.4, 5e6, 7e6), 0.0, 0.0) == pytest.approx((0.3 - 0.4 * TC, -0.4, 5e6, 7e6), rel=1e-15)
+
+
+# --- parameter checks ----------------------------------------------------------------------------
+
+def test_tracking_time_equal_to_the_sample_period_is_accepted():
+    pid_law.PIDController(pid(Tt=TC), TC)
+
+
+def test_tracking_time_below_the_sample_period_names_it_and_the_period():
+    with pytest.raises(ParameterError) as info:
+        pid_law.PIDController(pid(Tt=0.004), TC)
+    assert str(info.value) == ("Tt = 0.004: must not be below the sample period Tc = 0.005 s "
+                               "(the discrete tracking loop would overshoot)")
+
+
+@pytest.mark.parametrize("mode", ["clamping", "none"])
+def test_tracking_time_is_not_checked_against_the_period_without_back_calculation(mode):
+    pid_law.PIDController(pid(Tt=0.001, anti_windup=mode), TC)
+
+
+@pytest.mark.parametrize("name, value, reason", [
+    ("Ki", -1.0, "must not be negative"), ("Kd", -1.0, "must not be negative"), ("tau_d", -0.01, "must not be negative"),
+    ("Kff", -1.0, "must not be negative"), ("Tt", 0.0, "must be positive"), ("Kp", math.nan, "must be finite"),
+    ("anti_windup", "hold", "must be one of back_calculation, clamping, none"),
+    ("derivative_on", "setpoint", "must be one of measurement, error"),
+])
+def test_each_gain_check_names_the_variable_and_the_value(name, value, reason):
+    with pytest.raises(ParameterError) as info:
+        pid_law.PIDController(pid(**{name: value}), TC)
+    assert str(info.value) == f"{name} = {value!r}: {reason}"
+
+
+def test_unknown_parameters_are_ignored_and_missing_ones_take_the_defaults():
+    ctrl = pid_law.PIDController({"Kp": 123.0, "i_max": 50.0}, TC)
+    assert ctrl.params == pid(Kp=123.0)
+
+
+# --- the interface ---------------------------------------------------------------------------------
+
+class Recorder:
+    """A law that records what the interface hands it and returns a set command."""
+
+    OUTPUTS = ()
+
+    def __init__(self, command=0.0, Tc=TC):
+        self.Tc = Tc
+        self.command = command
+        self.calls = []
+        self.state = (0.0,)
+
+    def compute(self, ref, meas):
+        self.calls.append(("compute", ref, meas))
+        return self.command, {}
+
+    def advance(self, ref, meas, i_applied, i_requested):
+        self.calls.append(("advance", ref, meas, i_applied, i_requested))
+        return (meas[0] + 1.0, meas[1] + 2.0, meas[2] + 3.0, meas[3] + 4.0)
+
+
+@pytest.mark.parametrize("requested, applied", [(250.0, 200.0), (-250.0, -200.0), (199.0, 199.0), (-200.0, -200.0)])
+def test_saturation_is_symmetric(requested, applied):
+    recorder = Recorder(requested)
+    ctrl = SampledController(recorder, 200.0, "measured", "same_instant")
+    assert ctrl.command((0.0,) * 4, 0.1, 0.2, 1e7, 2e7)[0] == applied
+    ctrl.advance((0.0,) * 4, 0.1, 0.2, 1e7, 2e7)
+    assert recorder.calls[-1] == ("advance", (0.0,) * 4, (0.1, 0.2, 1e7, 2e7), applied, requested)
+
+
+def test_difference_velocity_is_the_backward_difference_of_theta():
+    recorder = Recorder()
+    ctrl = SampledController(recorder, 200.0, "difference", "same_instant")
+    ref = (0.0,) * 4
+    ctrl.advance(ref, 0.30, 9.0, 1e7, 2e7)  # the measured omega (9) is not used
+    ctrl.advance(ref, 0.31, 9.0, 1e7, 2e7)
+    assert recorder.calls[1][2] == (0.30, 0.0, 1e7, 2e7)  # no previous angle: 0
+    assert recorder.calls[3][2] == pytest.approx((0.31, 0.01 / TC, 1e7, 2e7), rel=1e-12)
+    measured = SampledController(Recorder(), 200.0, "measured", "same_instant")
+    measured.advance(ref, 0.30, 9.0, 1e7, 2e7)
+    assert measured.law.calls[1][2] == (0.30, 9.0, 1e7, 2e7)
+
+
+def test_predictive_step_commits_then_evaluates_at_the_prediction_and_the_extrapolated_reference():
+    recorder = Recorder(250.0)
+    ctrl = SampledController(recorder, 200.0, "measured", "predictive")
+    ref = (0.3, 0.2, -0.1, 0.5)
+    assert ctrl.command(ref, 0.1, 0.2, 1e7, 2e7) == (0.0, {})
+    assert recorder.calls == []  # the command was computed before: nothing is evaluated at t_k
+    ctrl.advance(ref, 0.1, 0.2, 1e7, 2e7)
+    # commit with the current that was applied (0 over the first period), then evaluate ahead
+    assert recorder.calls[0] == ("advance", ref, (0.1, 0.2, 1e7, 2e7), 0.0, 0.0)
+    assert recorder.calls[1] == ("compute", extrapolate_reference(ref, TC), (1.1, 2.2, 1e7 + 3.0, 2e7 + 4.0))
+    assert ctrl.command(ref, 0.1, 0.2, 1e7, 2e7)[0] == 200.0  # saturated
+    ctrl.advance(ref, 0.1, 0.2, 1e7, 2e7)
+    assert recorder.calls[2][3:] == (200.0, 250.0)  # the held applied and requested currents
+
+
+def test_reference_extrapolation_term_by_term():
+    theta, omega, alpha, jerk, h = 0.3, 0.2, -0.5, 4.0, 0.01
+    assert extrapolate_reference((theta, omega, alpha, jerk), h) == pytest.approx(
+        (theta + h * omega + h * h / 2.0 * alpha + h ** 3 / 6.0 * jerk, omega + h * alpha + h * h / 2.0 * jerk, alpha + h * jerk, jerk),
+        rel=1e-14)
+
+
+def test_state_holds_the_law_the_held_command_and_the_previous_angle():
+    ctrl = SampledController(pid_law.PIDController(pid(), TC), 200.0, "difference", "predictive")
+    fresh = ctrl.state
+    assert math.isnan(fresh[-1]) and fresh[:-1] == (0.0,) * (4 + 2 + 5)
+    ref = (0.3, 0.1, 0.0, 0.0)
+    ctrl.advance(ref, 0.25, 0.0, 1e7, 2e7)
+    ctrl.advance(ref, 0.26, 0.0, 1e7, 2e7)
+    saved = ctrl.state
+    assert saved[-1] == 0.26
+    assert saved[4:6] == (ctrl.held[0], ctrl.held[1])
+    copy = SampledController(pid_law.PIDController(pid(), TC), 200.0, "difference", "predictive")
+    copy.state = saved
+    assert copy.state == saved
+    assert copy.held == ctrl.held
+    ctrl.advance(ref, 0.27, 0.0, 1e7, 2e7)
+    copy.advance(ref, 0.27, 0.0, 1e7, 2e7)
+    assert copy.state == ctrl.state
+    restarted = SampledController(pid_law.PIDController(pid(), TC), 200.0, "difference", "predictive")
+    restarted.state = fresh
+    assert restarted.theta_prev is None
+
+
+@pytest.mark.parametrize("timing", ["late", "PREDICTIVE"])
+def test_unknown_timing_is_named_in_the_error(timing):
+    with pytest.raises(ValueError) as info:
+        SampledController(Recorder(), 200.0, "measured", timing)
+    assert str(info.value) == f"timing = {timing!r}: must be one of predictive, same_instant"
