@@ -69,6 +69,10 @@ def test_back_calculation_one_step_by_hand():
     (10.0, 20.0, -0.2, True),   # saturated, but the error pulls back out of it
     (-10.0, -20.0, 0.2, True),
     (20.0, 20.0, 0.2, True),    # not saturated
+    (10.0, 20.0, 0.0, True),    # saturated with no error: nothing to add, and no failure
+    (10.0, 5.0, 0.2, True),     # applied above the request (a lower limit): e raises the request towards it
+    (-10.0, -5.0, -0.2, True),
+    (10.0, 10.5, 0.1, False),   # barely saturated, small step: (i - i_applied) * step = 0.25 > 0 still freezes
 ])
 def test_clamping_integrates_unless_saturated_and_winding_further(applied, requested, e, integrates):
     ctrl = law(Kp=0.0, Ki=1000.0, Kd=0.0, anti_windup="clamping")
@@ -99,8 +103,9 @@ def test_filtered_derivative_two_samples_by_hand(on):
     for k in (1, 2):
         d.append(a * d[-1] + (1.0 - a) * (y[k] - y[k - 1]) / TC)
     for k, (ref, meas) in enumerate(samples):
-        _, out = ctrl.compute(ref, meas)
+        i, out = ctrl.compute(ref, meas)
         assert out["i_d"] == pytest.approx(2.0 * d[k], rel=1e-12, abs=1e-15)
+        assert i == out["i_d"]  # Kp = Ki = 0: the command is the derivative part, with its sign
         ctrl.advance(ref, meas, 0.0, 0.0)
         assert ctrl.state[1:] == pytest.approx((d[k], y[k], k + 1.0), rel=1e-12, abs=1e-15)
 
@@ -238,3 +243,9 @@ def test_unknown_timing_is_named_in_the_error(timing):
     with pytest.raises(ValueError) as info:
         SampledController(Recorder(), 200.0, "measured", timing)
     assert str(info.value) == f"timing = {timing!r}: must be one of predictive, same_instant"
+
+
+def test_default_timing_is_predictive():
+    """Without a timing argument the interface holds 0 mA over the first period, whatever the law says."""
+    ctrl = SampledController(Recorder(50.0), 200.0, "measured")
+    assert ctrl.command((0.0,) * 4, 0.1, 0.0, 1e7, 2e7)[0] == 0.0

@@ -113,13 +113,13 @@ def int_e1_for(p, ref, meas, int_e3, tau, s_target):
 # --- the equivalent and switching control on the plant's equations ---------------------------
 
 @pytest.mark.parametrize("switching_name", ["sat", "tanh", "sign"])
-@pytest.mark.parametrize("s_target", [-350.0, -40.0, 30.0, 250.0])
+@pytest.mark.parametrize("s_target", [-350.0, -150.0, -40.0, -0.5, 0.5, 30.0, 150.0, 250.0])
 @pytest.mark.parametrize("tau", [0.0, -150.0])
 def test_the_current_makes_ds_dt_equal_minus_K_sw_s_on_the_plant(switching_name, s_target, tau):
     """The law's whole purpose (eq. 27): I = I_eq + I_sw gives ds/dt = -K sw(s) on the model,
     inside and outside the boundary layer, both flow directions (s > 0: v < 0 here), with and
     without a torque estimate (which must enter both p_L,d and the arm's acceleration)."""
-    p = smc(switching=switching_name, f_c=0.4, gamma=3.0)
+    p = smc(switching=switching_name, f_c=0.4, gamma=3.0, Pr=3e5)
     int_e3 = 2e4
     integrals = (int_e1_for(p, REF, MEAS, int_e3, tau, s_target), int_e3)
     i, returned, out = sliding_mode_law.make_law(p, TC)(REF, MEAS, integrals, 0.0, False, tau)
@@ -200,8 +200,8 @@ def test_volumes_stay_in_the_stroke_when_the_measured_angle_leaves_it():
 @pytest.mark.parametrize("p1, p2", [(320e5, 220e5), (120e5, -1e5), (-1e5, 220e5), (120e5, 330e5)])
 def test_orifice_openings_are_floored_when_a_pressure_leaves_the_supply_range(p1, p2):
     """A measured pressure past Ps or Pr: the orifice term is sqrt(1e3 Pa), not NaN (both
-    directions: s = +-300 picks the direction)."""
-    p = smc()
+    directions: s = +-300 picks the direction; a tank pressure Pr > 0 enters p2 - Pr, p1 - Pr)."""
+    p = smc(Pr=2e5)
     meas = (20.0 * DEG, 0.0, p1, p2)
     ref = (20.0 * DEG, 0.0, 0.0, 0.0)
     for s_target in (300.0, -300.0):
@@ -209,6 +209,25 @@ def test_orifice_openings_are_floored_when_a_pressure_leaves_the_supply_range(p1
         i, _, out = sliding_mode_law.make_law(p, TC)(ref, meas, integrals, 0.0, False, 0.0)
         b = flow_gain_b(p, meas[0], p1, p2, v_positive=i >= 0.0)
         assert out["i_sw"] == pytest.approx(-p["K"] * math.copysign(1.0, s_target) / (p["w3"] * b), rel=1e-12)
+
+
+def test_flow_direction_is_chosen_by_the_sign_of_the_whole_command():
+    """v = v_eq + v_sw a hair above 0 (0.5 Pa/s of load-pressure rate, the switching part
+    cancelling the equivalent part): the openings are those of v >= 0 (supply to chamber 1);
+    at -0.5 those of v < 0. s is placed inside the boundary layer to make v what is wanted."""
+    p = smc()
+    i_eq, _, _ = sliding_mode_law.make_law(smc(K=0.0), TC)(REF, MEAS, (0.0, 0.0), 0.0, False, 0.0)
+    v_eq = i_eq * flow_gain_b(p, MEAS[0], MEAS[2], MEAS[3], v_positive=i_eq >= 0.0)
+    for v, positive in ((0.5, True), (-0.5, False)):
+        s_target = p["phi"] * p["w3"] * (v_eq - v) / p["K"]  # v_sw = -K s / (phi w3) = v - v_eq
+        assert abs(s_target) < p["phi"]
+        integrals = (int_e1_for(p, REF, MEAS, 0.0, 0.0, s_target), 0.0)
+        _, _, out = sliding_mode_law.make_law(p, TC)(REF, MEAS, integrals, 0.0, False, 0.0)
+        b = flow_gain_b(p, MEAS[0], MEAS[2], MEAS[3], v_positive=positive)
+        other = flow_gain_b(p, MEAS[0], MEAS[2], MEAS[3], v_positive=not positive)
+        assert abs(b / other - 1.0) > 0.1  # the two directions give different b
+        assert (out["i_eq"] + out["i_sw"]) * b == pytest.approx(v, abs=1e-3)
+        assert out["i_sw"] == pytest.approx(-p["K"] * out["s"] / p["phi"] / (p["w3"] * b), rel=1e-12)
 
 
 # --- the integrator start ----------------------------------------------------------------------
@@ -381,6 +400,38 @@ def test_pressure_gain_blends_the_measured_pressures_with_their_prediction():
     assert first.compute(REF, MEAS) == untouched.compute(REF, MEAS)
 
 
+def test_pressure_gain_one_passes_the_measurements_bit_for_bit():
+    """pressure_gain = 1 (the default): the law sees the measured pressures themselves, not
+    p_pred + 1 * (p - p_pred) (which rounds differently)."""
+    ctrl = controller()
+    p1_pred, p2_pred = 1e8 / 3.0, 2e8 / 3.0
+    meas = (MEAS[0], MEAS[1], 12000000.1, 22000000.3)
+    assert p1_pred + (meas[2] - p1_pred) != meas[2]  # the blend would round: the check has teeth
+    ctrl.state = (1e-3, 2e4, 0.0, 2.0, 0.0, MEAS[1], p1_pred, p2_pred)
+    direct = sliding_mode_law.make_law(ctrl.params, TC)(REF, meas, (1e-3, 2e4), 0.0, False, 0.0)
+    assert ctrl.compute(REF, meas) == (direct[0], direct[2])
+
+
+def test_compute_then_advance_evaluates_the_law_once():
+    """The controller remembers its last evaluation (controller_interface: command() then
+    advance() computes the sample once); a changed input evaluates again."""
+    ctrl = controller()
+    calls = []
+    law = ctrl.law
+
+    def counting_law(*args):
+        calls.append(args)
+        return law(*args)
+
+    ctrl.law = counting_law
+    ctrl.compute(REF, MEAS)
+    ctrl.compute(REF, MEAS)
+    ctrl.advance(REF, MEAS, 1.0, 1.0)
+    assert len(calls) == 1
+    ctrl.compute(REF, MEAS)  # the state has changed: a new evaluation
+    assert len(calls) == 2
+
+
 def test_first_sample_of_the_controller_uses_the_surface_start():
     ctrl = controller()
     _, out = ctrl.compute(REF, MEAS)
@@ -413,6 +464,26 @@ def test_predictor_uses_the_requested_number_of_rk4_steps():
     expected = rk4(f, state, TC, 3, post_step=lambda x: arm_model.clamp_to_floor(model, x), args=(4.0, 20.0))
     assert sliding_mode_law.make_predictor(params, TC)(MEAS, 1e-4, 4.0, 20.0) == expected
     assert sliding_mode_law.make_predictor(smc(predictor_substeps=1), TC)(MEAS, 1e-4, 4.0, 20.0) != expected
+
+
+def test_prediction_keeps_the_pressures_above_the_cavitation_floor():
+    """A chamber emptied by a wide-open valve: the prediction clamps each RK4 step to the floor
+    (p_vapor) as the plant integrator does, instead of returning a pressure below it."""
+    from plant_fmu.ode_solvers import rk4
+
+    params = smc(predictor_substeps=2)
+    model = sliding_mode_law.model_parameters(params)
+    meas, spool, i = (20.0 * DEG, 0.0, -0.9e5, 200e5), -0.1, -200.0  # p1 just above p_vapor = -1e5 Pa
+    predicted = sliding_mode_law.make_predictor(params, TC)(meas, spool, i, 0.0)
+    assert predicted[2] >= model["p_vapor"]
+    unclamped = rk4(arm_model.make_derivatives(model), meas + (spool,), TC, 2, args=(i, 0.0))
+    assert unclamped[2] < model["p_vapor"]  # the check has teeth: without the clamp it goes below
+
+
+def test_a_fresh_controller_state_is_eight_zeros():
+    """(int e1, int e3, spool, samples, tau_est, omega_pred, p1_pred, p2_pred): the FMU saves
+    and restores exactly these (getFMUstate)."""
+    assert controller().state == (0.0,) * 8
 
 
 # --- parameter checks: each bound, each message ---------------------------------------------------
