@@ -119,7 +119,7 @@ def test_the_current_makes_ds_dt_equal_minus_K_sw_s_on_the_plant(switching_name,
     """The law's whole purpose (eq. 27): I = I_eq + I_sw gives ds/dt = -K sw(s) on the model,
     inside and outside the boundary layer, both flow directions (s > 0: v < 0 here), with and
     without a torque estimate (which must enter both p_L,d and the arm's acceleration)."""
-    p = smc(switching=switching_name, f_c=0.4, gamma=3.0, Pr=3e5)
+    p = smc(switching=switching_name, f_c=0.4, gamma=3.0, Pr=3e5, accel_model="pressure")
     int_e3 = 2e4
     integrals = (int_e1_for(p, REF, MEAS, int_e3, tau, s_target), int_e3)
     i, returned, out = sliding_mode_law.make_law(p, TC)(REF, MEAS, integrals, 0.0, False, tau)
@@ -142,7 +142,7 @@ def test_the_current_makes_ds_dt_equal_minus_K_sw_s_on_the_plant(switching_name,
 def test_equivalent_control_alone_holds_ds_dt_at_zero_for_each_flow_direction():
     """K = 0: I_eq gives ds/dt = 0. Two points whose I_eq has opposite signs check both
     choices of the orifice openings (eq. 11) in b."""
-    p = smc(K=0.0)
+    p = smc(K=0.0, accel_model="pressure")
     signs = set()
     for ref in (REF, (19.0 * DEG, -0.1, 0.3, -2.0)):
         i, _, out = sliding_mode_law.make_law(p, TC)(ref, MEAS, (0.0, 0.0), 0.0, False, 0.0)
@@ -244,8 +244,9 @@ def test_surface_start_sets_int_e3_so_that_s_is_zero_on_the_first_sample():
     assert sliding_function(p, REF, MEAS, (int_e1, int_e3), 30.0) == pytest.approx(0.0, abs=1e-9)
     # the value by hand: de_c/dt = w1 e1_dot + w2 e1 + w3 e3
     e1, e1_dot, e3 = out["e1"], MEAS[1] - REF[1], out["e3"]
-    e_c_dot = 70.0 * e1_dot + 1225.0 * e1 + 3.8e-6 * e3
-    assert int_e3 == pytest.approx(-(e_c_dot + 150.0 * (70.0 * e1 + 1225.0 * 2e-3)) / (150.0 * 3.8e-6), rel=1e-12)
+    w1, w2, w3, lam = p["w1"], p["w2"], p["w3"], p["lam"]
+    e_c_dot = w1 * e1_dot + w2 * e1 + w3 * e3
+    assert int_e3 == pytest.approx(-(e_c_dot + lam * (w1 * e1 + w2 * 2e-3)) / (lam * w3), rel=1e-12)
     # not on a later sample
     _, later, _ = law(REF, MEAS, integrals, 0.0, False, 30.0)
     assert later == integrals
@@ -299,7 +300,15 @@ def test_static_valve_ignores_the_spool_estimate():
 # --- the stateful controller: prediction, spool and torque estimates ------------------------------
 
 def controller(**overrides):
-    return sliding_mode_law.SlidingModeController(smc(**overrides), TC)
+    """The stateful controller with the torque-estimate time constant these hand values use and
+    no start-up blend of the reference (t_blend, where the law has one: it would shape REF)."""
+    return sliding_mode_law.SlidingModeController(smc(**dict(dict(tau_obs=0.05, t_blend=0.0), **overrides)), TC)
+
+
+def set_state(ctrl, values):
+    """Set the first eight state entries (int e1, int e3, spool, samples, tau_est, omega_pred,
+    p1_pred, p2_pred), keeping whatever the law keeps after them at their fresh values."""
+    ctrl.state = tuple(values) + tuple(ctrl.state[len(values):])
 
 
 def test_advance_commits_the_integrals_the_spool_and_the_prediction():
@@ -311,10 +320,10 @@ def test_advance_commits_the_integrals_the_spool_and_the_prediction():
 
     ctrl = controller(integrator_init="zero", tau_v=0.004)
     x0, tau = 1e-4, -60.0
-    ctrl.state = (1e-3, 2e4, x0, 5.0, tau, MEAS[1], MEAS[2], MEAS[3])  # omega as predicted: tau held
+    set_state(ctrl, (1e-3, 2e4, x0, 5.0, tau, MEAS[1], MEAS[2], MEAS[3]))  # omega as predicted: tau held
     i_requested, out = ctrl.compute(REF, MEAS)
     predicted = ctrl.advance(REF, MEAS, 7.0, i_requested)
-    int_e1, int_e3, spool, samples, tau_after, omega_pred, p1_pred, p2_pred = ctrl.state
+    int_e1, int_e3, spool, samples, tau_after, omega_pred, p1_pred, p2_pred = ctrl.state[:8]
     assert int_e1 == pytest.approx(1e-3 + out["e1"] * TC, rel=1e-12)
     assert int_e3 == pytest.approx(2e4 + out["e3"] * TC, rel=1e-12)
     decay = math.exp(-TC / 0.004)
@@ -358,26 +367,26 @@ def test_torque_estimate_update_by_hand():
     C1 = (22.0 + 20.0 / 3.0) * 4.0
     g = 1.0 - math.exp(-TC / 0.05)
     ctrl = controller()
-    ctrl.state = (0.0, 0.0, 0.0, 3.0, 40.0, 0.048, 0.0, 0.0)
+    set_state(ctrl, (0.0, 0.0, 0.0, 3.0, 40.0, 0.048, 0.0, 0.0))
     _, out = ctrl.compute(REF, MEAS)
     assert out["tau_est"] == pytest.approx(40.0 + g * C1 * (0.05 - 0.048) / TC, rel=1e-12)
     for omega_pred, bound in ((-10.0, 1000.0), (10.0, -1000.0)):  # huge residuals: clipped
-        ctrl.state = (0.0, 0.0, 0.0, 3.0, 40.0, omega_pred, 0.0, 0.0)
+        set_state(ctrl, (0.0, 0.0, 0.0, 3.0, 40.0, omega_pred, 0.0, 0.0))
         assert ctrl.compute(REF, MEAS)[1]["tau_est"] == bound
-    ctrl.state = (0.0, 0.0, 0.0, 0.0, 40.0, 0.048, 0.0, 0.0)
+    set_state(ctrl, (0.0, 0.0, 0.0, 0.0, 40.0, 0.048, 0.0, 0.0))
     assert ctrl.compute(REF, MEAS)[1]["tau_est"] == 40.0
     off = controller(tau_obs=0.0)
-    off.state = (0.0, 0.0, 0.0, 3.0, 0.0, -10.0, 0.0, 0.0)
+    set_state(off, (0.0, 0.0, 0.0, 3.0, 0.0, -10.0, 0.0, 0.0))
     assert off.compute(REF, MEAS)[1]["tau_est"] == 0.0
     small = controller(tau_est_max=25.0)
-    small.state = (0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 0.0)  # residual 0.05 rad/s: 109 N.m unclipped
+    set_state(small, (0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 0.0))  # residual 0.05 rad/s: 109 N.m unclipped
     assert small.compute(REF, MEAS)[1]["tau_est"] == 25.0
 
 
 def test_torque_estimate_enters_the_law():
     """The estimate computed from the residual is the tau the law uses (p_L,d of eq. 22)."""
     ctrl = controller()
-    ctrl.state = (0.0, 0.0, 0.0, 3.0, 40.0, 0.048, 0.0, 0.0)
+    set_state(ctrl, (0.0, 0.0, 0.0, 3.0, 40.0, 0.048, 0.0, 0.0))
     _, out = ctrl.compute(REF, MEAS)
     assert out["p_load_ref"] == pytest.approx(desired_load_pressure(ctrl.params, REF[0], REF[2], out["tau_est"]), rel=1e-12)
 
@@ -386,7 +395,7 @@ def test_pressure_gain_blends_the_measured_pressures_with_their_prediction():
     """pressure_gain k: the law sees p_pred + k (p - p_pred), from the second sample on."""
     k = 0.25
     blended = controller(pressure_gain=k)
-    blended.state = (0.0, 0.0, 0.0, 2.0, 0.0, MEAS[1], 100e5, 250e5)
+    set_state(blended, (0.0, 0.0, 0.0, 2.0, 0.0, MEAS[1], 100e5, 250e5))
     plain = controller()
     plain.state = blended.state
     seen = (MEAS[0], MEAS[1], 100e5 + k * (MEAS[2] - 100e5), 250e5 + k * (MEAS[3] - 250e5))
@@ -394,7 +403,7 @@ def test_pressure_gain_blends_the_measured_pressures_with_their_prediction():
     # and the prediction starts from the blended pressures
     assert blended.advance(REF, MEAS, 3.0, 3.0) == plain.advance(REF, seen, 3.0, 3.0)
     first = controller(pressure_gain=k)
-    first.state = (0.0, 0.0, 0.0, 0.0, 0.0, MEAS[1], 100e5, 250e5)
+    set_state(first, (0.0, 0.0, 0.0, 0.0, 0.0, MEAS[1], 100e5, 250e5))
     untouched = controller()
     untouched.state = first.state
     assert first.compute(REF, MEAS) == untouched.compute(REF, MEAS)
@@ -407,7 +416,7 @@ def test_pressure_gain_one_passes_the_measurements_bit_for_bit():
     p1_pred, p2_pred = 1e8 / 3.0, 2e8 / 3.0
     meas = (MEAS[0], MEAS[1], 12000000.1, 22000000.3)
     assert p1_pred + (meas[2] - p1_pred) != meas[2]  # the blend would round: the check has teeth
-    ctrl.state = (1e-3, 2e4, 0.0, 2.0, 0.0, MEAS[1], p1_pred, p2_pred)
+    set_state(ctrl, (1e-3, 2e4, 0.0, 2.0, 0.0, MEAS[1], p1_pred, p2_pred))
     direct = sliding_mode_law.make_law(ctrl.params, TC)(REF, meas, (1e-3, 2e4), 0.0, False, 0.0)
     assert ctrl.compute(REF, meas) == (direct[0], direct[2])
 
@@ -480,10 +489,14 @@ def test_prediction_keeps_the_pressures_above_the_cavitation_floor():
     assert unclamped[2] < model["p_vapor"]  # the check has teeth: without the clamp it goes below
 
 
-def test_a_fresh_controller_state_is_eight_zeros():
-    """(int e1, int e3, spool, samples, tau_est, omega_pred, p1_pred, p2_pred): the FMU saves
-    and restores exactly these (getFMUstate)."""
-    assert controller().state == (0.0,) * 8
+def test_the_state_keeps_its_size_from_the_first_sample_on():
+    """A fresh controller's state is zeros, as many as after a sample: the FMU saves and restores
+    it (getFMUstate) at any step, the first one included."""
+    ctrl = controller()
+    fresh = ctrl.state
+    assert fresh == (0.0,) * len(fresh) and len(fresh) >= 8
+    ctrl.advance(REF, MEAS, 1.0, 1.0)
+    assert len(ctrl.state) == len(fresh)
 
 
 # --- parameter checks: each bound, each message ---------------------------------------------------
