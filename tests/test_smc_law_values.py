@@ -274,7 +274,7 @@ def test_valve_lag_compensation_puts_the_spool_on_the_static_target(valve_model,
     """first_order: the mean spool over the period is the static law's K_I I; first_order_end:
     the spool at the end of the period is. valve_comp blends the current with the static one."""
     x0 = 2e-4  # m, the spool estimate at this sample
-    static, _, _ = sliding_mode_law.make_law(smc(), TC)(REF, MEAS, (0.0, 0.0), x0, False, 0.0)
+    static, _, static_out = sliding_mode_law.make_law(smc(), TC)(REF, MEAS, (0.0, 0.0), x0, False, 0.0)
     p = smc(valve_model=valve_model, valve_comp=valve_comp)
     i, _, out = sliding_mode_law.make_law(p, TC)(REF, MEAS, (0.0, 0.0), x0, False, 0.0)
     n = 2000
@@ -288,8 +288,9 @@ def test_valve_lag_compensation_puts_the_spool_on_the_static_target(valve_model,
     assert i == pytest.approx((1.0 - valve_comp) * static + valve_comp * full, rel=1e-12)
     if valve_comp == 1.0:
         assert spool == pytest.approx(p["K_I"] * static, rel=1e-6)
-    # the switching part is scaled by the same gain as the equivalent part
-    assert out["i_sw"] / out["i_eq"] != pytest.approx(0.0)
+    # the switching part is the static one times the same gain 1 + c (1/(1 - m) - 1)
+    assert out["i_sw"] == pytest.approx(static_out["i_sw"] * (1.0 + valve_comp * m / (1.0 - m)), rel=1e-12)
+    assert out["i_sw"] != 0.0
 
 
 def test_static_valve_ignores_the_spool_estimate():
