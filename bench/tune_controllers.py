@@ -29,9 +29,10 @@ SCENARIOS = {"sine": (10.0, {"shape": "sine"}), "step": (5.0, {"shape": "step"})
 W3 = 7.6e-6
 # PID gains tuned at beta_e = 1.5e9 (the defaults in pid_law.py are the 15e9 tuning).
 PID_SOFT_OIL = {"Kp": 180.0, "Ki": 1800.0, "Kd": 0.0, "tau_d": 0.01}
-# SMC gains for beta_e = 1.5e9 (scenarios/*_beta_1p5e9.toml): the defaults (w3 = W3 / 2, lam 150)
-# are chosen for 7.5e9..30e9 and chatter against the softer, slower hydraulics.
-SMC_SOFT_OIL = {"w1": 50.0, "w2": 625.0, "w3": W3, "lam": 100.0, "beta_e": 1.5e9}
+# SMC gains for beta_e = 1.5e9 (scenarios/*_beta_1p5e9.toml): the defaults are chosen for
+# 7.5e9..30e9 and chatter against the softer, slower hydraulics (docs/controller.md section 7).
+SMC_SOFT_OIL = {"w1": 50.0, "w2": 625.0, "w3": W3, "lam": 100.0, "phi": 100.0, "tau_obs": 0.05,
+                "accel_model": "pressure", "t_blend": 0.0, "beta_e": 1.5e9}
 
 
 def smc_gains(wn, zeta, lam, K, phi, **extra):

@@ -24,8 +24,9 @@ from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
 
 SWITCHING = ("sign", "sat", "tanh")
-TAU_OBS_DEFAULT = 0.05  # s, see docs/controller.md section 7
+TAU_OBS_DEFAULT = 0.03  # s, see docs/controller.md section 7
 INTEGRATOR_INIT = ("surface", "zero")
+ACCEL_MODELS = ("reference", "pressure")
 VALVE_MODELS = ("static", "first_order", "first_order_end")
 
 # The controller's own model of the plant: the plant's parameters it needs, same names and nominal values.
@@ -38,22 +39,24 @@ MODEL_PARAMETERS = tuple(
 # Defaults chosen over the envelope of issue 10 (plant M 11..33 kg x beta_e 7.5e9..30e9, b1 x3),
 # not the nominal plant: bench/tune_controllers.py smc-envelope, docs/controller.md section 7.
 GAINS = (
-    VariableSpec("w1", "parameter", "", 70.0, "Weight of the angle error e1 in e_c (eq. 18)", "nonnegative"),
-    VariableSpec("w2", "parameter", "1/s", 1225.0, "Weight of the integral of e1 in e_c (eq. 18)", "nonnegative"),
-    VariableSpec("w3", "parameter", "1/Pa", 3.8e-6, "Weight of the integral of the load-pressure error e3 in e_c (eq. 18)", "positive"),
-    VariableSpec("lam", "parameter", "1/s", 150.0, "Sliding surface slope lambda: s = de_c/dt + lambda e_c", "positive"),
+    VariableSpec("w1", "parameter", "", 80.0, "Weight of the angle error e1 in e_c (eq. 18)", "nonnegative"),
+    VariableSpec("w2", "parameter", "1/s", 1600.0, "Weight of the integral of e1 in e_c (eq. 18)", "nonnegative"),
+    VariableSpec("w3", "parameter", "1/Pa", 2.0e-6, "Weight of the integral of the load-pressure error e3 in e_c (eq. 18)", "positive"),
+    VariableSpec("lam", "parameter", "1/s", 140.0, "Sliding surface slope lambda: s = de_c/dt + lambda e_c", "positive"),
     VariableSpec("K", "parameter", "1/s", 1e4, "Switching gain K (eq. 27b), in units of ds/dt", "nonnegative"),
-    VariableSpec("phi", "parameter", "", 100.0, "Boundary-layer width of the sat and tanh switching functions, in units of s", "positive"),
+    VariableSpec("phi", "parameter", "", 150.0, "Boundary-layer width of the sat and tanh switching functions, in units of s", "positive"),
     VariableSpec("switching", "parameter", "", "sat", "Switching function: sign (as printed), sat (boundary layer phi) or tanh", "choice", SWITCHING),
     VariableSpec("f_c", "parameter", "", 0.0, "Friction-compensation fraction f_c in [0, 1] of eq. (22)", "nonnegative"),
     VariableSpec("gamma", "parameter", "rad/s2", 0.0, "Bound gamma on the friction disturbance d = T_f/C1 (eq. 22)", "nonnegative"),
     VariableSpec("integrator_init", "parameter", "", "surface", "Start of the error integrals: surface (integral of e3 set so that s(0) = 0) or zero", "choice", INTEGRATOR_INIT),
+    VariableSpec("accel_model", "parameter", "", "reference", "Arm acceleration in the equivalent control's drift of ds/dt: pressure (the paper: from the measured load pressure) or reference (the reference's acceleration plus the gravity difference, so the measured pressure enters only through w3 e3: robust to a plant stiffer than the model)", "choice", ACCEL_MODELS),
     VariableSpec("valve_model", "parameter", "", "static", "Valve model in the law: static (paper: x_v = K_I I), first_order (spool lag tau_v compensated: mean spool over the period on target) or first_order_end (spool at the end of the period on target)", "choice", VALVE_MODELS),
     VariableSpec("valve_comp", "parameter", "", 1.0, "Fraction in [0, 1] of the first_order/first_order_end valve-lag compensation applied (0 = static)", "nonnegative"),
     VariableSpec("tau_v", "parameter", "s", 0.0025, "Controller model: servo valve time constant (spool estimate, one-period prediction, valve_model = first_order)", "positive"),
     VariableSpec("tau_obs", "parameter", "s", TAU_OBS_DEFAULT, "Time constant of the lumped-torque estimate tau_est from the one-period prediction residual of omega; 0 switches the estimate off (the paper's law)", "nonnegative"),
     VariableSpec("tau_est_max", "parameter", "N.m", 1000.0, "Bound on |tau_est| (the estimate is clipped to it; the reaching condition needs the true lumped torque within it)", "nonnegative"),
     VariableSpec("pressure_gain", "parameter", "", 1.0, "Weight in (0, 1] of the measured pressures against the controller's one-period prediction of them (1: the measurements; lower: a model-based pressure estimate that follows the measurements with that gain per sample)", "positive"),
+    VariableSpec("t_blend", "parameter", "s", 0.3, "Duration of the start-up blend: the law tracks the reference plus the initial error (angle and velocity) faded out by a quintic over t_blend, so the first move is smooth; 0 tracks the reference from the first sample", "nonnegative"),
     VariableSpec("predictor_substeps", "parameter", "", 4, "RK4 steps of the one-period prediction with the controller's model", "positive"),
 )
 
@@ -104,6 +107,7 @@ def make_law(params: dict, Tc: float):
     y_min = arm_model.retracted_length(params)
     geometry = arm_model.cylinder_geometry
     surface_start = params["integrator_init"] == "surface"
+    accel_from_pressure = params["accel_model"] == "pressure"
     K_I = params["K_I"]
     lag_decay = math.exp(-Tc / params["tau_v"])
     # The spool over one period, x(t) = x0 e^(-t/tau) + K_I I (1 - e^(-t/tau)), is on target either
@@ -161,7 +165,12 @@ def make_law(params: dict, Tc: float):
         e_c = w1 * e1 + w2 * int_e1 + w3 * int_e3
         s = e_c_dot + lam * e_c
         # Nominal drift of the arm acceleration and of the load-pressure rate (valve closed).
-        accel = (-C2 * cos(theta) + A1 * J * p1 - A2 * J * p2 + tau_est) / C1
+        if accel_from_pressure:
+            accel = (-C2 * cos(theta) + A1 * J * p1 - A2 * J * p2 + tau_est) / C1
+        else:
+            # The arm taken on its reference's acceleration, but for the gravity difference: the
+            # measured load pressure is fed back through w3 e3 only (docs/controller.md section 7).
+            accel = alpha_d + C2 * (cos(theta_d) - cos(theta)) / C1
         leak = Clm * (p1 - p2)
         p1_rate = beta / V1 * (-A1 * J * omega - leak)
         p2_rate = beta / V2 * (A2 * J * omega + leak)
@@ -216,6 +225,24 @@ def make_predictor(params: dict, Tc: float):
     return predict
 
 
+def startup_offset(t, t_blend, e0, e0_dot):
+    """The start-up blend added to the reference at time t (s): (value rad, rad/s, rad/s2, rad/s3).
+
+    delta(t) = (e0 + e0_dot t) q(t / t_blend), with the quintic q(u) = 1 - 10u^3 + 15u^4 - 6u^5
+    (q = 1, q' = q'' = 0 at u = 0; q = q' = q'' = 0 at u = 1): the reference plus delta starts at
+    the measured angle and velocity (initial errors e0 rad, e0_dot rad/s) and joins the reference
+    with its velocity and acceleration at t_blend (docs/controller.md section 7)."""
+    if t_blend <= 0.0 or t >= t_blend:
+        return 0.0, 0.0, 0.0, 0.0
+    u = t / t_blend
+    q = 1.0 - u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+    q1 = -30.0 * u * u * (1.0 - u) * (1.0 - u) / t_blend
+    q2 = -60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (t_blend * t_blend)
+    q3 = (-60.0 + 360.0 * u - 360.0 * u * u) / (t_blend * t_blend * t_blend)
+    a = e0 + e0_dot * t
+    return a * q, e0_dot * q + a * q1, 2.0 * e0_dot * q1 + a * q2, 3.0 * e0_dot * q2 + a * q3
+
+
 def spool_estimate_after(params: dict, Tc: float, x_spool_est: float, i_valve: float) -> float:
     """The controller's spool-position estimate (m) one period Tc (s) after applying i_valve (mA)."""
     decay = math.exp(-Tc / params["tau_v"])
@@ -259,7 +286,8 @@ class SlidingModeController:
         self._residual_to_torque = gain * C1 / Tc  # N.m per rad/s of omega residual
         self._tau_max = self.params["tau_est_max"]
         self._pressure_gain = self.params["pressure_gain"]
-        self.state = (0.0,) * 8
+        self._t_blend = self.params["t_blend"]
+        self.state = (0.0,) * 10
         self._last = (None, None)  # (arguments, result) of the last evaluation: compute then advance
 
     def _torque_estimate(self, omega):
@@ -278,10 +306,24 @@ class SlidingModeController:
         p1_pred, p2_pred = self.state[6], self.state[7]
         return theta, omega, p1_pred + gain * (p1 - p1_pred), p2_pred + gain * (p2 - p2_pred)
 
+    def _initial_errors(self, ref, meas):
+        """(e0 rad, e0_dot rad/s): the angle and velocity errors at the first sample (start-up blend)."""
+        if self.state[3] == 0.0:
+            return meas[0] - ref[0], meas[1] - ref[1]
+        return self.state[8], self.state[9]
+
+    def _shaped(self, ref, meas):
+        """The reference the law tracks: the user's plus the start-up blend (startup_offset)."""
+        if self._t_blend <= 0.0:
+            return ref
+        offset = startup_offset(self.state[3] * self.Tc, self._t_blend, *self._initial_errors(ref, meas))
+        return tuple(r + d for r, d in zip(ref, offset))
+
     def _evaluate(self, ref, meas):
         key = (ref, meas, self.state)
         if self._last[0] != key:
             int_e1, int_e3, x_spool_est, samples = self.state[:4]
+            ref = self._shaped(ref, meas)
             tau_est = self._torque_estimate(meas[1])
             estimated = self._estimated(meas)
             self._last = key, (estimated, self.law(ref, estimated, (int_e1, int_e3), x_spool_est, samples == 0.0, tau_est))
@@ -299,5 +341,5 @@ class SlidingModeController:
         predicted = self.predict(estimated, x_spool_est, i_applied, tau_est)
         self.state = (int_e1 + outputs["e1"] * Tc, int_e3 + outputs["e3"] * Tc,
                       spool_estimate_after(self.params, Tc, x_spool_est, i_applied), self.state[3] + 1.0,
-                      tau_est, predicted[1], predicted[2], predicted[3])
+                      tau_est, predicted[1], predicted[2], predicted[3]) + self._initial_errors(ref, meas)
         return predicted[:4]

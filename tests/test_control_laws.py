@@ -18,9 +18,11 @@ def smc(**overrides):
 
 
 def _equivalent_only(Tc, **controller):
-    """The paper's law alone: same-instant timing, no torque estimate."""
+    """The paper's law alone: same-instant timing, no torque estimate, its acceleration model (the
+    measured load pressure), no start-up blend."""
     return simulate_monolithic(0.02, Tc, law="smc", plant={"tau_v": 1e-5, "b1": 0.0, "b2": 0.0},
-                               controller=smc(K=0.0, valve_model="static", integrator_init="surface", tau_obs=0.0, **controller),
+                               controller=smc(K=0.0, valve_model="static", integrator_init="surface", tau_obs=0.0,
+                                              accel_model="pressure", t_blend=0.0, **controller),
                                trajectory={"shape": "sine"}, timing="same_instant")
 
 
@@ -49,12 +51,12 @@ def test_switching_function_values():
         ref = (20.0 * DEG, 0.0, 0.0, 0.0)
         ratios = []
         for target in (50.0, 300.0):
-            ctrl.state = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+            ctrl.state = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             _, out0 = ctrl.compute(ref, (20.0 * DEG, 0.0, 150e5, 150e5))
             # Shift s by the int_e1 term: s = ... + lam w2 int_e1 (s > 0 side, one flow direction).
             p = ctrl.params
             int_e1 = (target - out0["s"]) / (p["lam"] * p["w2"])
-            ctrl.state = (int_e1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+            ctrl.state = (int_e1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             _, out = ctrl.compute(ref, (20.0 * DEG, 0.0, 150e5, 150e5))
             assert out["s"] == pytest.approx(target)
             ratios.append(out["i_sw"])
@@ -266,13 +268,40 @@ def test_smc_state_roundtrip_and_compute_changes_nothing():
 
 
 @pytest.mark.parametrize("name, value", [("tau_obs", -0.01), ("tau_est_max", -1.0), ("pressure_gain", 1.5),
-                                         ("pressure_gain", 0.0), ("predictor_substeps", 0), ("predictor_substeps", 2.5)])
+                                         ("pressure_gain", 0.0), ("predictor_substeps", 0), ("predictor_substeps", 2.5),
+                                         ("t_blend", -0.1), ("t_blend", math.inf), ("accel_model", "measured")])
 def test_smc_rejects_bad_new_parameters(name, value):
     from slave_support.specs import ParameterError
 
     with pytest.raises(ParameterError) as info:
         sliding_mode_law.SlidingModeController(smc(**{name: value}), 0.005)
     assert info.value.name == name and info.value.value == value
+
+
+def test_startup_offset_starts_at_the_initial_errors_and_joins_the_reference():
+    """delta(0) = e0, delta'(0) = e0_dot; delta and its first two derivatives vanish at t_blend;
+    the derivatives are those of the value (central differences)."""
+    e0, e0_dot, t_blend = -0.2, 0.3, 0.3
+    assert sliding_mode_law.startup_offset(0.0, t_blend, e0, e0_dot)[:3] == pytest.approx((e0, e0_dot, 0.0), abs=1e-12)
+    assert sliding_mode_law.startup_offset(t_blend * (1 - 1e-9), t_blend, e0, e0_dot)[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+    assert sliding_mode_law.startup_offset(t_blend, t_blend, e0, e0_dot) == (0.0, 0.0, 0.0, 0.0)
+    assert sliding_mode_law.startup_offset(0.1, 0.0, e0, e0_dot) == (0.0, 0.0, 0.0, 0.0)
+    h = 1e-6
+    for t in (0.05, 0.15, 0.25):
+        value = [sliding_mode_law.startup_offset(t + d, t_blend, e0, e0_dot) for d in (-h, 0.0, h)]
+        for order in range(3):
+            assert (value[2][order] - value[0][order]) / (2 * h) == pytest.approx(value[1][order + 1], rel=1e-5, abs=1e-6)
+
+
+def test_startup_blend_is_against_the_users_reference():
+    """The blend changes only the law's start: the plant ends on the user's reference (the error
+    is measured against it), and with t_blend = 0 the law sees the reference from the first sample."""
+    for t_blend in (0.0, 0.3):
+        r = simulate_monolithic(1.0, 0.005, law="smc", controller={"t_blend": t_blend}, trajectory={"shape": "step"})
+        assert np.max(np.abs(r["theta"] - r["theta_ref"])[r["time"] > 0.5]) < 0.01 * DEG
+    blended = simulate_monolithic(0.1, 0.005, law="smc", controller={"t_blend": 0.3}, trajectory={"shape": "step"})
+    assert abs(blended["e1"][2]) < 0.1 * DEG  # the law's own error is small at the start...
+    assert abs(blended["theta"][2] - blended["theta_ref"][2]) > 10 * DEG  # ...the user's is 15 deg
 
 
 def test_pid_prediction_extrapolates_the_angle():
