@@ -38,7 +38,7 @@ def _error_after(result, t_from):
 
 @pytest.mark.parametrize("scenario", ["sine", "step"])
 def test_smc_nominal_error_after_half_a_second(runs, scenario):
-    """Measured: sine 0.0022 deg, step 0.0099 deg (settling 0.34 s and 0.465 s)."""
+    """Measured: sine 0.0013 deg, step 0.0014 deg (settling 0.38 s and 0.40 s)."""
     _, m = runs[scenario, "smc"]
     assert m["max_abs_error_after_settle_deg"] <= NOMINAL_BOUND_DEG
     assert m["settling_time_s"] is not None and m["settling_time_s"] < 0.5
@@ -53,7 +53,7 @@ def test_smc_nominal_jacobi_is_gauss_seidel(runs, fmu_dir, scenarios_dir, scenar
 
 
 def test_smc_sine_error_after_two_seconds(runs):
-    """Measured 0.0022 deg."""
+    """Measured 0.0013 deg."""
     assert _error_after(runs["sine", "smc"][0], 2.0) <= SINE_LATE_BOUND_DEG
 
 
@@ -70,13 +70,16 @@ def _min_pressure(result, t_from):
 @pytest.mark.parametrize("scenario", ["sine", "step"])
 def test_no_cavitation_after_the_initial_transient(runs, scenario):
     """From 0.5 s on both chambers stay above 0 Pa gauge (the floor is -1e5 Pa); measured minimum
-    28 bar (sine) and 27 bar (step)."""
+    28 bar (sine) and 76 bar (step)."""
     assert _min_pressure(runs[scenario, "smc"][0], 0.5) > 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="p1 sits at the cavitation floor from 0.07 to 0.11 s while the envelope gains remove the initial 7.5 deg error (docs/controller.md section 8)")
-def test_no_cavitation_on_the_nominal_sine(runs):
-    assert _min_pressure(runs["sine", "smc"][0], 0.0) > 0.0
+@pytest.mark.parametrize("scenario", ["sine", "step"])
+def test_no_cavitation_from_the_paper_initial_state(runs, scenario):
+    """Was a strict xfail (p1 at the floor from 0.07 to 0.11 s on the sine): with the start-up
+    blend (t_blend = 0.3 s) the lowest chamber pressure over the whole run is 26.8 bar (sine) and
+    18.0 bar (step); without it (t_blend = 0) both reach the -1 bar floor, as the PID does."""
+    assert _min_pressure(runs[scenario, "smc"][0], 0.0) > 10e5
 
 
 def _tv_per_s(result, t_from):
@@ -100,27 +103,33 @@ def test_sine_current_smooth_after_settle(runs):
     assert _tv_per_s(result, 0.5) <= 2.0 * _reference_tv(0.5)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 3.3x (18.96 vs 5.77 mA/s; 2.4x with the paper's gains): removing the initial 7.5 deg error in the first 0.34 s costs current variation (docs/controller.md)")
 def test_sine_current_smooth_including_initial_transient(runs):
+    """Was a strict xfail (3.3x, 2.4x with the paper's gains): with the start-up blend the TV over
+    the whole run is 10.88 against the reference's 5.77 mA/s, 1.9x."""
     result, _ = runs["sine", "smc"]
     assert _tv_per_s(result, 0.0) <= 2.0 * _reference_tv(1e-9)
 
 
 def test_smc_current_variation_within_twice_the_pid(runs):
     """Issue 10: on the nominal sine the SMC's current TV is at most 2x the PID's (measured
-    18.96 against 26.91 mA/s: 0.70x)."""
+    10.88 against 26.91 mA/s: 0.40x)."""
     assert runs["sine", "smc"][1]["current_total_variation_per_s"] <= 2.0 * runs["sine", "pid"][1]["current_total_variation_per_s"]
 
 
-# Where the SMC loses a tracking metric of `hydroarm compare` (docs/controller.md section 9): the
-# squared and time-weighted errors are dominated by the first 0.3 s, where the PID's proportional
-# kick (up to 199 mA on the step) closes the initial error faster than the SMC's surface dynamics.
+# Where the SMC loses a tracking metric of `hydroarm compare` (docs/controller.md section 8): the
+# integral, squared and time-weighted errors are dominated by the first 0.3 s, where the SMC
+# follows its start-up blend (a quintic from the paper's initial state, chosen so that no chamber
+# cavitates) while the PID's proportional kick (up to 199 mA on the step, cavitating) closes the
+# initial error faster. With t_blend = 0 the SMC wins these too (IAE sine 0.43, step 0.85 deg.s;
+# settling 0.31 s) but p1 reaches the cavitation floor on both scenarios, as the PID's does.
 TRACKING_LOSSES = {
-    ("rms_error_deg", "sine"): "SMC 0.509 deg vs PID 0.446: the initial 7.5 deg error is removed more slowly",
-    ("rms_error_deg", "step"): "SMC 1.486 deg vs PID 1.453: the PID's 199 mA kick closes the 15 deg gap faster",
-    ("ise_deg2_s", "sine"): "SMC 2.45 vs PID 1.85 deg2.s: as the RMS",
-    ("ise_deg2_s", "step"): "SMC 10.49 vs PID 10.00 deg2.s: as the RMS",
-    ("itae_deg_s2", "step"): "SMC 0.0971 vs PID 0.0964 deg.s2",
+    ("iae_deg_s", "sine"): "SMC 1.277 vs PID 1.068 deg.s: the start-up blend removes the initial 7.5 deg over 0.3 s",
+    ("iae_deg_s", "step"): "SMC 2.248 vs PID 1.216 deg.s: the blend removes the 15 deg over 0.3 s, the PID's kick faster",
+    ("rms_error_deg", "sine"): "SMC 0.910 deg vs PID 0.446: as the IAE",
+    ("rms_error_deg", "step"): "SMC 2.325 deg vs PID 1.453: as the IAE",
+    ("ise_deg2_s", "sine"): "SMC 8.15 vs PID 1.85 deg2.s: as the IAE",
+    ("ise_deg2_s", "step"): "SMC 26.49 vs PID 10.00 deg2.s: as the IAE",
+    ("itae_deg_s2", "step"): "SMC 0.193 vs PID 0.096 deg.s2: as the IAE",
 }
 
 
@@ -136,34 +145,27 @@ def _tracking_cases():
 
 @pytest.mark.parametrize("metric, scenario", _tracking_cases())
 def test_smc_beats_pid_on_tracking(runs, metric, scenario):
-    """Was an xfail(strict) for the step's IAE (PID 1.13 < SMC 1.54 deg.s with the paper's gains);
-    now SMC 1.190 < PID 1.216 deg.s."""
+    """Measured (SMC vs PID): max error after 0.5 s 0.0013 vs 0.120 deg (sine), 0.0014 vs 0.0166
+    (step); overshoot 0.0013 vs 1.92 deg (sine), 0 vs 7.15 (step); the sine's ITAE 0.127 vs 3.02."""
     assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
 
 
 @pytest.mark.parametrize("scenario", [
-    "sine", pytest.param("step", marks=pytest.mark.xfail(strict=True, reason="SMC 0.465 s vs PID 0.37 s into +-0.02 deg"))])
+    "sine", pytest.param("step", marks=pytest.mark.xfail(strict=True, reason="SMC 0.40 s vs PID 0.37 s into +-0.02 deg: the start-up blend lasts 0.3 s"))])
 def test_smc_settles_before_pid(runs, scenario):
     smc, pid = runs[scenario, "smc"][1]["settling_time_s"], runs[scenario, "pid"][1]["settling_time_s"]
     assert smc is not None and (pid is None or smc < pid)
 
 
 # --- the envelope of issue 10: plant M x beta_e (3 x 3) and b1 x3, controllers nominal ----------
-# Measured max error after 0.5 s (deg), SMC / PID: docs/controller.md section 9. Where the SMC
-# misses the issue's bound or loses to the PID the case is an xfail(strict) with the number.
+# Measured max error after 0.5 s (deg), SMC / PID: docs/controller.md section 9. Every point
+# holds: SMC at most 0.0034 deg (M 11 kg / 30e9 sine), better than the PID everywhere. Until the
+# acceleration model and the start-up blend (section 7) seven cases were strict xfails, among
+# them the M 11 kg / 30e9 corner at 0.56 deg (sine) and 0.081 deg (step).
 
 GRID = {f"M{M:g}-beta{beta:.2g}": {"M": M, "beta_e": beta} for M in (11.0, 22.0, 33.0) for beta in (7.5e9, 15e9, 30e9)}
 GRID["b1x3"] = {"b1": 6.0}
-MISSES = {
-    ("M11-beta3e+10", "sine"): "0.56 deg (PID 0.13): the hydraulic mode (541 rad/s) is at 0.86 of the 5 ms Nyquist frequency; 0.020 deg at Tc = 2.5 ms",
-    ("M11-beta3e+10", "step"): "0.081 deg (PID 0.0087): the same hydraulic mode near the Nyquist frequency",
-    ("M11-beta1.5e+10", "step"): "0.024 deg (PID 0.0087): with the light payload the step's transient is not over at 0.5 s",
-    ("M22-beta3e+10", "step"): "0.0108 deg, within the bound, but the PID has 0.0102",
-    ("M33-beta7.5e+09", "step"): "0.030 deg (PID 0.36): the soft oil and heavy payload slow the step's transient",
-    ("M33-beta1.5e+10", "step"): "0.021 deg (PID 0.13): the heavy payload's step transient ends just after 0.5 s",
-    ("M33-beta3e+10", "step"): "0.021 deg (PID 0.074): the heavy payload's step transient ends just after 0.5 s",
-}
-FAST_POINTS = ("M11-beta7.5e+09", "M33-beta3e+10", "M33-beta7.5e+09", "b1x3")  # corners, run by default
+FAST_POINTS = ("M11-beta3e+10", "M33-beta3e+10", "M33-beta7.5e+09", "b1x3")  # corners, run by default
 
 
 def _grid_cases(fast):
@@ -172,9 +174,7 @@ def _grid_cases(fast):
         if (name in FAST_POINTS) != fast:
             continue
         for scenario in ("sine", "step"):
-            reason = MISSES.get((name, scenario))
-            marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
-            cases.append(pytest.param(plant, scenario, id=f"{name}-{scenario}", marks=marks))
+            cases.append(pytest.param(plant, scenario, id=f"{name}-{scenario}"))
     return cases
 
 
@@ -197,6 +197,6 @@ def test_envelope(fmu_dir, scenarios_dir, plant, scenario):
 
 def test_torque_step_recovered_within_half_a_second(fmu_dir, scenarios_dir):
     """scenarios/sine_disturbance.toml (200 N.m at 5 s): back within 0.02 deg from 5.5 s on
-    (measured 0.0023 deg; peak 0.023 deg just after the step); the paper's law stayed at 0.187 deg."""
+    (measured 0.0013 deg; peak 0.0071 deg just after the step); the paper's law stayed at 0.187 deg."""
     result, _ = _run(fmu_dir, scenarios_dir, "sine_disturbance", "smc")
     assert _error_after(result, 5.5) <= PAPER_BOUND_DEG
