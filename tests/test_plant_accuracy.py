@@ -15,11 +15,12 @@ TC = 0.005
 ATOL = np.array([1e-12, 1e-11, 1e-3, 1e-3, 1e-15])
 
 
-# The loop this test integrates: the SMC with the gains and timing it had before issue 10, under
-# which the paper's sine has no cavitation. The shipped defaults drop p1 to the cavitation floor
-# at 0.07 s (docs/controller.md), and the non-smooth floor, amplified by the loop, lets the
-# default solver differ from scipy by 2.4e-5 rad: that measures the event, not the integrator.
-LOOP_WITHOUT_CAVITATION = {"w1": 50.0, "w2": 625.0, "w3": 7.6e-6, "lam": 200.0, "tau_obs": 0.0}
+# The loop this test integrates: the SMC with the gains, the acceleration model and the timing it
+# had before issue 10, under which the paper's sine has no cavitation (a loop that reaches the
+# cavitation floor lets the default solver differ from scipy by 2.4e-5 rad: that measures the
+# non-smooth event, not the integrator). Pinned so that the bounds below keep their meaning.
+LOOP_WITHOUT_CAVITATION = {"w1": 50.0, "w2": 625.0, "w3": 7.6e-6, "lam": 200.0, "phi": 100.0, "tau_obs": 0.0,
+                           "accel_model": "pressure", "t_blend": 0.0}
 
 
 def closed_loop(advance, state0, stop_time):
