@@ -8,6 +8,7 @@ Regenerates the numbers of docs/controller.md (same equations and timing as the 
     python -m bench.tune_controllers robustness     # SMC with plant/controller mismatch
     python -m bench.tune_controllers reference-tv   # TV/s of the current the reference itself needs
     python -m bench.tune_controllers smc-envelope   # the SMC gain search over the envelope (section 7)
+    python -m bench.tune_controllers poles          # discrete closed-loop eigenvalues at a hold, over the envelope
     python -m bench.tune_controllers smc-search [beta_e]   # the old nominal SMC grid search
     python -m bench.tune_controllers pid-search [beta_e]   # the PID grid search (predictive timing)
 """
@@ -20,7 +21,9 @@ import numpy as np
 
 from orchestrator.core.monolithic import simulate_monolithic
 from plant_fmu import arm_model
-from controller_fmu import trajectory_shapes
+from plant_fmu.ode_solvers import rk4
+from controller_fmu import sliding_mode_law, trajectory_shapes
+from controller_fmu.controller_interface import SampledController
 
 DEG = math.pi / 180.0
 TOL = 0.02 * DEG  # the paper's error band, rad
@@ -228,22 +231,102 @@ def _envelope_job(c):
 
 
 def smc_envelope_search():
-    """Rank SMC gains by the worst max error after 0.5 s over GRID (both scenarios); print the
-    M 11 kg / beta_e 30e9 corner on its own (it is beyond what 5 ms sampling controls, section 7)."""
-    grid = [dict(w1=2 * wn, w2=wn * wn, w3=W3 * w3_factor, lam=lam, phi=phi, K=1e4, tau_obs=tau_obs)
-            for wn, w3_factor, lam, phi, tau_obs in itertools.product((25, 30, 35, 40), (0.5, 1.0), (150, 200, 250), (50, 67, 100), (0.03, 0.05, 0.1))]
+    """Rank SMC gains by the worst max error after 0.5 s over GRID (both scenarios, the M 11 kg /
+    beta_e 30e9 corner included), with the acceleration model and the start-up blend of section 7."""
+    grid = [dict(w1=2 * wn, w2=wn * wn, w3=W3 * w3_factor, lam=lam, phi=phi, K=1e4, tau_obs=tau_obs, t_blend=0.25,
+                 accel_model="reference")
+            for wn, w3_factor, lam, phi, tau_obs in itertools.product((35, 40, 45), (0.25, 0.3, 0.35, 0.5), (125, 150), (100, 150), (0.03, 0.05))]
     with Pool(2) as pool:
         rows = pool.map(_envelope_job, grid, chunksize=4)
     corner = GRID.index({"M": 11.0, "beta_e": 30e9})
 
     def worst(errors):
-        return max(max(e) for i, e in enumerate(errors) if i != corner)
+        return max(max(e) for e in errors)
 
     rows.sort(key=lambda r: worst(r[1]))
     for c, errors, recovery, tv in rows[:20]:
         print({k: c[k] for k in ("w1", "w2", "w3", "lam", "phi", "tau_obs")},
               "worst %.4f | corner %.4f/%.4f | nominal %.4f/%.4f | recovery %.4f | TV %.1f" % (
                   worst(errors), errors[corner][0], errors[corner][1], errors[4][0], errors[4][1], recovery, tv))
+
+
+def closed_loop_map(plant=None, controller=None, Tc=0.005, substeps=20):
+    """F(z, ref) -> z one period later for the SMC loop: z = plant state + the controller's state
+    (SampledController.state); the plant by RK4 with `substeps` steps (a fixed map, unlike the
+    adaptive DOPRI5), the reference held at ref."""
+    plant_params = arm_model.default_parameters()
+    plant_params.update(plant or {})
+    law_params = sliding_mode_law.default_parameters()
+    law_params.update(controller or {})
+    derivatives = arm_model.make_derivatives(plant_params)
+    ctrl = SampledController(sliding_mode_law.SlidingModeController(law_params, Tc), 200.0, "measured", "predictive")
+
+    def clamp(state):
+        return arm_model.clamp_to_floor(plant_params, state)
+
+    def step(z, ref):
+        x = tuple(z[:5])
+        ctrl.state = tuple(z[5:])
+        i, _ = ctrl.command(ref, *x[:4])
+        ctrl.advance(ref, *x[:4])
+        x = rk4(derivatives, x, Tc, substeps, post_step=clamp, args=(i, 0.0))
+        return np.array(tuple(x) + tuple(ctrl.state))
+
+    z0 = np.array(tuple(arm_model.initial_state(plant_params)) + tuple(ctrl.state))
+    return step, z0
+
+
+def hold_poles(plant=None, controller=None, theta_deg=30.0, periods=1000, newton=8):
+    """Eigenvalues of the linearised one-period map of the SMC loop at the hold theta_deg (the
+    step's end): run from the paper's initial state for `periods` periods, refine the fixed point
+    by Newton (least squares: the loop has neutral directions, eigenvalue 1), then central
+    differences. Returns (eigenvalues other than 1, largest modulus first; the peak-to-peak angle
+    in rad over the last 50 periods of the run: above ~1e-7 rad the loop is in a limit cycle and
+    there is no hold to linearise about)."""
+    step, z = closed_loop_map(plant, controller)
+    ref = (theta_deg * DEG, 0.0, 0.0, 0.0)
+    good = np.isfinite(z)
+    z = np.where(good, z, 0.0)
+    thetas = []
+    for _ in range(periods):
+        z = step(z, ref)
+        thetas.append(z[0])
+    wobble = float(np.ptp(thetas[-50:]))
+    scale = np.maximum(np.abs(z), 1e-6)
+
+    def jacobian(z):
+        f0, columns = step(z, ref), []
+        for j in range(len(z)):
+            dz = np.zeros(len(z))
+            dz[j] = 1e-6 * scale[j]
+            columns.append((step(z + dz, ref) - step(z - dz, ref)) / (2e-6 * scale[j]))
+        return f0, np.array(columns).T
+
+    for _ in range(newton):
+        f0, jac = jacobian(z)
+        residual = f0 - z
+        if np.max(np.abs(residual) / scale) < 1e-9:
+            break
+        z = z + np.linalg.lstsq((jac - np.eye(len(z))) / scale, -residual, rcond=1e-10)[0] / scale
+    f0, jac = jacobian(z)
+    eigenvalues = sorted(np.linalg.eigvals(jac), key=lambda e: -abs(e))
+    return [e for e in eigenvalues if abs(e - 1.0) > 1e-4], wobble
+
+
+def poles_table(controller=None):
+    """At the 30 deg hold: the largest eigenvalue modulus, and the largest of the fast modes (angle
+    above pi/2 per period: the hydraulic mode, near the Nyquist frequency). A loop that does not
+    settle to a hold (a limit cycle) is reported as such."""
+    print("| plant | largest abs(z) | fastest mode z | its abs(z) |")
+    print("|---|---|---|---|")
+    for plant in GRID[:9]:
+        eigenvalues, wobble = hold_poles(plant, controller)
+        name = "M %g, beta_e %.3g" % (plant["M"], plant["beta_e"])
+        if wobble > 1e-7:
+            print("| %s | limit cycle (%.2g deg peak to peak at the hold) | | |" % (name, wobble / DEG))
+            continue
+        fast = max((e for e in eigenvalues if abs(np.angle(e)) > math.pi / 2), key=abs, default=complex("nan"))
+        print("| %s | %.3f | %.3f%+.3fj | %.3f |" % (name, abs(eigenvalues[0]), fast.real, abs(fast.imag), abs(fast)))
 
 
 ROBUSTNESS = {
@@ -279,6 +362,10 @@ if __name__ == "__main__":
                     print(law, timing, shape, fmt(metrics(run(shape, law=law, timing=timing))))
     elif cmd == "smc-envelope":
         smc_envelope_search()
+    elif cmd == "poles":
+        poles_table()
+        print("with accel_model = pressure (the paper's acceleration in the equivalent control):")
+        poles_table({"accel_model": "pressure"})
     elif cmd == "robustness":
         robustness()
     elif cmd == "reference-tv":

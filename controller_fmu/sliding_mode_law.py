@@ -267,7 +267,7 @@ class SlidingModeController:
     PARAMETERS = MODEL_PARAMETERS + GAINS
     OUTPUTS = (
         VariableSpec("s", "output", "", 0.0, "Sliding function s = de_c/dt + lambda e_c"),
-        VariableSpec("e1", "output", "rad", 0.0, "Angle error theta - theta_ref", display_unit="deg"),
+        VariableSpec("e1", "output", "rad", 0.0, "Angle error the law tracks: theta - theta_ref, less the start-up blend over the first t_blend", display_unit="deg"),
         VariableSpec("e3", "output", "Pa", 0.0, "Load-pressure error p_load - p_load_ref"),
         VariableSpec("i_eq", "output", "mA", 0.0, "Equivalent control I_eq (before saturation)"),
         VariableSpec("i_sw", "output", "mA", 0.0, "Switching control I_sw (before saturation)"),

@@ -100,8 +100,9 @@ def test_explicit_mapping_serves_other_names(fmu_dir, scenarios_dir):
     """Cross-wire theta_ref from the plant angle: the map must be used, so the error stays 0."""
     sc = load_scenario(scenarios_dir / "sine.toml")
     sc.connections = [("plant.theta", "controller.theta_ref")]
-    # same_instant: e1 is then the error of the sample itself (predictive reports the predicted one)
-    run = simulate(sc, stop_time=0.1, fmu_dir=fmu_dir, overrides={"controller": {"timing": "same_instant"}})
+    # same_instant: e1 is then the error of the sample itself (predictive reports the predicted one);
+    # t_blend = 0: e1 is against the reference itself, not the reference plus the start-up blend
+    run = simulate(sc, stop_time=0.1, fmu_dir=fmu_dir, overrides={"controller": {"timing": "same_instant", "t_blend": 0.0}})
     assert np.all(run.result["controller.e1"] == 0.0)
 
 
