@@ -176,8 +176,11 @@ def smc_search(beta):
 
 
 def pid_search(beta):
+    # The soft oil (1.5e9) has a hydraulic mode 3x slower: a lower range of Kp, and Kd up to 5.
+    kps, ratios, kds = ((300, 450, 600, 700), (4, 8, 12, 16, 24), (0, 2)) if beta > 5e9 else \
+        ((60, 90, 120, 180, 240, 300), (2, 4, 6, 10), (0, 2, 5))
     grid = [dict(Kp=kp, Ki=kp * ri, Kd=kd, tau_d=0.01)
-            for kp, ri, kd in itertools.product((300, 450, 600, 700), (4, 8, 12, 16, 24), (0, 2))]
+            for kp, ri, kd in itertools.product(kps, ratios, kds)]
     rows = search("pid", grid, {"beta_e": beta})
     # Feasible: no saturation, no chattering (TV < 100 mA/s), settles on the step (stable).
     rows = [r for r in rows if all(m["max_i"] < 199.0 and m["tv_per_s"] < 100 for m in r[1]) and math.isfinite(r[1][1]["settle"])]
