@@ -15,7 +15,12 @@ Added to the paper's law (docs/controller.md, sections 1 and 7):
 - a lumped-torque estimate tau_est (N.m, acting on the arm like the plant's tau_ext) from the
   residual of that prediction of omega, low-passed with time constant tau_obs; it enters the
   desired load pressure (22) and the model, so that a constant model error (payload, friction,
-  an external torque) leaves no steady angle error.
+  an external torque) leaves no steady angle error;
+- accel_model = reference: the arm acceleration in the drift of ds/dt taken from the reference
+  (and the gravity difference) rather than the measured load pressure, which keeps the sampled
+  pressure loop stable for a plant up to twice as stiff as the model (section 7);
+- a start-up blend (t_blend): the law tracks the reference plus the initial error faded out by a
+  quintic, so that the paper's initial state is left without cavitation (section 7).
 """
 import math
 
@@ -256,7 +261,9 @@ class SlidingModeController:
     advance(ref, meas, i_applied, i_requested) commits one sample (error integrals, spool and torque
     estimates) and returns the predicted measurements one period later. state is a tuple of
     floats (int_e1 rad.s, int_e3 Pa.s, spool estimate m, samples taken, tau_est N.m: the torque
-    estimate in force before this sample, omega_pred rad/s: the prediction of this sample's omega).
+    estimate in force before this sample, omega_pred rad/s, p1_pred and p2_pred Pa: the prediction
+    of this sample's measurements, e0 rad and e0_dot rad/s: the errors at the first sample, which
+    the start-up blend fades out over t_blend).
 
     The torque estimate: with the residual r = omega - omega_pred of the one-period prediction,
     tau_est += g C1 r / Tc with g = 1 - exp(-Tc / tau_obs): a constant torque error dtau
