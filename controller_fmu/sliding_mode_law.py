@@ -20,10 +20,12 @@ Added to the paper's law (docs/controller.md, sections 1 and 7):
   (and the gravity difference) rather than the measured load pressure, which keeps the sampled
   pressure loop stable for a plant up to twice as stiff as the model (section 7);
 - a start-up blend (t_blend): the law tracks the reference plus the initial error faded out by a
-  quintic, so that the paper's initial state is left without cavitation (section 7).
+  quintic, so that the paper's initial state is left without cavitation (section 7); it restarts
+  where the reference's angle jumps (a step).
 """
 import math
 
+from controller_fmu.controller_interface import extrapolate_reference
 from plant_fmu import arm_model
 from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
@@ -61,10 +63,15 @@ GAINS = (
     VariableSpec("tau_obs", "parameter", "s", TAU_OBS_DEFAULT, "Time constant of the lumped-torque estimate tau_est from the one-period prediction residual of omega; 0 switches the estimate off (the paper's law)", "nonnegative"),
     VariableSpec("tau_est_max", "parameter", "N.m", 1000.0, "Bound on |tau_est| (the estimate is clipped to it; the reaching condition needs the true lumped torque within it)", "nonnegative"),
     VariableSpec("pressure_gain", "parameter", "", 1.0, "Weight in (0, 1] of the measured pressures against the controller's one-period prediction of them (1: the measurements; lower: a model-based pressure estimate that follows the measurements with that gain per sample)", "positive"),
-    VariableSpec("t_blend", "parameter", "s", 0.3, "Duration of the start-up blend: the law tracks the reference plus the initial error (angle and velocity) faded out by a quintic over t_blend, so the first move is smooth; 0 tracks the reference from the first sample", "nonnegative"),
+    VariableSpec("t_blend", "parameter", "s", 0.3, "Duration of the start-up blend: from the first sample, and from any jump of the reference's angle (a step), the law tracks the reference plus the error of that sample (angle and, on the first sample, velocity) faded out by a quintic over t_blend, so the move is smooth; 0 tracks the reference as it is", "nonnegative"),
     VariableSpec("predictor_substeps", "parameter", "", 4, "RK4 steps of the one-period prediction with the controller's model", "positive"),
 )
 
+# A reference that leaves its own one-period Taylor extrapolation by more than this has jumped
+# (a step; a ramp's corner too, where the restart only fades the small angle error): the
+# start-up blend restarts there. A smooth reference stays far
+# below it (1e-10 rad for the paper's sine, ~1e-9 rad for a quintic 15 deg move in 1 s).
+REFERENCE_JUMP = 1e-6  # rad
 # Keeps the orifice square roots real when a measured pressure leaves [Pr, Ps].
 _MIN_ORIFICE_DP = 1e3  # Pa
 
@@ -262,8 +269,10 @@ class SlidingModeController:
     estimates) and returns the predicted measurements one period later. state is a tuple of
     floats (int_e1 rad.s, int_e3 Pa.s, spool estimate m, samples taken, tau_est N.m: the torque
     estimate in force before this sample, omega_pred rad/s, p1_pred and p2_pred Pa: the prediction
-    of this sample's measurements, e0 rad and e0_dot rad/s: the errors at the first sample, which
-    the start-up blend fades out over t_blend).
+    of this sample's measurements, e0 rad and e0_dot rad/s: the errors at the start of the blend,
+    which it fades out over t_blend, t0 s: that start (the first sample or the last jump of the
+    reference), theta_ref_next rad: the reference's extrapolation to the next sample, to detect a
+    jump).
 
     The torque estimate: with the residual r = omega - omega_pred of the one-period prediction,
     tau_est += g C1 r / Tc with g = 1 - exp(-Tc / tau_obs): a constant torque error dtau
@@ -294,7 +303,7 @@ class SlidingModeController:
         self._tau_max = self.params["tau_est_max"]
         self._pressure_gain = self.params["pressure_gain"]
         self._t_blend = self.params["t_blend"]
-        self.state = (0.0,) * 10
+        self.state = (0.0,) * 12
         self._last = (None, None)  # (arguments, result) of the last evaluation: compute then advance
 
     def _torque_estimate(self, omega):
@@ -313,17 +322,24 @@ class SlidingModeController:
         p1_pred, p2_pred = self.state[6], self.state[7]
         return theta, omega, p1_pred + gain * (p1 - p1_pred), p2_pred + gain * (p2 - p2_pred)
 
-    def _initial_errors(self, ref, meas):
-        """(e0 rad, e0_dot rad/s): the angle and velocity errors at the first sample (start-up blend)."""
-        if self.state[3] == 0.0:
-            return meas[0] - ref[0], meas[1] - ref[1]
-        return self.state[8], self.state[9]
+    def _blend_start(self, ref, meas):
+        """(e0 rad, e0_dot rad/s, t0 s): the blend in force at this sample. It starts on the first
+        sample with both errors, and restarts where the reference jumps (REFERENCE_JUMP) with the
+        angle error only: a jump of the reference's velocity (a ramp's corner) is followed as it
+        is, since blending it would carry the old velocity past the corner (docs/controller.md)."""
+        samples = self.state[3]
+        if samples == 0.0:
+            return meas[0] - ref[0], meas[1] - ref[1], 0.0
+        if abs(ref[0] - self.state[11]) > REFERENCE_JUMP:
+            return meas[0] - ref[0], 0.0, samples * self.Tc
+        return self.state[8], self.state[9], self.state[10]
 
     def _shaped(self, ref, meas):
         """The reference the law tracks: the user's plus the start-up blend (startup_offset)."""
         if self._t_blend <= 0.0:
             return ref
-        offset = startup_offset(self.state[3] * self.Tc, self._t_blend, *self._initial_errors(ref, meas))
+        e0, e0_dot, t0 = self._blend_start(ref, meas)
+        offset = startup_offset(self.state[3] * self.Tc - t0, self._t_blend, e0, e0_dot)
         return tuple(r + d for r, d in zip(ref, offset))
 
     def _evaluate(self, ref, meas):
@@ -348,5 +364,6 @@ class SlidingModeController:
         predicted = self.predict(estimated, x_spool_est, i_applied, tau_est)
         self.state = (int_e1 + outputs["e1"] * Tc, int_e3 + outputs["e3"] * Tc,
                       spool_estimate_after(self.params, Tc, x_spool_est, i_applied), self.state[3] + 1.0,
-                      tau_est, predicted[1], predicted[2], predicted[3]) + self._initial_errors(ref, meas)
+                      tau_est, predicted[1], predicted[2], predicted[3]) + self._blend_start(ref, meas) + (
+                      extrapolate_reference(ref, Tc)[0],)
         return predicted[:4]

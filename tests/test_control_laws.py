@@ -51,12 +51,12 @@ def test_switching_function_values():
         ref = (20.0 * DEG, 0.0, 0.0, 0.0)
         ratios = []
         for target in (50.0, 300.0):
-            ctrl.state = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            ctrl.state = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 20.0 * DEG)
             _, out0 = ctrl.compute(ref, (20.0 * DEG, 0.0, 150e5, 150e5))
             # Shift s by the int_e1 term: s = ... + lam w2 int_e1 (s > 0 side, one flow direction).
             p = ctrl.params
             int_e1 = (target - out0["s"]) / (p["lam"] * p["w2"])
-            ctrl.state = (int_e1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            ctrl.state = (int_e1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 20.0 * DEG)
             _, out = ctrl.compute(ref, (20.0 * DEG, 0.0, 150e5, 150e5))
             assert out["s"] == pytest.approx(target)
             ratios.append(out["i_sw"])
@@ -302,6 +302,17 @@ def test_startup_blend_is_against_the_users_reference():
     blended = simulate_monolithic(0.1, 0.005, law="smc", controller={"t_blend": 0.3}, trajectory={"shape": "step"})
     assert abs(blended["e1"][2]) < 0.1 * DEG  # the law's own error is small at the start...
     assert abs(blended["theta"][2] - blended["theta_ref"][2]) > 10 * DEG  # ...the user's is 15 deg
+
+
+def test_blend_restarts_at_a_step_of_the_reference():
+    """A 15 deg step at 1 s, not at the start: the blend restarts there (the reference leaves its
+    own extrapolation), so the move needs no saturated current and empties no chamber; measured
+    0.0013 deg from 1.5 s on, max 37 mA, lowest pressure 18 bar (PID: 0.017 deg, 199 mA, floor)."""
+    traj = {"shape": "step", "theta_start": 15.0 * DEG, "theta_end": 30.0 * DEG, "t_start": 1.0}
+    r = simulate_monolithic(2.0, 0.005, law="smc", trajectory=traj)
+    assert np.max(np.abs(r["theta"] - r["theta_ref"])[r["time"] > 1.5]) < 0.005 * DEG
+    assert np.max(np.abs(r["i_valve"])) < 60.0
+    assert min(r["p1"].min(), r["p2"].min()) > 10e5
 
 
 def test_pid_prediction_extrapolates_the_angle():
