@@ -40,7 +40,8 @@ TARGETS = {
                ["tests/orchestrator/test_master_algorithm.py"]),
     "laws": (["controller_fmu/sliding_mode_law.py", "controller_fmu/pid_law.py", "controller_fmu/controller_interface.py"],
              # the hand-worked values (milliseconds each) and the laws' behaviour tests (3 s)
-             ["tests/test_smc_law_values.py", "tests/test_pid_and_interface_values.py", "tests/test_control_laws.py"]),
+             ["tests/test_smc_law_values.py", "tests/test_pid_and_interface_values.py", "tests/test_smc_startup_values.py",
+              "tests/test_control_laws.py"]),
 }
 
 STATUS_RE = re.compile(r"^\s+(\S+): (.+)$")
