@@ -39,7 +39,7 @@ TARGETS = {
     "master": (["orchestrator/core/algorithm.py"],
                ["tests/orchestrator/test_master_algorithm.py"]),
     "laws": (["controller_fmu/sliding_mode_law.py", "controller_fmu/pid_law.py", "controller_fmu/controller_interface.py"],
-             # the hand-worked values (milliseconds each) and the laws' behaviour tests (3 s)
+             # the hand-worked values (153 tests, 0.9 s) and the laws' behaviour tests (31, 1.4 s)
              ["tests/test_smc_law_values.py", "tests/test_pid_and_interface_values.py", "tests/test_smc_startup_values.py",
               "tests/test_control_laws.py"]),
 }
