@@ -100,3 +100,15 @@ def test_new_parameters_are_checked_with_their_message(name, value, message):
     with pytest.raises(ParameterError) as info:
         sliding_mode_law.validate_parameters(smc(**{name: value}))
     assert str(info.value) == message
+
+
+def test_a_reference_exactly_at_the_jump_threshold_does_not_restart_the_blend():
+    """'More than REFERENCE_JUMP': a reference 1e-6 rad (exactly, in floating point) from the
+    previous extrapolation keeps the blend in force."""
+    ctrl = blending_controller()
+    e0, e0_dot = 0.02, -0.1
+    ctrl.state = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, e0, e0_dot, 0.0, 0.0)
+    ref = (sliding_mode_law.REFERENCE_JUMP, 0.0, 0.0, 0.0)
+    assert ref[0] - ctrl.state[11] == sliding_mode_law.REFERENCE_JUMP
+    ctrl.advance(ref, MEAS, 0.0, 0.0)
+    assert ctrl.state[8:11] == (e0, e0_dot, 0.0)
