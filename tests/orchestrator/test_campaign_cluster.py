@@ -5,6 +5,7 @@ undisturbed on a LocalCluster started by the campaign.
 Short runs (step scenario, 1.5 s); one LocalCluster of 2 worker processes is shared by the
 killed-worker and killed-client tests through its scheduler address.
 """
+import json
 import os
 import shlex
 import shutil
@@ -206,8 +207,6 @@ def test_a_killed_client_resumes_with_only_the_missing_runs(cluster, setup, refe
     assert code == 0, printed.err
     assert f"{TOTAL} runs ({kept} already in the folder, {TOTAL - kept} run now): {TOTAL} ok" in printed.out
     assert (out / "samples.csv").read_bytes() == reference
-    import json
-
     runs = json.loads((out / "manifest.json").read_text())["runs"]
     assert (runs["from_the_folder"], runs["run_now"], runs["ok"]) == (kept, TOTAL - kept, TOTAL)
 
