@@ -15,9 +15,18 @@ TC = 0.005
 ATOL = np.array([1e-12, 1e-11, 1e-3, 1e-3, 1e-15])
 
 
+# The loop this test integrates: the SMC with the gains and timing it had before issue 10, under
+# which the paper's sine has no cavitation. The shipped defaults drop p1 to the cavitation floor
+# at 0.07 s (docs/controller.md), and the non-smooth floor, amplified by the loop, lets the
+# default solver differ from scipy by 2.4e-5 rad: that measures the event, not the integrator.
+LOOP_WITHOUT_CAVITATION = {"w1": 50.0, "w2": 625.0, "w3": 7.6e-6, "lam": 200.0, "tau_obs": 0.0}
+
+
 def closed_loop(advance, state0, stop_time):
-    law = sliding_mode_law.SlidingModeController(sliding_mode_law.default_parameters(), TC)
-    ctrl = SampledController(law, 200.0, "measured")
+    params = sliding_mode_law.default_parameters()
+    params.update(LOOP_WITHOUT_CAVITATION)
+    law = sliding_mode_law.SlidingModeController(params, TC)
+    ctrl = SampledController(law, 200.0, "measured", "same_instant")
     ref = trajectory_shapes.make_reference(trajectory_shapes.default_parameters())  # the paper's sine
     state = state0
     thetas = [state[0]]
@@ -57,14 +66,20 @@ def test_default_solver_within_1e6_rad_of_scipy(stop_time):
     reference = scipy_reference(params, stop_time)
     default = ours(params, stop_time)
     error = np.max(np.abs(default - reference))
-    assert error < 1e-6, f"max |theta - theta_scipy| = {error:.3g} rad"
+    # The requirement is 1e-6 rad (docs/model.md). Measured: 1.25e-8 rad (2 s), 1.4e-8 (10 s).
+    # The bound sits 4 times above that: a decade of lost accuracy (rtol 1e-5 instead of 1e-6,
+    # measured 1.3e-7 rad) fails it, while the requirement alone would let it pass.
+    assert error < 5e-8, f"max |theta - theta_scipy| = {error:.3g} rad"
 
 
 def test_paper_rk4_is_measurably_worse():
-    """The paper's plain RK4 at the 5 ms period: reported in docs/model.md; it must differ."""
+    """The paper's plain RK4 at the 5 ms period: reported in docs/model.md; it must differ, by
+    as much as measured (0.045 rad over 1 s): an rk4 option that quietly substeps (5 substeps:
+    4.6e-6 rad over 10 s, docs/model.md) or falls back on dopri5 (1e-8 rad) fails the 0.02 rad
+    bound."""
     params = arm_model.default_parameters()
     reference = scipy_reference(params, 1.0)
     with np.errstate(all="ignore"):
         rk4 = ours(params, 1.0, solver="rk4")
     error = np.nanmax(np.abs(rk4 - reference)) if np.all(np.isfinite(rk4)) else math.inf
-    assert error > 1e-6
+    assert error > 0.02, f"max |theta - theta_scipy| = {error:.3g} rad"

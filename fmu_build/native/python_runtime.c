@@ -16,10 +16,10 @@
  *   3. the python3 on PATH (asked for its libpython with `python3 -I -S -c ...`);
  *   4. the sonames libpython3.13.so.1.0 ... libpython3.10.so.1.0 (the dynamic linker's search path).
  *
- * Each loaded runtime is initialised with its own prefix: PYTHONHOME is set to that installation's
- * base prefix for the duration of Py_InitializeEx (then restored), and the program name is that
- * installation's interpreter, never a virtual environment's (a venv's site-packages belong to
- * another interpreter, and the FMU does not need them).  A candidate is only initialised after its
+ * Each loaded runtime is initialised with its own prefix: Py_SetPythonHome(that installation's
+ * base prefix) (PYTHONHOME for the duration of Py_InitializeEx where Py_SetPythonHome is gone),
+ * and the program name is that installation's interpreter, never a virtual environment's (a
+ * venv's site-packages belong to another interpreter, and the FMU does not need them).  A candidate is only initialised after its
  * standard library was found on disk, because Py_InitializeEx aborts the process when it cannot
  * import the encodings module.  The PyConfig API is not used: its struct layout differs between
  * minor versions and we compile without Python headers.
@@ -339,8 +339,9 @@ static int probe_interpreter(const char* python, ProbeResult* r, char* err, size
         snprintf(err, errsize, "did not answer within %d s", PROBE_TIMEOUT_MS / 1000);
         return -1;
     }
-    /* split into lines */
-    p = out;
+    /* split into lines, from our marker on: a python3 may print warnings to stderr first */
+    p = strstr(out, "hydroarm-probe\n");
+    if (p == NULL) p = out;
     while (nlines < (int)(sizeof lines / sizeof lines[0]) && *p != '\0') {
         char* nl = strchr(p, '\n');
         lines[nlines++] = p;
@@ -390,14 +391,17 @@ static int initialise(void* handle, const char* home, const char* program, char*
     fp_InitializeEx initializeEx;
     fp_SaveThread saveThread;
     fp_SetProgramName setProgramName;
+    fp_SetProgramName setPythonHome; /* same signature */
     fp_DecodeLocale decodeLocale;
     char* saved_home = NULL;
     const char* old_home;
+    wchar_t* whome;
 
     *(void**)(&isInitialized) = sym(handle, "Py_IsInitialized");
     *(void**)(&initializeEx) = sym(handle, "Py_InitializeEx");
     *(void**)(&saveThread) = sym(handle, "PyEval_SaveThread");
     *(void**)(&setProgramName) = sym(handle, "Py_SetProgramName");
+    *(void**)(&setPythonHome) = sym(handle, "Py_SetPythonHome");
     *(void**)(&decodeLocale) = sym(handle, "Py_DecodeLocale");
     if (isInitialized == NULL || initializeEx == NULL || saveThread == NULL || sym(handle, "PyGILState_Ensure") == NULL) {
         snprintf(err, errsize, "not a CPython runtime (Py_InitializeEx/PyEval_SaveThread/PyGILState_Ensure missing)");
@@ -410,9 +414,18 @@ static int initialise(void* handle, const char* home, const char* program, char*
         wchar_t* wprogram = decodeLocale(program, NULL);
         if (wprogram != NULL) setProgramName(wprogram);
     }
+    /* Py_SetPythonHome (3.10 .. 3.13) leaves the environment, hence the FMU's os.environ and its
+       child processes, untouched; a PYTHONHOME of the host's would override it, so it is hidden
+       for the duration of the initialisation. Without Py_SetPythonHome, PYTHONHOME itself. */
     old_home = getenv("PYTHONHOME");
     if (old_home != NULL) saved_home = strdup(old_home);
-    setenv("PYTHONHOME", home, 1);
+    whome = (setPythonHome != NULL && decodeLocale != NULL) ? decodeLocale(home, NULL) : NULL;
+    if (whome != NULL) {
+        setPythonHome(whome); /* referenced for the interpreter's life: never freed */
+        unsetenv("PYTHONHOME");
+    } else {
+        setenv("PYTHONHOME", home, 1);
+    }
     initializeEx(0); /* 0: leave the host's signal handlers alone */
     if (saved_home != NULL) {
         setenv("PYTHONHOME", saved_home, 1);
@@ -473,7 +486,7 @@ static int try_library(const char* lib, const char* home_hint, const char* progr
         return -1;
     }
     if (strstr(version_text, "free-threading") != NULL) {
-        snprintf(err, errsize, "free-threaded build (pythonfmu's binary needs the GIL ABI)");
+        snprintf(err, errsize, "free-threaded build (not supported: untested with our native FMI layer)");
         dlclose(handle);
         return -1;
     }
@@ -548,7 +561,7 @@ static int try_interpreter(const char* python, char* err, size_t errsize)
         return -1;
     }
     if (strcmp(r.gil_disabled, "1") == 0) {
-        snprintf(err, errsize, "free-threaded build (pythonfmu's binary needs the GIL ABI)");
+        snprintf(err, errsize, "free-threaded build (not supported: untested with our native FMI layer)");
         return -1;
     }
     minor = (int)(version & 0xff);
@@ -619,14 +632,15 @@ static int try_host_python(fp_IsInitialized isInitialized, Trail* trail)
     if (isInitialized()) {
         /* The host chose its Python; only a version too old for the packed code is refused. */
         if ((version >> 8) != 3 || (int)(version & 0xff) < HYDROARM_PY_MINOR_MIN) {
-            trail_add(trail, "the host process's own Python %u.%u: older than 3.%d", version >> 8, version & 0xff,
+            trail_add(trail, "the Python already running in this process: %u.%u is older than 3.%d", version >> 8, version & 0xff,
                       HYDROARM_PY_MINOR_MIN);
             return -1;
         }
         g_handle = RTLD_DEFAULT;
         g_version = version;
         g_owned = 0;
-        snprintf(g_origin, sizeof g_origin, "the host process's Python %u.%u", version >> 8, version & 0xff);
+        snprintf(g_origin, sizeof g_origin, "the Python %u.%u already running in this process", version >> 8,
+                 version & 0xff);
         return 0;
     }
     /* Loaded but not initialised: a second libpython in the same process would clash, so this
