@@ -3,6 +3,7 @@
 Module and class names are unique among our FMUs: pythonfmu shares one sys.modules per process.
 """
 import math
+from operator import itemgetter
 
 from plant_fmu import arm_model
 from plant_fmu.arm_integration import SOLVERS, ArmIntegrator
@@ -39,6 +40,10 @@ SOLVER_PARAMETERS = (
     VariableSpec("rk4_substeps", "parameter", "", 1, "rk4: equal steps per communication step (1 = the paper's RK4 at Tc)", "positive"),
 )
 
+# The outputs that integrator.outputs() gives by the same name, copied in one dict update.
+_PUBLISHED = ("theta", "omega", "p1", "p2", "x_spool", "y_cyl", "x_cyl", "p_load", "force", "q1", "q2", "f_stop")
+_published_from = itemgetter(*_PUBLISHED)
+
 
 class HydraulicArm(SpecSlave):
     """Rigid arm lifted by an asymmetric cylinder through a servo valve (seed paper, eqs. 1-12)."""
@@ -67,8 +72,7 @@ class HydraulicArm(SpecSlave):
     def _publish(self):
         values = self.values
         out = self.integrator.outputs(values["i_valve"], values["tau_ext"])
-        for name in ("theta", "omega", "p1", "p2", "x_spool", "y_cyl", "x_cyl", "p_load", "force", "q1", "q2", "f_stop"):
-            values[name] = out[name]
+        values.update(zip(_PUBLISHED, _published_from(out)))
         values["theta_deg"] = out["theta"] / DEG
 
     def step(self, current_time, step_size):
@@ -83,7 +87,7 @@ class HydraulicArm(SpecSlave):
         except StepFailure as failure:
             self.report_error(f"integration failed at t = {current_time!r} s: {failure}")
             return False
-        if not all(map(math.isfinite, state)):
+        if not math.isfinite(sum(state)) and not all(map(math.isfinite, state)):  # the sum: one test per step
             self.report_error(f"state became non-finite at t = {current_time + step_size!r} s: {state!r}")
             self.failed = "non-finite state"
             return False

@@ -14,7 +14,8 @@ it in call_status), so an error report becomes fmi2Error without the layer readi
 The Real values (the hot path) go through fmi2_real_reader / fmi2_real_writer: given a tuple of
 value references they return the function the layer then calls for every fmi2GetReal /
 fmi2SetReal of those references (the layer keeps them): one itemgetter over self.values for
-outputs kept there, one dict update for finite inputs.
+outputs kept there, one dict update for finite inputs. A reader of a single reference returns
+the number itself, not a one-element sequence.
 pythonfmu's own methods (do_step, get_real, set_real, ...) stay as they were, for pythonfmu's
 win64 binary.
 """
@@ -136,9 +137,20 @@ class SpecSlave(Fmi2Slave):
         return self._status_of(self.terminate)
 
     def fmi2_do_step(self, current_time, step_size):
+        """The step with its checks (do_step delegates here): written as one frame, since it runs
+        once per FMU per communication step (a frame less is about 0.2 us, docs/performance.md)."""
         self.call_status = _OK
-        if not self.do_step(current_time, step_size) and self.call_status < _ERROR:
-            self.report_error(f"doStep at t = {current_time!r} s failed")
+        if self.failed is not None:
+            self.report_error(f"doStep refused: {self.failed}")
+        elif not self.initialized:
+            self.report_error("doStep called before a successful initialization")
+        else:
+            try:
+                if not self.step(current_time, step_size) and self.call_status < _ERROR:
+                    self.report_error(f"doStep at t = {current_time!r} s failed")
+            except ValueError as error:
+                self.failed = str(error)
+                self.report_error(f"doStep at t = {current_time!r} s failed: {error}")
         return self.call_status
 
     def fmi2_real_reader(self, vrs):
@@ -149,9 +161,13 @@ class SpecSlave(Fmi2Slave):
             if vr not in getters:
                 raise TypeError(f"value reference {vr!r} is not a Real variable of {type(self).__name__}")
         names = [self._plain_reals[vr] for vr in vrs]
-        if len(names) > 1 and all(names):
-            return partial(itemgetter(*names), self.values)  # no Python frame per call
+        if names and all(names):
+            # No Python frame per call; for one name itemgetter returns the value itself, which
+            # the layer takes for a single Real.
+            return partial(itemgetter(*names), self.values)
         chosen = [getters[vr] for vr in vrs]
+        if len(chosen) == 1:
+            return chosen[0]  # the getter's float, as above
         return lambda: [get() for get in chosen]
 
     def fmi2_real_writer(self, vrs):
@@ -164,6 +180,15 @@ class SpecSlave(Fmi2Slave):
         if not vrs or not all(vr in inputs for vr in vrs):
             return one_by_one
         names, store, changed = tuple(inputs[vr] for vr in vrs), self.values, self.inputs_changed
+        if type(self).inputs_changed is SpecSlave.inputs_changed:  # nothing to mark stale: no call per write
+            def write(values):
+                total = sum(values)
+                if total - total != 0.0:  # a NaN or an infinity among them (or an overflowing sum)
+                    return one_by_one(values)
+                store.update(zip(names, values))
+                return _OK
+
+            return write
 
         def write(values):
             total = sum(values)
@@ -251,18 +276,8 @@ class SpecSlave(Fmi2Slave):
         return True
 
     def do_step(self, current_time, step_size):
-        if self.failed is not None:
-            self.report_error(f"doStep refused: {self.failed}")
-            return False
-        if not self.initialized:
-            self.report_error("doStep called before a successful initialization")
-            return False
-        try:
-            return self.step(current_time, step_size)
-        except ValueError as error:
-            self.failed = str(error)
-            self.report_error(f"doStep at t = {current_time!r} s failed: {error}")
-            return False
+        """pythonfmu's doStep (its win64 binary): True unless the step reported an error."""
+        return self.fmi2_do_step(current_time, step_size) < _ERROR
 
     def start(self):
         raise NotImplementedError

@@ -136,6 +136,10 @@ static struct {
     PyObject *(*PyBytes_FromStringAndSize)(const char *, Py_ssize_t);
     int (*PyBytes_AsStringAndSize)(PyObject *, char **, Py_ssize_t *);
     PyObject *(*PyErr_Occurred)(void);
+    PyObject *(*PyObject_Type)(PyObject *);
+    PyObject *TupleType; /* &PyTuple_Type, &PyList_Type: a result's type is compared with */
+    PyObject *ListType;  /* these instead of asking PyTuple_Size first, which sets (and costs)
+                            a SystemError for every list */
     void (*PyErr_Fetch)(PyObject **, PyObject **, PyObject **);
     void (*PyErr_NormalizeException)(PyObject **, PyObject **, PyObject **);
     void (*PyErr_Clear)(void);
@@ -191,6 +195,9 @@ static int resolve_python_api(char *message, size_t size)
     NEED(PyBytes_FromStringAndSize, "PyBytes_FromStringAndSize");
     NEED(PyBytes_AsStringAndSize, "PyBytes_AsStringAndSize");
     NEED(PyErr_Occurred, "PyErr_Occurred");
+    NEED(PyObject_Type, "PyObject_Type");
+    NEED(TupleType, "PyTuple_Type");
+    NEED(ListType, "PyList_Type");
     NEED(PyErr_Fetch, "PyErr_Fetch");
     NEED(PyErr_NormalizeException, "PyErr_NormalizeException");
     NEED(PyErr_Clear, "PyErr_Clear");
@@ -1091,7 +1098,7 @@ static fmi2Status get_values(Instance *s, int m, const fmi2ValueReference vr[], 
                              ConvertItem convert, const char *function)
 {
     VrTuple *entry = vr_entry(s, vr, nvr);
-    PyObject *result, *reader = NULL;
+    PyObject *result, *reader = NULL, *type;
     Py_ssize_t n;
     int is_tuple = 1;
     size_t i;
@@ -1115,11 +1122,24 @@ static fmi2Status get_values(Instance *s, int m, const fmi2ValueReference vr[], 
         log_python_exception(s, function, reader != NULL ? "the real reader" : METHODS[m].pythonfmu);
         return fmi2Error;
     }
-    n = py.PyTuple_Size(result);
-    if (n < 0) {
-        py.PyErr_Clear();
+    type = py.PyObject_Type(result);
+    decref(type); /* only compared: the result keeps its type alive */
+    if (type == py.TupleType) {
+        n = py.PyTuple_Size(result);
+    } else if (type == py.ListType) {
         is_tuple = 0;
         n = py.PyList_Size(result);
+    } else if (nvr == 1 && convert == convert_real && reader != NULL) {
+        /* a reader of one Real returns the number itself (fmi2_real_reader: no tuple per call) */
+        ((fmi2Real *)values)[0] = py.PyFloat_AsDouble(result);
+        decref(result);
+        if (py.PyErr_Occurred() != NULL) {
+            log_python_exception(s, function, "converting a value");
+            return fmi2Error;
+        }
+        return fmi2OK;
+    } else {
+        n = -1;
     }
     if (n < 0 || (size_t)n != nvr) {
         if (n < 0) py.PyErr_Clear();

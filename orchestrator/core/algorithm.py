@@ -15,6 +15,7 @@ read at t_k was computed from the inputs of t_k-1 (one period of delay), as libc
 """
 import ctypes
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
@@ -32,22 +33,31 @@ class RunOutcome:
     interrupted: bool = False  # stopped by Ctrl-C (SIGINT)
 
 
-def _feeder(outputs, source_index, target):
-    """fn() copying outputs[source_index] into target (ctypes arrays), element by element: for
-    the few inputs a component has, faster than one numpy call (0.1 us an element against 1 us
-    for np.take with out=, on the benchmark machine)."""
-    pairs = tuple(enumerate(source_index))
-    if len(pairs) == 1:
-        (_, only), = pairs
-
-        def feed_one():
-            target[0] = outputs[only]
-
-        return feed_one
+def _feeder(recorded, source_index, target):
+    """fn() copying recorded[source_index] into target (ctypes arrays). Runs of consecutive
+    sources are copied as numpy views (about 0.1 us a run), single values element by element
+    (0.07 us); np.take with out= costs 1 us, an element-by-element loop over 8 values 0.5 us
+    (benchmark machine)."""
+    source_array, target_array = np.ctypeslib.as_array(recorded), np.ctypeslib.as_array(target)
+    runs = []  # [target start, source start, length]
+    for t, s in enumerate(source_index):
+        if runs and runs[-1][1] + runs[-1][2] == s:
+            runs[-1][2] += 1
+        else:
+            runs.append([t, s, 1])
+    copies = []  # fn() per run
+    for t, s, n in runs:
+        if n == 1:
+            copies.append(lambda t=t, s=s: target.__setitem__(t, recorded[s]))
+        else:
+            copies.append(partial(target_array[t:t + n].__setitem__, Ellipsis, source_array[s:s + n]))
+    if len(copies) == 1:
+        return copies[0]
+    copies = tuple(copies)
 
     def feed():
-        for t, s in pairs:
-            target[t] = outputs[s]
+        for copy in copies:
+            copy()
 
     return feed
 
@@ -64,16 +74,16 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     progress: None or a callable(k, n) called now and then.
     """
     by_name = {c.name: c for c in components}
-    # Every component's Real outputs live in one ctypes array (each output port reads into its
-    # slice): one numpy copy records a step, and a component's inputs are fed from any sources
-    # by one function.
+    # One ctypes array holds a whole recorded row: the time, every component's Real outputs
+    # (each output port reads into its slice), then the driven inputs. One numpy copy records a
+    # step, and a component's inputs are fed from any sources by one function.
     out_names = {c.name: [v.name for v in c.outputs if v.type == "Real"] for c in components}
-    outputs = (ctypes.c_double * sum(map(len, out_names.values())))()
-    outputs_array = np.ctypeslib.as_array(outputs)
-    out_ports, column_of, offset = {}, {}, 0
+    n_outputs = sum(map(len, out_names.values()))
+    recorded = (ctypes.c_double * (1 + n_outputs + len(input_drivers)))()
+    out_ports, column_of, offset = {}, {}, 1
     for c in components:
         names = out_names[c.name]
-        view = (ctypes.c_double * len(names)).from_buffer(outputs, offset * ctypes.sizeof(ctypes.c_double))
+        view = (ctypes.c_double * len(names)).from_buffer(recorded, offset * ctypes.sizeof(ctypes.c_double))
         out_ports[c.name] = RealPort(c, names, view)
         column_of.update({f"{c.name}.{name}": offset + i for i, name in enumerate(names)})
         offset += len(names)
@@ -87,8 +97,10 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     for comp, var, _ in input_drivers:
         fed_names[comp].append(var)
     in_ports = {name: RealPort(by_name[name], names) for name, names in fed_names.items() if names}
-    feeders = {name: _feeder(outputs, sources[name], in_ports[name].buffer) for name in in_ports if sources[name]}
-    drivers = [(in_ports[comp], in_ports[comp].names.index(var), fn) for comp, var, fn in input_drivers]
+    feeders = {name: _feeder(recorded, sources[name], in_ports[name].buffer) for name in in_ports if sources[name]}
+    # (input buffer, index in it, column of the recorded row, function of t)
+    drivers = [(in_ports[comp].buffer, in_ports[comp].names.index(var), 1 + n_outputs + j, fn)
+               for j, (comp, var, fn) in enumerate(input_drivers)]
 
     columns = [f"{c.name}.{name}" for c in components for name in out_names[c.name]]
     columns += [f"{comp}.{var}" for comp, var, _ in input_drivers]
@@ -116,20 +128,18 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
         if reread:
             actions.append(out_port.read)
     stepper = StepCaller(components, step)
-    record = recorder.record
+    record, row = recorder.record, np.ctypeslib.as_array(recorded)
     k = 0
     interrupt = InterruptFlag().install()  # Ctrl-C stops the run between two steps (core/interrupt.py)
     try:
         for k in range(n + 1):
             t = start_time + k * step
-            for port, index, fn in drivers:
-                port.array[index] = fn(t)
+            recorded[0] = t
+            for buffer, index, column, fn in drivers:
+                buffer[index] = recorded[column] = fn(t)
             for action in actions:
                 action()
-            if drivers:
-                record(k, t, outputs_array, [port.array[index] for port, index, _ in drivers])
-            else:
-                record(k, t, outputs_array)
+            record(k, row)
             if k == n:
                 break
             if interrupt.requested:

@@ -9,18 +9,9 @@ class Recorder:
         self.rows = np.full((n_rows, len(self.columns)), np.nan)
         self.count = 0
 
-    def record(self, k: int, t: float, *blocks) -> None:
-        """Row k: time t (s), then the blocks of values in column order."""
-        row = self.rows[k]
-        row[0] = t
-        if len(blocks) == 1:  # the stepping loop's case: every value in one array
-            row[1:] = blocks[0]
-        else:
-            start = 1
-            for block in blocks:
-                end = start + len(block)
-                row[start:end] = block
-                start = end
+    def record(self, k: int, row) -> None:
+        """Row k: the values in column order, time (s) first (an array of len(columns))."""
+        self.rows[k] = row
         self.count = k + 1
 
     def result(self) -> np.ndarray:

@@ -174,8 +174,17 @@ def unconverted_function(slave, name: str):
     """The FMU's C function `name` with no ctypes argument conversion (argtypes None, restype
     int): the caller passes ctypes objects of exactly the C types. fmpy's prototyped function
     converts every argument on every call, about 0.5 us of a 0.9 us call on the benchmark
-    machine (docs/performance.md). A new function object: fmpy's own stays as it is."""
-    function = slave.dll[name]
+    machine (docs/performance.md). A new function object: fmpy's own stays as it is.
+
+    It is called with the GIL held (ctypes.PyDLL's calling convention), not released as fmpy's
+    CDLL functions do: the master runs one thread, and an FMU with Python inside (ours, through
+    fmu_build/native/fmi2_slave_layer.c) takes the GIL back at once, so releasing it costs two
+    handovers per call for nothing (about 0.1 us a call). An FMU must still return promptly:
+    no other Python thread runs during the call."""
+    library = slave.dll
+    if isinstance(library, ctypes.CDLL):  # a test's stand-in library is a plain mapping
+        library = ctypes.PyDLL(library._name, handle=library._handle)
+    function = library[name]
     function.restype = ctypes.c_int
     return function
 
