@@ -114,19 +114,23 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     # The read at the top of the step is needed only for outputs that something uses before the
     # reread: an earlier component in the order (or the component itself) fed by them. Skipping
     # the others saves, for the controller, a second evaluation of its law per step.
-    actions = []  # the calls of one communication point, in order
+    # The calls of one communication point, in order: the bare FMI calls (returning their fmi2
+    # status; function_of names them for an error) and the feeders (returning None).
+    actions, function_of = [], {}
     for position, (c, out_port, reread) in enumerate(order):
         earlier = {other.name for other in components[: position + 1]}
         consumers = {target.partition(".")[0] for source, target in connections if source.partition(".")[0] == c.name}
         if not reread or consumers & earlier:
-            actions.append(out_port.read)
+            actions.append(out_port.get_call)
     for c, out_port, reread in order:
         if c.name in in_ports:
             if c.name in feeders:
                 actions.append(feeders[c.name])
-            actions.append(in_ports[c.name].write)
+            actions.append(in_ports[c.name].put_call)
         if reread:
-            actions.append(out_port.read)
+            actions.append(out_port.get_call)
+    for port in list(out_ports.values()) + list(in_ports.values()):
+        function_of[port.get_call], function_of[port.put_call] = "fmi2GetReal", "fmi2SetReal"
     stepper = StepCaller(components, step)
     record, row = recorder.record, np.ctypeslib.as_array(recorded)
     k = 0
@@ -138,7 +142,9 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
             for buffer, index, column, fn in drivers:
                 buffer[index] = recorded[column] = fn(t)
             for action in actions:
-                action()
+                status = action()
+                if status and status > 1:  # worse than fmi2Warning (None: a feeder)
+                    raise FMICallException(function=function_of[action], status=status)
             record(k, row)
             if k == n:
                 break

@@ -9,6 +9,7 @@ import logging
 import shutil
 import tempfile
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -35,12 +36,27 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+_SHA256_OF_FILE = {}  # (device, inode, size, mtime ns, ctime ns) -> sha256, this process
+
+
+def _fmu_sha256(path: Path) -> str:
+    """file_sha256 of an FMU, computed again only when the file changed (another inode, size,
+    modification or status-change time: rewriting a file changes its ctime, which no one can
+    set back). Hashing the three FMUs cost about 3 ms of every 7 ms run set-up (callgrind,
+    docs/performance.md)."""
+    st = path.stat()
+    key = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    if key not in _SHA256_OF_FILE:
+        _SHA256_OF_FILE[key] = file_sha256(path)
+    return _SHA256_OF_FILE[key]
+
+
 def extracted_fmu(path: Path):
     """(unzip directory, model description, sha256) of an FMU, extracted once per process."""
     path = Path(path)
     if not path.is_file():
         raise SystemConfigError(f"FMU not found: {path}")
-    sha = file_sha256(path)
+    sha = _fmu_sha256(path)
     if sha not in _EXTRACTED:
         try:
             md = read_model_description(str(path), validate=False)
@@ -204,25 +220,26 @@ class RealPort:
             raise ValueError(f"RealPort of {n} variables given a buffer of {len(self.buffer)}")
         self.array = np.ctypeslib.as_array(self.buffer)
         self.n = n
-        # read / write are closures over their arguments: the stepping loop calls them 5 times a step.
         get = unconverted_function(component.slave, "fmi2GetReal")
         put = unconverted_function(component.slave, "fmi2SetReal")
-        handle, vrs, count, buffer, array = ctypes.c_void_p(component.slave.component), self.vrs, ctypes.c_size_t(n), self.buffer, self.array
+        args = (ctypes.c_void_p(component.slave.component), self.vrs, ctypes.c_size_t(n), self.buffer)
+        # get_call / put_call: the bare C call with its arguments bound, returning the fmi2
+        # status; the stepping loop calls them 5 times a step, and a partial of a C function
+        # runs no Python frame (read / write check the status).
+        self.get_call, self.put_call = partial(get, *args), partial(put, *args)
 
-        def read():
-            """fmi2GetReal into the buffer; returns the array; FMICallException if worse than fmi2Warning."""
-            status = get(handle, vrs, count, buffer)
-            if status > 1:
-                raise FMICallException(function="fmi2GetReal", status=status)
-            return array
+    def read(self):
+        """fmi2GetReal into the buffer; returns the array; FMICallException if worse than fmi2Warning."""
+        status = self.get_call()
+        if status > 1:
+            raise FMICallException(function="fmi2GetReal", status=status)
+        return self.array
 
-        def write():
-            """fmi2SetReal from the buffer; FMICallException if worse than fmi2Warning."""
-            status = put(handle, vrs, count, buffer)
-            if status > 1:
-                raise FMICallException(function="fmi2SetReal", status=status)
-
-        self.read, self.write = read, write
+    def write(self):
+        """fmi2SetReal from the buffer; FMICallException if worse than fmi2Warning."""
+        status = self.put_call()
+        if status > 1:
+            raise FMICallException(function="fmi2SetReal", status=status)
 
 
 class StepCaller:
@@ -230,18 +247,17 @@ class StepCaller:
     with the arguments built once (see unconverted_function)."""
 
     def __init__(self, components, step: float):
-        self._calls = [(unconverted_function(c.slave, "fmi2DoStep"), ctypes.c_void_p(c.slave.component))
-                       for c in components]
         self._time = ctypes.c_double()
-        self._step = ctypes.c_double(step)
-        self._no_set_state_prior = ctypes.c_int(1)  # fmi2True: the master never rolls back
+        step, no_set_state_prior = ctypes.c_double(step), ctypes.c_int(1)  # fmi2True: the master never rolls back
+        # The bare C calls, arguments bound (the time by reference: set before each step).
+        self._calls = tuple(partial(unconverted_function(c.slave, "fmi2DoStep"), ctypes.c_void_p(c.slave.component),
+                                    self._time, step, no_set_state_prior) for c in components)
 
     def step_all(self, t: float) -> None:
         """Raises FMICallException on a status worse than fmi2Warning."""
-        time, step, flag = self._time, self._step, self._no_set_state_prior
-        time.value = t
-        for do_step, handle in self._calls:
-            status = do_step(handle, time, step, flag)
+        self._time.value = t
+        for do_step in self._calls:
+            status = do_step()
             if status > 1:
                 raise FMICallException(function="fmi2DoStep", status=status)
 
