@@ -208,7 +208,7 @@ ENGINE_SCRIPTS = {
         import time
         start = time.perf_counter()
         from orchestrator.core.simulation import simulate
-        run = simulate(SSP)
+        run = simulate(SSP, stop_time=STOP)
         assert run.complete, run.message
         elapsed = time.perf_counter() - start
         print("RESULT", elapsed, run.result["plant.theta"][-1])
@@ -242,6 +242,9 @@ ENGINE_SCRIPTS = {
         print("RESULT", elapsed, theta)
     """,
 }
+
+
+ENGINE_LONG_STOP = 60.0  # s, the engines' second run length (per-step cost = long - short)
 
 
 def run_engine(name, ssp, stop_time):
@@ -384,35 +387,62 @@ def main(argv=None) -> int:
         table.add(f"  {what}", f"{cost * 1e6:.2f} us")
     section("overhead")
 
-    # 4: other engines on the same SSP.
+    # 4: other engines on the same SSP, each in its own subprocess, timed from before the
+    # engine's import to the end of its run (docs/performance.md, "Other engines"). The row with
+    # the target is the whole run of the headline's length, as in every round. Two more rows
+    # take it apart, from the same subprocesses: each engine also runs the long length, and
+    # (long - short) / (steps between them) is its cost per macro step once started; what is
+    # left of the short run is its start-up (imports, loading, instantiation, initialization).
     if args.skip_engines or quick:
         table.add("libcosimpy / ours, ecospy / ours", f"n/a ({'--quick' if quick else '--skip-engines'})")
     else:
+        long_stop = ENGINE_LONG_STOP
         with tempfile.TemporaryDirectory(prefix="hydroarm_bench_") as folder:
             try:
                 ssp = export_ssp(folder)
-                engine_times = {name: [] for name in ENGINE_SCRIPTS}
+                engine_times = {(name, stop): [] for name in ENGINE_SCRIPTS for stop in (headline_stop, long_stop)}
                 finals = {}
                 failures = {}
                 for _ in range(repeat):
-                    for name in ENGINE_SCRIPTS:
-                        if name in failures:
-                            continue
-                        try:
-                            elapsed, finals[name] = run_engine(name, ssp, headline_stop)
-                            engine_times[name].append(elapsed)
-                        except (RuntimeError, subprocess.TimeoutExpired) as error:
-                            failures[name] = str(error)
+                    for stop in (headline_stop, long_stop):
+                        for name in ENGINE_SCRIPTS:
+                            if name in failures:
+                                continue
+                            try:
+                                elapsed, theta = run_engine(name, ssp, stop)
+                                engine_times[name, stop].append(elapsed)
+                                if stop == headline_stop:
+                                    finals[name] = theta
+                            except (RuntimeError, subprocess.TimeoutExpired) as error:
+                                failures[name] = str(error)
                 if "hydroarm" in failures:
                     raise RuntimeError(failures["hydroarm"])
-                table.add(f"ours on the SSP (subprocess, load + run {headline_stop:g} s)", fmt_s(med(engine_times["hydroarm"])))
+                short = {name: engine_times[name, headline_stop] for name in ENGINE_SCRIPTS}
+                table.add(f"ours on the SSP (subprocess, load + run {headline_stop:g} s)", fmt_s(med(short["hydroarm"])))
                 for name in ("libcosimpy", "ecospy"):
                     if name in failures:
                         table.add(f"{name} / ours", f"n/a ({failures[name]})", ">= 1.5")
                     else:
-                        ratio = median_ratio(engine_times, name, "hydroarm")
+                        ratio = median_ratio(short, name, "hydroarm")
                         table.add(f"{name} / ours (final theta {finals[name]:.6f} vs {finals['hydroarm']:.6f})",
                                   f"{ratio:.2f}", ">= 1.5")
+                extra_steps = int(round((long_stop - headline_stop) / STEP))
+                headline_steps = int(round(headline_stop / STEP))
+                per_step, startup = {}, {}
+                for name in ENGINE_SCRIPTS:
+                    if name in failures:
+                        continue
+                    pairs = list(zip(engine_times[name, headline_stop], engine_times[name, long_stop]))
+                    per_step[name] = med((b - a) / extra_steps for a, b in pairs)
+                    startup[name] = med(a - (b - a) / extra_steps * headline_steps for a, b in pairs)
+                table.add(f"  per macro step once started ({headline_stop:g} s vs {long_stop:g} s runs): "
+                          + ", ".join(per_step), ", ".join(f"{per_step[n] * 1e6:.0f} us" for n in per_step))
+                table.add("  start-up (import, load, instantiate, initialize): " + ", ".join(startup),
+                          ", ".join(fmt_s(startup[n]) for n in startup))
+                for name in ("libcosimpy", "ecospy"):
+                    if name in per_step:
+                        table.add(f"  {name} / ours, per step; start-up",
+                                  f"{per_step[name] / per_step['hydroarm']:.2f}; {startup[name] / startup['hydroarm']:.2f}")
             except (RuntimeError, subprocess.TimeoutExpired) as error:
                 table.add("libcosimpy / ours, ecospy / ours", f"n/a ({error})")
         section("engines")
