@@ -244,7 +244,7 @@ ENGINE_SCRIPTS = {
 }
 
 
-ENGINE_LONG_STOP = 60.0  # s, the engines' second run length (per-step cost = long - short)
+ENGINE_LONG_STOP = 60.0  # s, the engines' long run (its whole-run ratio beside the headline's)
 
 
 def run_engine(name, ssp, stop_time):
@@ -380,7 +380,7 @@ def main(argv=None) -> int:
     table.add("fixed cost of a run (load, instantiate, init, free: a 1-step run)", fmt_s(setup))
     calls = fmi_calls_per_step(headline_stop)
     n_calls = sum(calls.values())
-    table.add("overhead per macro step (cosim - mono, plant rk4 x1)", f"{per_step * 1e6:.0f} us")
+    table.add("overhead per macro step (cosim - mono, plant rk4 x1)", f"{per_step * 1e6:.1f} us", "<= 15 us")
     table.add(f"  FMI calls per step ({', '.join(f'{v:g} {k[4:]}' for k, v in calls.items())})", f"{n_calls:g}")
     table.add("  overhead per FMI call (incl. the FMU-side plumbing)", f"{per_step / n_calls * 1e6:.1f} us")
     for what, cost in single_fmi_calls(repeat, 200 if quick else 5000).items():
@@ -389,22 +389,23 @@ def main(argv=None) -> int:
 
     # 4: other engines on the same SSP, each in its own subprocess, timed from before the
     # engine's import to the end of its run (docs/performance.md, "Other engines"). The row with
-    # the target is the whole run of the headline's length, as in every round. Two more rows
-    # take it apart, from the same subprocesses: each engine also runs the long length, and
-    # (long - short) / (steps between them) is its cost per macro step once started; what is
-    # left of the short run is its start-up (imports, loading, instantiation, initialization).
+    # the target is the whole run of the headline's length, as in every round. The rows below it
+    # take that run apart, from subprocesses of the same repetitions: a one-step run is an
+    # engine's start-up (import, load, instantiate, initialize, one step), and (headline run -
+    # one-step run) / (steps between them) its cost per macro step once started. A long run's
+    # whole-run ratio shows where the two meet.
     if args.skip_engines or quick:
         table.add("libcosimpy / ours, ecospy / ours", f"n/a ({'--quick' if quick else '--skip-engines'})")
     else:
-        long_stop = ENGINE_LONG_STOP
+        lengths = (STEP, headline_stop, ENGINE_LONG_STOP)
         with tempfile.TemporaryDirectory(prefix="hydroarm_bench_") as folder:
             try:
                 ssp = export_ssp(folder)
-                engine_times = {(name, stop): [] for name in ENGINE_SCRIPTS for stop in (headline_stop, long_stop)}
+                engine_times = {(name, stop): [] for name in ENGINE_SCRIPTS for stop in lengths}
                 finals = {}
                 failures = {}
                 for _ in range(repeat):
-                    for stop in (headline_stop, long_stop):
+                    for stop in lengths:
                         for name in ENGINE_SCRIPTS:
                             if name in failures:
                                 continue
@@ -417,32 +418,26 @@ def main(argv=None) -> int:
                                 failures[name] = str(error)
                 if "hydroarm" in failures:
                     raise RuntimeError(failures["hydroarm"])
-                short = {name: engine_times[name, headline_stop] for name in ENGINE_SCRIPTS}
-                table.add(f"ours on the SSP (subprocess, load + run {headline_stop:g} s)", fmt_s(med(short["hydroarm"])))
+                ok = [name for name in ENGINE_SCRIPTS if name not in failures]
+                at = {stop: {name: engine_times[name, stop] for name in ok} for stop in lengths}
+                table.add(f"ours on the SSP (subprocess, load + run {headline_stop:g} s)", fmt_s(med(at[headline_stop]["hydroarm"])))
                 for name in ("libcosimpy", "ecospy"):
                     if name in failures:
                         table.add(f"{name} / ours", f"n/a ({failures[name]})", ">= 1.5")
                     else:
-                        ratio = median_ratio(short, name, "hydroarm")
                         table.add(f"{name} / ours (final theta {finals[name]:.6f} vs {finals['hydroarm']:.6f})",
-                                  f"{ratio:.2f}", ">= 1.5")
-                extra_steps = int(round((long_stop - headline_stop) / STEP))
-                headline_steps = int(round(headline_stop / STEP))
-                per_step, startup = {}, {}
-                for name in ENGINE_SCRIPTS:
-                    if name in failures:
-                        continue
-                    pairs = list(zip(engine_times[name, headline_stop], engine_times[name, long_stop]))
-                    per_step[name] = med((b - a) / extra_steps for a, b in pairs)
-                    startup[name] = med(a - (b - a) / extra_steps * headline_steps for a, b in pairs)
-                table.add(f"  per macro step once started ({headline_stop:g} s vs {long_stop:g} s runs): "
-                          + ", ".join(per_step), ", ".join(f"{per_step[n] * 1e6:.0f} us" for n in per_step))
-                table.add("  start-up (import, load, instantiate, initialize): " + ", ".join(startup),
-                          ", ".join(fmt_s(startup[n]) for n in startup))
-                for name in ("libcosimpy", "ecospy"):
-                    if name in per_step:
-                        table.add(f"  {name} / ours, per step; start-up",
-                                  f"{per_step[name] / per_step['hydroarm']:.2f}; {startup[name] / startup['hydroarm']:.2f}")
+                                  f"{median_ratio(at[headline_stop], name, 'hydroarm'):.2f}", ">= 1.5")
+                steps = int(round(headline_stop / STEP)) - 1
+                startup = {name: med(at[STEP][name]) for name in ok}
+                per_step = {name: med((b - a) / steps for a, b in zip(at[STEP][name], at[headline_stop][name])) for name in ok}
+                names = ", ".join(ok)
+                table.add(f"  start-up (one-step run): {names}", ", ".join(fmt_s(startup[n]) for n in ok))
+                table.add(f"  per macro step once started ({headline_stop:g} s run - one-step run): {names}",
+                          ", ".join(f"{per_step[n] * 1e6:.0f} us" for n in ok))
+                for name in ok[1:]:
+                    table.add(f"  {name} / ours: start-up; per step; whole {ENGINE_LONG_STOP:g} s run",
+                              f"{median_ratio(at[STEP], name, 'hydroarm'):.2f}; {per_step[name] / per_step['hydroarm']:.2f}; "
+                              f"{median_ratio(at[ENGINE_LONG_STOP], name, 'hydroarm'):.2f}")
             except (RuntimeError, subprocess.TimeoutExpired) as error:
                 table.add("libcosimpy / ours, ecospy / ours", f"n/a ({error})")
         section("engines")
