@@ -12,10 +12,10 @@ calls the fmi2_* methods below, once per FMI call. Those that change something r
 call's fmi2 status as an int: the worst status the slave logged during the call (log() keeps
 it in call_status), so an error report becomes fmi2Error without the layer reading the log.
 The Real values (the hot path) go through fmi2_real_reader / fmi2_real_writer: given a tuple of
-value references they return the function the layer then calls for every fmi2GetReal /
-fmi2SetReal of those references (the layer keeps them): one itemgetter over self.values for
-outputs kept there, one dict update for finite inputs. A reader of a single reference returns
-the number itself, not a one-element sequence.
+value references they return what the layer then uses for every fmi2GetReal / fmi2SetReal of
+those references (the layer keeps it): one itemgetter over self.values for outputs kept there
+(a reader of a single reference returns the number itself, not a one-element sequence), and
+for inputs a plan by which the layer stores finite values in self.values itself.
 pythonfmu's own methods (do_step, get_real, set_real, ...) stay as they were, for pythonfmu's
 win64 binary.
 """
@@ -171,34 +171,19 @@ class SpecSlave(Fmi2Slave):
         return lambda: [get() for get in chosen]
 
     def fmi2_real_writer(self, vrs):
-        """fn(values) -> status, setting the Real variables vrs; made once per tuple, like the reader.
-        Finite values of inputs are stored in one dict update; anything else goes one by one
-        through set_real (which rejects a non-finite input, checks parameters, raises TypeError
-        for a reference that is not a settable Real)."""
+        """How the layer sets the Real variables vrs; made once per tuple, like the reader.
+        For inputs only: a plan (store, names, fallback, changed): the layer itself stores
+        finite values, store[names[i]] = values[i], then calls changed() unless it is None (no
+        Python frame per call); a set with a NaN or an infinity goes to fallback(values) ->
+        status. Otherwise fn(values) -> status, one by one through set_real (which rejects a
+        non-finite input, checks parameters, raises TypeError for a reference that is not a
+        settable Real); fallback is that function too."""
         inputs = self._real_inputs
         one_by_one = partial(self._status_of, self.set_real, vrs)
         if not vrs or not all(vr in inputs for vr in vrs):
             return one_by_one
-        names, store, changed = tuple(inputs[vr] for vr in vrs), self.values, self.inputs_changed
-        if type(self).inputs_changed is SpecSlave.inputs_changed:  # nothing to mark stale: no call per write
-            def write(values):
-                total = sum(values)
-                if total - total != 0.0:  # a NaN or an infinity among them (or an overflowing sum)
-                    return one_by_one(values)
-                store.update(zip(names, values))
-                return _OK
-
-            return write
-
-        def write(values):
-            total = sum(values)
-            if total - total != 0.0:  # a NaN or an infinity among them (or an overflowing sum)
-                return one_by_one(values)
-            store.update(zip(names, values))
-            changed()
-            return _OK
-
-        return write
+        overridden = type(self).inputs_changed is not SpecSlave.inputs_changed  # else nothing to mark stale
+        return self.values, tuple(inputs[vr] for vr in vrs), one_by_one, self.inputs_changed if overridden else None
 
     def fmi2_set_integer(self, vrs, values):
         return self._status_of(self.set_integer, vrs, values)

@@ -49,6 +49,7 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -122,6 +123,7 @@ static struct {
     int (*PySequence_Contains)(PyObject *, PyObject *);
     PyObject *(*PyDict_New)(void);
     int (*PyDict_SetItemString)(PyObject *, const char *, PyObject *);
+    int (*PyDict_SetItem)(PyObject *, PyObject *, PyObject *);
     PyObject *(*PyDict_Keys)(PyObject *);
     PyObject *(*PyUnicode_FromString)(const char *);
     const char *(*PyUnicode_AsUTF8)(PyObject *);
@@ -181,6 +183,7 @@ static int resolve_python_api(char *message, size_t size)
     NEED(PySequence_Contains, "PySequence_Contains");
     NEED(PyDict_New, "PyDict_New");
     NEED(PyDict_SetItemString, "PyDict_SetItemString");
+    NEED(PyDict_SetItem, "PyDict_SetItem");
     NEED(PyDict_Keys, "PyDict_Keys");
     NEED(PyUnicode_FromString, "PyUnicode_FromString");
     NEED(PyUnicode_AsUTF8, "PyUnicode_AsUTF8");
@@ -275,7 +278,8 @@ typedef struct {
     fmi2ValueReference *vrs;
     PyObject *tuple;
     PyObject *reader; /* from the slave's fmi2_real_reader(tuple): () -> values, or NULL */
-    PyObject *writer; /* from the slave's fmi2_real_writer(tuple): (values) -> status, or NULL */
+    PyObject *writer; /* from the slave's fmi2_real_writer(tuple): (values) -> status or a plan, or NULL */
+    int writer_is_plan; /* -1 not yet known, else whether writer is a (store, names, fallback, changed) plan */
 } VrTuple;
 
 #define INSTANCE_MAGIC 0x4c594532u /* "LYE2" */
@@ -512,6 +516,7 @@ static void clear_vr_entry_callables(VrTuple *c)
     decref(c->reader);
     decref(c->writer);
     c->reader = c->writer = NULL;
+    c->writer_is_plan = -1;
 }
 
 /* The cache entry of these value references (see VrTuple), made if new; NULL on failure. */
@@ -1215,6 +1220,58 @@ static PyObject *make_string(const void *values, size_t i)
     return v != NULL ? py.PyUnicode_FromString(v) : NULL;
 }
 
+/* A writer given as a plan (store, names, fallback, changed) (adapter.py, fmi2_real_writer):
+ * finite values are stored here, store[names[i]] = value[i], then changed() is called if it is
+ * not None; a set with a NaN or an infinity goes to fallback(values), which says why it is
+ * rejected. No Python frame for the common case: about 0.4 us of a 0.8 us fmi2SetReal.
+ * Returns 1 and sets *status if the plan handled the call, 0 if the values must go to fallback. */
+static int store_by_plan(Instance *s, PyObject *plan, size_t nvr, const fmi2Real value[], const char *function,
+                         fmi2Status *status)
+{
+    PyObject *store = py.PyTuple_GetItem(plan, 0), *names = py.PyTuple_GetItem(plan, 1);
+    PyObject *changed = py.PyTuple_GetItem(plan, 3), *result;
+    size_t i;
+    for (i = 0; i < nvr; ++i) {
+        if (!isfinite(value[i])) return 0;
+    }
+    for (i = 0; i < nvr; ++i) {
+        PyObject *item = py.PyFloat_FromDouble(value[i]);
+        int failed = item == NULL || py.PyDict_SetItem(store, py.PyTuple_GetItem(names, (Py_ssize_t)i), item) != 0;
+        decref(item);
+        if (failed) {
+            log_python_exception(s, function, "storing a value");
+            *status = fmi2Error;
+            return 1;
+        }
+    }
+    if (changed == py.None) {
+        *status = fmi2OK;
+        return 1;
+    }
+    result = call_python(changed, NULL, 0);
+    *status = drain_log_queue(s);
+    if (result == NULL) {
+        log_python_exception(s, function, "the writer's changed()");
+        *status = fmi2Error;
+    }
+    decref(result);
+    return 1;
+}
+
+/* A writer plan is a 4-tuple whose names are as many as the value references (checked once,
+ * where the plan is made: see real_callable). */
+static int is_writer_plan(PyObject *writer, size_t nvr)
+{
+    PyObject *type = py.PyObject_Type(writer);
+    decref(type);
+    if (type != py.TupleType || py.PyTuple_Size(writer) != 4) return 0;
+    if (py.PyTuple_Size(py.PyTuple_GetItem(writer, 1)) != (Py_ssize_t)nvr) {
+        py.PyErr_Clear(); /* names not a tuple: the plan is called, and fails saying so */
+        return 0;
+    }
+    return 1;
+}
+
 static fmi2Status set_values(Instance *s, int m, const fmi2ValueReference vr[], size_t nvr, const void *values,
                              MakeItem make, const char *function)
 {
@@ -1233,6 +1290,11 @@ static fmi2Status set_values(Instance *s, int m, const fmi2ValueReference vr[], 
             drain_log_queue(s);
             log_python_exception(s, function, "fmi2_real_writer");
             return fmi2Error;
+        }
+        if (entry->writer_is_plan < 0) entry->writer_is_plan = is_writer_plan(writer, nvr);
+        if (entry->writer_is_plan) {
+            if (store_by_plan(s, writer, nvr, (const fmi2Real *)values, function, &status)) return status;
+            writer = py.PyTuple_GetItem(writer, 2); /* the fallback, for non-finite values */
         }
     }
     args[1] = py.PyTuple_New((Py_ssize_t)nvr);
