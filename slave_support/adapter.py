@@ -13,15 +13,14 @@ call's fmi2 status as an int: the worst status the slave logged during the call 
 it in call_status), so an error report becomes fmi2Error without the layer reading the log.
 The Real values (the hot path) go through fmi2_real_reader / fmi2_real_writer: given a tuple of
 value references they return what the layer then uses for every fmi2GetReal / fmi2SetReal of
-those references (the layer keeps it): one itemgetter over self.values for outputs kept there
-(a reader of a single reference returns the number itself, not a one-element sequence), and
-for inputs a plan by which the layer stores finite values in self.values itself.
+those references (the layer keeps it): for variables kept in self.values, plans by which the
+layer reads them from self.values, and stores finite inputs there, itself (no Python call);
+for lazily computed outputs a function (a single reference's returns the number itself).
 pythonfmu's own methods (do_step, get_real, set_real, ...) stay as they were, for pythonfmu's
 win64 binary.
 """
 import math
 from functools import partial
-from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
@@ -40,8 +39,8 @@ _OK, _ERROR = int(Fmi2Status.ok), int(Fmi2Status.error)
 
 
 def _value_getter(values: dict, name: str):
-    """The getter of a variable kept in values: fmi2_real_reader reads such variables in one
-    itemgetter call instead of calling this."""
+    """The getter of a variable kept in values: fmi2_real_reader lets the layer read such
+    variables from values directly instead of calling this."""
     def get():
         return values[name]
     get.reads_value = name
@@ -154,17 +153,17 @@ class SpecSlave(Fmi2Slave):
         return self.call_status
 
     def fmi2_real_reader(self, vrs):
-        """fn() -> the values of the Real variables vrs (a tuple of value references); the layer
-        asks once per tuple and then calls fn for every fmi2GetReal of those references."""
+        """How the layer gets the Real variables vrs (a tuple of value references): asked once
+        per tuple, then used for every fmi2GetReal of those references. For variables kept in
+        self.values, a plan (store, names): the layer reads store[names[i]] itself; otherwise
+        fn() -> their values (the number itself for a single reference)."""
         getters = self._real_getters
         for vr in vrs:
             if vr not in getters:
                 raise TypeError(f"value reference {vr!r} is not a Real variable of {type(self).__name__}")
         names = [self._plain_reals[vr] for vr in vrs]
         if names and all(names):
-            # No Python frame per call; for one name itemgetter returns the value itself, which
-            # the layer takes for a single Real.
-            return partial(itemgetter(*names), self.values)
+            return self.values, tuple(names)  # a plan: the layer reads values[name] itself, no Python call
         chosen = [getters[vr] for vr in vrs]
         if len(chosen) == 1:
             return chosen[0]  # the getter's float, as above

@@ -124,6 +124,7 @@ static struct {
     PyObject *(*PyDict_New)(void);
     int (*PyDict_SetItemString)(PyObject *, const char *, PyObject *);
     int (*PyDict_SetItem)(PyObject *, PyObject *, PyObject *);
+    PyObject *(*PyDict_GetItemWithError)(PyObject *, PyObject *);
     PyObject *(*PyDict_Keys)(PyObject *);
     PyObject *(*PyUnicode_FromString)(const char *);
     const char *(*PyUnicode_AsUTF8)(PyObject *);
@@ -184,6 +185,7 @@ static int resolve_python_api(char *message, size_t size)
     NEED(PyDict_New, "PyDict_New");
     NEED(PyDict_SetItemString, "PyDict_SetItemString");
     NEED(PyDict_SetItem, "PyDict_SetItem");
+    NEED(PyDict_GetItemWithError, "PyDict_GetItemWithError");
     NEED(PyDict_Keys, "PyDict_Keys");
     NEED(PyUnicode_FromString, "PyUnicode_FromString");
     NEED(PyUnicode_AsUTF8, "PyUnicode_AsUTF8");
@@ -280,6 +282,7 @@ typedef struct {
     PyObject *reader; /* from the slave's fmi2_real_reader(tuple): () -> values, or NULL */
     PyObject *writer; /* from the slave's fmi2_real_writer(tuple): (values) -> status or a plan, or NULL */
     int writer_is_plan; /* -1 not yet known, else whether writer is a (store, names, fallback, changed) plan */
+    int reader_is_plan; /* -1 not yet known, else whether reader is a (store, names) plan */
 } VrTuple;
 
 #define INSTANCE_MAGIC 0x4c594532u /* "LYE2" */
@@ -517,6 +520,7 @@ static void clear_vr_entry_callables(VrTuple *c)
     decref(c->writer);
     c->reader = c->writer = NULL;
     c->writer_is_plan = -1;
+    c->reader_is_plan = -1;
 }
 
 /* The cache entry of these value references (see VrTuple), made if new; NULL on failure. */
@@ -1099,6 +1103,43 @@ static int convert_string(Instance *s, PyObject *item, void *values, size_t i)
     return 0;
 }
 
+/* A reader given as a plan (store, names) (adapter.py, fmi2_real_reader): value[i] =
+ * store[names[i]], read here with no Python call at all. */
+static int is_reader_plan(PyObject *reader, size_t nvr)
+{
+    PyObject *type = py.PyObject_Type(reader);
+    decref(type);
+    if (type != py.TupleType || py.PyTuple_Size(reader) != 2) return 0;
+    if (py.PyTuple_Size(py.PyTuple_GetItem(reader, 1)) != (Py_ssize_t)nvr) {
+        py.PyErr_Clear(); /* names not a tuple: the plan is called, and fails saying so */
+        return 0;
+    }
+    return 1;
+}
+
+static fmi2Status read_by_plan(Instance *s, PyObject *plan, size_t nvr, fmi2Real value[], const char *function)
+{
+    PyObject *store = py.PyTuple_GetItem(plan, 0), *names = py.PyTuple_GetItem(plan, 1);
+    size_t i;
+    for (i = 0; i < nvr; ++i) {
+        PyObject *name = py.PyTuple_GetItem(names, (Py_ssize_t)i);
+        PyObject *item = py.PyDict_GetItemWithError(store, name); /* borrowed */
+        if (item != NULL) value[i] = py.PyFloat_AsDouble(item);
+        if (item == NULL || py.PyErr_Occurred() != NULL) {
+            if (py.PyErr_Occurred() != NULL) {
+                log_python_exception(s, function, "reading a value");
+            } else {
+                const char *text = py.PyUnicode_AsUTF8(name);
+                if (text == NULL) py.PyErr_Clear();
+                instance_logf(s, fmi2Error, "%s: the slave holds no value of %s (reference %zu of the call)", function,
+                              text != NULL ? text : "?", i);
+            }
+            return fmi2Error;
+        }
+    }
+    return fmi2OK;
+}
+
 static fmi2Status get_values(Instance *s, int m, const fmi2ValueReference vr[], size_t nvr, void *values,
                              ConvertItem convert, const char *function)
 {
@@ -1118,6 +1159,8 @@ static fmi2Status get_values(Instance *s, int m, const fmi2ValueReference vr[], 
             log_python_exception(s, function, "fmi2_real_reader");
             return fmi2Error;
         }
+        if (entry->reader_is_plan < 0) entry->reader_is_plan = is_reader_plan(reader, nvr);
+        if (entry->reader_is_plan) return read_by_plan(s, reader, nvr, (fmi2Real *)values, function);
         result = call_python(reader, NULL, 0);
     } else {
         result = call_python(s->methods[m], &entry->tuple, 1);
