@@ -22,8 +22,12 @@
  *   state) return the call's fmi2 status as an int (0 OK .. 3 Error); getters return a sequence.
  *   The Real values, the hot path, go through two factories instead: fmi2_real_reader(vrs) and
  *   fmi2_real_writer(vrs) return, once per value-reference tuple (cached here, see VrTuple),
- *   a callable () -> values and a callable (values) -> status; each later fmi2GetReal /
- *   fmi2SetReal of those references is then one call of it, with no lookup on the Python side.
+ *   either a callable, () -> values (a single Real's: the number) and (values) -> status, called
+ *   for each later fmi2GetReal / fmi2SetReal of those references, or a plan that the layer
+ *   carries out itself with no Python call: (store, names) to read value[i] = store[names[i]],
+ *   (store, names, fallback, changed) to store finite values so, then call changed() unless it
+ *   is None; a set with a NaN or an infinity goes to fallback(values) -> status
+ *   (read_by_plan, store_by_plan).
  *   pythonfmu's methods return None (do_step: a bool); for them the layer keeps pythonfmu's
  *   convention and our old shim's rule: a message logged with status >= fmi2Error during the
  *   call makes it fmi2Error, do_step returning False without one is fmi2Discard.
