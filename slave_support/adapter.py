@@ -12,15 +12,15 @@ calls the fmi2_* methods below, once per FMI call. Those that change something r
 call's fmi2 status as an int: the worst status the slave logged during the call (log() keeps
 it in call_status), so an error report becomes fmi2Error without the layer reading the log.
 The Real values (the hot path) go through fmi2_real_reader / fmi2_real_writer: given a tuple of
-value references they return the function the layer then calls for every fmi2GetReal /
-fmi2SetReal of those references (the layer keeps them): one itemgetter over self.values for
-outputs kept there, one dict update for finite inputs.
+value references they return what the layer then uses for every fmi2GetReal / fmi2SetReal of
+those references (the layer keeps it): for variables kept in self.values, plans by which the
+layer reads them from self.values, and stores finite inputs there, itself (no Python call);
+for lazily computed outputs a function (a single reference's returns the number itself).
 pythonfmu's own methods (do_step, get_real, set_real, ...) stay as they were, for pythonfmu's
 win64 binary.
 """
 import math
 from functools import partial
-from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
@@ -39,8 +39,8 @@ _OK, _ERROR = int(Fmi2Status.ok), int(Fmi2Status.error)
 
 
 def _value_getter(values: dict, name: str):
-    """The getter of a variable kept in values: fmi2_real_reader reads such variables in one
-    itemgetter call instead of calling this."""
+    """The getter of a variable kept in values: fmi2_real_reader lets the layer read such
+    variables from values directly instead of calling this."""
     def get():
         return values[name]
     get.reads_value = name
@@ -136,44 +136,53 @@ class SpecSlave(Fmi2Slave):
         return self._status_of(self.terminate)
 
     def fmi2_do_step(self, current_time, step_size):
+        """The step with its checks (do_step delegates here): written as one frame, since it runs
+        once per FMU per communication step (a frame less is about 0.2 us, docs/performance.md)."""
         self.call_status = _OK
-        if not self.do_step(current_time, step_size) and self.call_status < _ERROR:
-            self.report_error(f"doStep at t = {current_time!r} s failed")
+        if self.failed is not None:
+            self.report_error(f"doStep refused: {self.failed}")
+        elif not self.initialized:
+            self.report_error("doStep called before a successful initialization")
+        else:
+            try:
+                if not self.step(current_time, step_size) and self.call_status < _ERROR:
+                    self.report_error(f"doStep at t = {current_time!r} s failed")
+            except ValueError as error:
+                self.failed = str(error)
+                self.report_error(f"doStep at t = {current_time!r} s failed: {error}")
         return self.call_status
 
     def fmi2_real_reader(self, vrs):
-        """fn() -> the values of the Real variables vrs (a tuple of value references); the layer
-        asks once per tuple and then calls fn for every fmi2GetReal of those references."""
+        """How the layer gets the Real variables vrs (a tuple of value references): asked once
+        per tuple, then used for every fmi2GetReal of those references. For variables kept in
+        self.values, a plan (store, names): the layer reads store[names[i]] itself; otherwise
+        fn() -> their values (the number itself for a single reference)."""
         getters = self._real_getters
         for vr in vrs:
             if vr not in getters:
                 raise TypeError(f"value reference {vr!r} is not a Real variable of {type(self).__name__}")
         names = [self._plain_reals[vr] for vr in vrs]
-        if len(names) > 1 and all(names):
-            return partial(itemgetter(*names), self.values)  # no Python frame per call
+        if names and all(names):
+            return self.values, tuple(names)  # a plan: the layer reads values[name] itself, no Python call
         chosen = [getters[vr] for vr in vrs]
+        if len(chosen) == 1:
+            return chosen[0]  # the getter's float, as above
         return lambda: [get() for get in chosen]
 
     def fmi2_real_writer(self, vrs):
-        """fn(values) -> status, setting the Real variables vrs; made once per tuple, like the reader.
-        Finite values of inputs are stored in one dict update; anything else goes one by one
-        through set_real (which rejects a non-finite input, checks parameters, raises TypeError
-        for a reference that is not a settable Real)."""
+        """How the layer sets the Real variables vrs; made once per tuple, like the reader.
+        For inputs only: a plan (store, names, fallback, changed): the layer itself stores
+        finite values, store[names[i]] = values[i], then calls changed() unless it is None (no
+        Python frame per call); a set with a NaN or an infinity goes to fallback(values) ->
+        status. Otherwise fn(values) -> status, one by one through set_real (which rejects a
+        non-finite input, checks parameters, raises TypeError for a reference that is not a
+        settable Real); fallback is that function too."""
         inputs = self._real_inputs
         one_by_one = partial(self._status_of, self.set_real, vrs)
         if not vrs or not all(vr in inputs for vr in vrs):
             return one_by_one
-        names, store, changed = tuple(inputs[vr] for vr in vrs), self.values, self.inputs_changed
-
-        def write(values):
-            total = sum(values)
-            if total - total != 0.0:  # a NaN or an infinity among them (or an overflowing sum)
-                return one_by_one(values)
-            store.update(zip(names, values))
-            changed()
-            return _OK
-
-        return write
+        overridden = type(self).inputs_changed is not SpecSlave.inputs_changed  # else nothing to mark stale
+        return self.values, tuple(inputs[vr] for vr in vrs), one_by_one, self.inputs_changed if overridden else None
 
     def fmi2_set_integer(self, vrs, values):
         return self._status_of(self.set_integer, vrs, values)
@@ -251,18 +260,8 @@ class SpecSlave(Fmi2Slave):
         return True
 
     def do_step(self, current_time, step_size):
-        if self.failed is not None:
-            self.report_error(f"doStep refused: {self.failed}")
-            return False
-        if not self.initialized:
-            self.report_error("doStep called before a successful initialization")
-            return False
-        try:
-            return self.step(current_time, step_size)
-        except ValueError as error:
-            self.failed = str(error)
-            self.report_error(f"doStep at t = {current_time!r} s failed: {error}")
-            return False
+        """pythonfmu's doStep (its win64 binary): True unless the step reported an error."""
+        return self.fmi2_do_step(current_time, step_size) < _ERROR
 
     def start(self):
         raise NotImplementedError
