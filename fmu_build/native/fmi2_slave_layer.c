@@ -22,8 +22,12 @@
  *   state) return the call's fmi2 status as an int (0 OK .. 3 Error); getters return a sequence.
  *   The Real values, the hot path, go through two factories instead: fmi2_real_reader(vrs) and
  *   fmi2_real_writer(vrs) return, once per value-reference tuple (cached here, see VrTuple),
- *   a callable () -> values and a callable (values) -> status; each later fmi2GetReal /
- *   fmi2SetReal of those references is then one call of it, with no lookup on the Python side.
+ *   either a callable, () -> values (a single Real's: the number) and (values) -> status, called
+ *   for each later fmi2GetReal / fmi2SetReal of those references, or a plan that the layer
+ *   carries out itself with no Python call: (store, names) to read value[i] = store[names[i]],
+ *   (store, names, fallback, changed) to store finite values so, then call changed() unless it
+ *   is None; a set with a NaN or an infinity goes to fallback(values) -> status
+ *   (read_by_plan, store_by_plan).
  *   pythonfmu's methods return None (do_step: a bool); for them the layer keeps pythonfmu's
  *   convention and our old shim's rule: a message logged with status >= fmi2Error during the
  *   call makes it fmi2Error, do_step returning False without one is fmi2Discard.
@@ -49,6 +53,7 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -122,6 +127,8 @@ static struct {
     int (*PySequence_Contains)(PyObject *, PyObject *);
     PyObject *(*PyDict_New)(void);
     int (*PyDict_SetItemString)(PyObject *, const char *, PyObject *);
+    int (*PyDict_SetItem)(PyObject *, PyObject *, PyObject *);
+    PyObject *(*PyDict_GetItemWithError)(PyObject *, PyObject *);
     PyObject *(*PyDict_Keys)(PyObject *);
     PyObject *(*PyUnicode_FromString)(const char *);
     const char *(*PyUnicode_AsUTF8)(PyObject *);
@@ -136,6 +143,10 @@ static struct {
     PyObject *(*PyBytes_FromStringAndSize)(const char *, Py_ssize_t);
     int (*PyBytes_AsStringAndSize)(PyObject *, char **, Py_ssize_t *);
     PyObject *(*PyErr_Occurred)(void);
+    PyObject *(*PyObject_Type)(PyObject *);
+    PyObject *TupleType; /* &PyTuple_Type, &PyList_Type: a result's type is compared with */
+    PyObject *ListType;  /* these instead of asking PyTuple_Size first, which sets (and costs)
+                            a SystemError for every list */
     void (*PyErr_Fetch)(PyObject **, PyObject **, PyObject **);
     void (*PyErr_NormalizeException)(PyObject **, PyObject **, PyObject **);
     void (*PyErr_Clear)(void);
@@ -177,6 +188,8 @@ static int resolve_python_api(char *message, size_t size)
     NEED(PySequence_Contains, "PySequence_Contains");
     NEED(PyDict_New, "PyDict_New");
     NEED(PyDict_SetItemString, "PyDict_SetItemString");
+    NEED(PyDict_SetItem, "PyDict_SetItem");
+    NEED(PyDict_GetItemWithError, "PyDict_GetItemWithError");
     NEED(PyDict_Keys, "PyDict_Keys");
     NEED(PyUnicode_FromString, "PyUnicode_FromString");
     NEED(PyUnicode_AsUTF8, "PyUnicode_AsUTF8");
@@ -191,6 +204,9 @@ static int resolve_python_api(char *message, size_t size)
     NEED(PyBytes_FromStringAndSize, "PyBytes_FromStringAndSize");
     NEED(PyBytes_AsStringAndSize, "PyBytes_AsStringAndSize");
     NEED(PyErr_Occurred, "PyErr_Occurred");
+    NEED(PyObject_Type, "PyObject_Type");
+    NEED(TupleType, "PyTuple_Type");
+    NEED(ListType, "PyList_Type");
     NEED(PyErr_Fetch, "PyErr_Fetch");
     NEED(PyErr_NormalizeException, "PyErr_NormalizeException");
     NEED(PyErr_Clear, "PyErr_Clear");
@@ -268,7 +284,9 @@ typedef struct {
     fmi2ValueReference *vrs;
     PyObject *tuple;
     PyObject *reader; /* from the slave's fmi2_real_reader(tuple): () -> values, or NULL */
-    PyObject *writer; /* from the slave's fmi2_real_writer(tuple): (values) -> status, or NULL */
+    PyObject *writer; /* from the slave's fmi2_real_writer(tuple): (values) -> status or a plan, or NULL */
+    int writer_is_plan; /* -1 not yet known, else whether writer is a (store, names, fallback, changed) plan */
+    int reader_is_plan; /* -1 not yet known, else whether reader is a (store, names) plan */
 } VrTuple;
 
 #define INSTANCE_MAGIC 0x4c594532u /* "LYE2" */
@@ -505,6 +523,8 @@ static void clear_vr_entry_callables(VrTuple *c)
     decref(c->reader);
     decref(c->writer);
     c->reader = c->writer = NULL;
+    c->writer_is_plan = -1;
+    c->reader_is_plan = -1;
 }
 
 /* The cache entry of these value references (see VrTuple), made if new; NULL on failure. */
@@ -1087,11 +1107,48 @@ static int convert_string(Instance *s, PyObject *item, void *values, size_t i)
     return 0;
 }
 
+/* A reader given as a plan (store, names) (adapter.py, fmi2_real_reader): value[i] =
+ * store[names[i]], read here with no Python call at all. */
+static int is_reader_plan(PyObject *reader, size_t nvr)
+{
+    PyObject *type = py.PyObject_Type(reader);
+    decref(type);
+    if (type != py.TupleType || py.PyTuple_Size(reader) != 2) return 0;
+    if (py.PyTuple_Size(py.PyTuple_GetItem(reader, 1)) != (Py_ssize_t)nvr) {
+        py.PyErr_Clear(); /* names not a tuple: the plan is called, and fails saying so */
+        return 0;
+    }
+    return 1;
+}
+
+static fmi2Status read_by_plan(Instance *s, PyObject *plan, size_t nvr, fmi2Real value[], const char *function)
+{
+    PyObject *store = py.PyTuple_GetItem(plan, 0), *names = py.PyTuple_GetItem(plan, 1);
+    size_t i;
+    for (i = 0; i < nvr; ++i) {
+        PyObject *name = py.PyTuple_GetItem(names, (Py_ssize_t)i);
+        PyObject *item = py.PyDict_GetItemWithError(store, name); /* borrowed */
+        if (item != NULL) value[i] = py.PyFloat_AsDouble(item);
+        if (item == NULL || py.PyErr_Occurred() != NULL) {
+            if (py.PyErr_Occurred() != NULL) {
+                log_python_exception(s, function, "reading a value");
+            } else {
+                const char *text = py.PyUnicode_AsUTF8(name);
+                if (text == NULL) py.PyErr_Clear();
+                instance_logf(s, fmi2Error, "%s: the slave holds no value of %s (reference %zu of the call)", function,
+                              text != NULL ? text : "?", i);
+            }
+            return fmi2Error;
+        }
+    }
+    return fmi2OK;
+}
+
 static fmi2Status get_values(Instance *s, int m, const fmi2ValueReference vr[], size_t nvr, void *values,
                              ConvertItem convert, const char *function)
 {
     VrTuple *entry = vr_entry(s, vr, nvr);
-    PyObject *result, *reader = NULL;
+    PyObject *result, *reader = NULL, *type;
     Py_ssize_t n;
     int is_tuple = 1;
     size_t i;
@@ -1106,6 +1163,8 @@ static fmi2Status get_values(Instance *s, int m, const fmi2ValueReference vr[], 
             log_python_exception(s, function, "fmi2_real_reader");
             return fmi2Error;
         }
+        if (entry->reader_is_plan < 0) entry->reader_is_plan = is_reader_plan(reader, nvr);
+        if (entry->reader_is_plan) return read_by_plan(s, reader, nvr, (fmi2Real *)values, function);
         result = call_python(reader, NULL, 0);
     } else {
         result = call_python(s->methods[m], &entry->tuple, 1);
@@ -1115,11 +1174,24 @@ static fmi2Status get_values(Instance *s, int m, const fmi2ValueReference vr[], 
         log_python_exception(s, function, reader != NULL ? "the real reader" : METHODS[m].pythonfmu);
         return fmi2Error;
     }
-    n = py.PyTuple_Size(result);
-    if (n < 0) {
-        py.PyErr_Clear();
+    type = py.PyObject_Type(result);
+    decref(type); /* only compared: the result keeps its type alive */
+    if (type == py.TupleType) {
+        n = py.PyTuple_Size(result);
+    } else if (type == py.ListType) {
         is_tuple = 0;
         n = py.PyList_Size(result);
+    } else if (nvr == 1 && convert == convert_real && reader != NULL) {
+        /* a reader of one Real returns the number itself (fmi2_real_reader: no tuple per call) */
+        ((fmi2Real *)values)[0] = py.PyFloat_AsDouble(result);
+        decref(result);
+        if (py.PyErr_Occurred() != NULL) {
+            log_python_exception(s, function, "converting a value");
+            return fmi2Error;
+        }
+        return fmi2OK;
+    } else {
+        n = -1;
     }
     if (n < 0 || (size_t)n != nvr) {
         if (n < 0) py.PyErr_Clear();
@@ -1195,6 +1267,58 @@ static PyObject *make_string(const void *values, size_t i)
     return v != NULL ? py.PyUnicode_FromString(v) : NULL;
 }
 
+/* A writer given as a plan (store, names, fallback, changed) (adapter.py, fmi2_real_writer):
+ * finite values are stored here, store[names[i]] = value[i], then changed() is called if it is
+ * not None; a set with a NaN or an infinity goes to fallback(values), which says why it is
+ * rejected. No Python frame for the common case: about 0.4 us of a 0.8 us fmi2SetReal.
+ * Returns 1 and sets *status if the plan handled the call, 0 if the values must go to fallback. */
+static int store_by_plan(Instance *s, PyObject *plan, size_t nvr, const fmi2Real value[], const char *function,
+                         fmi2Status *status)
+{
+    PyObject *store = py.PyTuple_GetItem(plan, 0), *names = py.PyTuple_GetItem(plan, 1);
+    PyObject *changed = py.PyTuple_GetItem(plan, 3), *result;
+    size_t i;
+    for (i = 0; i < nvr; ++i) {
+        if (!isfinite(value[i])) return 0;
+    }
+    for (i = 0; i < nvr; ++i) {
+        PyObject *item = py.PyFloat_FromDouble(value[i]);
+        int failed = item == NULL || py.PyDict_SetItem(store, py.PyTuple_GetItem(names, (Py_ssize_t)i), item) != 0;
+        decref(item);
+        if (failed) {
+            log_python_exception(s, function, "storing a value");
+            *status = fmi2Error;
+            return 1;
+        }
+    }
+    if (changed == py.None) {
+        *status = fmi2OK;
+        return 1;
+    }
+    result = call_python(changed, NULL, 0);
+    *status = drain_log_queue(s);
+    if (result == NULL) {
+        log_python_exception(s, function, "the writer's changed()");
+        *status = fmi2Error;
+    }
+    decref(result);
+    return 1;
+}
+
+/* A writer plan is a 4-tuple whose names are as many as the value references (checked once,
+ * where the plan is made: see real_callable). */
+static int is_writer_plan(PyObject *writer, size_t nvr)
+{
+    PyObject *type = py.PyObject_Type(writer);
+    decref(type);
+    if (type != py.TupleType || py.PyTuple_Size(writer) != 4) return 0;
+    if (py.PyTuple_Size(py.PyTuple_GetItem(writer, 1)) != (Py_ssize_t)nvr) {
+        py.PyErr_Clear(); /* names not a tuple: the plan is called, and fails saying so */
+        return 0;
+    }
+    return 1;
+}
+
 static fmi2Status set_values(Instance *s, int m, const fmi2ValueReference vr[], size_t nvr, const void *values,
                              MakeItem make, const char *function)
 {
@@ -1213,6 +1337,11 @@ static fmi2Status set_values(Instance *s, int m, const fmi2ValueReference vr[], 
             drain_log_queue(s);
             log_python_exception(s, function, "fmi2_real_writer");
             return fmi2Error;
+        }
+        if (entry->writer_is_plan < 0) entry->writer_is_plan = is_writer_plan(writer, nvr);
+        if (entry->writer_is_plan) {
+            if (store_by_plan(s, writer, nvr, (const fmi2Real *)values, function, &status)) return status;
+            writer = py.PyTuple_GetItem(writer, 2); /* the fallback, for non-finite values */
         }
     }
     args[1] = py.PyTuple_New((Py_ssize_t)nvr);
