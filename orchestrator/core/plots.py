@@ -24,13 +24,16 @@ def tracking_error_deg(result):
 
 
 def after_settle_scale_deg(runs: dict, settle_time_s: float):
-    """Half-height of the after-settle panel: the largest |error| from settle_time_s on over the
-    runs, but at least the paper's band so that the band shows; None if no run reaches settle_time_s."""
+    """Half-height of the after-settle panel in deg: 1.15 x the largest |error| from settle_time_s
+    on over the runs, so that an error far inside the paper's band is still seen (the band is then
+    beyond the axis, and its legend entry says so); the band itself if nothing remains; None if no
+    run reaches settle_time_s."""
     remaining = [np.abs(tracking_error_deg(r)[np.asarray(r["time"]) >= settle_time_s]) for r in runs.values()]
     remaining = [e[np.isfinite(e)] for e in remaining]
     if not any(len(e) for e in remaining):
         return None
-    return 1.15 * max(SETTLING_BAND_DEG, max(float(e.max()) for e in remaining if len(e)))
+    largest = max(float(e.max()) for e in remaining if len(e))
+    return 1.15 * (largest if largest > 0.0 else SETTLING_BAND_DEG)
 
 
 def _draw_after_settle(ax, runs: dict, settle_time_s: float, half_height_deg: float) -> None:
@@ -39,7 +42,8 @@ def _draw_after_settle(ax, runs: dict, settle_time_s: float, half_height_deg: fl
     ax.axhspan(-band, band, color="tab:green", alpha=0.10, linewidth=0)
     for edge in (-band, band):
         ax.axhline(edge, color="tab:green", linestyle="--", linewidth=1.0)
-    ax.plot([], [], color="tab:green", linestyle="--", linewidth=1.0, label=f"paper's band \u00b1{band:g}\u00b0")
+    beyond = " (beyond this scale)" if half_height_deg < band else ""
+    ax.plot([], [], color="tab:green", linestyle="--", linewidth=1.0, label=f"paper's band \u00b1{band:g}\u00b0{beyond}")
     for run_label, result in runs.items():
         t = np.asarray(result["time"])
         after = t >= settle_time_s

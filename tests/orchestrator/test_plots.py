@@ -1,5 +1,5 @@
 """The run figures (orchestrator/core/plots.py): the tracking error has a second panel from the
-settle time on, scaled to the error that remains there, never narrower than the paper's band."""
+settle time on, scaled to the error that remains there, with the paper's band drawn."""
 import matplotlib.image
 import numpy as np
 import pytest
@@ -17,12 +17,13 @@ def _result(t, error_deg):
     return out
 
 
-def test_after_settle_scale_follows_the_remaining_error_and_keeps_the_band_in_view():
+def test_after_settle_scale_follows_the_remaining_error():
     t = np.linspace(0.0, 2.0, 401)
     start = np.where(t < 0.5, -7.5, 0.0)  # a large initial error, gone by the settle time
     small = _result(t, start + 0.004 * np.sin(5 * t))
     large = _result(t, start + 0.3 * np.sin(5 * t))
-    assert after_settle_scale_deg({"a": small}, 0.5) == pytest.approx(1.15 * SETTLING_BAND_DEG)
+    assert after_settle_scale_deg({"a": small}, 0.5) == pytest.approx(1.15 * np.abs(0.004 * np.sin(5 * t[t >= 0.5])).max())
+    assert after_settle_scale_deg({"a": _result(t, start)}, 0.5) == pytest.approx(1.15 * SETTLING_BAND_DEG)  # nothing remains
     assert after_settle_scale_deg({"a": small, "b": large}, 0.5) == pytest.approx(1.15 * np.abs(0.3 * np.sin(5 * t[t >= 0.5])).max())
     assert after_settle_scale_deg({"a": small}, 3.0) is None  # the run ends before the settle time
 
