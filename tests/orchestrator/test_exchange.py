@@ -349,6 +349,7 @@ def test_paper_scenarios_in_libcosim(paper_scenario):
 
 @pytest.mark.slow
 def test_paper_scenarios_in_ecos(paper_scenario):
+    require_library("libtbb.so.12", "libtbb12")  # before importing ecospy, which loads it
     _import_or_skip("ecospy")
     from ecospy.EcosSimulation import EcosSimulation
     from ecospy.lib import EcosLib
