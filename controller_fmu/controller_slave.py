@@ -5,8 +5,11 @@ Timing (parameter `timing`, controller_interface.py):
   held over [t_k+1, t_k+2); getting i_valve returns the held current whatever the inputs set
   since, so every master computes the same thing. It is 0 over [t_0, t_1).
 - same_instant: getting i_valve after the inputs of t_k are set returns the law's current for
-  those inputs (computed lazily, once per change of inputs), meant to be held over [t_k, t_k+1);
+  those inputs (computed after every fmi2SetReal of inputs), meant to be held over [t_k, t_k+1);
   doStep commits that sample.
+The outputs are written into self.values whenever they change (start, doStep, a state restore,
+and with same_instant an input change), so fmi2GetReal is the layer's plain read of self.values
+(slave_support/adapter.py fmi2_real_reader): no Python call per read.
 The modelDescription declares i_valve (and the analysis outputs) dependent on every input: it
 cannot depend on a parameter, and it must hold for same_instant. For predictive the dependency is
 declared but not used: setting an input does not change an output. doStep must be called with h = Tc.
@@ -31,29 +34,16 @@ class ControllerSlave(SpecSlave):
 
     def __init__(self, **kwargs):
         self.controller = None
-        self.outputs_stale = True
         super().__init__(**kwargs)
         self._output_names = (OUTPUT.name,) + tuple(spec.name for spec in self.LAW.OUTPUTS)
         self._law_parameter_names = tuple(spec.name for spec in self.LAW.PARAMETERS)
 
-    def getter_for(self, spec):
-        if spec.causality != "output":
-            return super().getter_for(spec)
-        values, name = self.values, spec.name
-
-        def get():
-            if self.outputs_stale and self.controller is not None:
-                self._refresh_outputs()
-            return values[name]
-
-        return get
-
-    def set_value(self, name, value):
-        super().set_value(name, value)
-        self.outputs_stale = True
-
     def inputs_changed(self):
-        self.outputs_stale = True
+        # Only same_instant outputs depend on the inputs at the same instant; predictive ones
+        # change in doStep alone.
+        controller = self.controller
+        if controller is not None and not controller.predictive:
+            self._refresh_outputs()
 
     def _inputs(self):
         v = self.values
@@ -64,7 +54,6 @@ class ControllerSlave(SpecSlave):
         i, extras = self.controller.command(ref, theta, omega, p1, p2)
         self.values[OUTPUT.name] = i
         self.values.update(extras)
-        self.outputs_stale = False
 
     def start(self):
         v = self.values
@@ -80,7 +69,7 @@ class ControllerSlave(SpecSlave):
             return False
         ref, theta, omega, p1, p2 = self._inputs()
         self.controller.advance(ref, theta, omega, p1, p2)
-        self.outputs_stale = True
+        self._refresh_outputs()
         return True
 
     def internal_state(self):
@@ -89,4 +78,5 @@ class ControllerSlave(SpecSlave):
     def restore_internal_state(self, state):
         if state is not None:
             self.controller.state = tuple(state)
-        self.outputs_stale = True
+        if self.controller is not None:
+            self._refresh_outputs()
