@@ -28,6 +28,7 @@ class ArmIntegrator:
         self.rtol = rtol
         self.rk4_substeps = rk4_substeps
         self.derivatives = arm_model.make_derivatives(self.params)
+        self.published_quantities = arm_model.make_published_quantities(self.params)
         self.state = arm_model.initial_state(self.params)
         self.h_next = 1e-4  # s, first internal step guess; adapted from then on
         self.internal_steps = 0
@@ -51,6 +52,10 @@ class ArmIntegrator:
             self.state = rk4(self.derivatives, self.state, h, self.rk4_substeps, post_step=self._clamp, args=inputs)
             self.internal_steps += self.rk4_substeps
         return self.state
+
+    def published(self) -> tuple:
+        """The state followed by arm_model.PUBLISHED_QUANTITIES at the current state."""
+        return self.state + self.published_quantities(self.state)
 
     def outputs(self, i_valve: float, tau_ext: float) -> dict:
         """Every derived quantity at the current state, plus the state itself, by name."""

@@ -214,6 +214,54 @@ def make_derivatives(params: dict):
     return derivatives
 
 
+# The quantities a plant publishes beside its state, in the order make_published_quantities gives.
+PUBLISHED_QUANTITIES = ("y_cyl", "x_cyl", "p_load", "force", "q1", "q2", "f_stop")
+
+
+def make_published_quantities(params: dict):
+    """Return g(state) -> the PUBLISHED_QUANTITIES at that state: the same numbers, bit for bit,
+    as the details of make_derivatives's f (none of them depends on the inputs), without the
+    rates. A plant publishes them after every communication step, so this is about half a
+    right-hand side instead of a whole one with its details dict (docs/performance.md).
+    tests/test_plant_equations.py holds the two equal."""
+    l, l0, alpha = params["l"], params["l0"], params["alpha"]
+    ll0_2 = 2.0 * l * l0
+    ll0 = l * l0
+    ysq = l * l + l0 * l0
+    Ps, Pr = params["Ps"], params["Pr"]
+    A1, A2, L0 = params["A1"], params["A2"], params["L0"]
+    kq = params["kq"]
+    p_lam = params["p_laminar"]
+    inv_sqrt_p_lam = 1.0 / math.sqrt(p_lam)
+    k_stop, c_stop = params["k_stop"], params["c_stop"]
+    y_min = retracted_length(params)
+    sqrt, cos, sin = math.sqrt, math.cos, math.sin
+
+    def published(state):
+        theta, omega, p1, p2, xv = state
+        phase = theta + alpha
+        y = sqrt(ysq - ll0_2 * cos(phase))
+        x = y - y_min
+        # The expressions of make_derivatives, in the same order (equal results, not just close).
+        if x < 0.0:
+            f_stop = -k_stop * x - c_stop * (ll0 * sin(phase) / y * omega)
+            f_stop = f_stop if f_stop > 0.0 else 0.0
+        elif x > L0:
+            f_stop = -k_stop * (x - L0) - c_stop * (ll0 * sin(phase) / y * omega)
+            f_stop = f_stop if f_stop < 0.0 else 0.0
+        else:
+            f_stop = 0.0
+        if xv >= 0.0:
+            dp1, dp2 = Ps - p1, p2 - Pr
+        else:
+            dp1, dp2 = p1 - Pr, Ps - p2
+        g1 = sqrt(dp1) if dp1 >= p_lam else (-sqrt(-dp1) if dp1 <= -p_lam else dp1 * inv_sqrt_p_lam)
+        g2 = sqrt(dp2) if dp2 >= p_lam else (-sqrt(-dp2) if dp2 <= -p_lam else dp2 * inv_sqrt_p_lam)
+        return y, x, p1 - A2 / A1 * p2, p1 * A1 - p2 * A2, kq * g1 * xv, kq * g2 * xv, f_stop
+
+    return published
+
+
 def initial_state(params: dict) -> tuple:
     """State vector at t = 0 from the initial-state parameters."""
     return (params["theta0"], params["omega0"], params["p1_0"], params["p2_0"], params["x_spool0"])

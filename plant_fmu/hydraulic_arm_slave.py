@@ -3,7 +3,6 @@
 Module and class names are unique among our FMUs: pythonfmu shares one sys.modules per process.
 """
 import math
-from operator import itemgetter
 
 from plant_fmu import arm_model
 from plant_fmu.arm_integration import SOLVERS, ArmIntegrator
@@ -40,9 +39,8 @@ SOLVER_PARAMETERS = (
     VariableSpec("rk4_substeps", "parameter", "", 1, "rk4: equal steps per communication step (1 = the paper's RK4 at Tc)", "positive"),
 )
 
-# The outputs that integrator.outputs() gives by the same name, copied in one dict update.
-_PUBLISHED = ("theta", "omega", "p1", "p2", "x_spool", "y_cyl", "x_cyl", "p_load", "force", "q1", "q2", "f_stop")
-_published_from = itemgetter(*_PUBLISHED)
+# The outputs, in the order of integrator.published(), copied in one dict update.
+_PUBLISHED = arm_model.STATE_NAMES + arm_model.PUBLISHED_QUANTITIES
 
 
 class HydraulicArm(SpecSlave):
@@ -70,10 +68,10 @@ class HydraulicArm(SpecSlave):
         return ArmIntegrator(self._model_parameters(), values["solver"], values["rtol"], int(values["rk4_substeps"]))
 
     def _publish(self):
+        published = self.integrator.published()
         values = self.values
-        out = self.integrator.outputs(values["i_valve"], values["tau_ext"])
-        values.update(zip(_PUBLISHED, _published_from(out)))
-        values["theta_deg"] = out["theta"] / DEG
+        values.update(zip(_PUBLISHED, published))
+        values["theta_deg"] = published[0] / DEG
 
     def step(self, current_time, step_size):
         values = self.values

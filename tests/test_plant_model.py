@@ -1,5 +1,6 @@
 """The plant's pure equations and integrators (plant_fmu.arm_model, arm_integration)."""
 import math
+import random
 
 import numpy as np
 
@@ -268,3 +269,32 @@ def test_outputs_are_the_state_and_the_derived_quantities():
     assert out["force"] == pytest.approx(p1 * 0.002 - p2 * 0.001, rel=1e-14)
     assert out["q1"] == pytest.approx(1.537e-5 * math.sqrt(315e5 - p1) * x_spool, rel=1e-12)
     assert out["x_cyl"] == pytest.approx(arm_model.piston_position(params, theta), rel=1e-14)
+
+
+def test_published_quantities_equal_the_derivatives_details_bit_for_bit():
+    """The plant publishes y_cyl .. f_stop from make_published_quantities, not from the
+    right-hand side's details: the two must give the same floats at every kind of state (both
+    end stops, moving in and out of them, spool either way, pressures inside, near and beyond
+    the laminar band and outside [Pr, Ps])."""
+    checked, stops = 0, set()
+    for params in (nominal(), nominal(L0=0.4)):  # the nominal stroke is never overrun by geometry alone
+        f = arm_model.make_derivatives(params)
+        published = arm_model.make_published_quantities(params)
+        states = []
+        for theta_deg in (-60.0, -25.0, -5.0, 0.0, 15.0, 40.0, 75.0, 110.0, 200.0):
+            for omega in (-0.7, 0.0, 0.3):
+                for p1 in (-1e5, 0.0, 100.0, 150e5, 315e5 - 50.0, 320e5):
+                    for p2 in (-2e5, 30.0, 80e5, 315e5):
+                        for xv in (-2e-3, 0.0, 1e-4):
+                            states.append((math.radians(theta_deg), omega, p1, p2, xv))
+        rng = random.Random(11)  # and states anywhere in and around the stroke, where rounding differs
+        states += [(rng.uniform(-1.5, 3.5), rng.uniform(-2.0, 2.0), rng.uniform(-1e5, 330e5),
+                    rng.uniform(-1e5, 330e5), rng.uniform(-3e-3, 3e-3)) for _ in range(5000)]
+        for state in states:
+            _, details = f(state, 1.0, 5.0, details=True)
+            expected = tuple(details[name] for name in arm_model.PUBLISHED_QUANTITIES)
+            got = published(state)
+            assert got == expected, (state, got, expected)
+            checked += 1
+            stops.add((details["x_cyl"] < 0.0, details["x_cyl"] > params["L0"]))
+    assert checked == 2 * (9 * 3 * 6 * 4 * 3 + 5000) and stops == {(True, False), (False, False), (False, True)}
