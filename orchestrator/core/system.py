@@ -24,6 +24,28 @@ _LOG_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING, 3: logg
 _EXTRACTED = {}  # sha256 -> unzip directory, shared by every run in this process
 
 
+class FMU2PrototypedSlave(FMU2Slave):
+    """fmpy's FMU2Slave with the ctypes prototypes of its FMI functions worked out once per
+    process. fmpy derives them for every instance from its methods' annotations (inspect over
+    every member, a signature per function: about 0.7-1.3 ms an instance, a tenth of a short
+    run's fixed cost, docs/performance.md); they depend only on the class, not on the FMU, so
+    later instances copy them onto their own library's functions. The name must start with
+    FMU2: fmpy picks the FMI version's functions by the class name."""
+
+    _prototypes = None  # [(name, argnames, argtypes, restype)] once the first instance made them
+
+    def _loadFunctions(self) -> None:
+        prototypes = FMU2PrototypedSlave._prototypes
+        if prototypes is None:
+            super()._loadFunctions()
+            FMU2PrototypedSlave._prototypes = [(name, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items()]
+            return
+        for name, argnames, argtypes, restype in prototypes:
+            function = getattr(self.dll, name)
+            function.argnames, function.argtypes, function.restype = argnames, argtypes, restype
+            self._functions[name] = function
+
+
 class SystemConfigError(ValueError):
     """The FMUs or connections cannot form a runnable system; the message says which and why."""
 
@@ -131,7 +153,7 @@ class Component:
         addLoggerProxy(ctypes.byref(callbacks))
         self._callbacks = callbacks  # keep the ctypes callbacks alive as long as the instance
         md = self.model_description
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
+        self.slave = FMU2PrototypedSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
         self.slave.instantiate(callbacks=callbacks, loggingOn=True)
 

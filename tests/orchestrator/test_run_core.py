@@ -228,3 +228,25 @@ def test_result_works_with_fmpy_helpers(fmu_dir, scenarios_dir, tmp_path):
     assert (tmp_path / "fmpy.html").stat().st_size > 1000
     write_csv(str(tmp_path / "r.csv"), result)
     assert np.array_equal(read_csv(str(tmp_path / "r.csv"))["time"], result["time"])
+
+
+def test_prototyped_slave_gives_each_instance_fmpys_prototypes(fmu_dir):
+    """FMU2PrototypedSlave works out the ctypes prototypes once per process: every later
+    instance, of any FMU, must have fmpy's own prototypes on its own library's functions."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from orchestrator.core.system import FMU2PrototypedSlave
+
+    def slave(kind, fmu, name):
+        unzipdir = extract(str(fmu))
+        md = read_model_description(unzipdir)
+        return kind(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+
+    first = slave(FMU2PrototypedSlave, fmu_dir / "Trajectory.fmu", "first")
+    later = slave(FMU2PrototypedSlave, fmu_dir / "HydraulicArm.fmu", "later")
+    reference = slave(FMU2Slave, fmu_dir / "HydraulicArm.fmu", "reference")
+    assert len(reference._functions) == 34 and list(later._functions) == list(reference._functions)
+    for name, function in reference._functions.items():
+        mine = later._functions[name]
+        assert (mine.argnames, mine.argtypes, mine.restype) == (function.argnames, function.argtypes, function.restype), name
+        assert mine is not first._functions[name]  # this instance's own library
