@@ -13,7 +13,6 @@ made; the test session and the benchmark make dozens, and aborted at exit now an
 """
 import argparse
 import collections
-import os
 import subprocess
 import sys
 import textwrap

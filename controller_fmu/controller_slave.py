@@ -35,7 +35,6 @@ class ControllerSlave(SpecSlave):
     def __init__(self, **kwargs):
         self.controller = None
         super().__init__(**kwargs)
-        self._output_names = (OUTPUT.name,) + tuple(spec.name for spec in self.LAW.OUTPUTS)
         self._law_parameter_names = tuple(spec.name for spec in self.LAW.PARAMETERS)
 
     def inputs_changed(self):

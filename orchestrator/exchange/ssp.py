@@ -21,7 +21,6 @@ namespace prefixes are the conventional ssd/ssc/ssv/osp because libcosim's parse
 property_tree) matches the prefixed names literally.
 """
 import math
-import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
