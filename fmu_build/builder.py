@@ -8,6 +8,7 @@ So each FMU gets its own copy of the packages under a private top-level package 
 carries the model identifier and a hash of the sources, with the imports rewritten to it.
 """
 import hashlib
+import modulefinder
 import os
 import re
 import sys
@@ -21,9 +22,11 @@ from typing import NamedTuple
 from pythonfmu.builder import FmuBuilder
 
 from fmu_build.native_shim import install_native_shim
+from fmu_build.runtime_code import pack_runtime_code
 
 REPO = Path(__file__).resolve().parent.parent
-# Packed into every FMU's resources: the slaves import only these and the standard library.
+# Where the slaves' code comes from (beside the standard library and pythonfmu); each FMU packs
+# the modules of these that its own slave imports (packed_modules).
 PACKAGES = ("slave_support", "plant_fmu", "controller_fmu")
 _IMPORT = re.compile(r"^(\s*)(from|import)\s+(" + "|".join(PACKAGES) + r")\b", re.MULTILINE)
 
@@ -49,12 +52,19 @@ RECIPES = (
 )
 
 
+def packed_modules(recipe: FmuRecipe) -> list:
+    """Paths (relative to the repository) of the modules of PACKAGES that the slave script imports,
+    directly or through each other, lazily inside functions too (stdlib modulefinder reads the
+    bytecode): what the FMU packs. An FMU carries only its own code, not every slave's."""
+    finder = modulefinder.ModuleFinder(path=[str(REPO)])
+    finder.run_script(str(recipe.script))
+    return sorted(Path(module.__file__).relative_to(REPO) for name, module in finder.modules.items()
+                  if name.split(".")[0] in PACKAGES)
+
+
 def _sources(recipe: FmuRecipe):
     """(label, path) of every source packed into the FMU."""
-    files = [(recipe.script.name, recipe.script)]
-    for package in PACKAGES:
-        files += [(f"{package}/{path.name}", path) for path in sorted((REPO / package).glob("*.py"))]
-    return files
+    return [(recipe.script.name, recipe.script)] + [(str(rel), REPO / rel) for rel in packed_modules(recipe)]
 
 
 def vendor_package_name(recipe: FmuRecipe) -> str:
@@ -85,10 +95,9 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
         vendor_dir = staging / vendor
         vendor_dir.mkdir()
         (vendor_dir / "__init__.py").write_text('"""hydroarm code packed for one FMU build."""\n')
-        for package in PACKAGES:
-            (vendor_dir / package).mkdir()
-            for path in sorted((REPO / package).glob("*.py")):
-                (vendor_dir / package / path.name).write_text(rewrite_imports(path.read_text(), vendor))
+        for rel in packed_modules(recipe):
+            (vendor_dir / rel).parent.mkdir(exist_ok=True)
+            (vendor_dir / rel).write_text(rewrite_imports((REPO / rel).read_text(), vendor))
         script = staging / recipe.script.name
         script.write_text(rewrite_imports(recipe.script.read_text(), vendor))
         try:
@@ -102,6 +111,7 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
                 del sys.modules[name]
             while str(staging) in sys.path:
                 sys.path.remove(str(staging))
+    pack_runtime_code(dest)
     if install_native_shim(dest, recipe.model_identifier):
         add_runtime_note(dest)
     return dest
