@@ -21,17 +21,26 @@ class StepFailure(RuntimeError):
 
 
 def rk4(f, state, h, substeps=1, post_step=None, args=()):
-    """Classical fourth-order Runge-Kutta with `substeps` equal steps over h (s)."""
+    """Classical fourth-order Runge-Kutta with `substeps` equal steps over h (s), for the arm's
+    five states. Written out as dopri5 is: the controller's one-period prediction runs it at every
+    sample, and the loops over zip() cost as much as the right-hand sides (docs/performance.md)."""
     dt = h / substeps
     half = 0.5 * dt
     sixth = dt / 6.0
     y = state
     for _ in range(substeps):
-        k1 = f(y, *args)
-        k2 = f([a + half * b for a, b in zip(y, k1)], *args)
-        k3 = f([a + half * b for a, b in zip(y, k2)], *args)
-        k4 = f([a + dt * b for a, b in zip(y, k3)], *args)
-        y = tuple([a + sixth * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)])
+        y0, y1, y2, y3, y4 = y
+        a0, a1, a2, a3, a4 = f(y, *args)
+        b0, b1, b2, b3, b4 = f((y0 + half * a0, y1 + half * a1, y2 + half * a2, y3 + half * a3, y4 + half * a4), *args)
+        c0, c1, c2, c3, c4 = f((y0 + half * b0, y1 + half * b1, y2 + half * b2, y3 + half * b3, y4 + half * b4), *args)
+        d0, d1, d2, d3, d4 = f((y0 + dt * c0, y1 + dt * c1, y2 + dt * c2, y3 + dt * c3, y4 + dt * c4), *args)
+        y = (
+            y0 + sixth * (a0 + 2.0 * (b0 + c0) + d0),
+            y1 + sixth * (a1 + 2.0 * (b1 + c1) + d1),
+            y2 + sixth * (a2 + 2.0 * (b2 + c2) + d2),
+            y3 + sixth * (a3 + 2.0 * (b3 + c3) + d3),
+            y4 + sixth * (a4 + 2.0 * (b4 + c4) + d4),
+        )
         if post_step is not None:
             y = post_step(y)
     return y
