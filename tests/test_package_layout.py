@@ -82,3 +82,16 @@ def test_the_run_core_does_not_reach_into_the_other_rooms():
     leaks = sorted((m, t) for m, targets in graph.items() if m.startswith("orchestrator.core")
                    for t in targets if t.startswith(("orchestrator.exchange", "orchestrator.campaigns", "orchestrator.options")))
     assert leaks == []
+
+
+def test_a_run_does_not_import_importlib_metadata():
+    """Only a run folder's manifest needs package versions; importing importlib.metadata was a
+    fifth of the run core's import time (docs/performance.md, seventh round)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from orchestrator.core.simulation import simulate; "
+            "print('importlib.metadata' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "False"

@@ -7,7 +7,6 @@ fmpy.util.plot_result and write_csv work on it.
 import os
 import platform
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 
 from fmpy.fmi1 import FMICallException
@@ -48,6 +47,11 @@ def default_fmu_dir() -> Path:
 
 
 def package_versions() -> dict:
+    """{package: version or None} for a run's manifest. importlib.metadata is imported here, not at
+    the top: it is a fifth of the orchestrator's import time, and a run that writes no manifest
+    (simulate() itself) should not pay it."""
+    from importlib import metadata
+
     versions = {"python": platform.python_version()}
     for name in ("hydroarm", "fmpy", "pythonfmu", "numpy", "matplotlib", "dask", "distributed"):
         try:

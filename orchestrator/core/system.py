@@ -13,7 +13,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import extract, platform, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
@@ -73,6 +73,13 @@ def _fmu_sha256(path: Path) -> str:
     return _SHA256_OF_FILE[key]
 
 
+def _needed_to_run(name: str) -> bool:
+    """What an FMU needs on disk to run here (as fmpy's simulate_fmu extracts): its model
+    description, resources and this platform's binary; not the binaries of other platforms,
+    sources or documentation (a 250 kB win64 library in each of ours)."""
+    return name == "modelDescription.xml" or name.startswith(("resources/", f"binaries/{platform}/"))
+
+
 def extracted_fmu(path: Path):
     """(unzip directory, model description, sha256) of an FMU, extracted once per process."""
     path = Path(path)
@@ -86,7 +93,7 @@ def extracted_fmu(path: Path):
             raise SystemConfigError(f"{path}: not a readable FMU ({error})") from None
         if md.fmiVersion != "2.0" or md.coSimulation is None:
             raise SystemConfigError(f"{path}: not an FMI 2.0 co-simulation FMU")
-        unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="hydroarm_fmu_"))
+        unzip_dir = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="hydroarm_fmu_"), include=_needed_to_run)
         _EXTRACTED[sha] = (unzip_dir, md)
     unzip_dir, md = _EXTRACTED[sha]
     return unzip_dir, md, sha

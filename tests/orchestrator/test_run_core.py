@@ -250,3 +250,16 @@ def test_prototyped_slave_gives_each_instance_fmpys_prototypes(fmu_dir):
         mine = later._functions[name]
         assert (mine.argnames, mine.argtypes, mine.restype) == (function.argnames, function.argtypes, function.restype), name
         assert mine is not first._functions[name]  # this instance's own library
+
+
+def test_an_fmu_is_extracted_with_what_runs_here_only(fmu_dir):
+    """Its model description, every resource and this platform's binary; not the win64 library."""
+    import zipfile
+    from pathlib import Path
+
+    component = Component.load("plant", fmu_dir / "HydraulicArm.fmu")
+    extracted = {p.relative_to(component.unzip_dir).as_posix() for p in Path(component.unzip_dir).rglob("*") if p.is_file()}
+    with zipfile.ZipFile(fmu_dir / "HydraulicArm.fmu") as archive:
+        members = set(archive.namelist())
+    assert "binaries/win64/HydraulicArm.dll" in members
+    assert extracted == {m for m in members if m == "modelDescription.xml" or m.startswith(("resources/", "binaries/linux64/"))}
