@@ -9,18 +9,18 @@ carries the model identifier and a hash of the sources, with the imports rewritt
 """
 import hashlib
 import modulefinder
-import os
 import re
 import sys
 import tempfile
 import warnings
 import zipfile
-from xml.sax.saxutils import quoteattr, unescape
 from pathlib import Path
 from typing import NamedTuple
+from xml.sax.saxutils import quoteattr, unescape
 
 from pythonfmu.builder import FmuBuilder
 
+from fmu_build.fmu_archive import rewrite_fmu
 from fmu_build.native_shim import install_native_shim
 from fmu_build.runtime_code import pack_runtime_code
 
@@ -137,17 +137,9 @@ def add_runtime_note(fmu_path: Path) -> None:
             return
         new_text = f"{old.rstrip().rstrip('.')}. {RUNTIME_NOTE}" if old.strip() else RUNTIME_NOTE
         xml = xml[: match.start(2)] + quoteattr(new_text) + xml[match.end(2):]
-    fd, tmp_name = tempfile.mkstemp(prefix=fmu_path.name + ".", suffix=".tmp", dir=str(fmu_path.parent))
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp_name, "w", zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                data = xml.encode("utf-8") if item.filename == "modelDescription.xml" else zin.read(item.filename)
-                zout.writestr(item, data)
-        os.replace(tmp_name, fmu_path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
+    with zipfile.ZipFile(fmu_path) as zin:
+        rewrite_fmu(fmu_path, ((item, xml.encode("utf-8") if item.filename == "modelDescription.xml" else zin.read(item.filename))
+                               for item in zin.infolist()))
 
 
 def build_all(out_dir: Path) -> list:

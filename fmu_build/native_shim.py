@@ -25,6 +25,8 @@ import warnings
 import zipfile
 from pathlib import Path
 
+from fmu_build.fmu_archive import rewrite_fmu
+
 __all__ = ["find_libpython", "find_c_compiler", "c_compiler_env", "install_native_shim", "compile_shim", "LAYER_SOURCE",
            "LAYER_MARKER"]
 
@@ -215,19 +217,14 @@ def install_native_shim(fmu_path: Path, model_identifier: str) -> bool:
         )
         return False
 
-    fd, tmp_name = tempfile.mkstemp(prefix=fmu_path.name + ".", suffix=".tmp", dir=str(fmu_path.parent))
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(tmp_name, "w", zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                if item.filename != binary:
-                    zout.writestr(item, zin.read(item.filename))
-            info = zipfile.ZipInfo(binary, date_time=(2020, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o755 << 16
-            zout.writestr(info, layer.read_bytes())
-        os.replace(tmp_name, fmu_path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
+    info = zipfile.ZipInfo(binary, date_time=(2020, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = 0o755 << 16
+
+    def entries(zin):
+        yield from ((item, zin.read(item.filename)) for item in zin.infolist() if item.filename != binary)
+        yield info, layer.read_bytes()
+
+    with zipfile.ZipFile(fmu_path) as zin:
+        rewrite_fmu(fmu_path, entries(zin))
     return True

@@ -16,11 +16,12 @@ were a third of that cost (docs/performance.md, seventh round):
 from __future__ import annotations
 
 import importlib.util
-import os
 import py_compile
 import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
+
+from fmu_build.fmu_archive import rewrite_fmu
 
 PYTHONFMU_DIR = "resources/pythonfmu/"
 # pythonfmu's modules that only build FMUs: its builder and the command line around it.
@@ -84,21 +85,10 @@ def _checked_hash_pyc(folder: Path, name: str, source: bytes) -> bytes:
 
 def pack_runtime_code(fmu_path: Path) -> None:
     """Rewrite the FMU at fmu_path in place with runtime_entries (running it twice changes nothing)."""
-    fmu_path = Path(fmu_path)
     with zipfile.ZipFile(fmu_path) as zin:
         entries = runtime_entries(zin) if _needs_packing(zin) else None
-    if entries is None:
-        return
-    fd, tmp_name = tempfile.mkstemp(prefix=fmu_path.name + ".", suffix=".tmp", dir=str(fmu_path.parent))
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp_name, "w", zipfile.ZIP_DEFLATED) as zout:
-            for item, data in entries:
-                zout.writestr(item, data)
-        os.replace(tmp_name, fmu_path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
+    if entries is not None:
+        rewrite_fmu(fmu_path, entries)
 
 
 def _needs_packing(fmu: zipfile.ZipFile) -> bool:
