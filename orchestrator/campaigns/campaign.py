@@ -9,10 +9,10 @@ object: the workers need the hydroarm package, not the client's files. Each task
 each FMU once; every run makes fresh FMU instances. A Python error inside a run becomes a
 'failed' row; only the death of a worker process makes Dask run a task again.
 
-Output folder: campaign.json (the definition, written first), samples.csv (appended as runs
-finish; a rerun on the folder runs only the missing samples, resume.py), summary.csv,
-summary.md, campaign_*.png, worst_<controller>/ (the worst sample re-run, a normal run
-folder), manifest.json.
+Output folder: campaign.lock (one client at a time, resume.py), campaign.json (the definition,
+written first), samples.csv (appended as runs finish; a rerun on the folder runs only the
+missing samples, resume.py), summary.csv, summary.md, campaign_*.png, worst_<controller>/ (the
+worst sample re-run, a normal run folder), manifest.json.
 """
 import copy
 import logging
@@ -29,8 +29,10 @@ import numpy as np
 
 from orchestrator.campaigns.campaign_report import (PRIMARY_METRIC, STATUSES, SamplesFile, format_cell, plot_campaign,
                                          row_order_key, summarize, write_summary)
+from orchestrator.campaigns.code_identity import hydroarm_code
 from orchestrator.campaigns.fmu_shipping import ShippedFmu, local_fmu_path, shared_value, ship_fmus
-from orchestrator.campaigns.resume import LOST_RUN, definition_record, finished_rows, open_campaign_folder
+from orchestrator.campaigns.resume import (LOST_RUN, campaign_folder_lock, definition_record, finished_rows,
+                                          open_campaign_folder)
 from orchestrator.core.metrics import METRIC_KEYS, compute_metrics
 from orchestrator.core.progress import ProgressBar
 from orchestrator.campaigns.sampling import (DISTURBANCE, CampaignDefinition, CampaignError, apply_disturbance,
@@ -63,16 +65,22 @@ def _non_finite(result) -> str:
     return f"non-finite values (NaN/inf) in {', '.join(bad[:4])}{' ...' if len(bad) > 4 else ''} from t = {result['time'][first]:.6g} s"
 
 
-def run_sample(scenario, fmus: dict, overrides: dict, keep_result: bool = False) -> dict:
+def run_sample(scenario, fmus: dict, overrides: dict, keep_result: bool = False, client_code: str | None = None) -> dict:
     """One (sample, controller) run -> a row dict; never raises for a failure of the run itself.
     fmus: {component: ShippedFmu (on a worker) or path (on the client)} replacing the scenario's;
     overrides: {component: {name: value}}, with 'disturbance' for the scenario's disturbance.
     keep_result: also return the SimulationRun as row['_run'] (the client's re-run of the worst case).
+    client_code: the client's hydroarm_code(); a worker running other code does not run the
+    sample and returns a 'not run:' row naming both (run again by a resume, once fixed).
 
     Runs in a Dask worker; simulate() reuses the FMUs extracted in this process.
     """
     from orchestrator.core import system
 
+    if client_code is not None and hydroarm_code() != client_code:
+        return {"status": "failed", "warnings": "", **{k: None for k in METRIC_KEYS},
+                "error": f"{LOST_RUN}worker {_worker_address()} runs hydroarm {hydroarm_code()}, "
+                         f"the client {client_code}: install the client's hydroarm there"}
     handler = _ThreadRecords()
     fmu_logger = logging.getLogger("hydroarm.fmu")
     fmu_logger.addHandler(handler)
@@ -211,18 +219,26 @@ def start_cluster(scheduler=None, workers=None):
                              "scheduler": cluster.scheduler_address, "allowed_failures": 1}
 
 
-def check_workers(client, version=None) -> None:
-    """Every worker connected now must have the client's hydroarm package (a task is one of its
-    functions): else CampaignError naming the workers, before any run. Workers that join later
-    are not checked; a run there that cannot start is a 'not run:' row."""
-    from importlib import metadata
-
-    mine = version or metadata.version("hydroarm")
-    theirs = client.run(metadata.version, "hydroarm", on_error="return")  # stdlib only: runs without hydroarm
+def check_workers(client, code=None) -> None:
+    """Every worker connected now must run the client's hydroarm code (hydroarm_code: version and
+    sources; code replaces the client's, for tests): else CampaignError naming the workers,
+    before any run. A worker that joins later is checked by every task it runs (run_sample's
+    client_code)."""
+    mine = code or hydroarm_code()
+    theirs = client.run(hydroarm_code, on_error="return")  # an exception: no hydroarm there
     wrong = {worker: ("not installed" if isinstance(v, Exception) else v) for worker, v in theirs.items() if v != mine}
     if wrong:
-        raise CampaignError(f"the workers need the hydroarm package the client has ({mine}); "
+        raise CampaignError(f"the workers need the hydroarm code the client has ({mine}); "
                             + ", ".join(f"{w}: {v}" for w, v in sorted(wrong.items())))
+
+
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):  # not in a Dask worker
+        return "(not a Dask worker)"
 
 
 def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir, fixed=None, stop_time=None,
@@ -246,100 +262,101 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     samples = generate_samples(definition)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    record = definition_record(sc, fixed, labels, fmu_records, definition, SamplesFile.columns(definition.keys))
-    resumed = open_campaign_folder(out_dir, record)
-    for stale in ["summary.csv", "summary.md", "manifest.json", "report.html", "INTERRUPTED"] + \
-            [p.name for p in out_dir.glob("campaign_*.png")]:
-        (out_dir / stale).unlink(missing_ok=True)
-    samples_file = SamplesFile(out_dir / "samples.csv", definition.keys, keep_rows=resumed)
-    rows = finished_rows(samples_file.kept, samples, labels)  # [] for a new campaign
-    n_resumed = len(rows)
-    done = {(r["sample"], r["controller"]) for r in rows}
-    todo = [(sample_id, overrides, flat, label, path) for sample_id, overrides, flat in samples
-            for label, path in zip(labels, controllers) if (sample_id, label) not in done]
+    with campaign_folder_lock(out_dir):  # one client writes a folder at a time
+        record = definition_record(sc, fixed, labels, fmu_records, definition, SamplesFile.columns(definition.keys))
+        resumed = open_campaign_folder(out_dir, record)
+        for stale in ["summary.csv", "summary.md", "manifest.json", "report.html", "INTERRUPTED"] + \
+                [p.name for p in out_dir.glob("campaign_*.png")]:
+            (out_dir / stale).unlink(missing_ok=True)
+        samples_file = SamplesFile(out_dir / "samples.csv", definition.keys, keep_rows=resumed)
+        rows = finished_rows(samples_file.kept, samples, labels)  # [] for a new campaign
+        n_resumed = len(rows)
+        done = {(r["sample"], r["controller"]) for r in rows}
+        todo = [(sample_id, overrides, flat, label, path) for sample_id, overrides, flat in samples
+                for label, path in zip(labels, controllers) if (sample_id, label) not in done]
 
-    total = len(samples) * len(controllers)
-    futures = {}
-    interrupted = False
-    client = cluster = None
-    cluster_info = {}
-    import distributed  # noqa: F401  (its import sets the 'distributed' log level; quieten it after)
+        total = len(samples) * len(controllers)
+        futures = {}
+        interrupted = False
+        client = cluster = None
+        cluster_info = {}
+        import distributed  # noqa: F401  (its import sets the 'distributed' log level; quieten it after)
 
-    quiet = [(name, logging.getLogger(name).level) for name in ("distributed", "tornado")]
-    if not logging.getLogger().isEnabledFor(logging.INFO):  # hydroarm -v shows the cluster's messages
-        for name, _ in quiet:
-            logging.getLogger(name).setLevel(logging.ERROR)
-    bar = CampaignProgress("sweep", total, stream=progress_stream, already_done=n_resumed)
-    t0 = time.monotonic()
-    t_submit = t_done = None
-    try:
-        from distributed import as_completed
+        quiet = [(name, logging.getLogger(name).level) for name in ("distributed", "tornado")]
+        if not logging.getLogger().isEnabledFor(logging.INFO):  # hydroarm -v shows the cluster's messages
+            for name, _ in quiet:
+                logging.getLogger(name).setLevel(logging.ERROR)
+        bar = CampaignProgress("sweep", total, stream=progress_stream, already_done=n_resumed)
+        t0 = time.monotonic()
+        t_submit = t_done = None
+        try:
+            from distributed import as_completed
 
-        if todo:
-            client, cluster, cluster_info = start_cluster(scheduler, workers)
-            check_workers(client)
-        else:
-            cluster_info = {"kind": "none: every run was already in the folder"}
-        t_submit = bar.started = time.monotonic()
-        if todo:
-            shipped = ship_fmus(client, [sc.fmus["trajectory"], sc.fmus["plant"], *controllers])
-            worker_sc = copy.deepcopy(sc)
-            worker_sc.fmus = {}  # the workers get the FMUs as data; no client path travels
-            scenario_future = shared_value(client, worker_sc, f"hydroarm-scenario-{os.urandom(8).hex()}")
-        for sample_id, overrides, flat, label, path in todo:
-            fmus = {"trajectory": shipped[str(sc.fmus["trajectory"])], "plant": shipped[str(sc.fmus["plant"])],
-                    "controller": shipped[str(path)]}
-            future = client.submit(run_sample, scenario_future, fmus, overrides, pure=False,
-                                   key=f"sample-{sample_id}-{label}-{os.urandom(4).hex()}")
-            futures[future] = {"sample": sample_id, "controller": label, **flat}
-        failed = sum(r["status"] != "ok" for r in rows)
-        bar.update(len(rows), failed)
-        for future in as_completed(list(futures)) if futures else ():
-            base = futures.pop(future)
-            try:
-                row = future.result()
-            except Exception as error:  # KilledWorker (workers died on it) or its data lost: run again on resume
-                row = {"status": "failed", "error": f"{LOST_RUN}{type(error).__name__}: {error}",
-                       **{k: None for k in METRIC_KEYS}}
-            row.update(base)
-            rows.append(row)
-            failed += row["status"] != "ok"
-            samples_file.append(row)
+            if todo:
+                client, cluster, cluster_info = start_cluster(scheduler, workers)
+                check_workers(client)
+            else:
+                cluster_info = {"kind": "none: every run was already in the folder"}
+            t_submit = bar.started = time.monotonic()
+            if todo:
+                shipped = ship_fmus(client, [sc.fmus["trajectory"], sc.fmus["plant"], *controllers])
+                worker_sc = copy.deepcopy(sc)
+                worker_sc.fmus = {}  # the workers get the FMUs as data; no client path travels
+                scenario_future = shared_value(client, worker_sc, f"hydroarm-scenario-{os.urandom(8).hex()}")
+            for sample_id, overrides, flat, label, path in todo:
+                fmus = {"trajectory": shipped[str(sc.fmus["trajectory"])], "plant": shipped[str(sc.fmus["plant"])],
+                        "controller": shipped[str(path)]}
+                future = client.submit(run_sample, scenario_future, fmus, overrides, client_code=hydroarm_code(), pure=False,
+                                       key=f"sample-{sample_id}-{label}-{os.urandom(4).hex()}")
+                futures[future] = {"sample": sample_id, "controller": label, **flat}
+            failed = sum(r["status"] != "ok" for r in rows)
             bar.update(len(rows), failed)
-        t_done = time.monotonic()
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        # Clean up and write what finished even if Ctrl-C is pressed again meanwhile.
-        sigint = _ignore_sigint()
-        try:
-            t_done = t_done or time.monotonic()
-            steps = []
-            if client is not None:
-                steps += [lambda: futures and client.cancel(list(futures), force=True), lambda: client.close(timeout=10)]
-            if cluster is not None:
-                steps.append(lambda: cluster.close(timeout=20))
-            for step in steps:
+            for future in as_completed(list(futures)) if futures else ():
+                base = futures.pop(future)
                 try:
-                    step()
-                except BaseException as error:  # noqa: BLE001 - a dying cluster must not lose the rows
-                    logging.getLogger("hydroarm.campaign").debug("cluster cleanup: %r", error)
-            for name, level in quiet:
-                logging.getLogger(name).setLevel(level)
-            rows.sort(key=lambda r: row_order_key(r, labels))
-            samples_file.rewrite(rows)
+                    row = future.result()
+                except Exception as error:  # KilledWorker (workers died on it) or its data lost: run again on resume
+                    row = {"status": "failed", "error": f"{LOST_RUN}{type(error).__name__}: {error}",
+                           **{k: None for k in METRIC_KEYS}}
+                row.update(base)
+                rows.append(row)
+                failed += row["status"] != "ok"
+                samples_file.append(row)
+                bar.update(len(rows), failed)
+            t_done = time.monotonic()
+        except KeyboardInterrupt:
+            interrupted = True
         finally:
-            _restore_sigint(sigint)
-    finish = dict(cluster_info=cluster_info, t0=t0, t_submit=t_submit, t_done=t_done, n_resumed=n_resumed)
-    if interrupted:
-        sigint = _ignore_sigint()
-        try:
-            return _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total,
-                           interrupted=True, rerun_worst=False, **finish)
-        finally:
-            _restore_sigint(sigint)
-    return _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total,
-                   interrupted=False, rerun_worst=rerun_worst, **finish)
+            # Clean up and write what finished even if Ctrl-C is pressed again meanwhile.
+            sigint = _ignore_sigint()
+            try:
+                t_done = t_done or time.monotonic()
+                steps = []
+                if client is not None:
+                    steps += [lambda: futures and client.cancel(list(futures), force=True), lambda: client.close(timeout=10)]
+                if cluster is not None:
+                    steps.append(lambda: cluster.close(timeout=20))
+                for step in steps:
+                    try:
+                        step()
+                    except BaseException as error:  # noqa: BLE001 - a dying cluster must not lose the rows
+                        logging.getLogger("hydroarm.campaign").debug("cluster cleanup: %r", error)
+                for name, level in quiet:
+                    logging.getLogger(name).setLevel(level)
+                rows.sort(key=lambda r: row_order_key(r, labels))
+                samples_file.rewrite(rows)
+            finally:
+                _restore_sigint(sigint)
+        finish = dict(cluster_info=cluster_info, t0=t0, t_submit=t_submit, t_done=t_done, n_resumed=n_resumed)
+        if interrupted:
+            sigint = _ignore_sigint()
+            try:
+                return _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total,
+                               interrupted=True, rerun_worst=False, **finish)
+            finally:
+                _restore_sigint(sigint)
+        return _finish(out_dir, sc, fixed, labels, controllers, fmu_records, definition, samples, rows, total,
+                       interrupted=False, rerun_worst=rerun_worst, **finish)
 
 
 def _ignore_sigint():

@@ -1,8 +1,12 @@
 """What a campaign folder already holds, so that `hydroarm sweep --out DIR` on a folder with a
 partial campaign runs only the missing samples: the definition record (campaign.json, written
 before the first run) and the rows already finished (samples.csv)."""
+import contextlib
+import fcntl
 import json
 import os
+import socket
+import time
 from pathlib import Path
 
 from orchestrator.campaigns.campaign_report import STATUSES, csv_cell
@@ -10,6 +14,7 @@ from orchestrator.campaigns.sampling import CampaignError
 from orchestrator.core.metrics import METRIC_KEYS
 
 DEFINITION_FILE = "campaign.json"
+LOCK_FILE = "campaign.lock"
 # error prefix of a row whose run the cluster lost (a worker died twice on it, the data was lost):
 # not the sample's fault, so a resumed campaign runs it again
 LOST_RUN = "not run: "
@@ -58,6 +63,40 @@ def differences(old: dict, new: dict) -> list:
     a, b = _flat(old), _flat(new)
     return [f"{key}: {_show(a.get(key, _ABSENT))} in the folder, {_show(b.get(key, _ABSENT))} now"
             for key in dict.fromkeys([*b, *a]) if a.get(key, _ABSENT) != b.get(key, _ABSENT)]
+
+
+@contextlib.contextmanager
+def campaign_folder_lock(out_dir: Path):
+    """Hold out_dir for one client for the duration: a second client on the same folder (which
+    would append its rows to the same samples.csv) gets CampaignError naming the holder.
+
+    An flock on out_dir/campaign.lock: the kernel releases it when the holder's process ends,
+    however it ends, so a killed client leaves no stale lock and a resume just takes it. The
+    file stays; it only says who held it last. (On NFS, flock is honoured across machines with
+    NFSv4 on Linux; a filesystem without locking makes this a no-op, as the error says.)"""
+    path = Path(out_dir) / LOCK_FILE
+    handle = open(path, "a+")
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "another process"
+            raise CampaignError(f"--out {out_dir} is being written by another client ({holder}): wait for it to "
+                                "end, or use another --out folder") from None
+        except OSError as error:  # a filesystem without flock: go on unguarded, but say so
+            import logging
+
+            logging.getLogger("hydroarm.campaign").warning(
+                "cannot lock %s (%s): two clients writing this folder at once would not be stopped", path, error)
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()} on {socket.gethostname()} since "
+                     f"{time.strftime('%Y-%m-%d %H:%M:%S', time.localtime())}\n")
+        handle.flush()
+        yield
+    finally:
+        handle.close()  # releases the lock
 
 
 def open_campaign_folder(out_dir: Path, record: dict) -> bool:

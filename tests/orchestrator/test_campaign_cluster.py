@@ -266,6 +266,88 @@ def test_a_worker_without_hydroarm_is_named_before_any_run(cluster):
 
     with Client(cluster.scheduler_address) as client:
         check_workers(client)  # the test's workers share the client's environment
-        with pytest.raises(CampaignError, match=r"the workers need the hydroarm package the client has \(9.9\); "
-                                                r"tcp://[0-9.:]+: 0\.\d+\.\d+, tcp://"):
-            check_workers(client, version="9.9")  # as if the client had another hydroarm
+        with pytest.raises(CampaignError, match=r"the workers need the hydroarm code the client has \(9.9 sources 0+\); "
+                                                r"tcp://[0-9.:]+: 0\.\d+\.\d+ sources [0-9a-f]{12}, tcp://"):
+            check_workers(client, code="9.9 sources 000000000000")  # as if the client had other code
+
+
+def test_the_code_identity_changes_with_any_source_of_the_package(tmp_path):
+    from orchestrator.campaigns.code_identity import PACKAGE_DIR, hydroarm_code
+
+    same, edited = tmp_path / "same", tmp_path / "edited"
+    for copy in (same, edited):
+        shutil.copytree(PACKAGE_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    (edited / "core" / "metrics.py").write_text((edited / "core" / "metrics.py").read_text() + "\n# one comment more\n")
+    assert hydroarm_code(same) == hydroarm_code() != hydroarm_code(edited)
+    assert hydroarm_code(edited).split(" sources ")[0] == hydroarm_code().split(" sources ")[0]  # the same version
+
+
+def test_a_worker_that_joins_late_with_other_code_runs_nothing(setup, tmp_path):
+    """check_workers sees no worker yet; the one that joins has hydroarm of the same version but
+    an older checkout (one source differs): every task refuses, as a 'not run:' row naming the
+    worker and both codes, which a resume runs again."""
+    from distributed import Client, LocalCluster
+
+    from orchestrator.campaigns.code_identity import PACKAGE_DIR, hydroarm_code
+
+    other = tmp_path / "other_checkout"
+    shutil.copytree(PACKAGE_DIR, other / "orchestrator", ignore=shutil.ignore_patterns("__pycache__"))
+    metrics = other / "orchestrator" / "core" / "metrics.py"
+    metrics.write_text(metrics.read_text() + "\n# an older checkout\n")
+    scheduler = LocalCluster(n_workers=0, processes=True, dashboard_address=":0")
+    worker = None
+    outcome = {}
+    try:
+        thread = threading.Thread(target=lambda: outcome.update(result=campaign(
+            setup, tmp_path / "late", scheduler=scheduler.scheduler_address)))
+        thread.start()
+        with Client(scheduler.scheduler_address) as watcher:  # join once the samples wait for a worker
+            deadline = time.monotonic() + 120
+            while watcher.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) < TOTAL:
+                assert thread.is_alive() and time.monotonic() < deadline, outcome
+                time.sleep(0.05)
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", scheduler.scheduler_address,
+                                   "--nthreads", "1", "--no-dashboard", "--name", "late"],
+                                  env={**os.environ, "PYTHONPATH": str(other)}, cwd=tmp_path,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        thread.join(timeout=180)
+        assert not thread.is_alive(), "the campaign did not end"
+    finally:
+        if worker is not None:
+            worker.terminate()
+            worker.wait(timeout=30)
+        scheduler.close()
+    rows = outcome["result"].rows
+    assert len(rows) == TOTAL and {r["status"] for r in rows} == {"failed"}
+    theirs = hydroarm_code(other / "orchestrator")
+    assert theirs != hydroarm_code()
+    for row in rows:
+        assert row["error"].startswith("not run: worker tcp://") and row["max_abs_error_deg"] is None
+        assert f"runs hydroarm {theirs}, the client {hydroarm_code()}" in row["error"]
+
+
+_HOLD_THE_FOLDER = """
+import sys, time
+from pathlib import Path
+from orchestrator.campaigns.resume import campaign_folder_lock
+with campaign_folder_lock(Path(sys.argv[1])):
+    print("held", flush=True)
+    time.sleep(120)
+"""
+
+
+def test_a_second_client_on_the_same_folder_is_refused_until_the_first_is_gone(setup, reference, tmp_path):
+    out = tmp_path / "shared"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD_THE_FOLDER, str(out)], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(CampaignError, match=rf"--out {out} is being written by another client \(pid {holder.pid} on "):
+            campaign(setup, out, scheduler="tcp://127.0.0.1:9")  # refused before any cluster is contacted
+        assert sorted(p.name for p in out.iterdir()) == ["campaign.lock"]  # nothing else was written
+    finally:
+        holder.kill()  # as a killed client: the kernel drops its lock
+        holder.wait()
+    campaign(setup, out, workers=2)
+    assert (out / "samples.csv").read_bytes() == reference
+    assert f"pid {os.getpid()} on " in (out / "campaign.lock").read_text()
