@@ -194,3 +194,22 @@ def test_instantiation_compiles_no_packed_module_and_an_edited_source_wins(fmu_d
     second = instantiate()
     assert second["edited"] is True
     assert second["compiled"] == [str(model)]
+
+
+def test_runtime_packing_is_idempotent_and_refuses_an_unknown_pythonfmu(fmu_dir, tmp_path):
+    import shutil
+
+    from fmu_build.runtime_code import PYTHONFMU_DIR, pack_runtime_code, runtime_entries
+
+    fmu = tmp_path / "Trajectory.fmu"
+    shutil.copy(fmu_dir / "Trajectory.fmu", fmu)
+    before = fmu.read_bytes()
+    pack_runtime_code(fmu)  # already packed at build time: left as it is
+    assert fmu.read_bytes() == before
+    other = tmp_path / "other.fmu"
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(other, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            zout.writestr(item, b"from .fmi2slave import Fmi2Slave\n" if item.filename == PYTHONFMU_DIR + "__init__.py" else data)
+    with zipfile.ZipFile(other) as archive, pytest.raises(ValueError, match="not pythonfmu 0.7.0's"):
+        runtime_entries(archive)
