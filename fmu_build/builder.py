@@ -62,15 +62,11 @@ def packed_modules(recipe: FmuRecipe) -> list:
                   if name.split(".")[0] in PACKAGES)
 
 
-def _sources(recipe: FmuRecipe):
-    """(label, path) of every source packed into the FMU."""
-    return [(recipe.script.name, recipe.script)] + [(str(rel), REPO / rel) for rel in packed_modules(recipe)]
-
-
-def vendor_package_name(recipe: FmuRecipe) -> str:
-    """Private top-level package of one FMU build: model identifier + hash of every source."""
+def vendor_package_name(recipe: FmuRecipe, modules: list) -> str:
+    """Private top-level package of one FMU build: model identifier + hash of the slave script
+    and of every packed module (`modules`, as packed_modules gives them)."""
     digest = hashlib.sha256()
-    for label, path in _sources(recipe):
+    for label, path in [(recipe.script.name, recipe.script)] + [(str(rel), REPO / rel) for rel in modules]:
         digest.update(label.encode())
         digest.update(path.read_bytes())
     return f"_hydroarm_{recipe.model_identifier}_{digest.hexdigest()[:10]}"
@@ -89,13 +85,14 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     dest = out_dir / f"{recipe.model_identifier}.fmu"
-    vendor = vendor_package_name(recipe)
+    modules = packed_modules(recipe)
+    vendor = vendor_package_name(recipe, modules)
     with tempfile.TemporaryDirectory(prefix="hydroarm_build_") as staging:
         staging = Path(staging)
         vendor_dir = staging / vendor
         vendor_dir.mkdir()
         (vendor_dir / "__init__.py").write_text('"""hydroarm code packed for one FMU build."""\n')
-        for rel in packed_modules(recipe):
+        for rel in modules:
             (vendor_dir / rel).parent.mkdir(exist_ok=True)
             (vendor_dir / rel).write_text(rewrite_imports((REPO / rel).read_text(), vendor))
         script = staging / recipe.script.name

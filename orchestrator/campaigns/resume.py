@@ -4,6 +4,7 @@ before the first run) and the rows already finished (samples.csv)."""
 import contextlib
 import fcntl
 import json
+import logging
 import os
 import socket
 import time
@@ -85,8 +86,6 @@ def campaign_folder_lock(out_dir: Path):
             raise CampaignError(f"--out {out_dir} is being written by another client ({holder}): wait for it to "
                                 "end, or use another --out folder") from None
         except OSError as error:  # a filesystem without flock: go on unguarded, but say so
-            import logging
-
             logging.getLogger("hydroarm.campaign").warning(
                 "cannot lock %s (%s): two clients writing this folder at once would not be stopped", path, error)
         handle.seek(0)
