@@ -105,10 +105,12 @@ GAINS = (
 REFERENCE_JUMP = 1e-6  # rad
 # The law and the predictor are built anew when the estimate has moved by more than this (0.5 %).
 _REBUILD_LOG_BETA = 0.005
-# The shortest pulse of the pressure-limited start-up, in sample periods: about seven time constants
-# of the pressure loop (K/phi = 1/(3 Tc), smc_gain_rule): shorter pulses (12) let the stiff, heavy
-# corner (M 33 kg, beta_e 30e9) overshoot its load pressure into cavitation (docs/controller.md section 7).
-MIN_PULSE_PERIODS = 20.0
+# The duration of each change of level of the pressure-limited start-up's acceleration, in sample
+# periods: about three time constants of the pressure loop (K/phi = 1/(3 Tc), smc_gain_rule), so
+# that the load pressure follows the plan's swing rather than overshooting it: raised-cosine
+# pulses of 12 periods (6-period ramps) let the stiff, heavy corner (M 33 kg, beta_e 30e9)
+# overshoot its load pressure into cavitation (docs/controller.md section 7.3).
+RAMP_PERIODS = 10.0
 # Keeps the orifice square roots real when a measured pressure leaves [Pr, Ps].
 _MIN_ORIFICE_DP = 1e3  # Pa
 
@@ -347,7 +349,8 @@ class SlidingModeController:
         # controller_interface.SampledController takes the timing from here where a preset fixes it.
         self.required_timing = "same_instant" if params["preset"] == "paper" else None
         self.Tc = Tc
-        C1, _ = arm_model.inertia_and_gravity(self.params)
+        self._inertia_and_gravity = arm_model.inertia_and_gravity(self.params)
+        C1 = self._inertia_and_gravity[0]
         tau_obs = self.params["tau_obs"]
         gain = 0.0 if tau_obs == 0.0 else 1.0 - math.exp(-Tc / tau_obs)
         self._residual_to_torque = gain * C1 / Tc  # N.m per rad/s of omega residual
@@ -357,8 +360,8 @@ class SlidingModeController:
         self._startup = self.params["startup"]
         self._startup_limits = pressure_limited_accelerations(self.params, self.params["p_margin"], self.params["startup_derating"],
                                                               self.params["payload_margin"])
-        self._plan = (None, None)  # ((e0, e0_dot), pressure_limited_plan) of the blend in force
-        self._min_pulse = MIN_PULSE_PERIODS * Tc
+        self._plan = (None, None)  # ((e0, e0_dot, a0), pressure_limited_plan) of the blend in force
+        self._ramp = RAMP_PERIODS * Tc
         self._beta_gain = self.params["beta_adaptation"]
         self._dp_scale = self.params["dp_excitation"]
         self._log_beta_bounds = (math.log(self.params["beta_e_min"]), math.log(self.params["beta_e_max"]))
@@ -369,7 +372,7 @@ class SlidingModeController:
         self._built_beta = None
         self.gains = None  # the gains in force (given or from the rule at the estimate), by name
         self._build(self.params["beta_e"])
-        self.state = (0.0,) * 12 + (self.params["beta_e"], 0.0, 0.0)
+        self.state = (0.0,) * 12 + (self.params["beta_e"], 0.0, 0.0, 0.0)
         self._last = (None, None)  # (arguments, result) of the last evaluation: compute then advance
 
     def _build(self, beta):
@@ -403,32 +406,43 @@ class SlidingModeController:
         return theta, omega, p1_pred + gain * (p1 - p1_pred), p2_pred + gain * (p2 - p2_pred)
 
     def _blend_start(self, ref, meas):
-        """(e0 rad, e0_dot rad/s, t0 s): the blend in force at this sample. It starts on the first
-        sample with both errors, and restarts where the reference jumps (REFERENCE_JUMP) with the
-        angle error only: a jump of the reference's velocity (a ramp's corner) is followed as it
-        is, since blending it would carry the old velocity past the corner (docs/controller.md)."""
+        """(e0 rad, e0_dot rad/s, t0 s, a0 rad/s2): the blend in force at this sample. It starts on
+        the first sample with the angle, velocity and acceleration errors (the arm's acceleration
+        from the measured load pressure through the model), and restarts where the reference jumps
+        (REFERENCE_JUMP) with the angle error only: a jump of the reference's velocity (a ramp's
+        corner) is followed as it is, since blending it would carry the old velocity past the
+        corner (docs/controller.md)."""
         samples = self.state[3]
         if samples == 0.0:
-            return meas[0] - ref[0], meas[1] - ref[1], 0.0
+            return meas[0] - ref[0], meas[1] - ref[1], 0.0, self._model_acceleration(meas) - ref[2]
         if abs(ref[0] - self.state[11]) > REFERENCE_JUMP:
-            return meas[0] - ref[0], 0.0, samples * self.Tc
-        return self.state[8], self.state[9], self.state[10]
+            return meas[0] - ref[0], 0.0, samples * self.Tc, 0.0
+        return self.state[8], self.state[9], self.state[10], self.state[15]
+
+    def _model_acceleration(self, meas):
+        """The arm's angular acceleration (rad/s2) that the measured load pressure gives in the
+        controller's model (payload M, no friction, the torque estimate in force)."""
+        theta, _, p1, p2 = meas
+        _, J, _ = arm_model.cylinder_geometry(self.params, theta)
+        A1, A2 = self.params["A1"], self.params["A2"]
+        C1, C2 = self._inertia_and_gravity
+        return (J * (A1 * p1 - A2 * p2) - C2 * math.cos(theta) + self.state[4]) / C1
 
     def _shaped(self, ref, meas):
         """The reference the law tracks: the user's plus the start-up move (startup_profiles)."""
         if self._startup == "none":
             return ref
-        e0, e0_dot, t0 = self._blend_start(ref, meas)
+        e0, e0_dot, t0, a0 = self._blend_start(ref, meas)
         t = self.state[3] * self.Tc - t0
         plan = None
         if self._startup == "pressure_limited":
-            if self._plan[0] != (e0, e0_dot):
-                self._plan = (e0, e0_dot), pressure_limited_plan(e0, e0_dot, self._startup_limits, self._min_pulse)
+            if self._plan[0] != (e0, e0_dot, a0):
+                self._plan = (e0, e0_dot, a0), pressure_limited_plan(e0, e0_dot, self._startup_limits, self._ramp, a0)
             plan = self._plan[1]
         if plan is None:
             offset = startup_offset(t, self._t_blend, e0, e0_dot)
         else:
-            offset = pressure_limited_offset(t, e0, e0_dot, plan)
+            offset = pressure_limited_offset(t, plan)
         return tuple(r + d for r, d in zip(ref, offset))
 
     def _evaluate(self, ref, meas):
@@ -466,11 +480,12 @@ class SlidingModeController:
         else:
             beta = self._built_beta
         predicted = self.predict(estimated, x_spool_est, i_applied, tau_est)
+        e0, e0_dot, t0, a0 = self._blend_start(ref, meas)
         self.state = (int_e1, int_e3,
                       spool_estimate_after(self.params, Tc, x_spool_est, i_applied), self.state[3] + 1.0,
-                      tau_est, predicted[1], predicted[2], predicted[3]) + self._blend_start(ref, meas) + (
+                      tau_est, predicted[1], predicted[2], predicted[3], e0, e0_dot, t0,
                       extrapolate_reference(ref, Tc)[0], beta,
-                      predicted[2] - estimated[2], predicted[3] - estimated[3])
+                      predicted[2] - estimated[2], predicted[3] - estimated[3], a0)
         return predicted[:4]
 
     def _bulk_modulus_update(self, estimated):

@@ -1,21 +1,21 @@
 """The start-up moves of the sliding-mode controller (docs/controller.md section 7), pure Python.
 
 At the first sample, and where the reference's angle jumps, the law tracks the user's reference
-plus an offset delta(t) that starts at the arm's error (e0 rad, e0_dot rad/s) and reaches 0 with
-zero velocity and acceleration. Two shapes:
+plus an offset delta(t) that starts at the arm's error (e0 rad, e0_dot rad/s and, on the first
+sample, a0 rad/s2) and reaches 0 with zero velocity and acceleration. Two shapes:
 
 - startup_offset: the quintic fade (e0 + e0_dot t) q(t / t_blend) over a given duration.
-- pressure_limited_offset: as fast as the chamber pressures allow. delta'' is two raised-cosine
-  pulses, the first of amplitude `accel` towards the reference, the second of amplitude `decel`
-  against it (acceleration continuous, jerk continuous), with the amplitudes the pressures allow
-  for the direction of the move (pressure_limited_accelerations): a move of this cylinder is fast
-  to start and slow to stop, since stopping an extending piston empties the head side.
+- pressure_limited_plan / pressure_limited_offset: as fast as the chamber pressures allow.
+  delta'' goes from a0 to a level P1 towards the reference, holds it, returns to 0, then to a
+  level P2 against it, holds it and returns to 0, each change of level a half cosine of a fixed
+  duration (acceleration and jerk continuous), with the levels the pressures allow for the
+  direction of the move (pressure_limited_accelerations): a move of this cylinder is fast to
+  start and slow to stop, since stopping an extending piston empties the head side.
 """
 import math
 
 from plant_fmu import arm_model
 
-TWO_PI = 2.0 * math.pi
 
 
 def startup_offset(t, t_blend, e0, e0_dot):
@@ -62,64 +62,103 @@ def pressure_limited_accelerations(params: dict, p_margin: float, derating: floa
             -1: ((p_hold - ret_min) * to_accel, (ret_max - p_hold) * to_accel)}
 
 
-def pressure_limited_plan(e0, e0_dot, limits, min_pulse):
-    """(P1, T1, P2, T2): the two pulses of delta'' (amplitudes rad/s2, durations s) that take the
-    offset from (e0, e0_dot) to rest at 0, P1 towards the reference with |P1| <= accel, P2 against
-    it with |P2| = decel, limits = pressure_limited_accelerations(...), and no pulse shorter than
-    min_pulse (s): the load pressure has to swing from one pulse's level to the other's, which the
-    pressure loop does at its own rate. None where no such plan exists (no error, an arm that
-    cannot be moved that way, or an initial velocity already past what the deceleration stops)."""
+def pressure_limited_plan(e0, e0_dot, limits, ramp, a0=0.0):
+    """The plan that takes the offset from (e0 rad, e0_dot rad/s, a0 rad/s2) to rest at 0: a tuple
+    of segments (t_start s, duration s, delta rad and delta' rad/s at the segment's start, delta''
+    from and to, rad/s2), or None where no plan exists (no error, an arm that cannot be moved that
+    way, or a start already past what the deceleration stops).
+
+    Two halves meet at delta'' = 0 and the peak velocity v1: a0 -> P1, hold P1, P1 -> 0 towards
+    the reference, then 0 -> P2, hold P2, P2 -> 0 against it. Every change of level is a half
+    cosine lasting `ramp` s (the load pressure swings from one level to the next at the pressure
+    loop's own rate; acceleration and jerk stay continuous). |P1| <= accel and |P2| <= decel of
+    limits = pressure_limited_accelerations(...), held at the bound wherever the move is long
+    enough. a0 is the offset's acceleration at the start (the arm's less the reference's): the
+    load pressure cannot jump, so the plan starts from it. v1 is found by bisection: the distance
+    the two halves cover grows with it."""
+    if not ramp > 0.0:
+        raise ValueError(f"ramp = {ramp!r} s: a change of level needs a positive duration")
     if e0 == 0.0:
         return None
-    sign = 1.0 if e0 > 0.0 else -1.0
-    accel, decel = limits[-1 if e0 > 0.0 else 1]  # the arm moves against the sign of e0
+    toward = -1.0 if e0 > 0.0 else 1.0
+    accel, decel = limits[1 if toward > 0.0 else -1]
     if not (accel > 0.0 and decel > 0.0):
         return None
-    P2 = sign * decel
-    # Peak of delta' (between the pulses) at full accel: v1^2 = (|e0| + e0_dot^2/accel) / (1/accel + 1/decel).
-    v1 = -sign * math.sqrt((abs(e0) + e0_dot * e0_dot / accel) / (1.0 / accel + 1.0 / decel))
-    T1 = 2.0 * (v1 - e0_dot) / (-sign * accel)
-    if T1 < min_pulse:
-        # The first pulse lasts min_pulse, with the amplitude that still ends at rest at 0:
-        # v1^2 - (P2 T1 / 2) v1 - P2 (e0 + T1 e0_dot / 2) = 0, the root of the sign of -e0.
-        T1 = min_pulse
-        b, c = -0.5 * P2 * T1, -P2 * (e0 + 0.5 * T1 * e0_dot)
-        disc = b * b - 4.0 * c
-        if disc < 0.0:
-            return None
-        v1 = 0.5 * (-b - sign * math.sqrt(disc))
-    T2 = -2.0 * v1 / P2
-    if T2 < min_pulse:
-        # A short stop (a strong deceleration): both pulses at least min_pulse, with the
-        # amplitudes that end at rest at 0: v1 (T1 + T2) / 2 = -e0 - T1 e0_dot / 2.
-        T2 = min_pulse
-        v1 = -(2.0 * e0 + T1 * e0_dot) / (T1 + T2)
-        P2 = -2.0 * v1 / T2
-    P1 = 2.0 * (v1 - e0_dot) / T1
-    if P1 * sign > 0.0 or P2 * sign < 0.0:
+
+    def plan_at(speed):
+        v1 = toward * speed
+        P1, hold1 = _level_and_hold(v1 - e0_dot - 0.5 * a0 * ramp, toward * accel, ramp)
+        P2, hold2 = _level_and_hold(-v1, -toward * decel, ramp)
+        levels = ((a0, P1, ramp), (P1, P1, hold1), (P1, 0.0, ramp), (0.0, P2, ramp), (P2, P2, hold2), (P2, 0.0, ramp))
+        return P1, _segments(e0, e0_dot, levels)
+
+    def overshoot(speed):
+        _, segments = plan_at(speed)
+        _, T, x, v, a, b = segments[-1]
+        return toward * _state_in_segment(x, v, a, b, T, T)[0]
+
+    if overshoot(0.0) >= 0.0:
         return None
-    return P1, T1, P2, T2
+    high = 1.0
+    while overshoot(high) < 0.0:
+        high *= 2.0
+        if high > _MAX_PLAN_SPEED:
+            return None
+    low = 0.0
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if overshoot(mid) < 0.0 else (low, mid)
+    P1, segments = plan_at(high)
+    if -toward * P1 > max(decel, abs(a0)) * (1.0 + 1e-9):
+        return None  # the start can only be stopped harder than the pressures allow
+    return segments
 
 
-def _pulse(t, x0, v0, amplitude, duration):
-    """(x, v, a, jerk) at t in [0, duration] of delta'' = amplitude (1 - cos(2 pi t / duration)) / 2
-    from x0, v0."""
-    w = TWO_PI / duration
+_MAX_PLAN_SPEED = 1e3  # rad/s
+_BISECTIONS = 60  # to a relative 1e-18 of the speed bracket: below the arithmetic's own error
+
+
+def _level_and_hold(dv, bound, ramp):
+    """(P rad/s2, hold s): a level P reached and left by ramps of `ramp` s and held for `hold`
+    between them, so that the velocity changes by dv = P (ramp + hold) (rad/s): at the bound
+    (signed) and held where |dv| asks for at least |bound| ramp in the bound's direction, else
+    ramped only, at dv / ramp."""
+    if dv * bound > 0.0 and abs(dv) >= abs(bound) * ramp:
+        return bound, abs(dv / bound) - ramp
+    return dv / ramp, 0.0
+
+
+def _segments(x, v, levels):
+    """The plan's segments from delta = x (rad), delta' = v (rad/s) through levels, a tuple of
+    (delta'' from, delta'' to, duration s); zero-length ones are left out."""
+    out, t = [], 0.0
+    for a, b, duration in levels:
+        if duration <= 0.0:
+            continue
+        out.append((t, duration, x, v, a, b))
+        x, v, _, _ = _state_in_segment(x, v, a, b, duration, duration)
+        t += duration
+    return tuple(out)
+
+
+def _state_in_segment(x0, v0, a, b, t, duration):
+    """(delta rad, delta' rad/s, delta'' rad/s2, delta''' rad/s3) at t (s) into a segment that
+    starts at x0, v0 and whose delta'' goes from a to b as a half cosine over duration (s):
+    delta'' = a + (b - a) (1 - cos(pi t / duration)) / 2 (a hold where b = a)."""
+    w = math.pi / duration
     c, s = math.cos(w * t), math.sin(w * t)
-    return (x0 + v0 * t + amplitude * (0.25 * t * t - (1.0 - c) / (2.0 * w * w)),
-            v0 + amplitude * 0.5 * (t - s / w),
-            amplitude * 0.5 * (1.0 - c),
-            amplitude * 0.5 * w * s)
+    d = b - a
+    return (x0 + v0 * t + 0.5 * a * t * t + d * (0.25 * t * t - (1.0 - c) / (2.0 * w * w)),
+            v0 + a * t + 0.5 * d * (t - s / w),
+            a + 0.5 * d * (1.0 - c),
+            0.5 * d * w * s)
 
 
-def pressure_limited_offset(t, e0, e0_dot, plan):
+def pressure_limited_offset(t, plan):
     """The offset (rad, rad/s, rad/s2, rad/s3) at time t (s) after the start of the plan
-    (pressure_limited_plan(e0, e0_dot, ...)); 0 from T1 + T2 on."""
-    P1, T1, P2, T2 = plan
-    if t < 0.0 or t >= T1 + T2:
-        return 0.0, 0.0, 0.0, 0.0
-    if t < T1:
-        return _pulse(t, e0, e0_dot, P1, T1)
-    x1 = e0 + e0_dot * T1 + 0.25 * P1 * T1 * T1
-    v1 = e0_dot + 0.5 * P1 * T1
-    return _pulse(t - T1, x1, v1, P2, T2)
+    (pressure_limited_plan(...)); 0 before it and from its end on."""
+    if t >= 0.0:
+        for t0, duration, x, v, a, b in plan:
+            if t < t0 + duration:
+                return _state_in_segment(x, v, a, b, t - t0, duration)
+    return 0.0, 0.0, 0.0, 0.0

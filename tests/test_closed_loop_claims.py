@@ -38,7 +38,7 @@ def _error_after(result, t_from):
 
 @pytest.mark.parametrize("scenario", ["sine", "step"])
 def test_smc_nominal_error_after_half_a_second(runs, scenario):
-    """Measured: sine 0.0022 deg, step 0.0018 deg (settling 0.395 s and 0.415 s)."""
+    """Measured: sine 0.0022 deg, step 0.0006 deg (settling 0.31 s and 0.37 s)."""
     _, m = runs[scenario, "smc"]
     assert m["max_abs_error_after_settle_deg"] <= NOMINAL_BOUND_DEG
     assert m["settling_time_s"] is not None and m["settling_time_s"] < 0.5
@@ -70,14 +70,14 @@ def _min_pressure(result, t_from):
 @pytest.mark.parametrize("scenario", ["sine", "step"])
 def test_no_cavitation_after_the_initial_transient(runs, scenario):
     """From 0.5 s on both chambers stay above 0 Pa gauge (the floor is -1e5 Pa); measured minimum
-    28 bar (sine) and 76 bar (step)."""
+    28 bar (sine) and 87 bar (step)."""
     assert _min_pressure(runs[scenario, "smc"][0], 0.5) > 0.0
 
 
 @pytest.mark.parametrize("scenario", ["sine", "step"])
 def test_no_cavitation_from_the_paper_initial_state(runs, scenario):
-    """With the pressure-limited start the lowest chamber pressure over the whole run is 19.6 bar
-    (sine) and 17.8 bar (step); without a start-up move (startup = none) both reach the -1 bar
+    """With the pressure-limited start the lowest chamber pressure over the whole run is 16.4 bar
+    (sine and step); without a start-up move (startup = none) both reach the -1 bar
     floor."""
     assert _min_pressure(runs[scenario, "smc"][0], 0.0) > 10e5
 
@@ -103,74 +103,52 @@ def test_sine_current_smooth_after_settle(runs):
     assert _tv_per_s(result, 0.5) <= 2.0 * _reference_tv(0.5)
 
 
-START_TV_FLOOR = 2.5  # the bound the loss below must stay within (measured 2.38x)
+START_TV_FLOOR = 2.5  # the bound the loss below must stay within (measured 2.16x)
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="the pressure-limited start (docs/controller.md 7.3) costs current variation: 13.7 against the reference's 5.77 mA/s, 2.38x")
+                   reason="the pressure-limited start (docs/controller.md 7.3) costs current variation: 12.5 against the reference's 5.77 mA/s, 2.16x")
 def test_sine_current_smooth_including_initial_transient(runs):
     """Issue 10's claim, over the whole run: TV at most 2x the reference's (issue 10's quintic
-    blend: 1.9x; the pressure-limited start: 2.38x)."""
+    blend: 1.9x; the pressure-limited start: 2.16x)."""
     result, _ = runs["sine", "smc"]
     assert _tv_per_s(result, 0.0) <= 2.0 * _reference_tv(1e-9)
 
 
 def test_sine_current_smoothness_including_the_start_stays_within_its_floor(runs):
     """The strict xfail above has a floor: TV over the whole run at most START_TV_FLOOR x the
-    reference's (measured 2.38x; a chattering start is at 10x and more)."""
+    reference's (measured 2.16x; a chattering start is at 10x and more)."""
     result, _ = runs["sine", "smc"]
     assert _tv_per_s(result, 0.0) <= START_TV_FLOOR * _reference_tv(1e-9)
 
 
 def test_smc_current_variation_within_twice_the_pid(runs):
     """Issue 10: on the nominal sine the SMC's current TV is at most 2x the PID's (measured
-    13.74 against 11.77 mA/s: 1.17x)."""
+    12.47 against 11.77 mA/s: 1.06x)."""
     assert runs["sine", "smc"][1]["current_total_variation_per_s"] <= 2.0 * runs["sine", "pid"][1]["current_total_variation_per_s"]
 
 
-# Where the SMC loses a tracking metric of `hydroarm compare` (docs/controller.md section 8): the
-# squared errors (RMS, ISE) are dominated by the first 0.3 s, where the SMC follows its start-up
-# blend (a quintic from the paper's initial state, chosen so that no chamber cavitates) while the
-# PID closes the initial error faster at first and then overshoots (6.1 deg on the step, p1 at the
-# cavitation floor). Each loss has a floor, asserted beside it (test_smc_tracking_losses_stay_within_their_floor).
-TRACKING_LOSSES = {
-    ("rms_error_deg", "sine"): ("SMC 0.911 deg vs PID 0.725: the start-up blend removes the initial 7.5 deg over 0.3 s", 1.4),
-    ("rms_error_deg", "step"): ("SMC 2.326 deg vs PID 1.949: the blend removes the 15 deg over 0.3 s", 1.4),
-    ("ise_deg2_s", "sine"): ("SMC 8.16 vs PID 5.12 deg2.s: as the RMS", 1.8),
-    ("ise_deg2_s", "step"): ("SMC 26.52 vs PID 18.45 deg2.s: as the RMS", 1.8),
-}
+# Every tracking metric of `hydroarm compare` (docs/controller.md section 8). The squared errors
+# (RMS, ISE) are set by the first 0.3 s: the SMC follows its pressure-limited start from the
+# paper's initial state (section 7.3), the PID closes the error with a kick and then overshoots
+# (6.1 deg on the step). Until the start took up the arm's initial acceleration and held its
+# levels (section 7.3), RMS and ISE were strict xfails on both scenarios (SMC 1.04x..1.23x the PID).
+TRACKING_METRICS = ("max_abs_error_after_settle_deg", "iae_deg_s", "rms_error_deg", "ise_deg2_s", "itae_deg_s2", "overshoot_deg")
 
 
-def _tracking_cases():
-    cases = []
-    for metric in ("max_abs_error_after_settle_deg", "iae_deg_s", "rms_error_deg", "ise_deg2_s", "itae_deg_s2", "overshoot_deg"):
-        for scenario in ("sine", "step"):
-            loss = TRACKING_LOSSES.get((metric, scenario))
-            marks = [pytest.mark.xfail(strict=True, raises=AssertionError, reason=loss[0])] if loss else []
-            cases.append(pytest.param(metric, scenario, id=f"{metric}-{scenario}", marks=marks))
-    return cases
-
-
-@pytest.mark.parametrize("metric, scenario", _tracking_cases())
+@pytest.mark.parametrize("scenario", ["sine", "step"])
+@pytest.mark.parametrize("metric", TRACKING_METRICS)
 def test_smc_beats_pid_on_tracking(runs, metric, scenario):
-    """Measured (SMC vs PID, both at their defaults: gains from their rules): max error after
-    0.5 s 0.0022 vs 0.626 deg (sine), 0.0018 vs 1.40 (step); IAE 1.278 vs 3.218 deg.s (sine), 2.247
-    vs 2.913 (step); ITAE 0.135 vs 10.38 (sine), 0.193 vs 0.823 (step); overshoot 0.013 vs 2.70 deg
-    (sine), 0 vs 6.14 (step)."""
+    """Measured (SMC vs PID, both at their defaults: gains from their rules), sine / step: max error
+    after 0.5 s 0.0022 vs 0.626 deg / 0.0006 vs 1.404; IAE 0.702 vs 3.218 deg.s / 1.610 vs 2.913;
+    RMS 0.640 vs 0.725 deg / 1.913 vs 1.949; ISE 3.95 vs 5.12 deg2.s / 17.75 vs 18.45; ITAE 0.060
+    vs 10.38 deg.s2 / 0.106 vs 0.823; overshoot 0.094 vs 2.70 deg / 0 vs 6.14."""
     assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
-
-
-@pytest.mark.parametrize("metric, scenario", list(TRACKING_LOSSES))
-def test_smc_tracking_losses_stay_within_their_floor(runs, metric, scenario):
-    """Each strict xfail above has a bound it must stay within: SMC <= factor x PID (RMS 1.4x,
-    ISE 1.8x; measured 1.26x / 1.19x and 1.59x / 1.44x, sine / step)."""
-    factor = TRACKING_LOSSES[metric, scenario][1]
-    assert runs[scenario, "smc"][1][metric] <= factor * runs[scenario, "pid"][1][metric]
 
 
 @pytest.mark.parametrize("scenario", ["sine", "step"])
 def test_smc_settles_before_pid(runs, scenario):
-    """Measured: SMC 0.395 s (sine), 0.415 s (step) into +-0.02 deg; PID never (sine), 1.85 s (step)."""
+    """Measured: SMC 0.31 s (sine), 0.37 s (step) into +-0.02 deg; PID never (sine), 1.85 s (step)."""
     smc, pid = runs[scenario, "smc"][1]["settling_time_s"], runs[scenario, "pid"][1]["settling_time_s"]
     assert smc is not None and (pid is None or smc < pid)
 

@@ -33,34 +33,73 @@ def test_accelerations_by_hand():
     assert heavy[1][0] < limits[1][0] and heavy[1][1] < limits[1][1]
 
 
-def test_plan_at_full_acceleration_by_hand():
-    """e0 = -0.1 rad (arm below), at rest, accel 100 and decel 20 rad/s2, no minimum pulse:
-    v1 = sqrt(0.1 / (1/100 + 1/20)) = 1.29099 rad/s, T1 = 2 v1/100, T2 = 2 v1/20."""
-    plan = startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (100.0, 20.0), -1: (1.0, 1.0)}, 0.0)
-    v1 = math.sqrt(0.1 / 0.06)
-    assert plan == pytest.approx((100.0, 2.0 * v1 / 100.0, -20.0, 2.0 * v1 / 20.0), rel=1e-12)
+def _levels(plan):
+    """(from, to, duration) of each segment of a plan."""
+    return [(a, b, T) for _, T, _, _, a, b in plan]
 
 
-def test_plan_with_a_minimum_pulse_ends_at_rest_at_zero():
+def _end(plan):
+    return plan[-1][0] + plan[-1][1]
+
+
+def test_plan_held_at_both_bounds_by_hand():
+    """e0 = -0.5 rad (arm below), at rest, accel 100 and decel 20 rad/s2, ramps of 0.01 s. Each half
+    is symmetric in time, so it covers (its end speed / 2) x its duration: towards the reference
+    v1 (0.02 + h1) / 2 with h1 = v1/100 - 0.01, against it v1 (0.02 + h2) / 2 with h2 = v1/20 - 0.01.
+    Their sum is 0.5: 0.03 v1^2 + 0.01 v1 - 0.5 = 0, v1 = (-0.01 + sqrt(1e-4 + 0.06)) / 0.06."""
+    v1 = (-0.01 + math.sqrt(1e-4 + 0.06)) / 0.06
+    assert v1 == pytest.approx(3.91922, rel=1e-5)
+    plan = startup_profiles.pressure_limited_plan(-0.5, 0.0, {1: (100.0, 20.0), -1: (1.0, 1.0)}, 0.01)
+    expected = [(0.0, 100.0, 0.01), (100.0, 100.0, v1 / 100 - 0.01), (100.0, 0.0, 0.01),
+                (0.0, -20.0, 0.01), (-20.0, -20.0, v1 / 20 - 0.01), (-20.0, 0.0, 0.01)]
+    for got, want in zip(_levels(plan), expected, strict=True):
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-12)
+    assert _end(plan) == pytest.approx(0.02 + 0.06 * v1, rel=1e-9)
+    assert startup_profiles.pressure_limited_offset(0.5 * _end(plan) - 1e-12, plan)[1] < v1 + 1e-9
+
+
+def test_a_short_move_only_ramps_by_hand():
+    """e0 = +0.02 rad, at rest, ramps of 0.05 s, bounds far above what it needs (a move down): no
+    level is held. A half of two ramps changes the speed by its level x 0.05 and, lasting 0.1 s,
+    covers its end speed x 0.1 / 2: 2 x 0.05 v1 = -0.02, v1 = -0.2 rad/s, levels -/+ 4 rad/s2."""
+    plan = startup_profiles.pressure_limited_plan(0.02, 0.0, {1: (1.0, 1.0), -1: (50.0, 80.0)}, 0.05)
+    expected = [(0.0, -4.0, 0.05), (-4.0, 0.0, 0.05), (0.0, 4.0, 0.05), (4.0, 0.0, 0.05)]
+    for got, want in zip(_levels(plan), expected, strict=True):
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+def test_the_plan_starts_from_the_arms_acceleration_and_ends_at_rest_at_zero():
+    """From (e0, e0_dot, a0) to rest at 0, no level beyond its bound, every ramp `ramp` long; the
+    velocity after the first half is e0_dot + (a0 + P1) ramp/2 + P1 hold + P1 ramp/2 (the mean of a
+    half-cosine change of level is the mean of its two levels)."""
     limits = {1: (100.0, 20.0), -1: (80.0, 90.0)}
-    for e0, e0_dot in ((-0.26, 0.0), (-0.13, -0.2), (0.2, 0.0), (0.05, 0.1)):
-        plan = startup_profiles.pressure_limited_plan(e0, e0_dot, limits, 0.1)
-        P1, T1, P2, T2 = plan
-        assert T1 >= 0.1 - 1e-12 and T2 >= 0.1 - 1e-12
-        assert abs(P1) <= limits[-1 if e0 > 0 else 1][0] + 1e-9
-        assert abs(P2) <= limits[-1 if e0 > 0 else 1][1] * (1 + 1e-12)  # full decel unless the stop is shorter than min_pulse
-        assert startup_profiles.pressure_limited_offset(0.0, e0, e0_dot, plan)[:3] == pytest.approx((e0, e0_dot, 0.0), abs=1e-12)
-        end = startup_profiles.pressure_limited_offset(T1 + T2 - 1e-9, e0, e0_dot, plan)
-        assert end[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
-        assert startup_profiles.pressure_limited_offset(T1 + T2, e0, e0_dot, plan) == (0.0, 0.0, 0.0, 0.0)
+    for e0, e0_dot, a0 in ((-0.26, 0.0, 37.0), (-0.13, -0.2, 37.0), (-0.26, 0.0, -40.0), (0.2, 0.0, 0.0),
+                           (0.05, 0.1, 10.0), (0.3, 0.0, -60.0)):
+        plan = startup_profiles.pressure_limited_plan(e0, e0_dot, limits, 0.05, a0)
+        accel, decel = limits[-1 if e0 > 0 else 1]
+        assert startup_profiles.pressure_limited_offset(0.0, plan) == pytest.approx((e0, e0_dot, a0, 0.0), abs=1e-12)
+        end = startup_profiles.pressure_limited_offset(_end(plan) - 1e-9, plan)
+        assert end[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-8)
+        assert startup_profiles.pressure_limited_offset(_end(plan), plan) == (0.0, 0.0, 0.0, 0.0)
+        levels = _levels(plan)
+        P1 = levels[0][1]
+        assert abs(P1) <= accel * (1 + 1e-12) and all(abs(b) <= decel * (1 + 1e-12) for a, b, T in levels[-3:])
+        hold1 = levels[1][2] if levels[1][0] == levels[1][1] else 0.0
+        ramps = [T for a, b, T in levels if a != b]
+        assert ramps == pytest.approx([0.05] * len(ramps), rel=1e-12)
+        v1 = e0_dot + 0.5 * (a0 + P1) * 0.05 + P1 * hold1 + 0.5 * P1 * 0.05
+        t_half = 0.1 + hold1
+        assert startup_profiles.pressure_limited_offset(t_half, plan)[1] == pytest.approx(v1, rel=1e-9, abs=1e-12)
+        assert startup_profiles.pressure_limited_offset(t_half, plan)[2] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_offset_derivatives_are_consistent():
-    """Each returned derivative is the finite difference of the one before, across the junction."""
-    plan = startup_profiles.pressure_limited_plan(-0.2, 0.1, {1: (60.0, 20.0), -1: (1.0, 1.0)}, 0.1)
+    """Each returned derivative is the finite difference of the one before, across every junction."""
+    plan = startup_profiles.pressure_limited_plan(-0.5, 0.1, {1: (60.0, 20.0), -1: (1.0, 1.0)}, 0.05, 30.0)
     h = 1e-6
-    for t in (0.03, plan[1] - 1e-3, plan[1] + 1e-3, plan[1] + 0.5 * plan[3]):
-        value = [startup_profiles.pressure_limited_offset(t + d, -0.2, 0.1, plan) for d in (-h, 0.0, h)]
+    times = [t0 + d for t0, *_ in plan[1:] for d in (-1e-3, 1e-3)] + [0.01, 0.5 * _end(plan)]
+    for t in times:
+        value = [startup_profiles.pressure_limited_offset(t + d, plan) for d in (-h, 0.0, h)]
         for order in range(3):
             assert (value[2][order] - value[0][order]) / (2 * h) == pytest.approx(value[1][order + 1], rel=1e-5, abs=1e-5)
 
@@ -68,6 +107,8 @@ def test_offset_derivatives_are_consistent():
 def test_no_plan_where_none_exists():
     assert startup_profiles.pressure_limited_plan(0.0, 0.0, {1: (1.0, 1.0), -1: (1.0, 1.0)}, 0.1) is None
     assert startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (1.0, -1.0), -1: (1.0, 1.0)}, 0.1) is None
+    with pytest.raises(ValueError, match="ramp"):
+        startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (1.0, 1.0), -1: (1.0, 1.0)}, 0.0)
 
 
 def test_the_bounds_are_the_valves_steady_metering_on_another_cylinder():
@@ -101,41 +142,22 @@ def test_the_bounds_are_the_valves_steady_metering_on_another_cylinder():
 
 
 def test_a_plan_that_would_start_against_the_reference_is_refused():
-    """Moving already fast towards the reference (e0 = -0.01 rad, e0_dot = +2 rad/s): the peak
-    speed would need a first pulse away from the reference, and no plan of two pulses exists."""
+    """Moving already fast towards the reference (e0 = -0.01 rad, e0_dot = +2 rad/s): even stopping
+    within one ramp (0.1 s, at -20 rad/s2) covers 0.1 rad, past the reference."""
     assert startup_profiles.pressure_limited_plan(-0.01, 2.0, {1: (100.0, 20.0), -1: (1.0, 1.0)}, 0.1) is None
+    # An acceleration towards the reference that fading it out alone carries past it.
+    assert startup_profiles.pressure_limited_plan(-0.001, 0.0, {1: (100.0, 20.0), -1: (1.0, 1.0)}, 0.05, 37.0) is None
 
 
-def test_the_offset_switches_pulse_exactly_at_T1():
-    plan = startup_profiles.pressure_limited_plan(-0.2, 0.0, {1: (60.0, 20.0), -1: (1.0, 1.0)}, 0.1)
-    P1, T1, P2, T2 = plan
-    at = startup_profiles.pressure_limited_offset(T1, -0.2, 0.0, plan)
-    assert at[2] == pytest.approx(0.0, abs=1e-12)  # the second pulse starts at zero acceleration
-    assert at[3] == 0.0  # and zero jerk: sin(0) exactly (the first pulse's end would round)
-
-
-def test_plans_by_hand_down_moving_away_and_with_a_minimum_pulse():
-    """(a) Arm above (e0 = +0.1 rad), bounds of a move down (50, 80): v1 = -sqrt(0.1 / (1/50 + 1/80))
-    = -1.754116, T1 = 2 |v1| / 50, T2 = 2 |v1| / 80. (b) Arm below and falling behind (e0 = -0.1,
-    e0_dot = -0.3): v1 = sqrt((0.1 + 0.09/100) / (1/100 + 1/20)) = 1.296791, T1 = 2 (v1 + 0.3) / 100.
-    (c) A first pulse held to 0.08 s (accel 1000): v1^2 - 0.8 v1 - 2 = 0 ... the root
-    v1 = (0.8 + sqrt(0.64 + 8)) / 2 = 1.869694 - 0.8 = 1.069694 rad/s, P1 = 2 v1 / 0.08, T2 = v1 / 10."""
-    limits = {1: (100.0, 20.0), -1: (50.0, 80.0)}
-    v1 = math.sqrt(0.1 / (1.0 / 50.0 + 1.0 / 80.0))
-    assert startup_profiles.pressure_limited_plan(0.1, 0.0, limits, 0.0) == pytest.approx(
-        (-50.0, 2.0 * v1 / 50.0, 80.0, 2.0 * v1 / 80.0), rel=1e-12)
-    v1 = math.sqrt((0.1 + 0.09 / 100.0) / (1.0 / 100.0 + 1.0 / 20.0))
-    assert v1 == pytest.approx(1.296791, rel=1e-6)
-    assert startup_profiles.pressure_limited_plan(-0.1, -0.3, limits, 0.0) == pytest.approx(
-        (100.0, 2.0 * (v1 + 0.3) / 100.0, -20.0, 2.0 * v1 / 20.0), rel=1e-12)
-    v1 = 0.5 * (-0.8 + math.sqrt(0.64 + 8.0))
-    assert v1 == pytest.approx(1.069694, rel=1e-6)
-    assert startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (1000.0, 20.0), -1: (1.0, 1.0)}, 0.08) == pytest.approx(
-        (2.0 * v1 / 0.08, 0.08, -20.0, v1 / 10.0), rel=1e-12)
+def test_a_start_that_only_a_harder_stop_would_save_is_refused():
+    """e0 = -0.1 rad with the arm at 1 rad/s towards the reference and a stop bound of 5 rad/s2:
+    the first half must bring the speed down at up to 1/0.05 = 20 rad/s2 against the reference."""
+    assert startup_profiles.pressure_limited_plan(-0.1, 1.0, {1: (100.0, 5.0), -1: (1.0, 1.0)}, 0.05) is None
+    assert startup_profiles.pressure_limited_plan(-0.1, 1.0, {1: (100.0, 40.0), -1: (1.0, 1.0)}, 0.05) is not None
 
 
 def test_a_bound_must_be_positive_to_plan_and_any_positive_one_plans():
     for accel, decel in ((0.0, 20.0), (20.0, 0.0)):
-        assert startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (accel, decel), -1: (1.0, 1.0)}, 0.0) is None
-    plan = startup_profiles.pressure_limited_plan(-0.001, 0.0, {1: (0.5, 0.5), -1: (1.0, 1.0)}, 0.0)
-    assert plan is not None and plan[0] == 0.5 and plan[2] == -0.5
+        assert startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (accel, decel), -1: (1.0, 1.0)}, 1e-3) is None
+    plan = startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (0.5, 0.5), -1: (1.0, 1.0)}, 1e-3)
+    assert plan is not None and _levels(plan)[0][1] == 0.5 and _levels(plan)[3][1] == -0.5
