@@ -96,6 +96,7 @@ GAINS = (
     VariableSpec("beta_e_min", "parameter", "Pa", 2e8, "Lower bound of the bulk-modulus estimate (oil with entrained air at low pressure)", "positive"),
     VariableSpec("beta_e_max", "parameter", "Pa", 5e10, "Upper bound of the bulk-modulus estimate", "positive"),
     VariableSpec("dp_excitation", "parameter", "Pa", 1e5, "Predicted pressure change over a period below which the period barely moves the bulk-modulus estimate", "positive"),
+    VariableSpec("beta_memory", "parameter", "s", 0.1, "Time over which the bulk-modulus estimate remembers how strongly recent periods excited the pressures: a period excited far less than those barely moves it", "positive"),
 )
 
 # A reference that leaves its own one-period Taylor extrapolation by more than this has jumped
@@ -364,6 +365,7 @@ class SlidingModeController:
         self._ramp = RAMP_PERIODS * Tc
         self._beta_gain = self.params["beta_adaptation"]
         self._dp_scale = self.params["dp_excitation"]
+        self._memory_decay = math.exp(-Tc / self.params["beta_memory"])
         self._log_beta_bounds = (math.log(self.params["beta_e_min"]), math.log(self.params["beta_e_max"]))
         # (omega_h Tc)^2 per Pa of the estimate: the estimate's gain is cut by 1/(omega_h Tc)^2 where
         # the oil column swings within a period (omega_h Tc > 1), since the pressure change over a
@@ -372,7 +374,7 @@ class SlidingModeController:
         self._built_beta = None
         self.gains = None  # the gains in force (given or from the rule at the estimate), by name
         self._build(self.params["beta_e"])
-        self.state = (0.0,) * 12 + (self.params["beta_e"], 0.0, 0.0, 0.0)
+        self.state = (0.0,) * 12 + (self.params["beta_e"], 0.0, 0.0, 0.0, 0.0)
         self._last = (None, None)  # (arguments, result) of the last evaluation: compute then advance
 
     def _build(self, beta):
@@ -468,7 +470,7 @@ class SlidingModeController:
         x_spool_est = self.state[2]
         int_e1 += outputs["e1"] * Tc
         int_e3 += outputs["e3"] * Tc
-        beta = self._bulk_modulus_update(estimated)
+        beta, information = self._bulk_modulus_update(estimated)
         if abs(math.log(beta / self._built_beta)) > _REBUILD_LOG_BETA:
             # New gains from the rule: e_c = w1 e1 + w2 int e1 + w3 int e3 is kept continuous by
             # taking its change up in int e3, so the surface does not jump with the estimate.
@@ -485,7 +487,7 @@ class SlidingModeController:
                       spool_estimate_after(self.params, Tc, x_spool_est, i_applied), self.state[3] + 1.0,
                       tau_est, predicted[1], predicted[2], predicted[3], e0, e0_dot, t0,
                       extrapolate_reference(ref, Tc)[0], beta,
-                      predicted[2] - estimated[2], predicted[3] - estimated[3], a0)
+                      predicted[2] - estimated[2], predicted[3] - estimated[3], a0, information)
         return predicted[:4]
 
     def _bulk_modulus_update(self, estimated):
@@ -493,9 +495,11 @@ class SlidingModeController:
         against the one the model predicted (bulk_modulus_estimate)."""
         beta = self.state[12]
         if self.state[3] == 0.0 or self._beta_gain == 0.0:
-            return beta
+            return beta, self.state[16]
         p1_pred, p2_pred, dp1_pred, dp2_pred = self.state[6], self.state[7], self.state[13], self.state[14]
         dp_measured = (estimated[2] - (p1_pred - dp1_pred), estimated[3] - (p2_pred - dp2_pred))
-        gain = self._beta_gain / max(1.0, self._swing_per_beta * beta)
-        return math.exp(updated_log_bulk_modulus(math.log(beta), dp_measured, (dp1_pred, dp2_pred), gain,
-                                                 self._dp_scale, *self._log_beta_bounds))
+        reliability = 1.0 / max(1.0, self._swing_per_beta * beta)
+        log_beta, information = updated_log_bulk_modulus(math.log(beta), self.state[16], dp_measured, (dp1_pred, dp2_pred),
+                                                         self._beta_gain, reliability, self._dp_scale, self._memory_decay,
+                                                         *self._log_beta_bounds)
+        return math.exp(log_beta), information

@@ -82,52 +82,83 @@ def test_pid_gains_by_hand():
 BOUNDS = (math.log(2e8), math.log(5e10))
 
 
+def _update(log_beta, dp_measured, dp_predicted, gain, dp_scale, information=0.0, reliability=1.0, decay=0.95):
+    return updated_log_bulk_modulus(log_beta, information, dp_measured, dp_predicted, gain, reliability, dp_scale, decay, *BOUNDS)
+
+
 def test_a_fully_excited_sample_moves_the_log_estimate_by_gain_times_the_log_ratio():
-    """dp_meas = 0.5 dp_pred in both chambers, excitation 1e6 Pa against dp_scale 1e3 Pa
-    (confidence 1 - 1e-6): ln beta moves by 0.3 ln 0.5 = -0.20794."""
+    """dp_meas = 0.5 dp_pred in both chambers, excitation w = 1e12 + 0.25e12 Pa^2 against the
+    prior dp_scale^2 = 1e6 Pa^2 (no recent excitation): ln beta moves by 0.3 w / (1e6 + w) ln 0.5,
+    and the running mean becomes 0.95 1e6 + 0.05 w, rescaled by (beta_after / beta_before)^2 (the
+    predicted changes it remembers scale with the estimate)."""
     log_beta = math.log(15e9)
-    after = updated_log_bulk_modulus(log_beta, (0.5e6, -0.25e6), (1e6, -0.5e6), 0.3, 1e3, *BOUNDS)
-    confidence = 1.25e12 / (1.25e12 + 1e6)
-    assert after - log_beta == pytest.approx(0.3 * confidence * math.log(0.5), rel=1e-12)
+    after, information = _update(log_beta, (0.5e6, -0.25e6), (1e6, -0.5e6), 0.3, 1e3)
+    w = 1.25e12
+    assert after - log_beta == pytest.approx(0.3 * w / (1e6 + w) * math.log(0.5), rel=1e-12)
+    assert information == pytest.approx((0.95 * 1e6 + 0.05 * w) * 0.5 ** (2 * 0.3 * w / (1e6 + w)), rel=1e-12)
 
 
 def test_least_squares_ratio_over_the_two_chambers():
     """Chamber 1 says ratio 2, chamber 2 ratio 0.5, chamber 2 twice as excited:
     ratio = (2 1 + 0.5 4) / (1 + 4) = 0.8 (pressures in units of 1e5 Pa)."""
-    after = updated_log_bulk_modulus(0.0 + math.log(1e9), (2e5, 1e5), (1e5, 2e5), 1.0, 1e-9, *BOUNDS)
+    after, _ = _update(math.log(1e9), (2e5, 1e5), (1e5, 2e5), 1.0, 1e-9)
     assert after - math.log(1e9) == pytest.approx(math.log(0.8), rel=1e-9)
 
 
-def test_an_unexcited_sample_barely_moves_it_and_none_is_no_move():
+def test_a_period_excited_far_less_than_the_recent_ones_barely_moves_it():
+    """A 1 bar period (w = 1e10 Pa^2) reading ratio 2: after a hold (S = dp_scale^2 = 1e6) it moves
+    ln beta by 0.3 (1e10 / (1e6 + 1e10)) ln 2; after periods of 30 bar (S = 9e12) by
+    0.3 (1e10 / (9e12 + 1e10)) ln 2, 900 times less."""
     log_beta = math.log(5e9)
-    weak = updated_log_bulk_modulus(log_beta, (200.0, 0.0), (100.0, 0.0), 0.3, 1e5, *BOUNDS)
+    after_hold, _ = _update(log_beta, (2e5, 0.0), (1e5, 0.0), 0.3, 1e3)
+    after_moves, _ = _update(log_beta, (2e5, 0.0), (1e5, 0.0), 0.3, 1e3, information=9e12)
+    assert after_hold - log_beta == pytest.approx(0.3 * 1e10 / (1e6 + 1e10) * math.log(2.0), rel=1e-12)
+    assert after_moves - log_beta == pytest.approx(0.3 * 1e10 / (9e12 + 1e10) * math.log(2.0), rel=1e-12)
+
+
+def test_the_memory_decays_and_reliability_takes_the_weight_down():
+    log_beta = math.log(5e9)
+    # unexcited: no move, the running mean decays towards the prior
+    assert _update(log_beta, (5e5, 5e5), (0.0, 0.0), 0.3, 1e5, information=4e12) == (log_beta, 0.95 * 4e12)
+    assert _update(log_beta, (5e5, 5e5), (0.0, 0.0), 0.3, 1e5, information=0.0) == (log_beta, 0.95 * 1e10)
+    # no adaptation: no move, the running mean still follows the excitation
+    assert _update(log_beta, (5e5, 5e5), (1e5, 1e5), 0.0, 1e5) == (log_beta, 0.95 * 1e10 + 0.05 * 2e10)
+    # reliability 0.25: w = 0.25 x 2e10; the estimate rises by 2^0.1, the memory by 2^0.2
+    after, information = _update(log_beta, (2e5, 2e5), (1e5, 1e5), 0.3, 1e5, reliability=0.25)
+    assert after - log_beta == pytest.approx(0.3 * 5e9 / (1e10 + 5e9) * math.log(2.0), rel=1e-12)
+    assert information == pytest.approx((0.95 * 1e10 + 0.05 * 5e9) * 2.0 ** 0.2, rel=1e-12)
+    # a weak sample (w = 1e4) against the prior 1e10: the estimate barely moves
+    weak, _ = _update(log_beta, (200.0, 0.0), (100.0, 0.0), 0.3, 1e5)
     assert weak - log_beta == pytest.approx(0.3 * (1e4 / (1e4 + 1e10)) * math.log(2.0), rel=1e-9)
-    assert updated_log_bulk_modulus(log_beta, (5e5, 5e5), (0.0, 0.0), 0.3, 1e5, *BOUNDS) == log_beta
-    assert updated_log_bulk_modulus(log_beta, (5e5, 5e5), (1e5, 1e5), 0.0, 1e5, *BOUNDS) == log_beta
 
 
 def test_one_sample_moves_it_by_at_most_the_ratio_cap_and_never_past_the_bounds():
     log_beta = math.log(5e9)
-    after = updated_log_bulk_modulus(log_beta, (-1e7, 0.0), (1e6, 0.0), 1.0, 1e-9, *BOUNDS)  # a negative ratio
+    after, _ = _update(log_beta, (-1e7, 0.0), (1e6, 0.0), 1.0, 1e-9)  # a negative ratio
     assert after - log_beta == pytest.approx(-math.log(MAX_RATIO_PER_SAMPLE), rel=1e-9)
-    assert updated_log_bulk_modulus(math.log(4.9e10), (1e8, 0.0), (1e6, 0.0), 1.0, 1e-9, *BOUNDS) == BOUNDS[1]
-    assert updated_log_bulk_modulus(math.log(2.1e8), (1e4, 0.0), (1e6, 0.0), 1.0, 1e-9, *BOUNDS) == BOUNDS[0]
+    assert _update(math.log(4.9e10), (1e8, 0.0), (1e6, 0.0), 1.0, 1e-9)[0] == BOUNDS[1]
+    assert _update(math.log(2.1e8), (1e4, 0.0), (1e6, 0.0), 1.0, 1e-9)[0] == BOUNDS[0]
 
 
 def test_the_controller_finds_a_soft_oil_within_a_tenth_of_a_second():
     """Closed loop, plant at 1.5e9 Pa, controller starting from its default 15e9: the estimate is
-    within 5 % of the plant's beta_e after 0.1 s and stays there (measured 1.52e9 at 0.1 s and at 10 s)."""
+    within 6 % of the plant's beta_e after 0.1 s and within 2.5 % at 2 s (measured 5.8 % from 0.1 s,
+    where the start's excitation ends, to 1 s, and 1.9 % at 2 s, once the sine has excited it
+    again; the estimate without its memory of the excitation reached 1.3 % by 0.1 s, and fell
+    to a twelfth of a stiff oil's value while the pressures rang after the start, section 7.2)."""
     from orchestrator.core.monolithic import simulate_monolithic
     r = simulate_monolithic(2.0, TC, law="smc", plant={"beta_e": 1.5e9}, trajectory={"shape": "sine"})
     late = r["time"] >= 0.1
     assert r["beta_e_est"][1] == 15e9  # the first period holds 0 mA and no output (predictive timing)
-    assert max(abs(r["beta_e_est"][late] / 1.5e9 - 1.0)) < 0.05
+    assert max(abs(r["beta_e_est"][late] / 1.5e9 - 1.0)) < 0.06
+    assert abs(r["beta_e_est"][-1] / 1.5e9 - 1.0) < 0.025
 
 
 def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
     """One sample whose pressures changed half as much as predicted (both chambers, 20 bar
-    predicted): ln beta_hat moves by 0.3 / (omega_h Tc)^2 * c * ln 0.5 (the swing cut at 15e9,
-    omega_h Tc = 1.515), the gains are the rule's at the new estimate, and e_c = w1 e1 + w2 int e1
+    predicted, no recent excitation): the weight is w = 8e12 Pa^2 / (omega_h Tc)^2 (the swing cut at
+    15e9, omega_h Tc = 1.515) against the prior dp_excitation^2 = 1e10 Pa^2, so ln beta_hat moves by
+    0.3 w / (1e10 + w) ln 0.5; the gains are the rule's at the new estimate, and e_c = w1 e1 + w2 int e1
     + w3 int e3 is the same with the old gains and the new ones (the change taken up in int e3)."""
     from controller_fmu import sliding_mode_law as law_module
     ctrl = law_module.SlidingModeController(dict(law_module.default_parameters(), startup="none"), TC)
@@ -144,8 +175,8 @@ def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
     _, out = ctrl.compute(ref, meas)
     ctrl.advance(ref, meas, 5.0, 5.0)
     swing = (OMEGA_H_15E9 * TC) ** 2
-    confidence = 8e12 / (8e12 + 1e10)
-    beta = 15e9 * 0.5 ** (0.3 / swing * confidence)
+    w = 8e12 / swing
+    beta = 15e9 * 0.5 ** (0.3 * w / (1e10 + w))
     assert ctrl.bulk_modulus_estimate == pytest.approx(beta, rel=1e-12)
     after = ctrl.gains
     assert after == pytest.approx(smc_gain_rule.model_gains(ctrl.params, beta, TC), rel=1e-12)

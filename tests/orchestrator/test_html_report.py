@@ -133,13 +133,15 @@ def test_compare_report_html_in_chromium(chromium, compare_dir, tmp_path):
                           higher_is_better={"min_pressure_pa"}, ranked_rows=ranked)
         assert not any(c["best"] for c in cells if c["table"] == table and c["column"] in ("cavitation_time_s", "relief_time_s"))
     # The PID cavitates on both (sine 0.045 s, step 0.065 s) and its step relieves (25 ms at
-    # 346.5 bar): flagged, and never the best, although its IAE is smaller than the SMC's.
+    # 346.5 bar): flagged, and never the best, although its ISE on the step (15.7 against 17.75
+    # deg2.s) and its IAE on the sine (0.60 against 0.70 deg.s) are smaller than the SMC's.
     pid = {(c["table"], c["column"]): c for c in cells if c["row"] == "PIDController"}
     assert pid["metrics-sine", "constraints"]["text"] == "cavitation"
     assert pid["metrics-step", "constraints"]["text"] == "cavitation, relief"
     assert not any(c["best"] for c in pid.values())
-    smc_iae = next(c for c in cells if (c["table"], c["row"], c["column"]) == ("metrics-step", "SlidingModeController", "iae_deg_s"))
-    assert float(pid["metrics-step", "iae_deg_s"]["value"]) < float(smc_iae["value"]) and smc_iae["best"]
+    for table, column in (("metrics-step", "ise_deg2_s"), ("metrics-sine", "iae_deg_s")):
+        smc = next(c for c in cells if (c["table"], c["row"], c["column"]) == (table, "SlidingModeController", column))
+        assert float(pid[table, column]["value"]) < float(smc["value"]) and smc["best"], (table, column)
     text = (compare_dir / "report.html").read_text()
     assert "broke a plant limit: PIDController: cavitation, relief; not ranked" in text
     assert "p_vapor -100000 Pa, p_relief 3.465e+07 Pa" in text
