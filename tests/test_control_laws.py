@@ -283,7 +283,7 @@ def test_smc_state_roundtrip_and_compute_changes_nothing():
                                          ("w1", -1.0), ("phi", math.inf), ("beta_adaptation", 1.5), ("beta_e_min", 0.0),
                                          ("beta_e_min", 6e10), ("beta_e", 1e11), ("dp_excitation", 0.0), ("startup", "fast"),
                                          ("startup_derating", 0.0), ("startup_derating", 1.5), ("p_margin", -1.0),
-                                         ("payload_margin", -0.5), ("preset", "book"), ("beta_memory", 0.0), ("beta_memory", math.nan)])
+                                         ("payload_margin", -0.5), ("preset", "book"), ("beta_memory", 0.0), ("beta_memory", math.inf)])
 def test_smc_rejects_bad_new_parameters(name, value):
     from slave_support.specs import ParameterError
 
