@@ -7,6 +7,7 @@ Regenerates the numbers of docs/controller.md (same equations and timing as the 
     python -m bench.tune_controllers timing         # predictive vs same_instant, both laws, nominal
     python -m bench.tune_controllers robustness     # SMC with plant/controller mismatch
     python -m bench.tune_controllers reference-tv   # TV/s of the current the reference itself needs
+    python -m bench.tune_controllers moves          # users' own moves: the other trajectory shapes, both laws
     python -m bench.tune_controllers smc-envelope   # issue 10's SMC gain search over its stiff-oil grid (history: section 7.5)
     python -m bench.tune_controllers poles          # discrete closed-loop eigenvalues at a hold, over the envelope
     python -m bench.tune_controllers smc-search [beta_e]   # the old nominal SMC grid search
@@ -194,6 +195,34 @@ def table():
                     law.upper(), beta, shape, m["max_err_after"], m["max_err_2s"], m["iae"], m["settle"], m["tv_per_s"], m["max_i"]))
 
 
+# Users' own moves (docs/controller.md section 9): (label, trajectory overrides, stop time s, the
+# time from which the first error column counts, s); the nominal plant starts at 15 deg.
+MOVES = (
+    ("quintic 15 -> 30 deg in 1 s", {"shape": "quintic", "duration": 1.0}, 4.0, 0.5),
+    ("septic 15 -> 35 deg in 0.5 s", {"shape": "septic", "theta_end": 35.0 * DEG, "duration": 0.5}, 4.0, 0.5),
+    ("ramps 15 -> 30 -> 20 deg (corners at 0.5, 1.5, 2.5 s)", {"shape": "ramps", "ramp_times": "0,0.5,1.5,2.5", "ramp_angles": "15,15,30,20"}, 4.0, 0.5),
+    ("sine 7.5 deg at 1 Hz", {"shape": "sine", "frequency": 1.0}, 4.0, 0.5),
+    ("sine 5 deg at 2 Hz", {"shape": "sine", "amplitude": 5.0 * DEG, "frequency": 2.0}, 4.0, 0.5),
+    ("step 15 -> 30 deg at 1 s", {"shape": "step", "t_start": 1.0}, 3.0, 1.5),
+)
+
+
+def _after(r, t_from):
+    keep = r["time"] > t_from
+    return float(np.max(np.abs(r["theta"] - r["theta_ref"])[keep]) / DEG)
+
+
+def moves_table():
+    print("| move | SMC after the first time | SMC after 1 s more | PID after the first time | SMC max abs(i) (mA) | SMC lowest chamber pressure (bar) |")
+    print("|---|---|---|---|---|---|")
+    for label, traj, stop, t_from in MOVES:
+        smc = simulate_monolithic(stop, 0.005, law="smc", trajectory=traj)
+        pid = simulate_monolithic(stop, 0.005, law="pid", trajectory=traj)
+        print("| %s (from %.1f s) | %.4f | %.4f | %.3f | %.1f | %.1f |" % (
+            label, t_from, _after(smc, t_from), _after(smc, t_from + 1.0), _after(pid, t_from),
+            float(np.max(np.abs(smc["i_valve"]))), float(min(smc["p1"].min(), smc["p2"].min())) / 1e5))
+
+
 def grid_errors(law="smc", controller=None, timing="predictive", shapes=("sine", "step")):
     """[(plant overrides, {shape: max error after 0.5 s in deg})] over GRID."""
     return [(plant, {sh: metrics(run(sh, law=law, controller=controller, plant=plant, timing=timing))["max_err_after"]
@@ -365,6 +394,8 @@ if __name__ == "__main__":
         for beta in (15e9, 1.5e9):
             tv, imax = reference_tv({"beta_e": beta})
             print("beta_e %.3g: reference current TV %.2f mA/s over [0.5, 10] s, max |i| %.1f mA" % (beta, tv, imax))
+    elif cmd == "moves":
+        moves_table()
     elif cmd == "smc-search":
         smc_search(beta_arg)
     elif cmd == "pid-search":
