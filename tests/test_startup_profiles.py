@@ -58,6 +58,18 @@ def test_plan_held_at_both_bounds_by_hand():
     assert startup_profiles.pressure_limited_offset(0.5 * _end(plan) - 1e-12, plan)[1] < v1 + 1e-9
 
 
+def test_a_move_down_held_at_both_bounds_by_hand():
+    """The mirror of the move up above: e0 = +0.5 rad (arm above), the bounds of a move down
+    (100, 20) rad/s2, ramps of 0.01 s: the same levels with the signs turned, v1 = -3.91922 rad/s."""
+    v1 = (-0.01 + math.sqrt(1e-4 + 0.06)) / 0.06
+    plan = startup_profiles.pressure_limited_plan(0.5, 0.0, {1: (1.0, 1.0), -1: (100.0, 20.0)}, 0.01)
+    expected = [(0.0, -100.0, 0.01), (-100.0, -100.0, v1 / 100 - 0.01), (-100.0, 0.0, 0.01),
+                (0.0, 20.0, 0.01), (20.0, 20.0, v1 / 20 - 0.01), (20.0, 0.0, 0.01)]
+    for got, want in zip(_levels(plan), expected, strict=True):
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-12)
+    assert startup_profiles.pressure_limited_offset(0.01 + v1 / 100, plan)[1] == pytest.approx(-v1, rel=1e-9)
+
+
 def test_a_short_move_only_ramps_by_hand():
     """e0 = +0.02 rad, at rest, ramps of 0.05 s, bounds far above what it needs (a move down): no
     level is held. A half of two ramps changes the speed by its level x 0.05 and, lasting 0.1 s,
@@ -161,3 +173,25 @@ def test_a_bound_must_be_positive_to_plan_and_any_positive_one_plans():
         assert startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (accel, decel), -1: (1.0, 1.0)}, 1e-3) is None
     plan = startup_profiles.pressure_limited_plan(-0.1, 0.0, {1: (0.5, 0.5), -1: (1.0, 1.0)}, 1e-3)
     assert plan is not None and _levels(plan)[0][1] == 0.5 and _levels(plan)[3][1] == -0.5
+    # and it still ends at rest at 0: each half covers v1 (2 ramp + hold) / 2 with hold = v1/0.5 - ramp,
+    # so 2 v1 (ramp + v1/0.5) / 2 = 0.1, v1 = 0.22311 rad/s (a bound this small is held at a low speed)
+    v1 = (-1e-3 + math.sqrt(1e-6 + 4 * 2.0 * 0.1)) / (2 * 2.0)
+    assert startup_profiles.pressure_limited_offset(_end(plan) - 1e-12, plan)[:2] == pytest.approx((0.0, 0.0), abs=1e-9)
+    assert max(startup_profiles.pressure_limited_offset(t, plan)[1] for t in (0.5 * _end(plan), 0.5 * _end(plan) + 1e-4)) == pytest.approx(v1, rel=1e-6)
+
+
+def test_the_start_is_refused_exactly_where_its_first_level_passes_the_stop_bound():
+    """e0 = -0.1 rad with the arm at 1 rad/s towards the reference: the first half has to take speed
+    off, against the reference. Over stop bounds D from 1 to 60 rad/s2, every plan given keeps its
+    first level within D, and the plans refused are those whose first level would pass it: a plan
+    exists from some D on, and just below that D there is none."""
+    bounds = [1.0 + 0.5 * k for k in range(119)]
+    plans = {D: startup_profiles.pressure_limited_plan(-0.1, 1.0, {1: (100.0, D), -1: (1.0, 1.0)}, 0.05) for D in bounds}
+    given = [D for D, plan in plans.items() if plan is not None]
+    assert given and given[0] > bounds[0]
+    assert all(plans[D] is not None for D in bounds if D >= given[0])
+    for D in given:
+        P1 = _levels(plans[D])[0][1]
+        assert -P1 <= D * (1 + 1e-9)
+    # at the first D that plans, the first level is near it: the refusal is at the bound, not far below
+    assert -_levels(plans[given[0]])[0][1] > 0.9 * given[0]
