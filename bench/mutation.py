@@ -49,7 +49,9 @@ TARGETS = {
     "laws": (["controller_fmu/sliding_mode_law.py", "controller_fmu/pid_law.py", "controller_fmu/controller_interface.py"],
              # the hand-worked values and the laws' behaviour tests
              ["tests/test_smc_law_values.py", "tests/test_pid_and_interface_values.py", "tests/test_smc_startup_values.py",
-              "tests/test_control_laws.py"]),
+              "tests/test_control_laws.py",
+              # the law's wiring of the bulk-modulus estimate and the gain rebuild (issue 18)
+              "tests/test_gain_rules.py"]),
 }
 
 # issue 18's modules: the gain rules, the bulk-modulus estimate, the start-up profiles (their hand values)

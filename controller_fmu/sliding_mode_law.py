@@ -423,12 +423,13 @@ class SlidingModeController:
 
     def _model_acceleration(self, meas):
         """The arm's angular acceleration (rad/s2) that the measured load pressure gives in the
-        controller's model (payload M, no friction, the torque estimate in force)."""
+        controller's model (payload M, no friction; on the first sample, where it is asked for,
+        there is no torque estimate yet)."""
         theta, _, p1, p2 = meas
         _, J, _ = arm_model.cylinder_geometry(self.params, theta)
         A1, A2 = self.params["A1"], self.params["A2"]
         C1, C2 = self._inertia_and_gravity
-        return (J * (A1 * p1 - A2 * p2) - C2 * math.cos(theta) + self.state[4]) / C1
+        return (J * (A1 * p1 - A2 * p2) - C2 * math.cos(theta)) / C1
 
     def _shaped(self, ref, meas):
         """The reference the law tracks: the user's plus the start-up move (startup_profiles)."""

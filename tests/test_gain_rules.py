@@ -178,6 +178,9 @@ def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
     w = 8e12 / swing
     beta = 15e9 * 0.5 ** (0.3 * w / (1e10 + w))
     assert ctrl.bulk_modulus_estimate == pytest.approx(beta, rel=1e-12)
+    # the memory of the excitation: the running mean over beta_memory = 0.1 s, rescaled with the estimate
+    decay = math.exp(-TC / 0.1)
+    assert ctrl.state[16] == pytest.approx((decay * 1e10 + (1.0 - decay) * w) * (beta / 15e9) ** 2, rel=1e-12)
     after = ctrl.gains
     assert after == pytest.approx(smc_gain_rule.model_gains(ctrl.params, beta, TC), rel=1e-12)
     int_e1, int_e3 = ctrl.state[0], ctrl.state[1]

@@ -115,33 +115,42 @@ def test_a_reference_exactly_at_the_jump_threshold_does_not_restart_the_blend():
 
 
 def test_the_pressure_limited_start_takes_up_the_arms_measured_acceleration():
-    """The paper's initial state (15 deg, p1 200 bar, p2 300 bar, at rest) against a step to 30 deg:
-    the load pressure already accelerates the arm, by hand (A1 = 2e-3, A2 = 1e-3 m2;
-    J = l l0 sin(theta + alpha) / y with y^2 = l^2 + l0^2 - 2 l l0 cos(theta + alpha);
-    C1 = (22 + 20/3) 2^2 = 114.667 kg.m2, C2 = 32 9.81 2 = 627.84 N.m):
-    a0 = (J (A1 p1 - A2 p2) - C2 cos 15 deg) / C1 = 37.33 rad/s2. The plan starts from it, so
-    that the law does not first take away the acceleration it then needs; a later jump of the
-    reference starts from rest in acceleration (a0 = 0), as it does in velocity."""
+    """The paper's initial state (15 deg, p1 200 bar, p2 300 bar, at rest) against a reference at
+    30 deg that accelerates at 2 rad/s2 (jerk 5 rad/s3): the load pressure already accelerates the
+    arm, by hand (A1 = 2e-3, A2 = 1e-3 m2; J = l l0 sin(theta + alpha) / y with
+    y^2 = l^2 + l0^2 - 2 l l0 cos(theta + alpha); C1 = (22 + 20/3) 2^2 = 114.667 kg.m2,
+    C2 = 32 9.81 2 = 627.84 N.m): (J (A1 p1 - A2 p2) - C2 cos 15 deg) / C1 = 37.33 rad/s2, so the
+    offset starts at a0 = 37.33 - 2. The plan starts from it, so that the law does not first take
+    away the acceleration it then needs; the law tracks the reference plus that plan's offset on
+    the samples after; a later jump of the reference starts from rest in acceleration (a0 = 0),
+    as it does in velocity."""
     l, l0, alpha = 0.98, 0.85, math.radians(100.0)
     theta = math.radians(15.0)
     y = math.sqrt(l * l + l0 * l0 - 2.0 * l * l0 * math.cos(theta + alpha))
     J = l * l0 * math.sin(theta + alpha) / y
-    a0 = (J * (2e-3 * 200e5 - 1e-3 * 300e5) - 627.84 * math.cos(theta)) / ((22.0 + 20.0 / 3.0) * 4.0)
-    assert a0 == pytest.approx(37.33, abs=0.01)
+    arm = (J * (2e-3 * 200e5 - 1e-3 * 300e5) - 627.84 * math.cos(theta)) / ((22.0 + 20.0 / 3.0) * 4.0)
+    assert arm == pytest.approx(37.33, abs=0.01)
+    a0 = arm - 2.0
     ctrl = sliding_mode_law.SlidingModeController(smc(), TC)
-    ref, meas = (math.radians(30.0), 0.0, 0.0, 0.0), (theta, 0.0, 200e5, 300e5)
+    ref, meas = (math.radians(30.0), 0.0, 2.0, 5.0), (theta, 0.0, 200e5, 300e5)
     ctrl.compute(ref, meas)
-    ctrl.advance(ref, meas, 0.0, 0.0)
+    predicted = ctrl.advance(ref, meas, 0.0, 0.0)
     assert ctrl.state[15] == pytest.approx(a0, rel=1e-9)
     plan = ctrl._plan[1]
     assert plan[0][4] == pytest.approx(a0, rel=1e-9)  # the first segment's acceleration starts at a0
     assert sliding_mode_law.pressure_limited_offset(0.0, plan)[:3] == pytest.approx((theta - ref[0], 0.0, a0), rel=1e-12)
-    # A jump of the reference later on: the new plan starts at rest in acceleration.
+    # The predicted changes of both chambers over the period are kept for the bulk-modulus estimate.
+    assert ctrl.state[13:15] == pytest.approx((predicted[2] - meas[2], predicted[3] - meas[3]), rel=1e-12)
+    # The next samples track the reference plus the plan's offset, with the a0 held in the state.
     for k in range(1, 5):
-        ref_k = extrapolate_reference(ref, TC)
-        ctrl.compute(ref_k, meas)
-        ctrl.advance(ref_k, meas, 0.0, 0.0)
-    jumped = (ref[0] + 0.05, 0.0, 0.0, 0.0)
+        ref_k = extrapolate_reference(ref, k * TC)
+        meas_k = (theta + 0.001 * k, 0.01 * k, 150e5, 200e5)
+        _, out = ctrl.compute(ref_k, meas_k)
+        offset = sliding_mode_law.pressure_limited_offset(k * TC, plan)
+        assert out["e1"] == pytest.approx(meas_k[0] - (ref_k[0] + offset[0]), rel=1e-12)
+        ctrl.advance(ref_k, meas_k, 0.0, 0.0)
+        assert ctrl.state[15] == pytest.approx(a0, rel=1e-12)
+    jumped = (extrapolate_reference(ref, 5 * TC)[0] + 0.05, 0.0, 0.0, 0.0)
     ctrl.compute(jumped, meas)
     ctrl.advance(jumped, meas, 0.0, 0.0)
     assert ctrl.state[9] == 0.0 and ctrl.state[15] == 0.0
