@@ -43,9 +43,10 @@ CORE_SOURCES = (NATIVE_DIR / "slave_core.c", NATIVE_DIR / "slave_core.h")
 ENTRY_SOURCES = {"2.0": NATIVE_DIR / "fmi2_functions.c", "3.0": NATIVE_DIR / "fmi3_functions.c"}
 LAYER_SOURCE = ENTRY_SOURCES["2.0"]
 # Finds, loads and initialises a CPython at run time; shared with every native FMI layer of ours.
-PYTHON_RUNTIME_SOURCES = (NATIVE_DIR / "python_runtime.c", NATIVE_DIR / "python_runtime.h")
+PYTHON_RUNTIME_SOURCES = (NATIVE_DIR / "python_runtime.c", NATIVE_DIR / "python_runtime.h", NATIVE_DIR / "runtime_common.h")
 # The same (python_runtime.h) on Windows: python3X.dll by HYDROARM_PYTHON, PEP 514's registry, PATH.
-PYTHON_RUNTIME_WIN32_SOURCES = (NATIVE_DIR / "python_runtime_win32.c", NATIVE_DIR / "python_runtime.h")
+PYTHON_RUNTIME_WIN32_SOURCES = (NATIVE_DIR / "python_runtime_win32.c", NATIVE_DIR / "python_runtime.h",
+                                NATIVE_DIR / "runtime_common.h")
 # A string in each version's layer binary (its entry file): already installed.
 LAYER_MARKERS = {"2.0": b"hydroarm-fmi2-slave-layer 1", "3.0": b"hydroarm-fmi3-slave-layer 1"}
 LAYER_MARKER = LAYER_MARKERS["2.0"]

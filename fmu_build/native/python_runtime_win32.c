@@ -36,10 +36,8 @@
 #include <wchar.h>
 #include <windows.h>
 
-#define HYDROARM_PY_MINOR_MIN 10
-#define HYDROARM_PY_MINOR_MAX 13
 #define RT_PATH_MAX 1024
-#define TRAIL_MAX 6144
+#include "runtime_common.h"
 
 typedef const char* (*fp_GetVersion)(void);
 typedef int (*fp_IsInitialized)(void);
@@ -47,46 +45,7 @@ typedef void (*fp_InitializeEx)(int);
 typedef void* (*fp_SaveThread)(void);
 typedef void (*fp_SetWide)(const wchar_t*);
 
-static int g_ready = 0;
 static HMODULE g_handle = NULL;
-static unsigned g_version = 0;
-static int g_owned = 0;
-static char g_origin[RT_PATH_MAX + 256];
-
-typedef struct {
-    char text[TRAIL_MAX];
-    size_t len;
-} Trail;
-
-static void trail_add(Trail* t, const char* fmt, ...)
-{
-    va_list ap;
-    int n;
-    if (t->len + 8 >= sizeof t->text) return;
-    if (t->len > 0) {
-        memcpy(t->text + t->len, "; ", 2);
-        t->len += 2;
-    }
-    va_start(ap, fmt);
-    n = vsnprintf(t->text + t->len, sizeof t->text - t->len, fmt, ap);
-    va_end(ap);
-    if (n < 0) n = 0;
-    t->len += (size_t)n;
-    if (t->len >= sizeof t->text) t->len = sizeof t->text - 1;
-    t->text[t->len] = '\0';
-}
-
-static void copy_out(char* out, size_t size, const char* text)
-{
-    if (out == NULL || size == 0) return;
-    snprintf(out, size, "%s", text);
-}
-
-static int verbose(void)
-{
-    const char* v = getenv("HYDROARM_PYTHON_VERBOSE");
-    return v != NULL && v[0] != '\0' && strcmp(v, "0") != 0;
-}
 
 static int is_file(const char* path)
 {
@@ -127,19 +86,6 @@ static const char* system_error(DWORD code, char* buf, size_t size)
     while (n > 0 && (buf[n - 1] == '\n' || buf[n - 1] == '\r' || buf[n - 1] == ' ' || buf[n - 1] == '.')) buf[--n] = '\0';
     if (n == 0) snprintf(buf, size, "error %lu", (unsigned long)code);
     return buf;
-}
-
-/* "3.12.1 (tags/...)" -> 0x030C; 0 if unparsable. */
-static unsigned parse_version(const char* text)
-{
-    int major = 0, minor = 0;
-    if (text == NULL || sscanf(text, "%d.%d", &major, &minor) != 2 || major < 0 || minor < 0) return 0;
-    return ((unsigned)major << 8) | (unsigned)minor;
-}
-
-static int version_in_range(unsigned v)
-{
-    return (v >> 8) == 3 && (int)(v & 0xff) >= HYDROARM_PY_MINOR_MIN && (int)(v & 0xff) <= HYDROARM_PY_MINOR_MAX;
 }
 
 static FARPROC sym(HMODULE h, const char* name) { return GetProcAddress(h, name); }
@@ -377,15 +323,6 @@ static int try_host_python(Trail* trail, int* present)
         return 0;
     }
     return -1;
-}
-
-static int succeed(const char* how, char* message, size_t message_size)
-{
-    g_ready = 1;
-    if (verbose()) fprintf(stderr, "hydroarm python runtime: %s, via %s%s\n", g_origin, how,
-                           g_owned ? ", initialised by this FMU" : "");
-    copy_out(message, message_size, g_origin);
-    return 0;
 }
 
 int hydroarm_python_ensure(char* message, size_t message_size)
