@@ -19,6 +19,8 @@
 #include <string.h>
 #include <windows.h>
 
+#include "win_load_check.h"
+
 typedef void *fmi2Component;
 typedef int fmi2Boolean;
 typedef const char *fmi2String;
@@ -68,7 +70,6 @@ static void logger(void *env, fmi2String instance, fmi2Status status, fmi2String
 int main(int argc, char **argv)
 {
     HMODULE lib;
-    size_t i, n = sizeof FMI2_CS_FUNCTIONS / sizeof FMI2_CS_FUNCTIONS[0], found = 0;
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     fmi2Component c;
     fString getVersion, getTypesPlatform;
@@ -78,26 +79,9 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: %s BINARY.dll RESOURCE_URI GUID\n", argv[0]);
         return 2;
     }
-    setvbuf(stdout, NULL, _IONBF, 0);
-    SetErrorMode(SEM_FAILCRITICALERRORS); /* a missing DLL is an error code, not a dialog */
-    lib = LoadLibraryA(argv[1]);
-    if (lib == NULL) {
-        DWORD code = GetLastError();
-        char text[512] = "";
-        FormatMessageA(FORMAT_MESSAGE_FROM_SYSTEM | FORMAT_MESSAGE_IGNORE_INSERTS, NULL, code, 0, text, sizeof text, NULL);
-        text[strcspn(text, "\r\n")] = '\0';
-        printf("load=failed error=%lu %s\n", (unsigned long)code, text);
-        return 3;
-    }
-    printf("load=ok\n");
-    for (i = 0; i < n; ++i) {
-        if (GetProcAddress(lib, FMI2_CS_FUNCTIONS[i]) != NULL) {
-            ++found;
-        } else {
-            printf("missing=%s\n", FMI2_CS_FUNCTIONS[i]);
-        }
-    }
-    printf("exports=%u/%u\n", (unsigned)found, (unsigned)n);
+    lib = load_or_report(argv[1]);
+    if (lib == NULL) return 3;
+    report_exports(lib, FMI2_CS_FUNCTIONS, (int)(sizeof FMI2_CS_FUNCTIONS / sizeof FMI2_CS_FUNCTIONS[0]));
     getVersion = (fString)(void *)GetProcAddress(lib, "fmi2GetVersion");
     getTypesPlatform = (fString)(void *)GetProcAddress(lib, "fmi2GetTypesPlatform");
     instantiate = (fInstantiate)(void *)GetProcAddress(lib, "fmi2Instantiate");

@@ -21,6 +21,7 @@
 #include <windows.h>
 
 #include "fmi3FunctionTypes.h"
+#include "win_load_check.h"
 
 static void log_message(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message)
 {
@@ -32,7 +33,6 @@ static void log_message(fmi3InstanceEnvironment env, fmi3Status status, fmi3Stri
 int main(int argc, char **argv)
 {
     HMODULE lib;
-    int i, found = 0;
     fmi3Instance c;
     fmi3GetVersionTYPE *getVersion;
     fmi3InstantiateCoSimulationTYPE *instantiate;
@@ -41,26 +41,9 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: %s BINARY.dll RESOURCE_PATH TOKEN FUNCTION [...]\n", argv[0]);
         return 2;
     }
-    setvbuf(stdout, NULL, _IONBF, 0);
-    SetErrorMode(SEM_FAILCRITICALERRORS); /* a missing DLL is an error code, not a dialog */
-    lib = LoadLibraryA(argv[1]);
-    if (lib == NULL) {
-        DWORD code = GetLastError();
-        char text[512] = "";
-        FormatMessageA(FORMAT_MESSAGE_FROM_SYSTEM | FORMAT_MESSAGE_IGNORE_INSERTS, NULL, code, 0, text, sizeof text, NULL);
-        text[strcspn(text, "\r\n")] = '\0';
-        printf("load=failed error=%lu %s\n", (unsigned long)code, text);
-        return 3;
-    }
-    printf("load=ok\n");
-    for (i = 4; i < argc; ++i) {
-        if (GetProcAddress(lib, argv[i]) != NULL) {
-            ++found;
-        } else {
-            printf("missing=%s\n", argv[i]);
-        }
-    }
-    printf("exports=%d/%d\n", found, argc - 4);
+    lib = load_or_report(argv[1]);
+    if (lib == NULL) return 3;
+    report_exports(lib, (const char *const *)(argv + 4), argc - 4);
     getVersion = (fmi3GetVersionTYPE *)(void *)GetProcAddress(lib, "fmi3GetVersion");
     instantiate = (fmi3InstantiateCoSimulationTYPE *)(void *)GetProcAddress(lib, "fmi3InstantiateCoSimulation");
     if (getVersion != NULL) printf("version=%s\n", getVersion());
