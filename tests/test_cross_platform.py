@@ -35,7 +35,7 @@ import pytest
 from fmu_build.native_shim import (LAYER_MARKER, LAYER_MARKERS, PLATFORM_FOLDERS, TARGETS, c_compiler_env, find_c_compiler,
                                    fmi3_header_dir)
 from system_packages import require_file, require_program
-from test_foreign_machine import RUNS, home_results  # noqa: F401 -- home_results is a fixture
+from test_foreign_machine import RUNS, arm_fmus, home_results  # noqa: F401 -- arm_fmus, home_results are fixtures
 from test_native_shim import DATA, _extract, _parse_host
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="cross-checks run on a Linux machine")
@@ -241,19 +241,8 @@ def _logs(p: subprocess.CompletedProcess) -> list[str]:
     return [line for line in p.stdout.splitlines() if line.startswith("LOG ")]
 
 
-@pytest.fixture(scope="module")
-def win_fmus(fmu_dir, tmp_path_factory):
-    from fmpy import read_model_description
-
-    out = {}
-    for name in RUNS:
-        d = _extract(fmu_dir / f"{name}.fmu", tmp_path_factory.mktemp(f"win_{name}"))
-        out[name] = (d, read_model_description(str(d)))
-    return out
-
-
-def _dll(win_fmus, name: str) -> Path:
-    d, md = win_fmus[name]
+def _dll(arm_fmus, name: str) -> Path:
+    d, md = arm_fmus[name]
     return d / "binaries" / FOLDERS["x86_64-windows"] / f"{md.coSimulation.modelIdentifier}.dll"
 
 
@@ -265,9 +254,9 @@ NO_PYTHON_LOG = ("LOG status=3 category=logStatusError msg=fmi2Instantiate: no u
 
 
 @pytest.mark.parametrize("name", list(RUNS))
-def test_win64_binary_loads_exports_everything_and_fails_cleanly_without_python(name, wine, win_fmus):
-    d, md = win_fmus[name]
-    p, r = _check(wine, _dll(win_fmus, name), d, md.guid)
+def test_win64_binary_loads_exports_everything_and_fails_cleanly_without_python(name, wine, arm_fmus):
+    d, md = arm_fmus[name]
+    p, r = _check(wine, _dll(arm_fmus, name), d, md.guid)
     assert p.returncode == 4, f"exit {p.returncode} (4 = fmi2Instantiate returned NULL)\n{p.stdout}\n{p.stderr}"
     assert r["load"] == "ok" and r["exports"] == "34/34" and "missing" not in r, p.stdout
     assert r["version"] == "2.0" and r["types_platform"] == "default"
@@ -307,13 +296,13 @@ def test_fmi3_win64_binary_loads_exports_everything_and_fails_cleanly_without_py
     assert _logs(p) == [NO_PYTHON_LOG.replace("msg=fmi2Instantiate:", "msg=fmi3InstantiateCoSimulation:")], p.stdout
 
 
-def test_pythonfmus_win64_binary_does_not_load_without_python(wine, win_fmus, tmp_path):
+def test_pythonfmus_win64_binary_does_not_load_without_python(wine, arm_fmus, tmp_path):
     """Why we ship our own: pythonfmu 0.7.0's DLL imports python3.dll, so without a CPython on the
     machine the host cannot even load it (error 126), and nothing is logged."""
     import pythonfmu
 
     plain = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "win64" / "pythonfmu-export.dll"
-    d, md = win_fmus["Trajectory"]
+    d, md = arm_fmus["Trajectory"]
     p, r = _check(wine, plain, d, md.guid)
     assert p.returncode == 3 and r["load"].startswith("failed error=126"), p.stdout
     assert _logs(p) == []
@@ -342,37 +331,37 @@ def fake_pythons(wine, tmp_path_factory) -> dict:
     return out
 
 
-def _instantiate_log(wine, win_fmus, **env) -> str:
-    d, md = win_fmus["PIDController"]
-    p, r = _check(wine, _dll(win_fmus, "PIDController"), d, md.guid, **env)
+def _instantiate_log(wine, arm_fmus, **env) -> str:
+    d, md = arm_fmus["PIDController"]
+    p, r = _check(wine, _dll(arm_fmus, "PIDController"), d, md.guid, **env)
     assert p.returncode == 4 and r["instantiate"] == "NULL", p.stdout + p.stderr
     (log,) = _logs(p)
     assert log.startswith("LOG status=3 category=logStatusError msg=fmi2Instantiate: no usable CPython 3.10..3.13 found; tried: ")
     return log
 
 
-def test_win64_python_on_path_too_old_is_refused(wine, win_fmus, fake_pythons):
+def test_win64_python_on_path_too_old_is_refused(wine, arm_fmus, fake_pythons):
     home = _windows_path(fake_pythons["old"])
-    log = _instantiate_log(wine, win_fmus, WINEPATH=home)
+    log = _instantiate_log(wine, arm_fmus, WINEPATH=home)
     assert f"python.exe on PATH ({home}\\python.exe): {home}\\python311.dll: Python 3.9 is outside the supported 3.10..3.13" in log, log
 
 
-def test_win64_registry_pep514_install_path_is_followed(wine, win_fmus, fake_pythons):
+def test_win64_registry_pep514_install_path_is_followed(wine, arm_fmus, fake_pythons):
     home = _windows_path(fake_pythons["bare"])
     key = "HKCU\\Software\\Python\\PythonCore\\3.11\\InstallPath"
     added = _run_wine(wine, "reg", "add", key, "/ve", "/d", home + "\\", "/f")
     assert added.returncode == 0, added.stdout + added.stderr
     try:
-        log = _instantiate_log(wine, win_fmus)
+        log = _instantiate_log(wine, arm_fmus)
     finally:
         _run_wine(wine, "reg", "delete", "HKCU\\Software\\Python", "/f")
     assert (f"registry HKEY_CURRENT_USER\\Software\\Python\\PythonCore\\3.11\\InstallPath ({home}): {home}\\python311.dll: "
             f"no standard library under {home} (Lib\\os.py, Lib\\encodings)") in log, log
 
 
-def test_win64_hydroarm_python_naming_python3_dll_takes_the_full_dll_beside_it(wine, win_fmus, fake_pythons):
+def test_win64_hydroarm_python_naming_python3_dll_takes_the_full_dll_beside_it(wine, arm_fmus, fake_pythons):
     home = _windows_path(fake_pythons["stdlib"])
-    log = _instantiate_log(wine, win_fmus, HYDROARM_PYTHON=home + "\\python3.dll", WINEPATH=_windows_path(fake_pythons["old"]))
+    log = _instantiate_log(wine, arm_fmus, HYDROARM_PYTHON=home + "\\python3.dll", WINEPATH=_windows_path(fake_pythons["old"]))
     assert (f"HYDROARM_PYTHON={home}\\python3.dll: not a CPython runtime (Py_InitializeEx/PyEval_SaveThread/"
             "PyGILState_Ensure missing) (when HYDROARM_PYTHON is set nothing else is tried)") in log, log
     assert "PATH" not in log.split("tried: ")[1].split(". Install")[0], log  # nothing else was tried
