@@ -17,7 +17,6 @@ import math
 from plant_fmu import arm_model
 
 
-
 def startup_offset(t, t_blend, e0, e0_dot):
     """The quintic blend added to the reference at time t (s): (value rad, rad/s, rad/s2, rad/s3).
 
@@ -90,12 +89,10 @@ def pressure_limited_plan(e0, e0_dot, limits, ramp, a0=0.0):
         P1, hold1 = _level_and_hold(v1 - e0_dot - 0.5 * a0 * ramp, toward * accel, ramp)
         P2, hold2 = _level_and_hold(-v1, -toward * decel, ramp)
         levels = ((a0, P1, ramp), (P1, P1, hold1), (P1, 0.0, ramp), (0.0, P2, ramp), (P2, P2, hold2), (P2, 0.0, ramp))
-        return P1, _segments(e0, e0_dot, levels)
+        return (P1, *_segments(e0, e0_dot, levels))
 
     def overshoot(speed):
-        _, segments = plan_at(speed)
-        _, T, x, v, a, b = segments[-1]
-        return toward * _state_in_segment(x, v, a, b, T, T)[0]
+        return toward * plan_at(speed)[2]
 
     if overshoot(0.0) >= 0.0:
         return None
@@ -108,7 +105,7 @@ def pressure_limited_plan(e0, e0_dot, limits, ramp, a0=0.0):
     for _ in range(_BISECTIONS):
         mid = 0.5 * (low + high)
         low, high = (mid, high) if overshoot(mid) < 0.0 else (low, mid)
-    P1, segments = plan_at(high)
+    P1, segments, _ = plan_at(high)
     if -toward * P1 > max(decel, abs(a0)) * (1.0 + 1e-9):
         return None  # the start can only be stopped harder than the pressures allow
     return segments
@@ -129,8 +126,9 @@ def _level_and_hold(dv, bound, ramp):
 
 
 def _segments(x, v, levels):
-    """The plan's segments from delta = x (rad), delta' = v (rad/s) through levels, a tuple of
-    (delta'' from, delta'' to, duration s); zero-length ones are left out."""
+    """(segments, delta rad at their end): the plan's segments from delta = x (rad), delta' = v
+    (rad/s) through levels, a tuple of (delta'' from, delta'' to, duration s); zero-length ones are
+    left out."""
     out, t = [], 0.0
     for a, b, duration in levels:
         if duration <= 0.0:
@@ -138,7 +136,7 @@ def _segments(x, v, levels):
         out.append((t, duration, x, v, a, b))
         x, v, _, _ = _state_in_segment(x, v, a, b, duration, duration)
         t += duration
-    return tuple(out)
+    return tuple(out), x
 
 
 def _state_in_segment(x0, v0, a, b, t, duration):
