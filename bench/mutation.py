@@ -14,9 +14,11 @@ The output is the table and the surviving mutants' diffs. The tool also writes t
 commit and the command, into bench/mutation_survivors.json (the targets run replace their
 entries, the others are kept as they were); docs/testing.md explains each survivor listed
 there, and tests/test_mutation_survivors.py fails once a listed survivor's line is gone from
-its file (the code changed: run the target again). Not part of CI: a full run takes minutes.
+its function, moved to another, or copied anywhere in its file (line_context: the code changed,
+run the target again). Not part of CI: a full run takes minutes.
 """
 import argparse
+import ast
 import datetime
 import importlib.util
 import json
@@ -118,13 +120,112 @@ def run_target(target: str, max_children: int) -> dict:
     survivors = {name: mutmut(root, "show", name).stdout for name, status in sorted(statuses.items())
                  if status not in DETECTED}
     return {"target": target, "files": files, "statuses": statuses, "survivors": survivors, "seconds": elapsed,
-            "commit": commit, "load": (load, load_average())}
+            "commit": commit, "load": (load, load_average()),
+            "sources": {name: (root / name).read_text() for name in files}}  # what was mutated, for the lines' context
 
 
 def changed_lines(diff: str) -> tuple[list, list]:
     """(removed, added) lines of a `mutmut show` diff, without the file headers."""
     lines = [line for line in diff.splitlines() if line[:1] in "+-" and not line.startswith(("+++", "---"))]
     return [line[1:] for line in lines if line[0] == "-"], [line[1:] for line in lines if line[0] == "+"]
+
+
+HUNK_RE = re.compile(r"^@@ -(\d+)")
+
+
+def removed_positions(diff: str) -> list:
+    """The line number, within the mutated function's code (its first line 1), of each removed
+    line of a `mutmut show` diff (a diff of that function alone), in order."""
+    positions, old = [], None
+    for line in diff.splitlines():
+        if line.startswith(("+++", "---")):
+            continue
+        hunk = HUNK_RE.match(line)
+        if hunk:
+            old = int(hunk.group(1))
+        elif old is not None and line[:1] in (" ", "-"):
+            if line[0] == "-":
+                positions.append(old)
+            old += 1
+    return positions
+
+
+def mutated_function(mutant: str) -> str:
+    """The qualified name of the function a mutant changes: mutmut names a method's mutant
+    module.xǁClassǁmethod__mutmut_N and a function's module.x_function__mutmut_N."""
+    name = mutant.rsplit("__mutmut_", 1)[0]
+    if "xǁ" in name:
+        return ".".join(name.split("xǁ", 1)[1].split("ǁ"))
+    return name.rsplit(".x_", 1)[1]
+
+
+def function_spans(source: str) -> dict:
+    """qualified name -> (first, last) line (decorators included) of every function that mutmut
+    mutates as one: the module's functions and its classes' methods, nested definitions inside them."""
+    spans = {}
+    for node in ast.parse(source).body:
+        members = [(f"{node.name}.", child) for child in node.body] if isinstance(node, ast.ClassDef) else [("", node)]
+        for prefix, child in members:
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                spans[prefix + child.name] = (min([child.lineno] + [d.lineno for d in child.decorator_list]), child.end_lineno)
+    return spans
+
+
+def _enclosing(spans: dict, number: int) -> str:
+    """The function holding line `number`, "<module>" for none."""
+    return next((name for name, (first, last) in spans.items() if first <= number <= last), "<module>")
+
+
+def line_context(source: str, function: str, line: str, occurrence: int):
+    """Where a survivor's line sits: its function, which of that function's lines equal to it
+    (stripped) it is, and the function holding each line of the module equal to it, sorted (so
+    that the line copied anywhere, or moved to another function, changes the context). None if
+    `function` has no such occurrence."""
+    spans = function_spans(source)
+    text = line.strip()
+    lines = source.splitlines()
+    equal = [number for number, candidate in enumerate(lines, 1) if candidate.strip() == text]
+    if function not in spans:
+        return None
+    first, last = spans[function]
+    inside = [number for number in equal if first <= number <= last]
+    if not 0 <= occurrence < len(inside):
+        return None
+    return {"function": function, "occurrence": occurrence,
+            "in_file": sorted(_enclosing(spans, number) for number in equal)}
+
+
+def survivor_context(mutant: str, diff: str, source: str) -> list:
+    """The line_context of each removed line of a survivor's diff, on the source mutmut ran on.
+    The diff's line numbers tell which occurrence was mutated when the function holds the line
+    more than once."""
+    function = mutated_function(mutant)
+    spans = function_spans(source)
+    if function not in spans:
+        raise ValueError(f"mutant {mutant!r}: no function {function} in its file")
+    lines = source.splitlines()
+    first, _ = spans[function]
+    removed, _ = changed_lines(diff)
+    positions = removed_positions(diff)
+    contexts = []
+    for k, line in enumerate(removed):
+        number = first + positions[k] - 1 if k < len(positions) else None
+        inside = [n for n in range(first, spans[function][1] + 1) if lines[n - 1].strip() == line.strip()]
+        if number in inside:
+            occurrence = inside.index(number)
+        elif len(inside) == 1:
+            occurrence = 0
+        else:
+            raise ValueError(f"mutant {mutant!r}: {line.strip()!r} is {len(inside)} times in {function}, "
+                             "and the diff does not say which")
+        contexts.append(line_context(source, function, line, occurrence))
+    return contexts
+
+
+def stale_lines(survivor: dict, source: str) -> list:
+    """The survivor's removed lines whose context (line_context) is no longer what was recorded."""
+    return [line.strip() for line, recorded in zip(survivor["removed"], survivor["context"], strict=True)
+            if line_context(source, recorded["function"], line, recorded["occurrence"]) != recorded]
 
 
 def module_file(mutant: str, files) -> str:
@@ -141,8 +242,10 @@ def survivor_record(report: dict, command: str, when: str) -> dict:
     survivors = []
     for name, diff in report["survivors"].items():
         removed, added = changed_lines(diff)
-        survivors.append({"mutant": name, "status": report["statuses"][name], "file": module_file(name, report["files"]),
-                          "removed": removed, "added": added})
+        path = module_file(name, report["files"])
+        survivors.append({"mutant": name, "status": report["statuses"][name], "file": path,
+                          "removed": removed, "added": added,
+                          "context": survivor_context(name, diff, report["sources"][path])})
     return {
         "measured": when, "commit": report["commit"], "command": command,
         "load_average": [round(value, 1) for value in report["load"]], "seconds": round(report["seconds"]),
