@@ -3,6 +3,8 @@ from pathlib import Path
 
 import pytest
 
+from known_losses import pytest_runtest_makereport  # noqa: F401  (the xfails' exceptions in the JUnit report)
+
 REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))

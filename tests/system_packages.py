@@ -25,15 +25,19 @@ DEBIAN_PACKAGES = {
     "wine64": "runs the FMUs' win64 binary and our Windows C host",
 }
 
-# The words of every such skip; .ci/check-skips reads the package name back from them.
+# The words of every such skip; .ci/check-skips rebuilds them (skip_message) to match a skip whole.
 SKIP_REASON = "needs the Debian package {package} ({setup}apt-get install {package}): {why}"
 
 
-def _skip(package: str, why: str):
+def skip_message(package: str, why: str) -> str:
     assert package in DEBIAN_PACKAGES, package
     arch = package.partition(":")[2]  # a foreign architecture's package: apt needs the architecture first
     setup = f"dpkg --add-architecture {arch} && apt-get update && " if arch else ""
-    pytest.skip(SKIP_REASON.format(package=package, setup=setup, why=why))
+    return SKIP_REASON.format(package=package, setup=setup, why=why)
+
+
+def _skip(package: str, why: str):
+    pytest.skip(skip_message(package, why))  # .ci/check-skips allows only skips raised on this line
 
 
 def require_library(soname: str, package: str) -> None:

@@ -2,10 +2,11 @@
 scenarios (nominal plant, beta_e = 15e9 as printed, 5 ms period), the envelope of plant
 payload, bulk modulus and friction with the controllers at their nominal model, and a torque
 step. Shipped defaults throughout (predictive timing, docs/controller.md). A claim that does not
-hold is an xfail(strict) with the measured numbers in docs/controller.md, so that it is noticed
-the day it starts to hold. Bounds are the issue's; the measured values are in the docstrings."""
+hold is an xfail(strict) with the measured numbers in docs/controller.md, listed with its floor
+test in tests/known_losses.py, so that it is noticed the day it starts to hold. Bounds are the issue's; the measured values are in the docstrings."""
 import numpy as np
 import pytest
+from known_losses import known_loss
 
 from bench.tune_controllers import reference_current
 from orchestrator.core.metrics import compute_metrics
@@ -106,8 +107,7 @@ def test_sine_current_smooth_after_settle(runs):
 START_TV_FLOOR = 2.5  # the bound the loss below must stay within (measured 2.16x)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="the pressure-limited start (docs/controller.md 7.3) costs current variation: 12.5 against the reference's 5.77 mA/s, 2.16x")
+@known_loss("tests/test_closed_loop_claims.py::test_sine_current_smooth_including_initial_transient")
 def test_sine_current_smooth_including_initial_transient(runs):
     """Issue 10's claim, over the whole run: TV at most 2x the reference's (issue 10's quintic
     blend: 1.9x; the pressure-limited start: 2.16x)."""
