@@ -8,8 +8,14 @@ in Gauss-Seidel and Jacobi).
     python -m bench.real_oil_envelope disturbance               # 200 N.m at 5 s, the envelope's corners
 
 The draw: plant beta_e log-uniform in [1e9, 30e9] Pa, M uniform in [11, 33] kg, b1 in [0, 6] N.m,
-air_fraction in [0, 0.01]; each point runs both paper scenarios. No gain or option of either
-controller was chosen on these seeds (docs/controller.md names the points that were).
+air_fraction in [0, 0.01]; each point runs both paper scenarios.
+
+One choice was made on the default seed: in the first round, with the first form of the gain
+rule's stiff term (w1 = 0.6 omega_h max(1, omega_h Tc)), point 17 of its 100-point draw (counted
+from 0: beta_e 1.02e10 Pa, M 12.9 kg, b1 2.12 N.m, air 0.10 %) lost the band (0.053 deg, 1 bar),
+and that decided the quarter-swing form shipped (commit cf3a857, docs/controller.md sections 7.1
+and 9); the whole draw was run again on the shipped form. Nothing was chosen on the seeds of
+tests/test_real_oil_envelope.py (1812 and 20261222).
 """
 import argparse
 import math

@@ -2,7 +2,8 @@
 stiffer), payload, friction and entrained air drawn from a seeded Latin hypercube
 (bench/real_oil_envelope.py), the model told the plant's oil, and a torque step at the
 envelope's corners. The bench runs the whole draw (docs/controller.md section 9); this test a
-subset of its own draw: seed TEST_SEED, on which no gain or option was chosen."""
+subset of its own draw (seed TEST_SEED) and the stiff end of another (seed STIFF_SEED), on
+neither of which any gain or option was chosen."""
 import numpy as np
 import pytest
 
@@ -11,6 +12,14 @@ from orchestrator.core.simulation import simulate
 
 TEST_SEED = 1812
 SUBSET = 3  # points of the draw run here, each on both scenarios, Gauss-Seidel and Jacobi
+# Seed 1812's three points have beta_e of at most 9.51e9. The stiff, aerated points: a draw of
+# STIFF_DRAW points with STIFF_SEED, and of it the points in the top STIFF_STRATA beta_e strata
+# (the hypercube puts exactly one point in each of its log strata, so these are the two points
+# with beta_e >= 30e9 * 30**-0.2 = 15.1e9), chosen by that rule alone, before any was run. They
+# came out at beta_e 2.52e10 and 2.06e10 with air_fraction 0.77 % and 0.40 %.
+STIFF_SEED = 20261222
+STIFF_DRAW = 10
+STIFF_STRATA = 2
 BOUND_DEG = 0.02  # the paper's band
 MATCHED_BOUND_DEG = 0.005  # issue 18: the model told the plant's beta_e, no gain given
 PRESSURE_FLOOR = -1e5  # Pa, the plant's p_vapor
@@ -29,14 +38,32 @@ def _run(fmu_dir, scenarios_dir, scenario, controller, plant, algorithm=None, co
     return r, error
 
 
+def stiff_points() -> list:
+    """The STIFF_STRATA stiffest points of the STIFF_SEED draw, in draw order."""
+    draw = latin_hypercube(STIFF_DRAW, STIFF_SEED)
+    threshold = sorted(plant["beta_e"] for plant in draw)[-STIFF_STRATA]
+    return [plant for plant in draw if plant["beta_e"] >= threshold]
+
+
 def _cases():
-    return [pytest.param(plant, scenario, id=f"lhs{k}-{scenario}")
-            for k, plant in enumerate(latin_hypercube(SUBSET * 10, TEST_SEED)[:SUBSET]) for scenario in ("sine", "step")]
+    points = [(f"lhs{k}", plant) for k, plant in enumerate(latin_hypercube(SUBSET * 10, TEST_SEED)[:SUBSET])]
+    points += [(f"stiff{k}", plant) for k, plant in enumerate(stiff_points())]
+    return [pytest.param(plant, scenario, id=f"{name}-{scenario}") for name, plant in points for scenario in ("sine", "step")]
+
+
+def test_the_stiff_points_are_the_top_strata_of_their_draw():
+    """The rule above, by hand: the top two log strata of beta_e in [1e9, 30e9] cut in ten start at
+    30e9 / 30**0.2 = 15.09e9 Pa, and the hypercube has exactly one point in each stratum."""
+    points = stiff_points()
+    assert len(points) == STIFF_STRATA
+    assert all(15.09e9 <= plant["beta_e"] <= 30e9 and plant["air_fraction"] > 0.0 for plant in points), points
+    assert sum(plant["beta_e"] >= 21.22e9 for plant in points) == 1, points  # one in each of the two strata
 
 
 @pytest.mark.parametrize("plant, scenario", _cases())
 def test_smc_holds_the_band_beats_the_pid_and_never_cavitates(fmu_dir, scenarios_dir, plant, scenario):
-    """Measured on the three points (sine / step, deg): see docs/controller.md section 9."""
+    """Measured on the three points of seed 1812 (sine / step, deg): see docs/controller.md
+    section 9; on the stiff points: see there too."""
     pid_result, pid_error = _run(fmu_dir, scenarios_dir, scenario, "PIDController.fmu", plant)
     for algorithm in ("gauss-seidel", "jacobi"):
         r, error = _run(fmu_dir, scenarios_dir, scenario, "SlidingModeController.fmu", plant, algorithm)
