@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from known_losses import pytest_runtest_makereport  # noqa: F401  (the xfails' exceptions in the JUnit report)
+from report_facts import pytest_runtest_makereport  # noqa: F401  (what .ci/check-skips reads in the JUnit report)
 
 REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:

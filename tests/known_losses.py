@@ -1,9 +1,9 @@
 """The known losses: the claims of the suite that do not hold today, each an expected failure
 (xfail) with the floor test that bounds how bad the loss may get. KNOWN_LOSSES is the one list of
 allowed xfails: `.ci/check-skips` fails CI on any other xfail, on one whose reason is not the
-reason written here, on one that failed on anything but its claim's AssertionError (the hook below
-writes the exception into the JUnit report), and on one whose floor test did not pass in the same
-report. A test joins the list by its id (as `pytest` prints it) and takes its mark from
+reason written here, on one that failed on anything but its claim's AssertionError (the hook of
+tests/report_facts.py writes the exception into the JUnit report), and on one whose floor test
+did not pass in the same report. A test joins the list by its id (as `pytest` prints it) and takes its mark from
 `known_loss`, so that the list, the reason and the strict mark cannot drift apart.
 """
 from typing import NamedTuple
@@ -23,8 +23,6 @@ KNOWN_LOSSES = {
                "reference's 5.77 mA/s, 2.16x"),
 }
 
-RAISED_PROPERTY = "xfail_raised"  # the JUnit property naming the exception an xfailed test raised
-
 
 def known_loss(test_id: str):
     """The mark of the listed test `test_id`: a strict xfail on an AssertionError, with the list's reason."""
@@ -38,12 +36,3 @@ def known_loss(test_id: str):
         return mark(function)
     return apply
 
-
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_makereport(item, call):
-    """Write into the report which exception an xfailed test raised: a JUnit report says only
-    that it xfailed, and a non-strict xfail passes on any exception (a missing file too)."""
-    outcome = yield
-    report = outcome.get_result()
-    if call.when == "call" and hasattr(report, "wasxfail") and report.skipped:
-        item.user_properties.append((RAISED_PROPERTY, call.excinfo.typename if call.excinfo else "nothing"))

@@ -37,7 +37,7 @@ def skip_message(package: str, why: str) -> str:
 
 
 def _skip(package: str, why: str):
-    pytest.skip(skip_message(package, why))  # .ci/check-skips allows only skips raised on this line
+    pytest.skip(skip_message(package, why))  # .ci/check-skips allows only skips raised here (tests/report_facts.py)
 
 
 def require_library(soname: str, package: str) -> None:

@@ -87,8 +87,12 @@ SKIPS = {
         require_library("libno-such-tbb.so.12", "libtbb12")
 """,
     "browser": """
-    def test_browser_needs_chromium():
-        require_program("no-such-chromium", "chromium")
+    @pytest.fixture(scope="module")
+    def chromium():  # as tests/orchestrator/test_html_report.py asks for it: a report puts this skip at the test
+        return require_program("no-such-chromium", "chromium")
+
+    def test_browser_needs_chromium(chromium):
+        pass
 """,
     "skipif": """
     @pytest.mark.skipif(True, reason="some machine condition")
@@ -152,7 +156,7 @@ def _report(tmp_path: Path, *skips: str, losses: str = "listed", floor: str = "p
     report = tmp_path / "report.xml"
     env = {k: v for k, v in os.environ.items() if k != "PYTEST_ADDOPTS"}
     env["PYTHONPATH"] = str(TESTS)
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "known_losses",
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "report_facts",
                            "--rootdir", str(tmp_path), f"--junitxml={report}", "."],
                           capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
     assert proc.returncode == (1 if floor == "failing" else 0), proc.stdout + proc.stderr
