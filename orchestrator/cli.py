@@ -105,6 +105,19 @@ def _lazy(module: str, function: str):
     return getattr(importlib.import_module(module), function)
 
 
+def sweep_design_options(p) -> None:
+    """The sweep's random parameters and how their --samples points are placed (sampling.py)."""
+    from orchestrator.campaigns.sampling import DESIGNS
+
+    p.add_argument("--vary", action="append", metavar="COMPONENT.NAME=DIST(A,B)",
+                   help="random parameter: uniform(lo,hi), normal(mean,std) or loguniform(lo,hi) (lo > 0; "
+                        "uniform in log, e.g. plant.beta_e=loguniform(1e9,3e10)); repeatable")
+    p.add_argument("--design", choices=DESIGNS, default="mc",
+                   help="how the --samples points are placed: mc (independent draws, default), lhs (Latin hypercube: "
+                        "one sample per 1/N stratum of every --vary law) or sobol (scrambled Sobol; --samples a power "
+                        "of 2); seeded by --seed")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hydroarm", description="Co-simulation of an electro-hydraulic single-arm robot and its controllers (FMI 2.0).")
     parser.add_argument("-v", "--verbose", action="store_true", help="show FMU log messages (info level)")
@@ -144,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--controller", action="append", required=True, help="controller FMU; repeatable (every controller sees the same samples)")
     p.add_argument("--samples", type=int, default=0, help="number of Monte Carlo samples (default 0: grid only)")
-    p.add_argument("--vary", action="append", metavar="COMPONENT.NAME=DIST(A,B)", help="random parameter: uniform(lo,hi) or normal(mean,std); repeatable")
+    sweep_design_options(p)
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="grid parameter values; repeatable (full factorial)")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same samples and metrics)")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://HOST:PORT (default: a LocalCluster, one worker process per core)")

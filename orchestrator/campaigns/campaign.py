@@ -454,7 +454,8 @@ def run_sweep_command(args):
 
     fixed = parse_sets(args.set)
     try:
-        definition = make_definition(args.samples, args.vary or [], args.grid or [], args.seed, fixed)
+        definition = make_definition(args.samples, args.vary or [], args.grid or [], args.seed, fixed,
+                                     design=args.design)
         if args.workers is not None and args.workers < 1:
             raise CampaignError(f"--workers {args.workers}: must be at least 1")
         result = run_campaign(args.scenario, args.controller, definition, args.out, fixed=fixed,

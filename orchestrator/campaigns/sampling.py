@@ -1,16 +1,28 @@
-"""Campaign definitions: Monte Carlo parameters (uniform, normal), full-factorial grid axes,
-fixed overrides, and the samples they give (drawn with a seeded numpy Generator on the client,
-so the same seed gives the same samples; see docs/campaigns.md)."""
+"""Campaign definitions: random parameters (uniform, normal, loguniform) drawn by a design
+(plain Monte Carlo, Latin hypercube or Sobol), full-factorial grid axes, fixed overrides, and the
+samples they give (drawn on the client from the seed, so the same seed gives the same samples;
+see docs/campaigns.md).
+
+numpy (and scipy, for the lhs and sobol designs) are imported where samples are drawn, not at
+import: the command line reads DESIGNS to build `hydroarm --help`, which stays fast."""
+from __future__ import annotations
+
 import math
 import re
 from dataclasses import dataclass, field
 from itertools import product
 
-import numpy as np
 
 from orchestrator.core.scenario import Disturbance, parse_assignment, parse_text_value
 
-DISTRIBUTIONS = ("uniform", "normal")
+DISTRIBUTIONS = ("uniform", "normal", "loguniform")
+_DIST_USAGE = "uniform(low,high), normal(mean,std) or loguniform(low,high)"
+# How the --samples points are placed: "mc" draws each --vary column independently (numpy PCG64);
+# "lhs" and "sobol" draw points of the unit cube (scipy.stats.qmc: one stratum per sample in
+# every dimension; a scrambled Sobol net) mapped through each law's inverse distribution function.
+DESIGNS = ("mc", "lhs", "sobol")
+# A quasi-random coordinate of exactly 0 or 1 maps to an infinite normal draw: kept strictly inside.
+_UNIT_OPEN = (2.0 ** -53, 1.0 - 2.0 ** -53)
 # The scenario's external torque (plant.tau_ext, driven by the master) can be varied too, as
 # disturbance.<field>: it is not an FMU variable but a field of the scenario's [disturbance].
 DISTURBANCE = "disturbance"
@@ -27,7 +39,8 @@ class CampaignError(ValueError):
 
 @dataclass
 class Vary:
-    """A random parameter: uniform(a = low, b = high) or normal(a = mean, b = std)."""
+    """A random parameter: uniform(a = low, b = high), normal(a = mean, b = std), or
+    loguniform(a = low, b = high): log(value) uniform on [log low, log high), low > 0."""
 
     component: str
     name: str
@@ -43,9 +56,33 @@ class Vary:
         return f"{self.key}={self.dist}({self.a!r},{self.b!r})"
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """n independent draws (the Monte Carlo design)."""
+        import numpy as np
+
         if self.dist == "uniform":
             return rng.uniform(self.a, self.b, n)
+        if self.dist == "loguniform":
+            return np.exp(rng.uniform(math.log(self.a), math.log(self.b), n))
         return rng.normal(self.a, self.b, n)
+
+    def from_unit(self, u: np.ndarray) -> np.ndarray:
+        """The values whose distribution function is u (points of [0, 1)): how a Latin hypercube
+        or Sobol point of the unit cube becomes this parameter's value."""
+        import numpy as np
+
+        if self.dist == "uniform":
+            return self.a + (self.b - self.a) * u
+        if self.dist == "loguniform":
+            return np.exp(math.log(self.a) + (math.log(self.b) - math.log(self.a)) * u)
+        from statistics import NormalDist
+
+        inverse = NormalDist(self.a, self.b).inv_cdf
+        return np.array([inverse(float(x)) for x in np.clip(u, *_UNIT_OPEN)])
+
+    def law(self) -> dict:
+        """The distribution as campaign.json and the manifest record it."""
+        bounds = {"mean": self.a, "std": self.b} if self.dist == "normal" else {"low": self.a, "high": self.b}
+        return {"parameter": self.key, "distribution": self.dist, **bounds}
 
 
 @dataclass
@@ -65,6 +102,7 @@ class CampaignDefinition:
     vary: list = field(default_factory=list)  # [Vary]
     grid: list = field(default_factory=list)  # [GridAxis]
     seed: int = 0
+    design: str = "mc"  # DESIGNS: how the `samples` points of the --vary parameters are placed
 
     @property
     def keys(self):
@@ -79,15 +117,22 @@ class CampaignDefinition:
         return (self.samples if self.vary else 1) * len(self.grid_points())
 
     def to_dict(self) -> dict:
-        return {"monte_carlo_samples": self.samples,
-                "vary": [{"parameter": v.key, "distribution": v.dist,
-                          **({"low": v.a, "high": v.b} if v.dist == "uniform" else {"mean": v.a, "std": v.b})}
-                         for v in self.vary],
+        return {"monte_carlo_samples": self.samples, "design": self.design,
+                "vary": [v.law() for v in self.vary],
                 "grid": [{"parameter": g.key, "values": g.values} for g in self.grid],
                 "combination": "each Monte Carlo sample with each grid point (full factorial); "
                                "sample id = mc_index * grid_points + grid_index",
                 "grid_points": len(self.grid_points()), "total_samples": self.size(),
-                "seed": self.seed, "rng": "numpy.random.default_rng(seed) (PCG64); one column per --vary, in order"}
+                "seed": self.seed, "rng": _RNG_NOTE[self.design]}
+
+
+_RNG_NOTE = {
+    "mc": "numpy.random.default_rng(seed) (PCG64); one column per --vary, in order",
+    "lhs": "scipy.stats.qmc.LatinHypercube(d = number of --vary, seed = numpy.random.default_rng(seed)); "
+           "one dimension per --vary, in order, through its inverse distribution function",
+    "sobol": "scipy.stats.qmc.Sobol(d = number of --vary, scramble = True, seed = numpy.random.default_rng(seed)); "
+             "one dimension per --vary, in order, through its inverse distribution function",
+}
 
 
 def _split(option: str, item: str, usage: str):
@@ -107,18 +152,20 @@ def parse_vary(items) -> list:
     """['plant.M=uniform(22,33)', 'plant.beta_e=normal(15e9,1.5e9)'] -> [Vary]."""
     out = []
     for item in items or []:
-        comp, name, text = _split("--vary", item, "component.name=uniform(low,high) or normal(mean,std)")
+        comp, name, text = _split("--vary", item, f"component.name={_DIST_USAGE}")
         match = _DIST.match(text)
         if not match:
-            raise CampaignError(f"--vary {item!r}: {text.strip()!r} is not uniform(low,high) or normal(mean,std) "
-                                f"with two numbers")
+            raise CampaignError(f"--vary {item!r}: {text.strip()!r} is not {_DIST_USAGE} with two numbers")
         dist, a, b = match.group(1), float(match.group(2)), float(match.group(3))
         if dist not in DISTRIBUTIONS:
-            raise CampaignError(f"--vary {item!r}: unknown distribution {dist!r}; expected uniform(low,high) or normal(mean,std)")
+            raise CampaignError(f"--vary {item!r}: unknown distribution {dist!r}; expected {_DIST_USAGE}")
         if not (math.isfinite(a) and math.isfinite(b)):
             raise CampaignError(f"--vary {item!r}: bounds must be finite")
-        if dist == "uniform" and not a < b:
-            raise CampaignError(f"--vary {item!r}: uniform(low,high) needs low < high, got {a!r} >= {b!r}")
+        if dist in ("uniform", "loguniform") and not a < b:
+            raise CampaignError(f"--vary {item!r}: {dist}(low,high) needs low < high, got {a!r} >= {b!r}")
+        if dist == "loguniform" and not a > 0:
+            raise CampaignError(f"--vary {item!r}: loguniform(low,high) needs 0 < low (it is uniform in log(value)), "
+                                f"got low = {a!r}")
         if dist == "normal" and not b > 0:
             raise CampaignError(f"--vary {item!r}: normal(mean,std) needs std > 0, got {b!r}")
         out.append(Vary(comp, name, dist, a, b))
@@ -148,7 +195,7 @@ def parse_grid(items) -> list:
     return out
 
 
-def make_definition(samples=0, vary=(), grid=(), seed=0, fixed=None) -> CampaignDefinition:
+def make_definition(samples=0, vary=(), grid=(), seed=0, fixed=None, design="mc") -> CampaignDefinition:
     """Check a campaign definition (vary/grid as parsed lists or as CLI strings)."""
     vary = parse_vary(vary) if vary and isinstance(vary[0], str) else list(vary or [])
     grid = parse_grid(grid) if grid and isinstance(grid[0], str) else list(grid or [])
@@ -169,7 +216,21 @@ def make_definition(samples=0, vary=(), grid=(), seed=0, fixed=None) -> Campaign
             raise CampaignError(f"{key} is both varied and fixed with --set")
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise CampaignError(f"--seed {seed!r}: must be a non-negative integer")
-    return CampaignDefinition(int(samples), vary, grid, int(seed))
+    check_design(design, samples, vary)
+    return CampaignDefinition(int(samples), vary, grid, int(seed), design)
+
+
+def check_design(design: str, samples: int, vary: list) -> None:
+    """A design needs --vary parameters to place; Sobol's balance holds for 2^m points only."""
+    if design not in DESIGNS:
+        raise CampaignError(f"--design {design!r}: must be one of {', '.join(DESIGNS)} "
+                            "(mc: Monte Carlo, lhs: Latin hypercube, sobol: scrambled Sobol)")
+    if design != "mc" and not vary:
+        raise CampaignError(f"--design {design} places the --samples points of the --vary parameters: give --vary ...")
+    if design == "sobol" and samples & (samples - 1):
+        low = 1 << (samples.bit_length() - 1)
+        raise CampaignError(f"--design sobol needs --samples a power of 2 (a Sobol sequence is balanced over 2^m "
+                            f"points only): {samples} is not; take {low} or {2 * low}")
 
 
 def apply_disturbance(scenario, overrides: dict) -> dict:
@@ -191,11 +252,36 @@ def check_disturbance_keys(keys, scenario) -> None:
                             "[disturbance] table with a type (step, pulse or sine)")
 
 
+def unit_cube_points(design: str, dimensions: int, n: int, seed: int) -> np.ndarray:
+    """n points (rows) of [0, 1)^dimensions of the design "lhs" or "sobol", from the seed."""
+    import numpy as np
+    from scipy.stats import qmc  # only these designs need scipy
+
+    rng = np.random.default_rng(seed)
+    if design == "lhs":
+        engine = qmc.LatinHypercube(d=dimensions, seed=rng)
+    else:
+        engine = qmc.Sobol(d=dimensions, scramble=True, seed=rng)
+    return engine.random(n)
+
+
+def _vary_columns(definition: CampaignDefinition, n: int) -> list:
+    """One array of n values per --vary parameter, in order."""
+    if not definition.vary:
+        return []
+    if definition.design == "mc":
+        import numpy as np
+
+        rng = np.random.default_rng(definition.seed)
+        return [v.draw(rng, n) for v in definition.vary]
+    points = unit_cube_points(definition.design, len(definition.vary), n, definition.seed)
+    return [v.from_unit(points[:, k]) for k, v in enumerate(definition.vary)]
+
+
 def generate_samples(definition: CampaignDefinition) -> list:
     """[(sample id, {component: {name: value}}, {'comp.name': value})], on the client, seeded."""
-    rng = np.random.default_rng(definition.seed)
     n_mc = definition.samples if definition.vary else 1
-    columns = [v.draw(rng, n_mc) for v in definition.vary]
+    columns = _vary_columns(definition, n_mc)
     points = definition.grid_points()
     out = []
     for i in range(n_mc):
