@@ -30,7 +30,6 @@ REPO = Path(__file__).resolve().parent.parent
 # Where the slaves' code comes from (beside the standard library and pythonfmu); each FMU packs
 # the modules of these that its own slave imports (packed_modules).
 PACKAGES = ("slave_support", "plant_fmu", "controller_fmu")
-_IMPORT = re.compile(r"^(\s*)(from|import)\s+(" + "|".join(PACKAGES) + r")\b", re.MULTILINE)
 
 
 # Appended to every modelDescription's description when the FMU carries our native library:
@@ -44,6 +43,14 @@ _ROOT_DESCRIPTION = re.compile(r"""(<fmiModelDescription\b[^>]*?\sdescription=)(
 class FmuRecipe(NamedTuple):
     model_identifier: str  # = the slave class name = the .fmu file stem
     script: Path
+    # A user's own code packed beside PACKAGES (`hydroarm build-controller`): the folder on
+    # sys.path that holds it, and its top-level module or package names.
+    user_root: Path = None
+    user_packages: tuple = ()
+
+    def roots(self) -> dict:
+        """Top-level name -> the folder its sources come from, for every package packed."""
+        return {**{name: REPO for name in PACKAGES}, **{name: Path(self.user_root) for name in self.user_packages}}
 
 
 RECIPES = (
@@ -58,28 +65,37 @@ def packed_modules(recipe: FmuRecipe) -> list:
     """Paths (relative to the repository) of the modules of PACKAGES that the slave script imports,
     directly or through each other, lazily inside functions too (stdlib modulefinder reads the
     bytecode): what the FMU packs. An FMU carries only its own code, not every slave's."""
-    finder = modulefinder.ModuleFinder(path=[str(REPO)])
+    roots = recipe.roots()
+    finder = modulefinder.ModuleFinder(path=[str(REPO)] + ([str(recipe.user_root)] if recipe.user_packages else []))
     finder.run_script(str(recipe.script))
-    return sorted(Path(module.__file__).relative_to(REPO) for name, module in finder.modules.items()
-                  if name.split(".")[0] in PACKAGES)
+    return sorted(Path(module.__file__).relative_to(roots[name.split(".")[0]]) for name, module in finder.modules.items()
+                  if name.split(".")[0] in roots and module.__file__)
 
 
 def vendor_package_name(recipe: FmuRecipe, modules: list) -> str:
     """Private top-level package of one FMU build: model identifier + hash of the slave script
     and of every packed module (`modules`, as packed_modules gives them)."""
     digest = hashlib.sha256()
-    for label, path in [(recipe.script.name, recipe.script)] + [(str(rel), REPO / rel) for rel in modules]:
+    roots = recipe.roots()
+    for label, path in [(recipe.script.name, recipe.script)] + [(str(rel), roots[_top_level(rel)] / rel) for rel in modules]:
         digest.update(label.encode())
         digest.update(path.read_bytes())
     return f"_hydroarm_{recipe.model_identifier}_{digest.hexdigest()[:10]}"
 
 
-def rewrite_imports(source: str, vendor: str) -> str:
+def _top_level(rel: Path) -> str:
+    """The top-level module name of a packed module's path relative to its root."""
+    return rel.parts[0][:-3] if len(rel.parts) == 1 and rel.suffix == ".py" else rel.parts[0]
+
+
+def rewrite_imports(source: str, vendor: str, packages=PACKAGES) -> str:
     """Point 'from plant_fmu ...' (and the other packages) at the vendor package.
 
     Packed code imports with 'from X import ...' only: a plain 'import X.y' is rewritten too, but
-    the name it binds then changes, so tests/test_fmu_isolation.py keeps that form out."""
-    return _IMPORT.sub(lambda m: f"{m.group(1)}{m.group(2)} {vendor}.{m.group(3)}", source)
+    the name it binds then changes, so tests/test_fmu_isolation.py keeps that form out (and
+    fmu_build/user_controller.py refuses it in a user's law)."""
+    pattern = re.compile(r"^(\s*)(from|import)\s+(" + "|".join(map(re.escape, packages)) + r")\b", re.MULTILINE)
+    return pattern.sub(lambda m: f"{m.group(1)}{m.group(2)} {vendor}.{m.group(3)}", source)
 
 
 def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
@@ -94,11 +110,17 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
         vendor_dir = staging / vendor
         vendor_dir.mkdir()
         (vendor_dir / "__init__.py").write_text('"""hydroarm code packed for one FMU build."""\n')
+        roots = recipe.roots()
         for rel in modules:
-            (vendor_dir / rel).parent.mkdir(exist_ok=True)
-            (vendor_dir / rel).write_text(rewrite_imports((REPO / rel).read_text(), vendor))
+            (vendor_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+            (vendor_dir / rel).write_text(rewrite_imports((roots[_top_level(rel)] / rel).read_text(), vendor, tuple(roots)))
+        for package in {rel.parts[0] for rel in modules if len(rel.parts) > 1}:
+            # A namespace package of the user's (no __init__.py) gets one, as the vendor copy needs.
+            init = vendor_dir / package / "__init__.py"
+            if not init.exists():
+                init.write_text("")
         script = staging / recipe.script.name
-        script.write_text(rewrite_imports(recipe.script.read_text(), vendor))
+        script.write_text(rewrite_imports(recipe.script.read_text(), vendor, tuple(roots)))
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", DeprecationWarning)

@@ -105,6 +105,30 @@ def _lazy(module: str, function: str):
     return getattr(importlib.import_module(module), function)
 
 
+def cmd_build_controller(args):
+    from fmu_build.user_controller import ControllerBuildError, build_controller
+
+    try:
+        path = build_controller(args.law, args.out, args.fmi_version, [Path(p) for p in args.path or []])
+    except ControllerBuildError as error:
+        raise CliError(str(error)) from None
+    print(f"built {path}")
+
+
+def add_build_controller_command(sub) -> None:
+    """`hydroarm build-controller`: a controller FMU from a user's own law (fmu_build/user_controller.py)."""
+    p = sub.add_parser("build-controller", help="build a controller FMU from your own control law",
+                       description="Check a control-law class of the controller interface (docs/controller-interface.md) "
+                                   "and build its controller FMU, with the law's module (and the modules of its "
+                                   "package that it imports) packed inside.")
+    p.add_argument("law", metavar="MODULE:CLASS", help="the law's class: a module on --path (e.g. my_controller:ProportionalLaw) "
+                                                       "or a file (path/to/my_controller.py:ProportionalLaw)")
+    p.add_argument("--out", required=True, help="output .fmu file; its name is the FMU's model identifier (e.g. MyController.fmu)")
+    p.add_argument("--fmi-version", choices=("2", "3"), default="2", help="FMI version of the FMU (default: 2)")
+    p.add_argument("--path", action="append", metavar="FOLDER", help="folder to find MODULE in (default: the current folder); repeatable")
+    p.set_defaults(func=cmd_build_controller)
+
+
 def sweep_design_options(p) -> None:
     """The sweep's random parameters and how their --samples points are placed (sampling.py)."""
     from orchestrator.campaigns.sampling import DESIGNS
@@ -127,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="build every FMU", description="Build HydraulicArm, SlidingModeController, PIDController and Trajectory FMUs.")
     p.add_argument("--out", default="fmus", help="output folder (default: fmus)")
     p.set_defaults(func=cmd_build)
+
+    add_build_controller_command(sub)
 
     def run_options(p):
         p.add_argument("--plant", help="plant FMU (default: HydraulicArm.fmu in the FMU folder)")

@@ -307,6 +307,11 @@ class SpecSlave(Fmi2Slave):
                 if spec.display_unit:
                     real.set("displayUnit", spec.display_unit)
         units = Element("UnitDefinitions")
+        unknown = sorted(units_used - set(UNIT_DEFINITIONS))
+        if unknown:
+            users = [spec.name for spec in self.VARIABLES if (spec.unit or "1") in unknown]
+            raise ValueError(f"{type(self).__name__}: unit(s) {', '.join(map(repr, unknown))} of {', '.join(users)} "
+                             "not in slave_support.specs.UNIT_DEFINITIONS: use a unit defined there, or define it")
         for name in sorted(units_used):
             exponents, factor = UNIT_DEFINITIONS[name]
             unit = SubElement(units, "Unit", name=name)
