@@ -143,7 +143,7 @@ def sweep_design_options(p) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hydroarm", description="Co-simulation of an electro-hydraulic single-arm robot and its controllers (FMI 2.0).")
+    parser = argparse.ArgumentParser(prog="hydroarm", description="Co-simulation of an electro-hydraulic single-arm robot and its controllers (FMI 2.0 and 3.0).")
     parser.add_argument("-v", "--verbose", action="store_true", help="show FMU log messages (info level)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
