@@ -170,11 +170,12 @@ def _definition_section(manifest, rows) -> list:
     sweep = manifest["sweep"]
     out = ["<h2>Sampled parameters</h2>",
            f'<p class="note">{sweep["total_samples"]} samples x {len(manifest["controllers"])} controller(s) '
-           f'(every controller sees the same samples); seed {sweep["seed"]}, {html.escape(sweep["rng"])}; '
+           f'(every controller sees the same samples); design {html.escape(sweep.get("design", "mc"))}, '
+           f'seed {sweep["seed"]}, {html.escape(sweep["rng"])}; '
            f'{html.escape(sweep["combination"])}.</p>']
     spec_rows = []
     for v in sweep["vary"]:
-        args = f"low {v['low']!r}, high {v['high']!r}" if v["distribution"] == "uniform" else f"mean {v['mean']!r}, std {v['std']!r}"
+        args = f"mean {v['mean']!r}, std {v['std']!r}" if "mean" in v else f"low {v['low']!r}, high {v['high']!r}"
         spec_rows.append({"parameter": v["parameter"], "drawn from": f"{v['distribution']}({args})"})
     for g in sweep["grid"]:
         spec_rows.append({"parameter": g["parameter"], "drawn from": "grid: " + ", ".join(map(str, g["values"]))})

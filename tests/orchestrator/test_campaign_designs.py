@@ -139,3 +139,15 @@ def test_the_design_is_part_of_the_definition_a_resume_compares(tmp_path):
     with pytest.raises(CampaignError) as info:
         open_campaign_folder(tmp_path, {"sweep": make_definition(8, vary, [], seed=1, design="lhs").to_dict()})
     assert 'sweep.design: "mc" in the folder, "lhs" now' in str(info.value)
+
+
+def test_the_report_shows_a_loguniform_law_and_the_design():
+    """report.html's parameter table read 'mean'/'std' for every law but uniform (a KeyError for loguniform)."""
+    from orchestrator.campaigns.html_report import _definition_section
+
+    definition = make_definition(4, [BETA, "plant.M=normal(22,1)"], [], seed=2, design="lhs")
+    rows = [{"plant.beta_e": flat["plant.beta_e"], "plant.M": flat["plant.M"]} for _, _, flat in generate_samples(definition)]
+    text = "\n".join(_definition_section({"sweep": definition.to_dict(), "controllers": ["A"]}, rows))
+    assert "loguniform(low 1000000000.0, high 30000000000.0)" in text
+    assert "normal(mean 22.0, std 1.0)" in text
+    assert "design lhs" in text
