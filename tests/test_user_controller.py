@@ -187,3 +187,15 @@ def test_an_unknown_unit_in_a_slave_is_a_clear_error_not_a_key_error(tmp_path):
                                "(ControllerSlave.variables_for(LAW)[-1]._replace(unit='furlong'),)"))
     with pytest.raises(ValueError, match=r"unit\(s\) 'furlong' of \w+ not in slave_support.specs.UNIT_DEFINITIONS"):
         build_fmu(FmuRecipe("BadUnit", script), tmp_path / "out")
+
+
+@pytest.mark.parametrize("module, words", [
+    ("statistics", ["'statistics' has the name of a standard-library module"]),
+    ("plant_fmu", ["'plant_fmu' has the name of a hydroarm package"]),
+])
+def test_a_module_named_like_the_standard_library_or_a_hydroarm_package_is_refused(tmp_path, capsys, module, words):
+    (tmp_path / f"{module}.py").write_text(example_source())
+    code, _, err = run_cli(capsys, ["build-controller", f"{tmp_path / module}.py:ProportionalLaw", "--out", tmp_path / "MyP.fmu"])
+    assert code == 1
+    for word in words:
+        assert word in err
