@@ -1,16 +1,14 @@
 """Campaign definitions: random parameters (uniform, normal, loguniform) drawn by a design
 (plain Monte Carlo, Latin hypercube or Sobol), full-factorial grid axes, fixed overrides, and the
 samples they give (drawn on the client from the seed, so the same seed gives the same samples;
-see docs/campaigns.md).
-
-numpy (and scipy, for the lhs and sobol designs) are imported where samples are drawn, not at
-import: the command line reads DESIGNS to build `hydroarm --help`, which stays fast."""
-from __future__ import annotations
-
+see docs/campaigns.md)."""
 import math
 import re
 from dataclasses import dataclass, field
 from itertools import product
+from statistics import NormalDist
+
+import numpy as np
 
 
 from orchestrator.core.scenario import Disturbance, parse_assignment, parse_text_value
@@ -57,8 +55,6 @@ class Vary:
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """n independent draws (the Monte Carlo design)."""
-        import numpy as np
-
         if self.dist == "uniform":
             return rng.uniform(self.a, self.b, n)
         if self.dist == "loguniform":
@@ -68,14 +64,10 @@ class Vary:
     def from_unit(self, u: np.ndarray) -> np.ndarray:
         """The values whose distribution function is u (points of [0, 1)): how a Latin hypercube
         or Sobol point of the unit cube becomes this parameter's value."""
-        import numpy as np
-
         if self.dist == "uniform":
             return self.a + (self.b - self.a) * u
         if self.dist == "loguniform":
             return np.exp(math.log(self.a) + (math.log(self.b) - math.log(self.a)) * u)
-        from statistics import NormalDist
-
         inverse = NormalDist(self.a, self.b).inv_cdf
         return np.array([inverse(float(x)) for x in np.clip(u, *_UNIT_OPEN)])
 
@@ -254,8 +246,7 @@ def check_disturbance_keys(keys, scenario) -> None:
 
 def unit_cube_points(design: str, dimensions: int, n: int, seed: int) -> np.ndarray:
     """n points (rows) of [0, 1)^dimensions of the design "lhs" or "sobol", from the seed."""
-    import numpy as np
-    from scipy.stats import qmc  # only these designs need scipy
+    from scipy.stats import qmc  # imported by these designs only: scipy.stats takes a while to import
 
     rng = np.random.default_rng(seed)
     if design == "lhs":
@@ -270,8 +261,6 @@ def _vary_columns(definition: CampaignDefinition, n: int) -> list:
     if not definition.vary:
         return []
     if definition.design == "mc":
-        import numpy as np
-
         rng = np.random.default_rng(definition.seed)
         return [v.draw(rng, n) for v in definition.vary]
     points = unit_cube_points(definition.design, len(definition.vary), n, definition.seed)
