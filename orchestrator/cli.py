@@ -105,8 +105,45 @@ def _lazy(module: str, function: str):
     return getattr(importlib.import_module(module), function)
 
 
+def cmd_build_controller(args):
+    from fmu_build.user_controller import ControllerBuildError, build_controller
+
+    try:
+        path = build_controller(args.law, args.out, args.fmi_version, [Path(p) for p in args.path or []])
+    except ControllerBuildError as error:
+        raise CliError(str(error)) from None
+    print(f"built {path}")
+
+
+def add_build_controller_command(sub) -> None:
+    """`hydroarm build-controller`: a controller FMU from a user's own law (fmu_build/user_controller.py)."""
+    p = sub.add_parser("build-controller", help="build a controller FMU from your own control law",
+                       description="Check a control-law class of the controller interface (docs/controller-interface.md) "
+                                   "and build its controller FMU, with the law's module (and the modules of its "
+                                   "package that it imports) packed inside.")
+    p.add_argument("law", metavar="MODULE:CLASS", help="the law's class: a module on --path (e.g. my_controller:ProportionalLaw) "
+                                                       "or a file (path/to/my_controller.py:ProportionalLaw)")
+    p.add_argument("--out", required=True, help="output .fmu file; its name is the FMU's model identifier (e.g. MyController.fmu)")
+    p.add_argument("--fmi-version", choices=("2", "3"), default="2", help="FMI version of the FMU (default: 2)")
+    p.add_argument("--path", action="append", metavar="FOLDER", help="folder to find MODULE in (default: the current folder); repeatable")
+    p.set_defaults(func=cmd_build_controller)
+
+
+def sweep_design_options(p) -> None:
+    """The sweep's random parameters and how their --samples points are placed (sampling.py)."""
+    from orchestrator.campaigns.sampling import DESIGNS
+
+    p.add_argument("--vary", action="append", metavar="COMPONENT.NAME=DIST(A,B)",
+                   help="random parameter: uniform(lo,hi), normal(mean,std) or loguniform(lo,hi) (lo > 0; "
+                        "uniform in log, e.g. plant.beta_e=loguniform(1e9,3e10)); repeatable")
+    p.add_argument("--design", choices=DESIGNS, default="mc",
+                   help="how the --samples points are placed: mc (independent draws, default), lhs (Latin hypercube: "
+                        "one sample per 1/N stratum of every --vary law) or sobol (scrambled Sobol; --samples a power "
+                        "of 2); seeded by --seed")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hydroarm", description="Co-simulation of an electro-hydraulic single-arm robot and its controllers (FMI 2.0).")
+    parser = argparse.ArgumentParser(prog="hydroarm", description="Co-simulation of an electro-hydraulic single-arm robot and its controllers (FMI 2.0 and 3.0).")
     parser.add_argument("-v", "--verbose", action="store_true", help="show FMU log messages (info level)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -114,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="build every FMU", description="Build HydraulicArm, SlidingModeController, PIDController and Trajectory FMUs.")
     p.add_argument("--out", default="fmus", help="output folder (default: fmus)")
     p.set_defaults(func=cmd_build)
+
+    add_build_controller_command(sub)
 
     def run_options(p):
         p.add_argument("--plant", help="plant FMU (default: HydraulicArm.fmu in the FMU folder)")
@@ -144,7 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--controller", action="append", required=True, help="controller FMU; repeatable (every controller sees the same samples)")
     p.add_argument("--samples", type=int, default=0, help="number of Monte Carlo samples (default 0: grid only)")
-    p.add_argument("--vary", action="append", metavar="COMPONENT.NAME=DIST(A,B)", help="random parameter: uniform(lo,hi) or normal(mean,std); repeatable")
+    sweep_design_options(p)
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="grid parameter values; repeatable (full factorial)")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same samples and metrics)")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://HOST:PORT (default: a LocalCluster, one worker process per core)")
