@@ -7,6 +7,7 @@ Timing (parameter `timing`, controller_interface.py):
 - same_instant: getting i_valve after the inputs of t_k are set returns the law's current for
   those inputs (computed after every fmi2SetReal of inputs), meant to be held over [t_k, t_k+1);
   doStep commits that sample.
+After initialization the parameter `timing` reads the timing in force (a law may fix it).
 The outputs are written into self.values whenever they change (start, doStep, a state restore,
 and with same_instant an input change), so fmi2GetReal is the layer's plain read of self.values
 (slave_support/adapter.py fmi2_real_reader): no Python call per read.
@@ -59,6 +60,9 @@ class ControllerSlave(SpecSlave):
         validate_values(COMMON_PARAMETERS, v)
         params = {name: v[name] for name in self._law_parameter_names}
         self.controller = SampledController(self.LAW(params, v["Tc"]), v["i_max"], v["omega_source"], v["timing"])
+        # `timing` reads the timing in force from here on: a law may fix it (the SMC's preset =
+        # paper: same_instant), and a master checks it against its algorithm.
+        v["timing"] = "predictive" if self.controller.predictive else "same_instant"
         self._refresh_outputs()
 
     def step(self, current_time, step_size):

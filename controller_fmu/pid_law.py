@@ -29,21 +29,24 @@ from slave_support.specs import ParameterError, VariableSpec, validate_values
 ANTI_WINDUP = ("back_calculation", "clamping", "none")
 DERIVATIVE_ON = ("measurement", "error")
 
-# gain_rule = model (the default): Kp and Ki from the PID's own model of the plant (pid_gains,
-# docs/controller.md section 7): the payload M and the bulk modulus beta_e, whose default is the
-# soft end of real oil (1e9 Pa) since a PID has no estimate of it and must hold on every oil.
-# gain_rule = given: Kp and Ki as given (0 is a gain then: a PD or an I controller).
+# gain_rule = model (the default): Kp and Ki left at 0 come from the PID's own model of the plant
+# (pid_gains, docs/controller.md section 7): the payload M and the bulk modulus beta_e, whose
+# default is the soft end of real oil (1e9 Pa) since a PID has no estimate of it and must hold on
+# every oil. A gain given (not 0) is used as given, as the SMC's are (smc_gain_rule.resolve_gains):
+# one rule for both controllers. gain_rule = given: Kp and Ki as given, 0 included (0 is a gain
+# then: a PD or an I controller).
 PID_MODEL_NAMES = ("M", "beta_e")
+RULE_GAIN_NAMES = ("Kp", "Ki")
 CROSSOVER_FRACTION = 0.08  # position-loop crossover as a fraction of omega_h
 GAIN_RULES = ("model", "given")
 MODEL = (
-    VariableSpec("gain_rule", "parameter", "", "model", "model: Kp and Ki from the PID's plant model (M, beta_e) and Tc, docs/controller.md section 7; given: Kp and Ki as set", "choice", GAIN_RULES),
+    VariableSpec("gain_rule", "parameter", "", "model", "model: Kp and Ki left at 0 from the PID's plant model (M, beta_e) and Tc, docs/controller.md section 7, a gain given used as given; given: Kp and Ki as set, 0 included", "choice", GAIN_RULES),
     VariableSpec("M", "parameter", "kg", 22.0, "PID's plant model: payload mass at the arm tip (for the gain rule)", "nonnegative"),
     VariableSpec("beta_e", "parameter", "Pa", 1e9, "PID's plant model: bulk modulus of the oil (for the gain rule; the soft end of real oil by default)", "positive"),
 )
 GAINS = (
-    VariableSpec("Kp", "parameter", "mA/rad", 0.0, "Proportional gain on e = theta_ref - theta (used with gain_rule = given)", "nonnegative"),
-    VariableSpec("Ki", "parameter", "mA/(rad.s)", 0.0, "Integral gain (used with gain_rule = given)", "nonnegative"),
+    VariableSpec("Kp", "parameter", "mA/rad", 0.0, "Proportional gain on e = theta_ref - theta (0: from the gain rule, unless gain_rule = given)", "nonnegative"),
+    VariableSpec("Ki", "parameter", "mA/(rad.s)", 0.0, "Integral gain (0: from the gain rule, unless gain_rule = given)", "nonnegative"),
     VariableSpec("Kd", "parameter", "mA.s/rad", 0.0, "Derivative gain (on the filtered derivative)", "nonnegative"),
     VariableSpec("tau_d", "parameter", "s", 0.01, "Time constant of the first-order derivative filter", "nonnegative"),
     VariableSpec("derivative_on", "parameter", "", "measurement", "Differentiate the error (error) or -theta (measurement, no kick at reference steps)", "choice", DERIVATIVE_ON),
@@ -99,7 +102,8 @@ class PIDController:
         full.update({k: v for k, v in params.items() if k in full})
         validate_parameters(full, Tc)
         if full["gain_rule"] == "model":
-            full.update(pid_gains({name: full[name] for name in PID_MODEL_NAMES}, Tc))
+            rule = pid_gains({name: full[name] for name in PID_MODEL_NAMES}, Tc)
+            full.update({name: rule[name] for name in RULE_GAIN_NAMES if full[name] == 0.0})
         self.params = full
         self.Tc = Tc
         self.a = full["tau_d"] / (full["tau_d"] + Tc)

@@ -117,7 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     def run_options(p):
         p.add_argument("--plant", help="plant FMU (default: HydraulicArm.fmu in the FMU folder)")
-        p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter (SI; angles may end in 'deg'); repeatable")
+        p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter; repeatable. A plain number is in the unit the variable "
+                       "declares (hydroarm info FMU lists them: currents and PID gains in mA, mA/rad; pressures in Pa), "
+                       "or give a unit: 40mA, 0.04A, 22kg, 315bar, 1.5GPa, 20deg")
         p.add_argument("--algorithm", choices=ALGORITHMS, help="master algorithm (default: the scenario's, else gauss-seidel)")
         p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
         p.add_argument("--fmu-dir", help="folder with the default FMUs (default: ./fmus or $HYDROARM_FMU_DIR)")

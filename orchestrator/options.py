@@ -8,7 +8,8 @@ class CliError(Exception):
 
 
 def parse_sets(items) -> dict:
-    """--set component.name=value ... -> {component: {name: value}} (SI; 'deg' suffix for angles)."""
+    """--set component.name=value ... -> {component: {name: value}}: a plain number is in the
+    variable's declared unit, '<number><unit>' (40mA, 20deg) is converted to it (core/units.py)."""
     overrides = {}
     for item in items or []:
         comp, name, text = parse_assignment("--set", item, "component.name=value, e.g. plant.M=33")

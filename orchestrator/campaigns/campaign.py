@@ -252,7 +252,8 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
     1 GiB; worker_cache.py's plugin, registered on the client; cleared when the worker closes)."""
     if not controllers:
         raise CampaignError("give at least one --controller FMU")
-    sc = resolve_scenario(scenario, {"plant": plant, "trajectory": trajectory}, fixed, algorithm, stop_time, fmu_dir)
+    sc = resolve_scenario(scenario, {"plant": plant, "trajectory": trajectory}, fixed, algorithm, stop_time, fmu_dir,
+                          reachable=controllers)
     for comp in COMPONENTS:
         sc.fmus[comp] = Path(sc.fmus[comp]).resolve()
     controllers = [Path(c).resolve() for c in controllers]

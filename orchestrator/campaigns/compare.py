@@ -44,7 +44,7 @@ def compare(scenarios, controllers, out_dir: Path, overrides=None, algorithm=Non
         for controller in controllers:
             label = Path(controller).stem
             run = simulate(scenario_path, fmus={"controller": controller, "plant": plant}, overrides=overrides,
-                           algorithm=algorithm, stop_time=stop_time, fmu_dir=fmu_dir)
+                           algorithm=algorithm, stop_time=stop_time, fmu_dir=fmu_dir, reachable=controllers)
             limits = pressure_limits(run.parameters.get("plant", {}))
             metrics = metrics_of(run)
             write_run_folder(run, metrics, out_dir / f"{name}__{label}")

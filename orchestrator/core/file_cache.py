@@ -51,16 +51,17 @@ def folder_bytes(folder: Path) -> int:
     return total
 
 
-def reclaim_dead_owners(root: Path) -> list:
+def reclaim_dead_owners(root: Path, prefix: str = "") -> list:
     """Remove the folder and lock of every owner under root that is gone (its lock can be
-    taken); returns the folders removed. A live owner's lock cannot be taken: it is skipped."""
+    taken); returns the folders removed. A live owner's lock cannot be taken: it is skipped.
+    prefix: only the owners whose names start with it (owned_folder's)."""
     removed = []
     try:
         names = os.listdir(root)
     except FileNotFoundError:
         return removed
     for name in names:
-        if not name.endswith(".lock"):
+        if not name.endswith(".lock") or not name.startswith(prefix):
             continue
         lock_path = root / name
         try:
@@ -91,13 +92,14 @@ def reclaim_dead_owners(root: Path) -> list:
 class ProcessFolder:
     """This process's folder under the cache root, locked while the process lives."""
 
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, prefix: str = "", remove_root: bool = True):
         self.root = Path(root)
         self.pid = os.getpid()
+        self._remove_root = remove_root
         for _ in range(100):  # another process may remove an empty root between our mkdir and mkstemp
             self.root.mkdir(parents=True, exist_ok=True)
             try:
-                fd, lock_path = tempfile.mkstemp(prefix=f"{self.pid}.", suffix=".lock", dir=self.root)
+                fd, lock_path = tempfile.mkstemp(prefix=f"{prefix}{self.pid}.", suffix=".lock", dir=self.root)
             except FileNotFoundError:
                 continue
             fcntl.flock(fd, fcntl.LOCK_EX)
@@ -113,7 +115,7 @@ class ProcessFolder:
         self.lock_path = Path(lock_path)
         self.path = self.lock_path.with_suffix("")
         self.path.mkdir()
-        reclaim_dead_owners(self.root)
+        reclaim_dead_owners(self.root, prefix)
 
     def remove(self) -> None:
         """Remove the folder, then its lock, then the root if no one else uses it."""
@@ -126,10 +128,19 @@ class ProcessFolder:
             pass
         os.close(self._lock_fd)
         self._lock_fd = None
+        if not self._remove_root:
+            return
         try:
             self.root.rmdir()  # only if empty: leave the temp folder as we found it
         except OSError:
             pass
+
+
+def owned_folder(parent: Path, prefix: str) -> ProcessFolder:
+    """A new folder parent/<prefix><pid>.<random> owned by this process as the cache's process
+    folder is (its lock held until remove()), after removing those of the same prefix whose owner
+    was killed: a run's staging folder beside its --out (core/results.py). parent stays."""
+    return ProcessFolder(parent, prefix, remove_root=False)
 
 
 _PROCESS_FOLDER = None

@@ -5,9 +5,13 @@ Python runs a signal handler in the main thread at the next bytecode, which duri
 likely as not inside an FMU's own Python code (pythonfmu slaves run in this interpreter): a
 KeyboardInterrupt raised there becomes pythonfmu's "Fatal py exception encountered: [doStep]
 PyObject_CallMethod KeyboardInterrupt()" and an fmi2Fatal. A flag raised there harms nothing.
+
+The same flag holds Ctrl-C back while a finished run's folder is written (interrupts_deferred):
+the folder is finished first, then the interrupt goes on, saying what was kept.
 """
 import signal
 import threading
+from contextlib import contextmanager
 
 
 class InterruptFlag:
@@ -32,3 +36,17 @@ class InterruptFlag:
         if self._previous is not None:
             signal.signal(signal.SIGINT, self._previous)
             self._previous = None
+
+
+@contextmanager
+def interrupts_deferred(kept: str):
+    """Inside, Ctrl-C (SIGINT, main thread) is held back; if one came, KeyboardInterrupt is
+    raised once the block has ended normally, its message saying the block finished and `kept`
+    (what the block kept, e.g. the run folder's path)."""
+    flag = InterruptFlag().install()
+    try:
+        yield flag
+    finally:
+        flag.restore()
+    if flag.requested:
+        raise KeyboardInterrupt(f"interrupted while the results were written: they were finished first, {kept}")

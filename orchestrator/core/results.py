@@ -1,5 +1,7 @@
 """The run folder: results.csv, metrics.json, manifest.json and the figures, written into a
-temporary folder that is renamed at the end, so that no half-written run looks complete.
+temporary folder that is renamed at the end, so that no half-written run looks complete; a
+Ctrl-C meanwhile waits for the folder to be complete, and a killed run's temporary folder is
+removed by the next run beside the same folder.
 
 A run of the command line streams its rows into that folder as it goes (STREAMED_ROWS, float64
 rows, recorder.py), and results.csv is written from the file piece by piece, so that the memory
@@ -12,11 +14,12 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
+from orchestrator.core.file_cache import owned_folder
+from orchestrator.core.interrupt import interrupts_deferred
 from orchestrator.core.plots import plot_runs
 from orchestrator.core.recorder import result_chunks
 from orchestrator.core.simulation import SimulationRun, package_versions
@@ -45,6 +48,7 @@ def manifest_for(run: SimulationRun, metrics: dict) -> dict:
         "algorithm": run.scenario.algorithm,
         "fmus": run.fmus,
         "parameters": run.parameters,
+        "defaults": run.defaults,  # what the run took because nothing gave it (docs/scenarios.md, "Defaults")
         "connections": run.connections,
         "versions": package_versions(),
         "metrics": metrics,
@@ -64,28 +68,38 @@ def write_csv(path: Path, result) -> None:
             csv.writelines(",".join(map(repr, row)) + "\n" for row in piece.tolist())
 
 
-def _staging_folder(out_dir: Path) -> Path:
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    return Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-
-
 @contextmanager
 def staging_folder(out_dir):
-    """The hidden temporary folder beside out_dir where a run streams its rows
-    (folder / STREAMED_ROWS) and write_run_folder(..., staging=folder) writes the run folder;
-    removed on the way out unless it became out_dir."""
-    folder = _staging_folder(Path(out_dir))
+    """The hidden temporary folder beside out_dir (.<out name>.<pid>.<random>) where a run
+    streams its rows (folder / STREAMED_ROWS) and write_run_folder(..., staging=folder) writes
+    the run folder; removed on the way out unless it became out_dir. It is owned as the FMU
+    cache's folders are (file_cache.owned_folder): those of a killed run beside the same out_dir
+    are removed when the next one starts."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    owned = owned_folder(out_dir.parent, f".{out_dir.name}.")
     try:
-        yield folder
+        yield owned.path
     finally:
-        shutil.rmtree(folder, ignore_errors=True)
+        owned.remove()
 
 
 def write_run_folder(run: SimulationRun, metrics: dict, out_dir, staging=None) -> Path:
     """Write the run into out_dir (which must not exist yet, or is replaced); returns it.
-    staging: the staging_folder the run streamed its rows into (else a new one)."""
+    staging: the staging_folder the run streamed its rows into (else a new one). Ctrl-C while
+    it writes is held back until the folder is complete, then raised as KeyboardInterrupt
+    saying where the results are (core/interrupt.py)."""
     out_dir = Path(out_dir)
-    tmp = Path(staging) if staging is not None else _staging_folder(out_dir)
+    if staging is None:
+        with staging_folder(out_dir) as tmp:
+            return write_run_folder(run, metrics, out_dir, staging=tmp)
+    with interrupts_deferred(f"kept in {out_dir}" + ("" if run.complete else ", marked INCOMPLETE")):
+        _write_into(run, metrics, out_dir, Path(staging))
+    return out_dir
+
+
+def _write_into(run: SimulationRun, metrics: dict, out_dir: Path, tmp: Path) -> None:
+    """Write the run folder into tmp, then rename tmp to out_dir (replacing it)."""
     try:
         write_csv(tmp / "results.csv", run.result)
         interval = {"output_interval_s": run.output_interval, "metrics_step_s": run.scenario.step} \
@@ -107,4 +121,3 @@ def write_run_folder(run: SimulationRun, metrics: dict, out_dir, staging=None) -
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return out_dir

@@ -3,19 +3,23 @@
 Every key is checked: an unknown key or a wrong type is rejected with an error naming it.
 A sub-table [controller.<modelIdentifier>] holds values applied only when that FMU is the
 controller, so that one scenario can serve controllers with different parameters.
-Values of FMU variables may be numbers, booleans or strings; a string "<number> deg" is an
-angle in degrees and is converted to radians.
+Values of FMU variables may be numbers, booleans or strings. A plain number is in the unit the
+variable declares (its modelDescription's: currents in mA, pressures in Pa); a string
+"<number><unit>" ("40mA", "315 bar", "22.5 deg") is converted to that unit when the variable is
+known, before the run (core/units.py); its unit is read here already, so that a misspelt one is
+refused with the file's name.
 """
 import math
-import re
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from orchestrator.core.units import UnitError, check_unit_text
+
 COMPONENTS = ("trajectory", "controller", "plant")
 ALGORITHMS = ("gauss-seidel", "jacobi")
 DISTURBANCES = ("none", "step", "pulse", "sine")
-_DEG = re.compile(r"^\s*([-+0-9.eE]+)\s*deg\s*$")
+RUN_KEYS = ("name", "description", "stop_time", "step", "algorithm", "settle_time", "output_interval")
 
 
 class ScenarioError(ValueError):
@@ -58,6 +62,7 @@ class Scenario:
     disturbance: Disturbance = field(default_factory=Disturbance)
     connections: list = field(default_factory=list)  # [("controller.i_valve", "plant.i_valve"), ...]
     source: str = ""  # path of the file it was read from
+    run_defaults: list = field(default_factory=list)  # the [run] keys the file did not give (RUN_KEYS)
 
     def to_dict(self) -> dict:
         """Plain data for the manifest (paths as strings)."""
@@ -75,17 +80,17 @@ class Scenario:
 
 
 def parse_value(key: str, value):
-    """A scenario or --set value: number, bool, string; '<x> deg' becomes radians."""
+    """A scenario or --set value: number, bool or string; a string '<number><unit>' stays as it
+    is (converted to the variable's declared unit when it is set: core/units.py) once its unit
+    is known to be readable."""
     if isinstance(value, bool) or isinstance(value, (int, float)):
         return value
     if isinstance(value, str):
-        if not value.rstrip().endswith("deg"):
-            return value
-        match = _DEG.match(value)
         try:
-            return float(match.group(1)) * math.pi / 180.0
-        except (AttributeError, ValueError):
-            raise ScenarioError(f"{key}: {value!r} is not a number of degrees") from None
+            check_unit_text(key, value)
+        except UnitError as error:
+            raise ScenarioError(str(error)) from None
+        return value
     raise ScenarioError(f"{key}: expected a number, boolean or string, got {type(value).__name__}")
 
 
@@ -102,18 +107,17 @@ def parse_assignment(option: str, item: str, usage: str, error=ScenarioError):
 
 
 def parse_text_value(key: str, text: str):
-    """A value typed on the command line: int, float, true/false, '<x>deg' (-> rad), else the string."""
+    """A value typed on the command line: int, float, true/false, else the string (a
+    '<number><unit>' one, e.g. 40mA or 20deg, is converted when the variable is set: parse_value)."""
     text = text.strip()
     if text in ("true", "false"):
         return text == "true"
-    if text.endswith("deg"):
-        return parse_value(key, text[: -len("deg")] + " deg")
     for convert in (int, float):
         try:
             return convert(text)
         except ValueError:
             pass
-    return text
+    return parse_value(key, text)
 
 
 def _expect(table: dict, key: str, kinds, where: str):
@@ -137,7 +141,8 @@ def scenario_from_dict(data: dict, base_dir: Path = Path("."), source: str = "")
     run = data.get("run", {})
     if not isinstance(run, dict):
         raise ScenarioError("run: expected a table")
-    _check_keys(run, ("name", "description", "stop_time", "step", "algorithm", "settle_time", "output_interval"), "run")
+    _check_keys(run, RUN_KEYS, "run")
+    sc.run_defaults = [key for key in RUN_KEYS if key not in run]
     for key in ("name", "description", "algorithm"):
         if key in run:
             setattr(sc, key, _expect(run, key, (str,), "run"))

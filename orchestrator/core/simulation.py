@@ -4,6 +4,7 @@ Python API: `simulate(...)` returns a SimulationRun whose `result` is a numpy st
 like fmpy's simulate_fmu (a 'time' field plus 'component.variable' fields), so that
 fmpy.util.plot_result and write_csv work on it.
 """
+import logging
 import math
 import os
 import platform
@@ -19,10 +20,12 @@ from orchestrator.core.recorder import RecordingTooLarge, check_recording_fits
 from orchestrator.core.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario, output_every
 from orchestrator.core.ssp_scenario import load_ssp_scenario
 from orchestrator.core.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
-                                 default_connections)
+                                 default_connections, value_type)
+from orchestrator.core.units import UnitError, in_declared_unit
 
 DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
 REPO_FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
+_LOG = logging.getLogger("hydroarm.run")
 
 
 class RunError(RuntimeError):
@@ -41,6 +44,9 @@ class SimulationRun:
     interrupted: bool = False  # stopped by Ctrl-C: incomplete, with the rows up to that step
     metrics: dict = None  # core/metrics.py's metrics from every step (None: the signals are missing)
     output_interval: float = None  # s between two rows of result (and its last row); metrics see every step
+    # what the run took by default: {"run": {key: value} of [run] keys not given, component:
+    # {name: value} of the FMU parameters neither the scenario nor --set gave}
+    defaults: dict = field(default_factory=dict)
 
 
 def default_fmu_dir() -> Path:
@@ -67,9 +73,39 @@ def package_versions() -> dict:
     return versions
 
 
+def model_identifier(path) -> str | None:
+    """The co-simulation modelIdentifier of an FMU file, None if it is not a readable one."""
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception:  # fmpy raises plain Exceptions for broken archives/XML
+        return None
+    return md.coSimulation.modelIdentifier if md.coSimulation is not None else None
+
+
+def check_model_tables(sc: Scenario, fmu_dir: Path, reachable=()) -> None:
+    """ScenarioError for a [component.<modelIdentifier>] table of the scenario that no FMU it can
+    reach has (its slots' FMUs, `reachable`'s, those of the FMU folder): such a table would
+    never apply. The message names the modelIdentifiers it can reach."""
+    tables = [(comp, name) for comp in COMPONENTS for name in sc.model_parameters[comp]]
+    if not tables:
+        return
+    paths = dict.fromkeys([*map(Path, sc.fmus.values()), *map(Path, reachable), *sorted(Path(fmu_dir).glob("*.fmu"))])
+    known = {identifier for identifier in map(model_identifier, (p for p in paths if p.is_file())) if identifier}
+    for comp, name in tables:
+        if name not in known:
+            where = f"{sc.source}: " if sc.source else ""
+            raise ScenarioError(f"{where}[{comp}.{name}]: no FMU this scenario can reach has the modelIdentifier {name!r}, "
+                                f"so its values would never apply; the FMUs it can reach (its slots, the command line's "
+                                f"and {fmu_dir}) are: {', '.join(sorted(known)) or 'none'}")
+
+
 def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
-                     output_interval=None) -> Scenario:
-    """The scenario (object or path) with command-line choices applied and FMU paths resolved."""
+                     output_interval=None, reachable=()) -> Scenario:
+    """The scenario (object or path) with command-line choices applied and FMU paths resolved.
+    A scenario read from a file has its model tables checked (check_model_tables; reachable:
+    more FMU files the command puts in a slot, e.g. compare's controllers)."""
     if isinstance(scenario, Scenario):
         sc = scenario
     elif str(scenario).endswith(".ssp"):
@@ -82,6 +118,8 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
             sc.fmus[comp] = Path(fmus[comp])
         elif comp not in sc.fmus:
             sc.fmus[comp] = fmu_dir / DEFAULT_FMU_FILES[comp]
+    if not isinstance(scenario, Scenario):
+        check_model_tables(sc, fmu_dir, reachable)
     for comp, values in (overrides or {}).items():
         if comp not in COMPONENTS:
             raise ScenarioError(f"unknown component {comp!r} (components: {', '.join(COMPONENTS)})")
@@ -97,7 +135,23 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     if output_interval is not None:
         output_every(output_interval, sc.step)  # a ScenarioError naming it if it is not a multiple
         sc.output_interval = float(output_interval)
+    given = {"algorithm": algorithm, "stop_time": stop_time, "output_interval": output_interval}
+    sc.run_defaults = [key for key in sc.run_defaults if given.get(key) is None]
+    if not isinstance(scenario, Scenario):
+        _warn_of_missing_tables(sc)
     return sc
+
+
+def _warn_of_missing_tables(sc: Scenario) -> None:
+    """A warning if the scenario (and --set) gives the trajectory no value at all: the run then
+    follows the reference its FMU makes by default, which a reader of the file cannot see (the
+    manifest lists every default under "defaults"). The plant's and the controller's defaults
+    are the nominal plant and the documented controller, which the shipped scenarios rely on."""
+    for comp in ("trajectory",):
+        if not sc.parameters[comp] and not sc.model_parameters[comp]:
+            _LOG.warning("%s gives no [%s] values: %s runs with its own defaults (listed in the run's manifest.json "
+                         "under \"defaults\"; docs/scenarios.md, \"Defaults\")",
+                         sc.source or sc.name, comp, Path(sc.fmus[comp]).name)
 
 
 def load_system(sc: Scenario):
@@ -108,8 +162,57 @@ def load_system(sc: Scenario):
     return components, connections
 
 
+def defaults_taken(sc: Scenario, values: dict, parameters: dict) -> dict:
+    """{"run": {key: value}, component: {name: value}}: the [run] keys the scenario left at their
+    defaults (docs/scenarios.md) and each FMU's parameters that nothing set (their values as the
+    FMU reports them after initialization)."""
+    run = {key: getattr(sc, key) for key in sc.run_defaults if key not in ("name", "description")}
+    return {"run": run, **{comp: {name: value for name, value in parameters[comp].items() if name not in values[comp]}
+                            for comp in COMPONENTS}}
+
+
+def check_timing_fits_algorithm(timing, algorithm: str) -> None:
+    """ScenarioError for a controller whose timing (the controller interface's parameter, as the
+    FMU reports it after initialization: the timing in force) its master cannot serve:
+    same_instant under Jacobi (docs/controller-interface.md, "Timing")."""
+    if timing == "same_instant" and algorithm == "jacobi":
+        raise ScenarioError("controller timing = same_instant needs algorithm = gauss-seidel: a Jacobi master reads "
+                            "i_valve before it sets the inputs of t_k, so the current held over [t_k, t_k+1) is the "
+                            "one of t_k-1 and the loop diverges (use gauss-seidel, or timing = predictive)")
+
+
+def start_values(sc: Scenario, components: dict) -> dict:
+    """{component: {name: value}} that a run (or an export) sets before initialization: the
+    scenario's values, with those of its [component.<modelIdentifier>] table for the FMU in the
+    slot over them; a value with a unit ('40mA') converted to the unit its variable declares
+    (core/units.py); controller.Tc the step unless given. Raises SystemConfigError for a name the
+    FMU does not have, ScenarioError for a unit that does not fit or a Tc that is not the step."""
+    values = {}
+    for comp in COMPONENTS:
+        component = components[comp]
+        model = component.model_description.coSimulation.modelIdentifier
+        values[comp] = {name: _in_declared_unit(component, name, value)
+                        for name, value in {**sc.parameters[comp], **sc.model_parameters[comp].get(model, {})}.items()}
+    if "Tc" in components["controller"].variables:
+        Tc = values["controller"].setdefault("Tc", sc.step)
+        if isinstance(Tc, (bool, str)) or abs(float(Tc) - sc.step) > 1e-12 * sc.step:
+            raise ScenarioError(f"controller.Tc = {Tc!r} s differs from the run's step {sc.step!r} s")
+    return values
+
+
+def _in_declared_unit(component: Component, name: str, value):
+    """value, or for a text value of a Real or Integer variable its number in the variable's declared unit."""
+    variable = component.variable(name, "parameter or input")
+    if not isinstance(value, str) or value_type(variable) not in ("Real", "Integer"):
+        return value
+    try:
+        return in_declared_unit(f"{component.name}.{name}", value, variable, component.model_description)
+    except UnitError as error:
+        raise ScenarioError(str(error)) from None
+
+
 def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
-             progress=None, output_interval=None, results_file=None) -> SimulationRun:
+             progress=None, output_interval=None, results_file=None, reachable=()) -> SimulationRun:
     """Run a scenario (a Scenario or a path to its TOML file).
 
     fmus: {component: path} replacing the scenario's FMUs; overrides: {component: {name: value}}
@@ -117,12 +220,13 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
     scenario's [run] output_interval, else every step): the result keeps a row every that many
     seconds and the last one; run.metrics are computed from every step whatever it is.
     results_file: stream the rows to this file (float64 rows, the result a read-only memmap of
-    it) instead of keeping them in memory. Raises ScenarioError / SystemConfigError / RunError
+    it) instead of keeping them in memory. reachable: FMU files the caller may put in a slot in
+    other runs (resolve_scenario). Raises ScenarioError / SystemConfigError / RunError
     before the run starts (a RunError too if the rows would not fit in memory or on the disk); a
     run that stops early returns complete=False with the rows recorded so far, and Ctrl-C
     (SIGINT, main thread) during the stepping loop stops it so too, with interrupted=True.
     """
-    sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir, output_interval)
+    sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir, output_interval, reachable)
     every = output_every(sc.output_interval, sc.step)
     with hold_fmus():  # a bounded FMU store (a Dask worker's) keeps this run's FMUs until it ends
         return _simulate(sc, every, progress, results_file)
@@ -136,18 +240,7 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
     elif sc.disturbance.kind != "none":
         raise ScenarioError("disturbance given but plant.tau_ext is missing or already connected")
     check_all_inputs_fed(components, connections, [f"{comp}.{var}" for comp, var, _ in drivers])
-    values = {}
-    for comp in COMPONENTS:
-        model = components[comp].model_description.coSimulation.modelIdentifier
-        values[comp] = {**sc.parameters[comp], **sc.model_parameters[comp].get(model, {})}
-    controller_vars = components["controller"].variables
-    if "Tc" in controller_vars:
-        Tc = values["controller"].setdefault("Tc", sc.step)
-        if abs(Tc - sc.step) > 1e-12 * sc.step:
-            raise ScenarioError(f"controller.Tc = {Tc!r} s differs from the run's step {sc.step!r} s")
-    for comp in COMPONENTS:
-        for name in values[comp]:
-            components[comp].variable(name, "parameter or input")
+    values = start_values(sc, components)
     n_columns = 1 + len(drivers) + sum(v.type == "Real" for c in components.values() for v in c.outputs)
     try:  # before anything is instantiated or allocated
         check_recording_fits(int(round(sc.stop_time / sc.step)), sc.step, every, n_columns, results_file)
@@ -170,6 +263,10 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
             except FMICallException as error:
                 raise RunError(f"{comp} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
         parameters = {comp: components[comp].start_values() for comp in COMPONENTS}
+        check_timing_fits_algorithm(parameters["controller"].get("timing"), sc.algorithm)
+        defaults = defaults_taken(sc, values, parameters)
+        _LOG.info("defaults taken: %s", "; ".join(f"{part}: " + ", ".join(f"{k} = {v!r}" for k, v in taken.items())
+                                                    for part, taken in defaults.items() if taken))
         outcome = run_fixed_step([components[c] for c in COMPONENTS], connections, sc.stop_time, sc.step,
                                  sc.algorithm, 0.0, drivers, progress, every, results_file, sc.settle_time,
                                  pressure_limits(parameters["plant"]))
@@ -180,7 +277,8 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
                        "modelIdentifier": c.model_description.coSimulation.modelIdentifier}
                 for comp, c in components.items()}
     return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
-                         [list(c) for c in connections], outcome.interrupted, outcome.metrics, every * sc.step)
+                         [list(c) for c in connections], outcome.interrupted, outcome.metrics, every * sc.step,
+                         defaults)
 
 
 def metrics_of(run: SimulationRun) -> dict:

@@ -26,7 +26,7 @@ import zipfile
 from pathlib import Path
 
 from orchestrator.core.scenario import COMPONENTS, Scenario, ScenarioError
-from orchestrator.core.simulation import load_system
+from orchestrator.core.simulation import load_system, start_values
 from orchestrator.core.ssp_scenario import (HYDROARM_ANNOTATION, OSP_ANNOTATION, PARAMETER_SET, SSD_NAME,
                                             qualified as _q)
 from orchestrator.core.system import Component, SystemConfigError, value_type
@@ -80,13 +80,9 @@ def typed_value(comp: Component, name: str, value):
 
 
 def scenario_values(sc: Scenario, components: dict) -> dict:
-    """{component: {name: value}} the run would set, with controller.Tc defaulting to the step."""
-    values = {comp: dict(sc.parameters.get(comp, {})) for comp in COMPONENTS}
-    if "Tc" in components["controller"].variables:
-        Tc = values["controller"].setdefault("Tc", sc.step)
-        if isinstance(Tc, (bool, str)) or abs(float(Tc) - sc.step) > 1e-12 * sc.step:
-            raise ScenarioError(f"controller.Tc = {Tc!r} s differs from the run's step {sc.step!r} s")
-    return values
+    """{component: {name: value}} the run would set (simulation.start_values: the slot's model
+    table, values with units converted, controller.Tc defaulting to the step)."""
+    return start_values(sc, components)
 
 
 def _resource_names(sc: Scenario) -> dict:

@@ -1,0 +1,91 @@
+"""Nothing lost, nothing left (issue 28, item 3): Ctrl-C while a finished run's folder is written
+waits for the folder to be complete and then exits 130 saying where it is; the staging folder
+of a run killed with SIGKILL (its results.bin) is removed by the next run to the same --out, as
+the FMU cache reclaims a killed process's extractions (core/file_cache.py)."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.core.results import STREAMED_ROWS, staging_folder
+
+STOP_S = 0.5  # 100 steps of 5 ms: 101 rows
+
+# `hydroarm simulate` whose results.csv writer first sends the process a SIGINT: the Ctrl-C
+# comes, deterministically, as the finished run's folder starts to be written.
+SIGINT_AT_WRITE = """
+import os, signal, sys
+from orchestrator.core import results
+write_csv = results.write_csv
+def write_csv_after_ctrl_c(path, result):
+    os.kill(os.getpid(), signal.SIGINT)
+    write_csv(path, result)
+results.write_csv = write_csv_after_ctrl_c
+from orchestrator.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_while_the_results_are_written_keeps_the_finished_run(fmu_dir, scenarios_dir, tmp_path):
+    out = tmp_path / "runs" / "sine"
+    done = subprocess.run([sys.executable, "-c", SIGINT_AT_WRITE, "simulate", str(scenarios_dir / "sine.toml"),
+                           "--stop-time", str(STOP_S), "--fmu-dir", str(fmu_dir), "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 130, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last == f"hydroarm simulate: interrupted while the results were written: they were finished first, kept in {out}"
+    assert "Traceback" not in done.stderr
+    with open(out / "results.csv") as handle:
+        times = [float(row["time"]) for row in csv.DictReader(handle)]
+    assert len(times) == 101 and times[-1] == pytest.approx(STOP_S)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is True and json.loads((out / "metrics.json").read_text())["complete"] is True
+    assert not (out / "INCOMPLETE").exists() and (out / "tracking.png").is_file()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["sine"]  # no staging folder, no lock
+
+
+def _staging_beside(out):
+    return [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.") and p.is_dir()]
+
+
+def test_a_killed_runs_staging_folder_is_reclaimed_by_the_next_run_to_the_same_out(fmu_dir, scenarios_dir, tmp_path):
+    out = tmp_path / "runs" / "sine"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "simulate", str(scenarios_dir / "sine.toml"),
+                             "--stop-time", "600", "--fmu-dir", str(fmu_dir), "--out", str(out)],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and not any((p / STREAMED_ROWS).is_file() for p in _staging_beside(out)):
+            time.sleep(0.05)
+        time.sleep(1.0)  # stepping, its rows streaming into results.bin
+        assert proc.poll() is None, "the run ended before it was killed"
+        proc.send_signal(signal.SIGKILL)
+        assert proc.wait(timeout=60) == -signal.SIGKILL
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    left = _staging_beside(out)
+    assert len(left) == 1 and (left[0] / STREAMED_ROWS).is_file()  # what the issue found
+    lock = left[0].with_name(left[0].name + ".lock")
+    assert lock.is_file()
+    assert main(["simulate", str(scenarios_dir / "sine.toml"), "--stop-time", "0.02", "--fmu-dir", str(fmu_dir),
+                 "--out", str(out)]) == 0
+    assert not left[0].exists() and not lock.exists()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["sine"] and (out / "results.csv").is_file()
+
+
+def test_a_live_runs_staging_folder_is_not_reclaimed(tmp_path):
+    out = tmp_path / "runs" / "sine"
+    with staging_folder(out) as first:
+        (first / STREAMED_ROWS).write_bytes(b"\0" * 64)
+        with staging_folder(out) as second:  # another run to the same --out, while the first lives
+            assert first.is_dir() and (first / STREAMED_ROWS).is_file() and second.is_dir()
+        assert not second.exists() and first.is_dir()
+    assert list(out.parent.iterdir()) == []
