@@ -124,6 +124,9 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
         if comp not in COMPONENTS:
             raise ScenarioError(f"unknown component {comp!r} (components: {', '.join(COMPONENTS)})")
         sc.parameters[comp].update(values)
+        for table in sc.model_parameters[comp].values():  # the command line overrides the file, model tables too
+            for name in values:
+                table.pop(name, None)
     if algorithm:
         if algorithm not in ALGORITHMS:
             raise ScenarioError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")

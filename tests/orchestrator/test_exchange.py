@@ -12,6 +12,7 @@ are not installed are skipped with the reason. Tolerances (plant.theta, rad):
   orchestrator's gauss-seidel and jacobi are the same computation: compared bit for bit.
 """
 import csv
+import math
 import shutil
 import stat
 import subprocess
@@ -96,7 +97,9 @@ def test_ssd_carries_every_scenario_value_typed(ssp_file, scenario):
     assert shape is not None and shape.get("value") == "sine"
     assert root.find("ssd:DefaultExperiment", ns).get("stopTime") == repr(STOP)
     back = load_ssp_scenario(ssp_file)
-    expected = {comp: dict(values) for comp, values in scenario.parameters.items()}
+    # The scenario's angles "22.5 deg" are written in the variables' declared unit, rad.
+    expected = {comp: {name: math.radians(float(v[: -len("deg")])) if isinstance(v, str) and v.endswith("deg") else v
+                       for name, v in values.items()} for comp, values in scenario.parameters.items()}
     expected["controller"].setdefault("Tc", scenario.step)
     assert back.parameters == expected
     assert isinstance(back.parameters["trajectory"]["shape"], str)
@@ -271,14 +274,17 @@ def test_container_is_jacobi(container_fmu, scenario, jacobi, tmp_path):
 def test_gauss_seidel_equals_jacobi_bit_for_bit(scenario, jacobi):
     """Predictive timing: the controller's output at t_k does not depend on its inputs at t_k, so
     reading it again after setting them (gauss-seidel) changes nothing. With the same_instant
-    timing gauss-seidel gives the paper's zero-delay loop and differs by ~1e-1 rad."""
+    timing gauss-seidel's read after the inputs are set gives the paper's zero-delay loop, another
+    computation (2.3e-4 rad from the predictive one over 2 s, measured); a Jacobi master cannot give
+    it and is refused with it (issue 28)."""
     gauss_seidel = simulate(scenario, algorithm="gauss-seidel").result
     assert np.array_equal(gauss_seidel["plant.theta"], jacobi["plant.theta"])
     assert np.array_equal(gauss_seidel["controller.i_valve"], jacobi["controller.i_valve"])
     same_instant = {"controller": {"timing": "same_instant"}}
     gs_zoh = simulate(scenario, algorithm="gauss-seidel", overrides=same_instant).result
-    jacobi_zoh = simulate(scenario, algorithm="jacobi", overrides=same_instant).result
-    assert np.abs(gs_zoh["plant.theta"] - jacobi_zoh["plant.theta"]).max() > 1e-3
+    assert np.abs(gs_zoh["plant.theta"] - jacobi["plant.theta"]).max() > 1e-5
+    with pytest.raises(ScenarioError, match="same_instant needs algorithm = gauss-seidel"):
+        simulate(scenario, algorithm="jacobi", overrides=same_instant)
 
 
 # ------------------------------------------- the paper's scenarios in every master (slow)

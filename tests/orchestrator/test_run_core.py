@@ -74,15 +74,6 @@ def test_cosimulation_equals_monolithic_loop(fmu_dir, scenarios_dir):
     assert np.max(np.abs(run.result["controller.i_valve"] - mono["i_valve"])) < 1e-9
 
 
-def test_jacobi_differs_by_a_delay(fmu_dir, scenarios_dir):
-    """With a controller that has direct feedthrough (timing = same_instant); with the default
-    predictive timing the two are equal (tests/test_interop.py)."""
-    same_instant = {"controller": {"timing": "same_instant"}}
-    gs = simulate(scenarios_dir / "sine.toml", stop_time=1.0, fmu_dir=fmu_dir, overrides=same_instant).result
-    ja = simulate(scenarios_dir / "sine.toml", stop_time=1.0, fmu_dir=fmu_dir, algorithm="jacobi", overrides=same_instant).result
-    assert not np.allclose(gs["plant.theta"], ja["plant.theta"])
-
-
 def test_unknown_connection_names_fail_before_the_run(fmu_dir):
     comps = {n: Component.load(n, fmu_dir / f) for n, f in
              (("trajectory", "Trajectory.fmu"), ("controller", "PIDController.fmu"), ("plant", "HydraulicArm.fmu"))}
@@ -114,7 +105,7 @@ def test_explicit_mapping_serves_other_names(fmu_dir, scenarios_dir):
     ({"disturbance": {"type": "step", "magnitud": 1}}, "unknown key disturbance.magnitud"),
     ({"connections": [{"from": "plant.theta"}]}, "connections\\[0\\].to: missing"),
     ({"connections": [{"from": "robot.theta", "to": "plant.i_valve"}]}, "component.variable"),
-    ({"plant": {"theta0": "fifteen deg"}}, "plant.theta0"),
+    ({"plant": {"theta0": "15 degs"}}, "plant.theta0 = '15 degs': unknown unit 'degs'"),
 ])
 def test_bad_scenarios_name_the_key(data, message):
     with pytest.raises(ScenarioError, match=message):
@@ -131,7 +122,7 @@ def test_every_shipped_scenario_loads(scenarios_dir):
 def test_unknown_parameter_and_wrong_type_fail_before_the_run(fmu_dir, scenarios_dir):
     with pytest.raises(SystemConfigError, match="no parameter or input named 'Mass'"):
         simulate(scenarios_dir / "sine.toml", overrides={"plant": {"Mass": 3.0}}, fmu_dir=fmu_dir)
-    with pytest.raises(SystemConfigError, match="plant.M is Real"):
+    with pytest.raises(ScenarioError, match="plant.M = 'heavy': not a number, nor a number with a unit"):
         simulate(scenarios_dir / "sine.toml", overrides={"plant": {"M": "heavy"}}, fmu_dir=fmu_dir)
     with pytest.raises(RunError, match="m = -1.0"):
         simulate(scenarios_dir / "sine.toml", overrides={"plant": {"m": -1.0}}, fmu_dir=fmu_dir)

@@ -51,6 +51,8 @@ def test_ctrl_c_while_the_results_are_written_keeps_the_finished_run(fmu_dir, sc
 
 
 def _staging_beside(out):
+    if not out.parent.is_dir():
+        return []
     return [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.") and p.is_dir()]
 
 
