@@ -41,7 +41,7 @@ from orchestrator.campaigns.sampling import (DISTURBANCE, CampaignDefinition, Ca
                                              parse_vary)
 from orchestrator.core.scenario import COMPONENTS, ScenarioError
 from orchestrator.core.simulation import (RunError, SystemConfigError, metrics_of, package_versions, resolve_scenario,
-                                         simulate)
+                                         simulate, value_in_declared_unit)
 
 
 # ----------------------------------------------------------------------------- one task
@@ -194,6 +194,10 @@ def _check_names(scenario, fmus, definition, fixed):
             var = c.variable(name, "parameter or input")
             if var.causality not in ("parameter", "input"):
                 raise SystemConfigError(f"{key} is an {var.causality} of {Path(path).name}, not a parameter: it cannot be varied")
+            given = [fixed[comp][name]] if name in (fixed or {}).get(comp, {}) else \
+                [v for axis in definition.grid if axis.key == key for v in axis.values]
+            for value in given:  # a unit that does not fit fails here, not in every sample
+                value_in_declared_unit(c, name, value)
 
 
 def start_cluster(scheduler=None, workers=None):

@@ -194,7 +194,7 @@ def start_values(sc: Scenario, components: dict) -> dict:
     for comp in COMPONENTS:
         component = components[comp]
         model = component.model_description.coSimulation.modelIdentifier
-        values[comp] = {name: _in_declared_unit(component, name, value)
+        values[comp] = {name: value_in_declared_unit(component, name, value)
                         for name, value in {**sc.parameters[comp], **sc.model_parameters[comp].get(model, {})}.items()}
     if "Tc" in components["controller"].variables:
         Tc = values["controller"].setdefault("Tc", sc.step)
@@ -203,8 +203,9 @@ def start_values(sc: Scenario, components: dict) -> dict:
     return values
 
 
-def _in_declared_unit(component: Component, name: str, value):
-    """value, or for a text value of a Real or Integer variable its number in the variable's declared unit."""
+def value_in_declared_unit(component: Component, name: str, value):
+    """value, or for a text value ('40mA') of a Real or Integer variable its number in the
+    variable's declared unit; ScenarioError if the unit does not fit (core/units.py)."""
     variable = component.variable(name, "parameter or input")
     if not isinstance(value, str) or value_type(variable) not in ("Real", "Integer"):
         return value

@@ -117,3 +117,14 @@ def test_controller_tc_with_a_unit_is_the_step(fmu_dir, scenarios_dir):
     assert run.parameters["controller"]["Tc"] == pytest.approx(0.005)
     with pytest.raises(ScenarioError, match="differs from the run's step"):
         simulate(scenarios_dir / "sine.toml", overrides=parse_sets(["controller.Tc=10ms"]), stop_time=0.01, fmu_dir=fmu_dir)
+
+
+def test_a_campaign_refuses_a_unit_that_does_not_fit_before_its_cluster_starts(fmu_dir, scenarios_dir, tmp_path):
+    from orchestrator.campaigns.campaign import run_campaign
+    from orchestrator.campaigns.sampling import make_definition
+
+    definition = make_definition(grid=["plant.M=22kg,22mA"])
+    with pytest.raises(ScenarioError, match="plant.M = '22mA': mA is a current"):
+        run_campaign(scenarios_dir / "sine.toml", [fmu_dir / "SlidingModeController.fmu"], definition, tmp_path / "c",
+                     fmu_dir=fmu_dir, scheduler="tcp://127.0.0.1:9")  # never reached
+    assert not (tmp_path / "c").exists()
