@@ -76,9 +76,11 @@ class Dimension:
         return cls(tuple(sorted((k, v) for k, v in exponents.items() if v)), scale, offset)
 
     def describe(self) -> str:
+        """'a mass (kg)', 'an angle (rad)', 'a kg.m2' for a dimension without a name here."""
         base = ".".join(f"{k}{'' if v == 1 else v}" for k, v in self.exponents) or "1"
         name = DIMENSION_NAMES.get(self.exponents)
-        return f"{name} ({base})" if name else base
+        text = f"{name} ({base})" if name else base
+        return f"{'an' if text[0] in 'aeiou' else 'a'} {text}"
 
 
 def split_number_and_unit(text: str):
@@ -190,15 +192,15 @@ def in_declared_unit(key: str, text: str, variable, model_description) -> float:
         raise UnitError(f"{key} = {text!r}: {error}") from None
     if not declared or declared == "1":
         if given.exponents:
-            raise UnitError(f"{key} = {text!r}: {key} is dimensionless, {unit_text} is a {given.describe()}")
+            raise UnitError(f"{key} = {text!r}: {key} is dimensionless, {unit_text} is {given.describe()}")
         return number * given.scale
     target = declared_dimension(model_description, declared)
     if target is None:
         raise UnitError(f"{key} = {text!r}: {key} is in {declared}, which its FMU declares by name only: "
                         f"give the value in {declared} or as a plain number")
     if given.exponents != target.exponents:
-        raise UnitError(f"{key} = {text!r}: {unit_text} is a {given.describe()}, but {key} is declared in "
-                        f"{declared}, a {target.describe()}: the dimensions differ")
+        raise UnitError(f"{key} = {text!r}: {unit_text} is {given.describe()}, but {key} is declared in "
+                        f"{declared}, {target.describe()}: the dimensions differ")
     return (number * given.scale - target.offset) / target.scale
 
 

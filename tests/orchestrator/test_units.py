@@ -52,7 +52,7 @@ def test_a_value_with_a_unit_is_converted_to_the_declared_unit(text, unit, expec
 @pytest.mark.parametrize("text,unit,words", [
     ("22mA", "kg", ["plant.x = '22mA'", "mA is a current (A)", "declared in kg, a mass (kg)", "dimensions differ"]),
     ("315bar", "mA", ["bar is a pressure (kg.m-1.s-2)", "declared in mA, a current (A)"]),
-    ("20deg", "Pa", ["deg is a angle (rad)", "declared in Pa, a pressure"]),
+    ("20deg", "Pa", ["deg is an angle (rad)", "declared in Pa, a pressure"]),
     ("180mA", "mA/rad", ["mA is a current (A)", "declared in mA/rad, a current per angle (A.rad-1)"]),
     ("3kg", "1", ["plant.x is dimensionless", "kg is a mass"]),
     ("22 stone", "kg", ["unknown unit 'stone'", "SI prefix"]),
