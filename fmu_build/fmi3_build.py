@@ -24,7 +24,8 @@ from fmu_build.fmu_archive import rewrite_fmu
 from fmu_build.native_shim import (PLATFORM_FOLDERS, NativeShimError, compile_shim, find_libpython,
                                    install_native_shim, native_target)
 
-__all__ = ["FMI3_PLATFORM_DIR", "fmi3_model_description", "build_fmi3_fmu", "FMI3_SUBDIR"]
+__all__ = ["FMI3_PLATFORM_DIR", "fmi3_model_description", "build_fmi3_fmu", "FMI3_SUBDIR", "INDEPENDENT_VARIABLE_FILE",
+           "independent_variable_resource"]
 
 # FMI 3.0 names platforms by <arch>-<os> (FMI 3.0, 2.5.1.1); FMI 2.0's linux64 is this one. The
 # FMU carries the other platforms' layers too (native_shim.PLATFORM_FOLDERS["3.0"]).
@@ -32,9 +33,12 @@ FMI3_PLATFORM_DIR = f"binaries/{PLATFORM_FOLDERS['3.0']['x86_64-linux']}"
 FMI3_SUBDIR = "fmi3"  # fmus/fmi3/ beside the FMI 2.0 FMUs in fmus/
 # FMI 2.0 type element -> FMI 3.0 variable element, for the types our slaves use.
 _TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
-# The independent variable FMI 3.0 asks for (FMI 2.0 has none declared): the host's time. The
-# layer does not serve it through fmi3GetFloat64 (the host knows the time it stepped to).
+# The independent variable FMI 3.0 asks for (FMI 2.0 has none declared): the FMU's time. The
+# layer serves it itself (fmi3GetFloat64 gives the current time, FMI 3.0 2.4.7.4; a set is an
+# error), found through resources/INDEPENDENT_VARIABLE_FILE ("<valueReference> <name>"; the
+# same name in native/fmi3_functions.c).
 TIME_VARIABLE = "time"
+INDEPENDENT_VARIABLE_FILE = "fmi3_independent_variable.txt"
 
 
 def _text_attributes(element: ET.Element, names) -> dict:
@@ -145,6 +149,15 @@ def fmi3_model_description(fmi2_xml: bytes | str) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
 
 
+def independent_variable_resource(fmi3_xml: bytes | str) -> bytes:
+    """The contents of resources/INDEPENDENT_VARIABLE_FILE for the FMI 3.0 modelDescription
+    ``fmi3_xml``: its independent variable's value reference and name."""
+    independent = [v for v in ET.fromstring(fmi3_xml).find("ModelVariables") if v.get("causality") == "independent"]
+    if len(independent) != 1:
+        raise ValueError(f"{len(independent)} independent variables: FMI 3.0 asks for exactly one")
+    return f"{independent[0].get('valueReference')} {independent[0].get('name')}\n".encode()
+
+
 def build_fmi3_fmu(fmi2_fmu: Path, out_dir: Path) -> Path | None:
     """Write the FMI 3.0 build of the FMI 2.0 FMU ``fmi2_fmu`` (one of ours, finished) to
     ``out_dir/<id>.fmu``: its modelDescription translated, its resources as they are, and our
@@ -175,11 +188,14 @@ def build_fmi3_fmu(fmi2_fmu: Path, out_dir: Path) -> Path | None:
                              date_time=(2020, 1, 1, 0, 0, 0))
     binary.external_attr = 0o755 << 16
 
+    fmi3_xml = fmi3_model_description(fmi2_xml)
+
     def entries(zin):
-        yield "modelDescription.xml", fmi3_model_description(fmi2_xml)
+        yield "modelDescription.xml", fmi3_xml
         for item in zin.infolist():
             if item.filename.startswith("resources/"):
                 yield item, zin.read(item.filename)
+        yield f"resources/{INDEPENDENT_VARIABLE_FILE}", independent_variable_resource(fmi3_xml)
         yield binary, layer.read_bytes()
 
     with zipfile.ZipFile(fmi2_fmu) as zin:

@@ -6,7 +6,7 @@ needs one of these skips with a message naming the package; README.md lists them
 and .ci/run installs them, so that CI runs every test (tests/test_docs.py checks both lists).
 DEBIAN_PACKAGES is the one list of allowed skips: `.ci/run` runs the suite with every package
 installed, where `.ci/check-skips` lets no test skip, and once more with libtbb12, chromium,
-qemu-user and wine64 hidden (`.ci/without-packages`), where a skip must name a hidden package of
+qemu-user, wine64 and valgrind hidden (`.ci/without-packages`), where a skip must name a hidden package of
 this list in the words of SKIP_REASON. Any other skip fails CI. One line per package.
 """
 import ctypes
@@ -23,6 +23,7 @@ DEBIAN_PACKAGES = {
     "qemu-user": "qemu-aarch64 runs our arm64 C host with the FMUs' aarch64-linux binary",
     "libpython3.11:arm64": "Debian's arm64 CPython, the Python of the FMUs under qemu",
     "wine64": "runs the FMUs' win64 binary and our Windows C host",
+    "valgrind": "checks that our native layer reads no freed memory when a host misuses FMU states",
 }
 
 # The words of every such skip; .ci/check-skips reads the package name back from them.

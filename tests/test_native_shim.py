@@ -31,7 +31,7 @@ from fmu_build.native_shim import (  # noqa: E402
     find_libpython,
     install_native_shim,
 )
-from system_packages import require_library  # noqa: E402
+from system_packages import require_library, require_program  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the native shim is Linux-only")
 
@@ -743,15 +743,20 @@ def state_handle_host(tmp_path_factory) -> Path:
 
 
 def _probe_library(probe_dir: Path, fmi_version: str) -> Path:
+    """The probe's layer for fmi_version; for "3", the FMI 3.0 layer compiled beside the FMI 2.0
+    one, with the resource naming the independent variable that fmi3_build writes."""
     if fmi_version == "2":
         return probe_dir / "binaries/linux64" / f"{PROBE_ID}.so"
-    from fmu_build.fmi3_build import FMI3_PLATFORM_DIR
+    from fmu_build.fmi3_build import (FMI3_PLATFORM_DIR, INDEPENDENT_VARIABLE_FILE, fmi3_model_description,
+                                      independent_variable_resource)
     from fmu_build.native_shim import compile_shim
 
     library = probe_dir / FMI3_PLATFORM_DIR / f"{PROBE_ID}.so"
     if not library.is_file():
         library.parent.mkdir(parents=True, exist_ok=True)
         compile_shim(find_libpython(), dest=library, fmi_version="3.0")
+        fmi3_xml = fmi3_model_description((probe_dir / "modelDescription.xml").read_bytes())
+        (probe_dir / "resources" / INDEPENDENT_VARIABLE_FILE).write_bytes(independent_variable_resource(fmi3_xml))
     return library
 
 
@@ -789,7 +794,98 @@ def test_wrong_state_handles_are_errors_not_crashes(state_handle_host, probe_dir
     unknown = [line for line in log if line.startswith("LOG status=3 ") and "is not an FMU state of this FMU instance" in line]
     # one line for each refused unknown handle: 5 freed (the get into it says so, and why) + 4 other + 1 gone
     assert len(unknown) == 10, "\n".join(log)
+    # and which of the two it is: a freed state of A (5 + the one freed through its value), or B's
+    assert sum(line.endswith("any more: it was freed") for line in unknown) == 6, "\n".join(log)
+    assert sum(line.endswith("(another instance's, or no state at all)") for line in unknown) == 4, "\n".join(log)
     assert any(line.startswith(f"LOG status=3 msg={prefix}Set{state_name}: 0x") for line in unknown)
     assert sum(f"{prefix}Get{state_name}: given the FMU state" in line for line in log) == 1
     assert any(line.startswith("LOG status=1 ") and f"{prefix}Free{state_name}: given the FMU state" in line
                and "instead of its address; freed it" in line for line in log), "\n".join(log)
+
+
+# --------------------------------------------------------------------------- freed states, under valgrind
+@pytest.fixture(scope="module")
+def state_misuse_host(tmp_path_factory) -> Path:
+    cc = _cc()
+    if cc is None:
+        pytest.skip("no C compiler (cc / $CC / the ziglang package) available to build tests/data/state_misuse_host.c")
+    exe = tmp_path_factory.mktemp("misuse_host") / "state_misuse_host"
+    build = _compile(cc, "-O1", "-g", "-Wall", "-Wextra", "-o", str(exe), str(DATA / "state_misuse_host.c"), "-ldl")
+    assert build.returncode == 0, build.stderr
+    return exe
+
+
+# What the misuse host's calls must return (tests/data/state_misuse_host.c): the right use, then
+# the freed state again every way, a new state in the freed one's slot, garbage, misaligned addresses.
+MISUSE_STATUSES = {
+    "get": OK, "size": OK, "serialize": OK, "free": OK, "free_cleared": 1,
+    "double_free": ERROR, "freed_as_address_free": ERROR, "freed_as_address_get": ERROR,
+    "freed_as_address_deserialize": ERROR, "freed_set": ERROR, "freed_size": ERROR, "freed_serialize": ERROR,
+    "freed_get_into": ERROR,
+    "get_again": OK, "old_handle_set": ERROR, "new_handle_set": OK,
+    "garbage_set": ERROR, "garbage_size": ERROR, "garbage_free": ERROR, "garbage_get_into": ERROR,
+    "misaligned_free": ERROR, "misaligned_get": ERROR, "still_good_set": OK, "last_free": OK,
+}
+
+
+def _valgrind_errors_in(xml_file: Path, library: Path) -> list[str]:
+    """valgrind's errors whose top frame is in `library` (CPython's own reports are not ours)."""
+    from xml.etree import ElementTree as ET
+
+    found = []
+    for error in ET.parse(xml_file).getroot().iter("error"):
+        top = error.find("stack/frame")
+        if top is not None and Path(top.findtext("obj") or "").name == library.name:
+            found.append(f"{error.findtext('kind')} in {top.findtext('fn')}: "
+                         f"{error.findtext('what') or error.findtext('xwhat/text')} ({error.findtext('auxwhat')})")
+    return found
+
+
+@pytest.mark.parametrize("fmi_version", ["2", "3"])
+def test_freed_states_are_never_read_under_valgrind(state_misuse_host, probe_dir, tmp_path, fmi_version):
+    """Issue 24 item 4: a freed state freed again (through a copy, and given where the address of
+    a state variable belongs), then given to get, deserialize, set, size and serialize; a new state
+    in its slot; garbage handles and misaligned addresses. Each wrong call is fmi2Error/fmi3Error
+    with a log line, and valgrind finds no error whose top frame is in our layer (today's main:
+    "Invalid read of size 8 ... inside a block of size 16 free'd" in layer_free_state and
+    store_state, then a segfault on the misaligned address)."""
+    valgrind = require_program("valgrind", "valgrind")
+    library = _probe_library(probe_dir, fmi_version)
+    report = tmp_path / "valgrind.xml"
+    env = _clean_env(tmp_path) | {"PYTHONMALLOC": "malloc"}  # every Python allocation seen by valgrind too
+    p = subprocess.run([valgrind, "-q", "--leak-check=no", "--error-exitcode=99", "--xml=yes", f"--xml-file={report}",
+                        str(state_misuse_host), fmi_version, str(library), str(probe_dir / "resources"), "misuse"],
+                       capture_output=True, text=True, env=env, timeout=600)
+    # 99: CPython's own uninitialised-value reports (not ours, filtered below); a signal would be negative
+    assert p.returncode in (0, 99) and p.stdout.rstrip().endswith("done"), p.stdout + p.stderr
+    assert _valgrind_errors_in(report, library) == []
+    r = _parse_host(p.stdout)
+    assert {case: int(r[case]) for case in MISUSE_STATUSES} == MISUSE_STATUSES
+    log = [line for line in p.stdout.splitlines() if line.startswith("LOG ")]
+    # every refusal logged: the freed state 8 times (the gets into it twice: which, and why), the old
+    # handle once more, garbage 4 (+1), misaligned 2
+    assert len(log) == sum(status == ERROR for status in MISUSE_STATUSES.values()) + 2, "\n".join(log)
+    assert all(line.startswith("LOG status=3 ") for line in log), "\n".join(log)
+    assert sum("it was freed" in line or "a freed FMU state of this instance" in line for line in log) == 9
+    assert sum("misaligned for one" in line for line in log) == 2
+
+
+@pytest.mark.parametrize("fmi_version", ["2", "3"])
+def test_freed_states_stay_recognisable_in_bounded_memory(state_misuse_host, probe_dir, tmp_path, fmi_version):
+    """Issue 24 item 4: 50000 get/free cycles; the first state freed is still refused as freed at
+    the end, and the heap does not grow with the number of states freed (a record per free of as
+    little as 2 bytes would add 96 kB between cycle 2000 and 50000). Live states are bounded too:
+    8192 at once, the next get refused, and after freeing them states are handed out again."""
+    library = _probe_library(probe_dir, fmi_version)
+    p = subprocess.run([str(state_misuse_host), fmi_version, str(library), str(probe_dir / "resources"), "churn"],
+                       capture_output=True, text=True, env=_clean_env(tmp_path), timeout=120)
+    assert p.returncode == 0 and p.stdout.rstrip().endswith("done"), p.stdout + p.stderr
+    r = _parse_host(p.stdout)
+    assert r["churn_refused"] == "0"
+    assert int(r["heap_after_50000"]) - int(r["heap_after_2000"]) < 32 * 1024, r
+    assert r["first_freed_set"] == str(ERROR)
+    assert any(line.endswith("any more: it was freed") for line in p.stdout.splitlines()), p.stdout
+    assert r["most_live"] == "8192"
+    assert f"LOG status=3 msg={'fmi2GetFMUstate' if fmi_version == '2' else 'fmi3GetFMUState'}: this FMU instance " \
+           "already holds 8192 live FMU states, its most; free some first" in p.stdout.splitlines()
+    assert (r["after_limit_get"], r["after_limit_free"]) == ("0", "0")

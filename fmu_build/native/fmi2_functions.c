@@ -98,6 +98,7 @@ LAYER_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmu
     args.logging_on = loggingOn;
     args.logger = host_log;
     args.host = host;
+    args.independent_variable_file = NULL; /* FMI 2.0 declares none */
     return layer_instantiate(&args);
 }
 

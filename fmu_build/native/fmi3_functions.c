@@ -23,6 +23,10 @@
 /* Found in the binary by fmu_build (the FMI 3.0 layer is installed). */
 LAYER_MARKER_ATTRIBUTES static const char LAYER_MARKER[] = "hydroarm-fmi3-slave-layer 1";
 
+/* The file in resources/ that names the independent variable (time), which the core serves:
+ * fmu_build/fmi3_build.py's INDEPENDENT_VARIABLE_FILE writes it. */
+#define INDEPENDENT_VARIABLE_FILE "fmi3_independent_variable.txt"
+
 /* The core's statuses are numbered as fmi3Status. */
 static fmi3Status status3(LayerStatus status) { return (fmi3Status)status; }
 
@@ -89,6 +93,7 @@ FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fm
     args.logging_on = loggingOn;
     args.logger = host_log;
     args.host = host;
+    args.independent_variable_file = INDEPENDENT_VARIABLE_FILE;
     return layer_instantiate(&args);
 }
 

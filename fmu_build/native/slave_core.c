@@ -66,6 +66,7 @@
 #include <stdarg.h>
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -271,11 +272,38 @@ typedef struct {
 
 #define INSTANCE_MAGIC 0x4c594532u /* "LYE2" */
 
-/* One FMU state handed to the host: the slave's state object. The instance lists the live
- * ones (states), and a handle is only ever used after it was found in that list. */
+/* The FMU states of an instance: a table of slots, and handles that are numbers, not addresses.
+ *
+ * A handle the host holds is (instance serial, slot generation, slot index, tag) packed into a
+ * pointer-sized word (state_handle). It points nowhere, so nothing is ever read through it: a
+ * handle is decoded and compared with its slot's generation, and freeing a state bumps that
+ * generation, so every copy of a freed handle stays recognisable ("it was freed") for as long as
+ * its instance lives, while a freed slot is reused for the next state. The memory is the table
+ * alone: as many slots as the most states live at once (at most MAX_LIVE_STATES), whatever the
+ * number of states freed. The tag's low bits (0b101) make every handle misaligned for a pointer
+ * variable, so a handle given where the address of the host's state variable belongs is told
+ * from such an address by its value, without reading it (layer_get_state, layer_free_state).
+ * Limits: the generation wraps after 2^24 frees of one slot, the serial after 2^24 instances;
+ * only then could a stale handle pass for a live one. */
+#define STATE_TAG_BITS 3
+#define STATE_TAG 0x5u
+#define STATE_SLOT_BITS 13
+#define STATE_GENERATION_BITS 24
+#define STATE_SERIAL_BITS 24
+#define MAX_LIVE_STATES (1u << STATE_SLOT_BITS)
+#define NO_FREE_SLOT UINT32_MAX
+_Static_assert(sizeof(void *) == 8 && sizeof(uintptr_t) == 8 && _Alignof(void *) >= (1 << STATE_TAG_BITS),
+               "state handles pack 64 bits, with tag bits no pointer variable's address has");
+_Static_assert(STATE_TAG_BITS + STATE_SLOT_BITS + STATE_GENERATION_BITS + STATE_SERIAL_BITS == 64, "64-bit handles");
+
+/* One slot of the table: a live FMU state (the slave's state object and the layer's time at
+ * fmi2GetFMUstate / fmi3GetFMUState) or a free slot. */
 typedef struct {
-    PyObject *state;
+    PyObject *state;      /* NULL: the slot is free */
     PyObject *serialized; /* bytes, from the first SerializedFMUstateSize / SerializeFMUstate */
+    double time;          /* the layer's current time when the state was taken (s) */
+    uint32_t generation;  /* bumped when the state is freed: its old handles no longer match */
+    uint32_t next_free;   /* the next free slot, while this one is free */
 } LayerState;
 
 typedef struct Instance {
@@ -308,9 +336,14 @@ typedef struct Instance {
     LayerStatus last_step_status;
     int terminated;
     char *unusable; /* why every call fails (a failed reset), or NULL */
-    /* the FMU states handed out and not yet freed (checked by value before any use) */
-    LayerState **states;
-    size_t n_states, states_capacity;
+    /* FMI 3.0's independent variable, served here (LayerInstantiation.independent_variable_file) */
+    int serves_time;
+    LayerValueReference time_vr;
+    char time_name[64];
+    /* the FMU states (see LayerState): slots [0, n_slots) in use or free, free ones chained */
+    uint32_t serial; /* this instance's number in the process, in its state handles */
+    LayerState *slots;
+    uint32_t n_slots, slots_capacity, first_free;
 } Instance;
 
 /* ------------------------------------------------------------------------------------------ */
@@ -782,9 +815,27 @@ static void free_instance_memory(Instance *s)
     free(s->instance_name);
     free(s->resources);
     free(s->unusable);
-    free(s->states);
+    free(s->slots);
     free(s->host);
     free(s);
+}
+
+/* The independent variable named by resources/<file>: "<valueReference> <name>". 0, or -1. */
+static int read_independent_variable(Instance *s, const char *file)
+{
+    char path[PATH_MAX];
+    unsigned vr;
+    int ok;
+    FILE *f;
+    snprintf(path, sizeof path, "%s/%s", s->resources, file);
+    f = fopen(path, "r");
+    if (f == NULL) return -1;
+    ok = fscanf(f, "%u %63s", &vr, s->time_name) == 2;
+    fclose(f);
+    if (!ok) return -1;
+    s->time_vr = vr;
+    s->serves_time = 1;
+    return 0;
 }
 
 /* Imports the slave module and finds the class; 0, or -1 after logging why. */
@@ -854,6 +905,11 @@ void *layer_instantiate(const LayerInstantiation *args)
         return NULL;
     }
     s->magic = INSTANCE_MAGIC;
+    {
+        static uint32_t instances_made; /* in the handles of each instance's states */
+        s->serial = __atomic_add_fetch(&instances_made, 1, __ATOMIC_RELAXED) & ((1u << STATE_SERIAL_BITS) - 1);
+    }
+    s->first_free = NO_FREE_SLOT;
     s->logger = args->logger;
     s->host = args->host;
     s->instance_name = strdup(args->instance_name != NULL ? args->instance_name : "");
@@ -871,6 +927,12 @@ void *layer_instantiate(const LayerInstantiation *args)
         instance_logf(s, LAYER_ERROR, "%s: %s %s%s%s is not a local file %s", function, args->resource_argument,
                       where ? "'" : "", where ? where : "NULL", where ? "'" : "",
                       args->resource_location_is_path ? "path" : "URI");
+        free_instance_memory(s);
+        return NULL;
+    }
+    if (args->independent_variable_file != NULL && read_independent_variable(s, args->independent_variable_file) != 0) {
+        instance_logf(s, LAYER_ERROR, "%s: cannot read the independent variable (\"<valueReference> <name>\") from "
+                      "%s/%s", function, s->resources, args->independent_variable_file);
         free_instance_memory(s);
         return NULL;
     }
@@ -907,12 +969,6 @@ void *layer_instantiate(const LayerInstantiation *args)
     return s;
 }
 
-static void free_state_memory(LayerState *st)
-{
-    decref(st->state);
-    decref(st->serialized);
-    free(st);
-}
 
 void layer_free_instance(void *c)
 {
@@ -927,12 +983,13 @@ void layer_free_instance(void *c)
         decref(s->slave);
         decref(s->cls);
         for (i = 0; i < VR_CACHE_SIZE; ++i) decref(s->vr_cache[i].tuple); /* readers: clear_methods */
-        /* the states the host did not free die with their instance */
-        for (k = 0; k < s->n_states; ++k) free_state_memory(s->states[k]);
+        /* the states the host did not free die with their instance (their slots: free_instance_memory) */
+        for (k = 0; k < s->n_slots; ++k) {
+            decref(s->slots[k].state);
+            decref(s->slots[k].serialized);
+        }
         py.PyGILState_Release(gil);
-    } else {
-        for (k = 0; k < s->n_states; ++k) free(s->states[k]); /* their Python objects went with Python */
-    }
+    } /* else their Python objects went with Python */
     for (i = 0; i < VR_CACHE_SIZE; ++i) free(s->vr_cache[i].vrs);
     free_instance_memory(s);
 }
@@ -1381,6 +1438,43 @@ static const struct {
     [LAYER_STRING] = {M_GET_STRING, M_SET_STRING, convert_string, make_string},
 };
 
+/* Where the layer's independent variable (FMI 3.0's time) is among vr, or -1. */
+static long time_index(const Instance *s, const LayerValueReference vr[], size_t nvr)
+{
+    size_t i;
+    if (!s->serves_time) return -1;
+    for (i = 0; i < nvr; ++i) {
+        if (vr[i] == s->time_vr) return (long)i;
+    }
+    return -1;
+}
+
+/* A Float64 get that names the independent variable: its values are the current time, the
+ * others come from the slave in one call. */
+static LayerStatus get_reals_with_time(Instance *s, const LayerValueReference vr[], size_t nvr, double values[],
+                                       const char *function)
+{
+    size_t i, n = 0;
+    LayerValueReference *others = malloc(nvr * sizeof *others);
+    double *other_values = malloc(nvr * sizeof *other_values);
+    LayerStatus status = LAYER_OK;
+    if (others == NULL || other_values == NULL) {
+        instance_logf(s, LAYER_ERROR, "%s: out of memory", function);
+        status = LAYER_ERROR;
+        goto done;
+    }
+    for (i = 0; i < nvr; ++i) {
+        if (vr[i] != s->time_vr) others[n++] = vr[i];
+    }
+    if (n > 0) status = get_values(s, M_GET_REAL, others, n, other_values, convert_real, function);
+    if (status > LAYER_WARNING) goto done;
+    for (i = 0, n = 0; i < nvr; ++i) values[i] = vr[i] == s->time_vr ? s->last_successful_time : other_values[n++];
+done:
+    free(others);
+    free(other_values);
+    return status;
+}
+
 LayerStatus layer_get(void *c, const char *function, LayerValueType type, const LayerValueReference vr[], size_t nvr,
                       void *values)
 {
@@ -1395,6 +1489,10 @@ LayerStatus layer_get(void *c, const char *function, LayerValueType type, const 
             LEAVE();
         }
     }
+    if (type == LAYER_FLOAT64 && time_index(s, vr, nvr) >= 0) {
+        status = get_reals_with_time(s, vr, nvr, (double *)values, function);
+        LEAVE();
+    }
     status = get_values(s, VALUE_TYPES[type].get, vr, nvr, values, VALUE_TYPES[type].convert, function);
     LEAVE();
 }
@@ -1403,63 +1501,141 @@ LayerStatus layer_set(void *c, const char *function, LayerValueType type, const 
                       const void *values)
 {
     ENTER(c, function, 0);
+    long t;
     CHECK_ARRAYS(function, vr != NULL && values != NULL);
+    t = type == LAYER_FLOAT64 ? time_index(s, vr, nvr) : -1;
+    if (t >= 0) { /* FMI 3.0, 2.4.7.4: no fmi3Set{VariableType} of the independent variable */
+        instance_logf(s, LAYER_ERROR, "%s: %s (value reference %u) is the independent variable: it cannot be set "
+                      "(%.17g rejected; nothing set)", function, s->time_name, vr[t], ((const double *)values)[t]);
+        status = LAYER_ERROR;
+        LEAVE();
+    }
     status = set_values(s, VALUE_TYPES[type].set, vr, nvr, values, VALUE_TYPES[type].make, function);
     LEAVE();
 }
 
 /* ------------------------------------------------------------------------------------------ */
-/* FMU states: the live ones of each instance, handles checked by value                       */
+/* FMU states: a table of slots, handles that are numbers (see LayerState)                    */
 /* ------------------------------------------------------------------------------------------ */
-/* Where handle is in the instance's list of live states, or -1: the handle is compared as a
- * number, never read, so a freed state, another instance's or a stray pointer is simply not
- * found. */
-static long live_state_index(const Instance *s, LayerStateHandle handle)
+static LayerStateHandle state_handle(const Instance *s, uint32_t slot)
 {
-    size_t k;
-    if (handle == NULL) return -1;
-    for (k = 0; k < s->n_states; ++k) {
-        if ((void *)s->states[k] == handle) return (long)k;
+    uint64_t word = ((uint64_t)s->serial << (64 - STATE_SERIAL_BITS)) |
+                    ((uint64_t)s->slots[slot].generation << (STATE_SLOT_BITS + STATE_TAG_BITS)) |
+                    ((uint64_t)slot << STATE_TAG_BITS) | STATE_TAG;
+    return (LayerStateHandle)(uintptr_t)word;
+}
+
+typedef enum {
+    HANDLE_FOREIGN, /* not a handle of this instance: another instance's, or any other value */
+    HANDLE_FREED,   /* a handle of this instance whose state was freed */
+    HANDLE_LIVE
+} HandleKind;
+
+/* What handle is, from its value alone (it is never read through); *slot for HANDLE_LIVE. */
+static HandleKind handle_kind(const Instance *s, const void *handle, uint32_t *slot)
+{
+    uint64_t word = (uint64_t)(uintptr_t)handle;
+    uint32_t k = (uint32_t)(word >> STATE_TAG_BITS) & (MAX_LIVE_STATES - 1);
+    uint32_t generation = (uint32_t)(word >> (STATE_SLOT_BITS + STATE_TAG_BITS)) & ((1u << STATE_GENERATION_BITS) - 1);
+    if ((word & ((1u << STATE_TAG_BITS) - 1)) != STATE_TAG || (uint32_t)(word >> (64 - STATE_SERIAL_BITS)) != s->serial ||
+        k >= s->n_slots)
+        return HANDLE_FOREIGN;
+    if (s->slots[k].state == NULL || s->slots[k].generation != generation) return HANDLE_FREED;
+    if (slot != NULL) *slot = k;
+    return HANDLE_LIVE;
+}
+
+/* Could p be the address of the host's FMU-state variable? Such a variable is pointer-aligned;
+ * our handles, and other misaligned values, are not: those are never read through. */
+static int may_be_state_variable(const void *p)
+{
+    return ((uintptr_t)p & ((1u << STATE_TAG_BITS) - 1)) == 0;
+}
+
+/* Logs why handle is no live state of this instance. */
+static void log_not_live(const Instance *s, const char *function, const void *handle, HandleKind kind)
+{
+    if (kind == HANDLE_FREED) {
+        instance_logf(s, LAYER_ERROR, "%s: %p is not an FMU state of this FMU instance any more: it was freed",
+                      function, handle);
+    } else {
+        instance_logf(s, LAYER_ERROR,
+                      "%s: %p is not an FMU state of this FMU instance (another instance's, or no state at all)",
+                      function, handle);
     }
-    return -1;
 }
 
 static LayerState *live_state(Instance *s, LayerStateHandle handle, const char *function)
 {
-    long k = live_state_index(s, handle);
-    if (k < 0) {
-        instance_logf(s, LAYER_ERROR,
-                      "%s: %p is not an FMU state of this FMU instance (a freed state, another instance's, or no "
-                      "state at all)", function, handle);
+    uint32_t k;
+    HandleKind kind = handle_kind(s, handle, &k);
+    if (kind != HANDLE_LIVE) {
+        log_not_live(s, function, handle, kind);
         return NULL;
     }
-    return s->states[k];
+    return &s->slots[k];
 }
 
-/* Takes st out of the list and frees it. */
-static void forget_state(Instance *s, long k)
+/* Frees the state of slot k: its old handles now say "freed" (the generation moves on). */
+static void forget_state(Instance *s, uint32_t k)
 {
-    free_state_memory(s->states[k]);
-    s->states[k] = s->states[--s->n_states];
-}
-
-static void set_state_object(LayerState *st, PyObject *state)
-{
+    LayerState *st = &s->slots[k];
     decref(st->state);
     decref(st->serialized);
-    st->state = state;
-    st->serialized = NULL;
+    st->state = st->serialized = NULL;
+    st->generation = (st->generation + 1) & ((1u << STATE_GENERATION_BITS) - 1);
+    st->next_free = s->first_free;
+    s->first_free = k;
 }
 
-/* *target = a new live state holding object (consumed), or the live state already there
- * reused (FMI 2.0 and 3.0: a non-NULL *FMUstate is overwritten). */
-static LayerStatus store_state(Instance *s, LayerStateHandle *target, PyObject *object, const char *function)
+/* A free slot, the table grown if none is; NO_FREE_SLOT when MAX_LIVE_STATES are live or memory
+ * is out (logged). */
+static uint32_t take_free_slot(Instance *s, const char *function)
+{
+    uint32_t k;
+    if (s->first_free == NO_FREE_SLOT) {
+        if (s->n_slots == MAX_LIVE_STATES) {
+            instance_logf(s, LAYER_ERROR, "%s: this FMU instance already holds %u live FMU states, its most; free "
+                          "some first", function, MAX_LIVE_STATES);
+            return NO_FREE_SLOT;
+        }
+        if (s->n_slots == s->slots_capacity) {
+            uint32_t capacity = s->slots_capacity ? 2 * s->slots_capacity : 8;
+            LayerState *grown = realloc(s->slots, capacity * sizeof *grown);
+            if (grown == NULL) {
+                instance_logf(s, LAYER_ERROR, "%s: out of memory", function);
+                return NO_FREE_SLOT;
+            }
+            s->slots = grown;
+            s->slots_capacity = capacity;
+        }
+        memset(&s->slots[s->n_slots], 0, sizeof *s->slots);
+        s->slots[s->n_slots].next_free = NO_FREE_SLOT;
+        s->first_free = s->n_slots++;
+    }
+    k = s->first_free;
+    s->first_free = s->slots[k].next_free;
+    return k;
+}
+
+/* *target = a new state holding object (consumed) taken at time, or the live state already there
+ * reused (FMI 2.0 and 3.0: a non-NULL *FMUstate is overwritten). target is read only when it may
+ * be the address of the host's state variable (may_be_state_variable). */
+static LayerStatus store_state(Instance *s, LayerStateHandle *target, PyObject *object, double time,
+                               const char *function)
 {
     LayerState *st;
-    if (live_state_index(s, (LayerStateHandle)target) >= 0) {
-        /* the host passed a state where the address of its state variable belongs */
-        instance_logf(s, LAYER_ERROR, "%s: given the FMU state %p itself where the address of an FMU state "
-                      "variable belongs (pass &state)", function, (void *)target);
+    uint32_t k;
+    HandleKind kind = handle_kind(s, target, NULL);
+    if (!may_be_state_variable(target)) {
+        if (kind == HANDLE_LIVE) { /* the host passed a state where the address of its state variable belongs */
+            instance_logf(s, LAYER_ERROR, "%s: given the FMU state %p itself where the address of an FMU state "
+                          "variable belongs (pass &state)", function, (void *)target);
+        } else {
+            instance_logf(s, LAYER_ERROR, "%s: %p is not the address of an FMU state variable (%s; pass &state)",
+                          function, (void *)target, kind == HANDLE_FREED ? "a freed FMU state of this instance"
+                                                                         : "misaligned for one");
+        }
         decref(object);
         return LAYER_ERROR;
     }
@@ -1471,25 +1647,19 @@ static LayerStatus store_state(Instance *s, LayerStateHandle *target, PyObject *
             return LAYER_ERROR;
         }
     } else {
-        LayerState **grown = s->states;
-        if (s->n_states == s->states_capacity) {
-            size_t capacity = s->states_capacity ? 2 * s->states_capacity : 8;
-            grown = realloc(s->states, capacity * sizeof *grown);
-            if (grown != NULL) {
-                s->states = grown;
-                s->states_capacity = capacity;
-            }
-        }
-        st = grown != NULL ? calloc(1, sizeof *st) : NULL;
-        if (st == NULL) {
-            instance_logf(s, LAYER_ERROR, "%s: out of memory", function);
+        k = take_free_slot(s, function);
+        if (k == NO_FREE_SLOT) {
             decref(object);
             return LAYER_ERROR;
         }
-        s->states[s->n_states++] = st;
-        *target = st;
+        st = &s->slots[k];
+        *target = state_handle(s, k);
     }
-    set_state_object(st, object);
+    decref(st->state);
+    decref(st->serialized);
+    st->state = object;
+    st->serialized = NULL;
+    st->time = time;
     return LAYER_OK;
 }
 
@@ -1509,7 +1679,7 @@ LayerStatus layer_get_state(void *c, const char *function, LayerStateHandle *sta
         status = LAYER_ERROR;
         LEAVE();
     }
-    status = store_state(s, state, object, function);
+    status = store_state(s, state, object, s->last_successful_time, function);
     LEAVE();
 }
 
@@ -1523,34 +1693,43 @@ LayerStatus layer_set_state(void *c, const char *function, LayerStateHandle stat
         LEAVE();
     }
     status = finish_call(s, M_SET_STATE, call_python(s->methods[M_SET_STATE], &st->state, 1), function);
-    if (status <= LAYER_WARNING) s->terminated = 0;
+    if (status <= LAYER_WARNING) {
+        s->terminated = 0;
+        s->last_successful_time = st->time; /* the time is part of the state (fmi3GetFloat64 of time) */
+    }
     LEAVE();
 }
 
 LayerStatus layer_free_state(void *c, const char *function, LayerStateHandle *state)
 {
-    long k;
+    uint32_t k;
+    HandleKind kind;
     ENTER(c, function, 1);
     if (state == NULL) LEAVE(); /* nothing to free */
-    k = live_state_index(s, (LayerStateHandle)state);
-    if (k >= 0) {
-        /* The host passed the state, not its address: plainly a mistake with one meaning. Free
-         * it (its variable cannot be set to NULL: the host still holds a dangling copy), and say
-         * so whatever the debug-logging settings: it is a bug of the host's to fix. */
-        char warning[512];
-        snprintf(warning, sizeof warning, "%s: given the FMU state %p itself instead of its address; freed it, "
-                 "but the host's variable still holds the freed handle (pass &state)", function, (void *)state);
-        host_log(s, LAYER_WARNING, "logStatusWarning", warning);
-        forget_state(s, k);
-        status = LAYER_WARNING;
+    if (!may_be_state_variable(state)) {
+        kind = handle_kind(s, state, &k);
+        if (kind == HANDLE_LIVE) {
+            /* The host passed the state, not its address: plainly a mistake with one meaning. Free
+             * it (its variable cannot be set to NULL: the host still holds a copy, which now says
+             * "freed"), and say so whatever the debug-logging settings: a bug of the host's to fix. */
+            char warning[512];
+            snprintf(warning, sizeof warning, "%s: given the FMU state %p itself instead of its address; freed it, "
+                     "but the host's variable still holds the freed handle (pass &state)", function, (void *)state);
+            host_log(s, LAYER_WARNING, "logStatusWarning", warning);
+            forget_state(s, k);
+            status = LAYER_WARNING;
+        } else {
+            instance_logf(s, LAYER_ERROR, "%s: %p is not the address of an FMU state variable (%s; pass &state); "
+                          "nothing freed", function, (void *)state,
+                          kind == HANDLE_FREED ? "a freed FMU state of this instance" : "misaligned for one");
+            status = LAYER_ERROR;
+        }
         LEAVE();
     }
     if (*state == NULL) LEAVE(); /* nothing to free */
-    k = live_state_index(s, *state);
-    if (k < 0) {
-        instance_logf(s, LAYER_ERROR,
-                      "%s: %p is not an FMU state of this FMU instance (a freed state, another instance's, or no "
-                      "state at all)", function, *state);
+    kind = handle_kind(s, *state, &k);
+    if (kind != HANDLE_LIVE) {
+        log_not_live(s, function, *state, kind);
         status = LAYER_ERROR;
         LEAVE();
     }
@@ -1559,7 +1738,11 @@ LayerStatus layer_free_state(void *c, const char *function, LayerStateHandle *st
     LEAVE();
 }
 
-/* The serialized bytes of a state, computed once per state (size, then serialize). Borrowed. */
+/* A serialized state is the state's time (a double, this machine's byte order: a state is for
+ * the same FMU on the same platform) followed by the slave's bytes. */
+#define SERIALIZED_TIME_BYTES sizeof(double)
+
+/* The slave's serialized bytes of a state, computed once per state (size, then serialize). Borrowed. */
 static PyObject *serialized(Instance *s, LayerState *st, const char *function, char **data, Py_ssize_t *size)
 {
     if (st->serialized == NULL) {
@@ -1592,7 +1775,7 @@ LayerStatus layer_serialized_state_size(void *c, const char *function, LayerStat
         status = LAYER_ERROR;
         LEAVE();
     }
-    *size = (size_t)n;
+    *size = SERIALIZED_TIME_BYTES + (size_t)n;
     LEAVE();
 }
 
@@ -1607,12 +1790,14 @@ LayerStatus layer_serialize_state(void *c, const char *function, LayerStateHandl
         status = LAYER_ERROR;
         LEAVE();
     }
-    if (buffer == NULL || size < (size_t)n) {
-        instance_logf(s, LAYER_ERROR, "%s: buffer of %zu bytes for a state of %zd bytes", function, size, n);
+    if (buffer == NULL || size < SERIALIZED_TIME_BYTES + (size_t)n) {
+        instance_logf(s, LAYER_ERROR, "%s: buffer of %zu bytes for a state of %zu bytes", function, size,
+                      SERIALIZED_TIME_BYTES + (size_t)n);
         status = LAYER_ERROR;
         LEAVE();
     }
-    memcpy(buffer, data, (size_t)n);
+    memcpy(buffer, &st->time, SERIALIZED_TIME_BYTES);
+    memcpy(buffer + SERIALIZED_TIME_BYTES, data, (size_t)n);
     LEAVE();
 }
 
@@ -1620,13 +1805,21 @@ LayerStatus layer_deserialize_state(void *c, const char *function, const char bu
                                     LayerStateHandle *state)
 {
     PyObject *bytes, *object;
+    double time = 0.0;
     ENTER(c, function, 0);
-    if (state == NULL || (buffer == NULL && size > 0) || size > (size_t)SSIZE_MAX) {
+    if (state == NULL || buffer == NULL || size > (size_t)SSIZE_MAX) {
         instance_logf(s, LAYER_ERROR, "%s: NULL state pointer or bad buffer", function);
         status = LAYER_ERROR;
         LEAVE();
     }
-    bytes = py.PyBytes_FromStringAndSize(buffer, (Py_ssize_t)size);
+    if (size >= SERIALIZED_TIME_BYTES) memcpy(&time, buffer, SERIALIZED_TIME_BYTES);
+    if (size < SERIALIZED_TIME_BYTES || !isfinite(time)) {
+        instance_logf(s, LAYER_ERROR, "%s: %zu bytes are no serialized FMU state of this FMU (its %zu bytes of time "
+                      "first, a finite number)", function, size, SERIALIZED_TIME_BYTES);
+        status = LAYER_ERROR;
+        LEAVE();
+    }
+    bytes = py.PyBytes_FromStringAndSize(buffer + SERIALIZED_TIME_BYTES, (Py_ssize_t)(size - SERIALIZED_TIME_BYTES));
     object = bytes != NULL ? call_python(s->methods[M_STATE_FROM_BYTES], &bytes, 1) : NULL;
     drain_log_queue(s);
     decref(bytes);
@@ -1635,7 +1828,7 @@ LayerStatus layer_deserialize_state(void *c, const char *function, const char bu
         status = LAYER_ERROR;
         LEAVE();
     }
-    status = store_state(s, state, object, function);
+    status = store_state(s, state, object, time, function);
     LEAVE();
 }
 

@@ -69,6 +69,11 @@ typedef struct {
     int logging_on;
     LayerHostLogger logger;
     void *host; /* owned by the instance from here on, even when instantiation fails */
+    /* FMI 3.0: the file in resources/ naming the independent variable ("<valueReference> <name>",
+     * written by fmu_build/fmi3_build.py), which the layer serves itself: a Float64 get of it
+     * gives the current time (the start time, then the end of the last successful step, or the
+     * time of the FMU state set last), a set of it is an error. NULL (FMI 2.0): none. */
+    const char *independent_variable_file;
 } LayerInstantiation;
 
 /* NULL after logging why (through args->logger). */
@@ -100,10 +105,14 @@ LayerStatus layer_get(void *instance, const char *function, LayerValueType type,
 LayerStatus layer_set(void *instance, const char *function, LayerValueType type, const LayerValueReference vr[],
                       size_t nvr, const void *values);
 
-/* FMU states. Each instance keeps the list of the states it handed out and not yet freed;
- * every call below checks the host's handle against that list by value before it touches it,
- * so a freed state, another instance's state or any other pointer is an error with a log line,
- * never a dereference. */
+/* FMU states. A handle is a number naming a slot of its instance's table and the slot's
+ * generation, never an address (slave_core.c, LayerState): every call below decodes the host's
+ * handle by value, so a freed state (and every copy of it, for the instance's life), another
+ * instance's state or any other value is an error with a log line, never a dereference. Where
+ * the address of the host's state variable belongs (get, free, deserialize), a pointer is read
+ * only if it is pointer-aligned, which no handle is; a state passed there instead is told by
+ * its value. A state carries the layer's current time (the independent variable of FMI 3.0),
+ * and so does its serialized form. */
 LayerStatus layer_get_state(void *instance, const char *function, LayerStateHandle *state);
 LayerStatus layer_set_state(void *instance, const char *function, LayerStateHandle state);
 LayerStatus layer_free_state(void *instance, const char *function, LayerStateHandle *state);
