@@ -11,13 +11,14 @@ import math
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
 from fmu_build.builder import RECIPES
-from fmu_build.fmi3_build import FMI3_PLATFORM_DIR
+from fmu_build.fmi3_build import FMI3_PLATFORM_DIR, INDEPENDENT_VARIABLE_FILE
 from orchestrator.core.simulation import resolve_scenario, simulate
 from orchestrator.core.system import Component, value_type
 from system_packages import require_library
@@ -38,6 +39,10 @@ def test_fmi3_build_carries_the_same_code_and_its_own_layer(fmu_dir, fmi3_dir, n
     with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as fmi2, zipfile.ZipFile(fmi3_dir / f"{name}.fmu") as fmi3:
         resources2 = {n: fmi2.read(n) for n in fmi2.namelist() if n.startswith("resources/")}
         resources3 = {n: fmi3.read(n) for n in fmi3.namelist() if n.startswith("resources/")}
+        # the same, plus the file naming the independent variable that the layer serves
+        time_vr = next(v.valueReference for v in read_model_description(str(fmi3_dir / f"{name}.fmu")).modelVariables
+                       if v.causality == "independent")
+        assert resources3.pop(f"resources/{INDEPENDENT_VARIABLE_FILE}") == f"{time_vr} time\n".encode()
         assert resources3 == resources2 and "resources/slavemodule.txt" in resources3
         binaries = [n for n in fmi3.namelist() if n.startswith("binaries/")]
         # This machine's first, then the cross-compiled ones (tests/test_cross_platform.py runs them).
@@ -272,3 +277,223 @@ def test_hydroarm_validate_passes_the_fmi3_builds(fmi3_dir, name):
     from orchestrator.exchange.validation import validate_fmu
 
     assert validate_fmu(fmi3_dir / f"{name}.fmu") == []
+
+
+# ------------------------------------------------------------------------ the standard's calls
+# Issue 24 item 1: the calls a host may make, checked against FMI 3.0 (docs/interop.md, "FMI 3.0
+# calls checked against the standard"), on every FMU, through fmpy's FMU3Slave.
+@pytest.fixture(scope="module")
+def unzipped3(fmi3_dir, tmp_path_factory):
+    from fmpy import extract
+
+    return {name: Path(extract(str(fmi3_dir / f"{name}.fmu"), unzipdir=str(tmp_path_factory.mktemp(name))))
+            for name in FMU_NAMES}
+
+
+class Fmu3:
+    """One FMI 3.0 instance through fmpy, every message kept as (status, text)."""
+
+    def __init__(self, unzipped, name, **instantiate):
+        from fmpy.fmi3 import FMU3Slave
+
+        self.md = read_model_description(str(unzipped))
+        self.messages = []
+        self.slave = FMU3Slave(guid=self.md.guid, unzipDirectory=str(unzipped), modelIdentifier=name, instanceName=name)
+        self.slave.instantiate(logMessage=self._log, **instantiate)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+
+    def _log(self, env, status, category, message):
+        self.messages.append((status, message.decode()))
+
+    def status(self, call, *args) -> int:
+        """The status of self.slave.call(*args): 0 or 1 returned, Error raised by fmpy."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            getattr(self.slave, call)(*args)
+        except FMICallException as error:
+            return error.status
+        return 0
+
+    def start(self, start_time=0.0, stop_time=None):
+        self.slave.enterInitializationMode(startTime=start_time, stopTime=stop_time)
+        self.slave.exitInitializationMode()
+
+    def time(self) -> float:
+        return self.slave.getFloat64([self.vr["time"]])[0]
+
+    def free(self):
+        self.slave.freeInstance()
+
+
+@pytest.fixture
+def fmu3(unzipped3):
+    made = []
+
+    def make(name, **instantiate):
+        made.append(Fmu3(unzipped3[name], name, **instantiate))
+        return made[-1]
+
+    yield make
+    for instance in made:
+        instance.free()
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_fmi3_time_reads_the_current_time(fmu3, name):
+    """FMI 3.0 2.4.7.4: the independent variable "may be inquired with fmi3Get{VariableType}" and
+    must not be set; its value starts at startTime (2.2.5). Today's main: fmi3Error for every get."""
+    f = fmu3(name)
+    assert f.time() == 0.0  # instantiated: no start time given yet
+    f.start(start_time=0.25)
+    assert f.time() == 0.25
+    h = float(f.md.defaultExperiment.stepSize)
+    f.slave.doStep(0.25, h)
+    assert f.time() == 0.25 + h
+    # with other variables in one call: each value where its reference is
+    others = [v.valueReference for v in f.md.modelVariables if v.type == "Float64" and v.causality != "independent"]
+    mixed = [others[0], f.vr["time"], *others[1:], f.vr["time"]]
+    values = f.slave.getFloat64(mixed)
+    assert values[1] == values[-1] == 0.25 + h
+    assert values[:1] + values[2:-1] == f.slave.getFloat64(others)
+    # the time is part of an FMU state, and of its serialized form
+    state = f.slave.getFMUState()
+    blob = f.slave.serializeFMUState(state)
+    f.slave.doStep(0.25 + h, h)
+    assert f.time() == 0.25 + 2 * h
+    f.slave.setFMUState(state)
+    assert f.time() == 0.25 + h
+    f.slave.doStep(0.25 + h, h)
+    f.slave.setFMUState(f.slave.deserializeFMUState(blob))
+    assert f.time() == 0.25 + h
+    f.slave.freeFMUState(state)
+    # no set, whatever the value; nothing else of the call is set either
+    before = f.slave.getFloat64(others[:1])
+    assert f.status("setFloat64", [others[0], f.vr["time"]], [before[0], 0.0]) == FMI3_ERROR
+    assert f.messages[-1] == (FMI3_ERROR, f"fmi3SetFloat64: time (value reference {f.vr['time']}) is the independent "
+                                          "variable: it cannot be set (0 rejected; nothing set)")
+    assert f.time() == 0.25 + h
+    f.slave.reset()
+    assert f.time() == 0.0
+
+
+def _getter(kind: str) -> str:
+    return {"Float64": "getFloat64", "Int32": "getInt32", "Boolean": "getBoolean", "String": "getString"}[kind]
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_fmi3_getters_on_every_variable_kind(fmu3, name):
+    """FMI 3.0 2.2.6.2 and the state machine (2.3): fmi3Get{VariableType} of every variable,
+    whatever its causality (parameter, input, output, local, independent), in every state that
+    allows it (instantiated, initialization mode, initialized, terminated), one by one and all of
+    a type in one call: fmi3OK, the same values both ways, finite Float64s. Today's main: the
+    independent variable fails everywhere."""
+    f = fmu3(name)
+    by_type = {}
+    for v in f.md.modelVariables:
+        by_type.setdefault(v.type, []).append(v)
+    assert set(by_type) <= {"Float64", "Int32", "Boolean", "String"}  # the types fmi3_build declares
+    causalities = {v.causality for v in f.md.modelVariables}
+    assert {"parameter", "output", "independent"} <= causalities, causalities
+
+    def check(where):
+        for kind, variables in by_type.items():
+            get = getattr(f.slave, _getter(kind))
+            one_by_one = [get([v.valueReference])[0] for v in variables]
+            assert get([v.valueReference for v in variables]) == one_by_one, (where, kind)
+            if kind == "Float64":
+                assert all(math.isfinite(x) for x in one_by_one), (where, dict(zip([v.name for v in variables], one_by_one)))
+        assert not [m for m in f.messages if m[0] >= FMI3_ERROR], (where, f.messages)
+
+    check("instantiated")
+    f.slave.enterInitializationMode(startTime=0.0)
+    check("initialization mode")
+    f.slave.exitInitializationMode()
+    f.slave.doStep(0.0, float(f.md.defaultExperiment.stepSize))
+    check("initialized")
+    f.slave.terminate()
+    check("terminated")
+
+
+def test_fmi3_state_machine_terminate_and_reset(fmu3):
+    """FMI 3.0 2.2.3: "a function call not allowed in the current state according to the
+    respective state machine" is fmi3Error. fmi3Terminate leads to Terminated (2.3.4), where no
+    step or second terminate is allowed (2.3.8); fmi3EnterInitializationMode only when
+    instantiated (2.3.2), fmi3ExitInitializationMode only in initialization mode (2.3.3);
+    fmi3Reset from any state back to instantiated (2.3.1); an FMU state restores the state
+    machine's state it was taken in (2.2.6.4). Today's main: a step after terminate is fmi3OK."""
+    f = fmu3("Trajectory")
+    h = float(f.md.defaultExperiment.stepSize)
+    assert f.status("exitInitializationMode") == FMI3_ERROR
+    assert f.messages[-1] == (FMI3_ERROR, "fmi3ExitInitializationMode is not allowed now: the instance is instantiated "
+                                          "(not yet initialized), and this call needs it in initialization mode")
+    assert f.status("terminate") == FMI3_ERROR
+    f.slave.enterInitializationMode(startTime=0.0)
+    assert f.status("enterInitializationMode") == FMI3_ERROR
+    f.slave.exitInitializationMode()
+    f.slave.doStep(0.0, h)
+    stepping = f.slave.getFMUState()
+    f.slave.terminate()
+    theta = f.slave.getFloat64([f.vr["theta_ref"]])
+    assert f.status("doStep", h, h) == FMI3_ERROR
+    assert f.messages[-1] == (FMI3_ERROR, "fmi3DoStep is not allowed now: the instance is terminated, and this call "
+                                          "needs it initialized (reset it to run again)")
+    assert f.slave.getFloat64([f.vr["theta_ref"]]) == theta  # the final values stay readable
+    assert f.status("terminate") == FMI3_ERROR
+    # an FMU state taken while stepping steps again
+    f.slave.setFMUState(stepping)
+    assert f.status("doStep", h, h) == 0 and f.time() == 2 * h
+    f.slave.freeFMUState(stepping)
+    # reset: instantiated again, a whole run
+    f.slave.terminate()
+    f.slave.reset()
+    assert f.status("doStep", 0.0, h) == FMI3_ERROR
+    f.start()
+    assert f.status("doStep", 0.0, h) == 0 and f.status("terminate") == 0
+
+
+def test_fmi3_do_step_refuses_a_step_past_stop_time_or_not_forward(fmu3):
+    """FMI 3.0 2.3.2: "If the environment tries to compute past stopTime, the FMU has to return
+    fmi3Error" (a step ending within Reference-FMUs' isClose of stopTime ends on it); 2.2.5: the
+    communication step size is "required to be larger than 0.0". Today's main: both fmi3OK."""
+    f = fmu3("Trajectory")
+    h = float(f.md.defaultExperiment.stepSize)
+    f.start(stop_time=2 * h)
+    assert f.status("doStep", 0.0, h) == 0 and f.status("doStep", h, h) == 0
+    assert f.status("doStep", 2 * h, h) == FMI3_ERROR
+    g = "%.17g".__mod__  # C's printf of a double, as the layer writes it
+    assert f.messages[-1] == (FMI3_ERROR, f"fmi3DoStep: the step from t = {g(2 * h)} s by {g(h)} s ends past stopTime = "
+                                          f"{g(2 * h)} s")
+    assert f.time() == 2 * h
+    for bad in (0.0, -h, math.nan):
+        assert f.status("doStep", 2 * h, bad) == FMI3_ERROR
+        assert f.messages[-1][1] == (f"fmi3DoStep: communicationStepSize = {g(bad)} s at t = {g(2 * h)} s: it must be "
+                                     "larger than 0"), bad
+    assert f.time() == 2 * h
+
+
+def test_fmi3_early_return_allowed_never_returns_early(fmu3):
+    """FMI 3.0 2.3.1: earlyReturnAllowed only permits an early return; our FMUs declare
+    mightReturnEarlyFromDoStep="false" and complete every step: earlyReturn stays false."""
+    f = fmu3("HydraulicArm", earlyReturnAllowed=True)
+    f.start()
+    h = float(f.md.defaultExperiment.stepSize)
+    assert f.slave.doStep(0.0, h) == (False, False, False, h)
+
+
+def test_fmi3_value_arrays_count_values(fmu3):
+    """FMI 3.0 2.2.6.2: nValues counts values, "only equal to nValueReferences if all value
+    references point to scalar variables"; every variable here is a scalar, so any other nValues
+    is fmi3Error, for getters as for setters; no references is fmi3OK with NULL arrays."""
+    f = fmu3("HydraulicArm")
+    f.start()
+    vr = f.vr["theta"]
+    vrs, out = (ctypes.c_uint * 2)(vr, f.vr["time"]), (ctypes.c_double * 3)()
+    get = f.slave.dll.fmi3GetFloat64
+    get.restype, get.argtypes = ctypes.c_int, None
+    instance = ctypes.c_void_p(f.slave.component)
+    assert get(instance, vrs, ctypes.c_size_t(2), out, ctypes.c_size_t(3)) == FMI3_ERROR
+    assert f.messages[-1] == (FMI3_ERROR, "fmi3GetFloat64: nValues = 3 for 2 value references (every variable of this "
+                                          "FMU is a scalar)")
+    assert get(instance, vrs, ctypes.c_size_t(2), out, ctypes.c_size_t(2)) == 0 and out[1] == 0.0
+    assert get(instance, None, ctypes.c_size_t(0), None, ctypes.c_size_t(0)) == 0

@@ -11,7 +11,9 @@
  * mode (hasEventMode="false": fmi3InstantiateCoSimulation refuses eventModeUsed), early return
  * or intermediate update (DoStep never returns early), scalar variables of the types the slaves
  * use (Float64, Int32, Boolean, String; a call of another type names its value reference),
- * FMU state get/set/serialize.
+ * FMU state get/set/serialize, and the independent variable `time`, which the core serves
+ * (fmi3GetFloat64 gives the current time; resources/INDEPENDENT_VARIABLE_FILE names it).
+ * docs/interop.md, "FMI 3.0 calls checked against the standard", says what each call does.
  */
 #include <stdbool.h>
 #include <stdio.h>
@@ -171,6 +173,11 @@ FMI3_Export fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentComm
     if (eventHandlingNeeded == NULL || terminateSimulation == NULL || earlyReturn == NULL || lastSuccessfulTime == NULL) {
         layer_logf(instance, LAYER_ERROR, "fmi3DoStep: NULL eventHandlingNeeded, terminateSimulation, earlyReturn "
                    "or lastSuccessfulTime pointer");
+        return fmi3Error;
+    }
+    if (!(communicationStepSize > 0.0)) { /* FMI 3.0 2.2.5: "required to be larger than 0.0" */
+        layer_logf(instance, LAYER_ERROR, "fmi3DoStep: communicationStepSize = %.17g s at t = %.17g s: it must be "
+                   "larger than 0", communicationStepSize, currentCommunicationPoint);
         return fmi3Error;
     }
     status = layer_do_step(instance, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);

@@ -272,6 +272,19 @@ typedef struct {
 
 #define INSTANCE_MAGIC 0x4c594532u /* "LYE2" */
 
+/* The states of FMI 3.0's state machine (2.3, 4.2) that the layer tells apart, the same in FMI
+ * 2.0 (4.2.4): a call the state does not allow is fmi2Error/fmi3Error saying so. Only successful
+ * calls move it (an instance stays usable after an error, module header), so after an error the
+ * slave's own message says what is wrong (a doStep after a failed initialization). */
+typedef enum {
+    PHASE_INSTANTIATED,   /* instantiated or reset: setup and enter initialization */
+    PHASE_INITIALIZATION, /* initialization mode: exit it */
+    PHASE_STEPPING,       /* initialized (step mode): doStep, terminate */
+    PHASE_TERMINATED      /* terminated: values, states, reset, free */
+} Phase;
+static const char *const PHASE_NAMES[] = {"instantiated (not yet initialized)", "in initialization mode",
+                                          "initialized", "terminated"};
+
 /* The FMU states of an instance: a table of slots, and handles that are numbers, not addresses.
  *
  * A handle the host holds is (instance serial, slot generation, slot index, tag) packed into a
@@ -302,6 +315,7 @@ typedef struct {
     PyObject *state;      /* NULL: the slot is free */
     PyObject *serialized; /* bytes, from the first SerializedFMUstateSize / SerializeFMUstate */
     double time;          /* the layer's current time when the state was taken (s) */
+    int phase;            /* and its Phase: setting the state restores both */
     uint32_t generation;  /* bumped when the state is freed: its old handles no longer match */
     uint32_t next_free;   /* the next free slot, while this one is free */
 } LayerState;
@@ -331,6 +345,10 @@ typedef struct Instance {
     /* strings handed out by the last get of strings, valid until the next call of it */
     char **strings;
     size_t n_strings;
+    /* where the instance is in the standard's state machine (Phase), and the experiment */
+    int phase;
+    int stop_time_defined;
+    double stop_time;
     /* status queries */
     double last_successful_time;
     LayerStatus last_step_status;
@@ -1042,11 +1060,29 @@ LayerStatus layer_set_debug_logging(void *c, const char *function, int loggingOn
     LEAVE();
 }
 
+/* 1 if the instance is in phase; else 0, logged as the standard's illegal call sequence. */
+static int phase_allows(Instance *s, const char *function, Phase phase)
+{
+    if (s->phase == (int)phase) return 1;
+    instance_logf(s, LAYER_ERROR, "%s is not allowed now: the instance is %s, and this call needs it %s%s", function,
+                  PHASE_NAMES[s->phase], PHASE_NAMES[phase], s->phase == PHASE_TERMINATED ? " (reset it to run again)" : "");
+    return 0;
+}
+
+#define REQUIRE_PHASE(function, phase) \
+    if (!phase_allows(s, function, phase)) { \
+        status = LAYER_ERROR;                 \
+        LEAVE();                              \
+    }
+
 LayerStatus layer_setup_experiment(void *c, const char *function, int toleranceDefined, double tolerance,
                                    double startTime, int stopTimeDefined, double stopTime)
 {
     PyObject *args[3];
     ENTER(c, function, 0);
+    REQUIRE_PHASE(function, PHASE_INSTANTIATED);
+    s->stop_time_defined = stopTimeDefined ? 1 : 0;
+    s->stop_time = stopTime;
     args[0] = py.PyFloat_FromDouble(startTime);
     args[1] = stopTimeDefined ? py.PyFloat_FromDouble(stopTime) : (py.Py_IncRef(py.None), py.None);
     args[2] = toleranceDefined ? py.PyFloat_FromDouble(tolerance) : (py.Py_IncRef(py.None), py.None);
@@ -1063,24 +1099,31 @@ LayerStatus layer_setup_experiment(void *c, const char *function, int toleranceD
     LEAVE();
 }
 
-static LayerStatus call_no_args(void *c, int m, const char *function)
+/* The slave's method m, allowed in phase `from`; a success moves the instance to `to` (a
+ * terminate, even a failed one: FMI 3.0 2.3.1, an error in any state ends in Terminated). */
+static LayerStatus call_no_args(void *c, int m, const char *function, Phase from, Phase to)
 {
     ENTER(c, function, 0);
+    REQUIRE_PHASE(function, from);
     status = finish_call(s, m, call_python(s->methods[m], NULL, 0), function);
+    if (status <= LAYER_WARNING || to == PHASE_TERMINATED) s->phase = to;
     LEAVE();
 }
 
 LayerStatus layer_enter_initialization(void *c, const char *function)
 {
-    return call_no_args(c, M_ENTER_INITIALIZATION, function);
+    return call_no_args(c, M_ENTER_INITIALIZATION, function, PHASE_INSTANTIATED, PHASE_INITIALIZATION);
 }
 
 LayerStatus layer_exit_initialization(void *c, const char *function)
 {
-    return call_no_args(c, M_EXIT_INITIALIZATION, function);
+    return call_no_args(c, M_EXIT_INITIALIZATION, function, PHASE_INITIALIZATION, PHASE_STEPPING);
 }
 
-LayerStatus layer_terminate(void *c, const char *function) { return call_no_args(c, M_TERMINATE, function); }
+LayerStatus layer_terminate(void *c, const char *function)
+{
+    return call_no_args(c, M_TERMINATE, function, PHASE_STEPPING, PHASE_TERMINATED);
+}
 
 /* Why every call fails after a failed reset ("<function> failed (why); ..."). */
 static void set_unusable(Instance *s, const char *function, const char *why)
@@ -1120,14 +1163,33 @@ LayerStatus layer_reset(void *c, const char *function)
     s->last_successful_time = 0.0;
     s->last_step_status = LAYER_OK;
     s->terminated = 0;
+    s->phase = PHASE_INSTANTIATED;
+    s->stop_time_defined = 0;
     LEAVE();
+}
+
+/* Reference-FMUs' isClose (src/cosimulation.c): a step that ends this near stopTime ends on it. */
+static int is_close(double a, double b)
+{
+    double d = fabs(a - b);
+    return d <= 1e-5 || d <= 1e-5 * fmax(fabs(a), fabs(b));
 }
 
 LayerStatus layer_do_step(void *c, const char *function, double currentCommunicationPoint,
                           double communicationStepSize)
 {
     PyObject *args[2];
+    double end = currentCommunicationPoint + communicationStepSize;
     ENTER(c, function, 0);
+    /* before initialization the slave refuses the step itself, saying why (a failed one) */
+    if (s->phase == PHASE_TERMINATED) REQUIRE_PHASE(function, PHASE_STEPPING);
+    if (s->stop_time_defined && end > s->stop_time && !is_close(end, s->stop_time)) {
+        /* FMI 3.0 2.3.2 (fmi3EnterInitializationMode), FMI 2.0 4.2.4: an error past stopTime */
+        instance_logf(s, LAYER_ERROR, "%s: the step from t = %.17g s by %.17g s ends past stopTime = %.17g s", function,
+                      currentCommunicationPoint, communicationStepSize, s->stop_time);
+        status = LAYER_ERROR;
+        LEAVE();
+    }
     args[0] = py.PyFloat_FromDouble(currentCommunicationPoint);
     args[1] = py.PyFloat_FromDouble(communicationStepSize);
     if (args[0] == NULL || args[1] == NULL) {
@@ -1139,7 +1201,7 @@ LayerStatus layer_do_step(void *c, const char *function, double currentCommunica
     decref(args[0]);
     decref(args[1]);
     s->last_step_status = status;
-    if (status <= LAYER_WARNING) s->last_successful_time = currentCommunicationPoint + communicationStepSize;
+    if (status <= LAYER_WARNING) s->last_successful_time = end;
     if (status == LAYER_DISCARD) s->terminated = 1;
     LEAVE();
 }
@@ -1618,10 +1680,10 @@ static uint32_t take_free_slot(Instance *s, const char *function)
     return k;
 }
 
-/* *target = a new state holding object (consumed) taken at time, or the live state already there
+/* *target = a new state holding object (consumed) taken at time in phase, or the live state already there
  * reused (FMI 2.0 and 3.0: a non-NULL *FMUstate is overwritten). target is read only when it may
  * be the address of the host's state variable (may_be_state_variable). */
-static LayerStatus store_state(Instance *s, LayerStateHandle *target, PyObject *object, double time,
+static LayerStatus store_state(Instance *s, LayerStateHandle *target, PyObject *object, double time, int phase,
                                const char *function)
 {
     LayerState *st;
@@ -1660,6 +1722,7 @@ static LayerStatus store_state(Instance *s, LayerStateHandle *target, PyObject *
     st->state = object;
     st->serialized = NULL;
     st->time = time;
+    st->phase = phase;
     return LAYER_OK;
 }
 
@@ -1679,7 +1742,7 @@ LayerStatus layer_get_state(void *c, const char *function, LayerStateHandle *sta
         status = LAYER_ERROR;
         LEAVE();
     }
-    status = store_state(s, state, object, s->last_successful_time, function);
+    status = store_state(s, state, object, s->last_successful_time, s->phase, function);
     LEAVE();
 }
 
@@ -1696,6 +1759,7 @@ LayerStatus layer_set_state(void *c, const char *function, LayerStateHandle stat
     if (status <= LAYER_WARNING) {
         s->terminated = 0;
         s->last_successful_time = st->time; /* the time is part of the state (fmi3GetFloat64 of time) */
+        s->phase = st->phase;
     }
     LEAVE();
 }
@@ -1738,9 +1802,9 @@ LayerStatus layer_free_state(void *c, const char *function, LayerStateHandle *st
     LEAVE();
 }
 
-/* A serialized state is the state's time (a double, this machine's byte order: a state is for
- * the same FMU on the same platform) followed by the slave's bytes. */
-#define SERIALIZED_TIME_BYTES sizeof(double)
+/* A serialized state is a header, the state's time (a double) and Phase (an int64), in this
+ * machine's byte order (a state is for the same FMU on the same platform), then the slave's bytes. */
+#define SERIALIZED_HEADER_BYTES (sizeof(double) + sizeof(int64_t))
 
 /* The slave's serialized bytes of a state, computed once per state (size, then serialize). Borrowed. */
 static PyObject *serialized(Instance *s, LayerState *st, const char *function, char **data, Py_ssize_t *size)
@@ -1775,7 +1839,7 @@ LayerStatus layer_serialized_state_size(void *c, const char *function, LayerStat
         status = LAYER_ERROR;
         LEAVE();
     }
-    *size = SERIALIZED_TIME_BYTES + (size_t)n;
+    *size = SERIALIZED_HEADER_BYTES + (size_t)n;
     LEAVE();
 }
 
@@ -1790,14 +1854,18 @@ LayerStatus layer_serialize_state(void *c, const char *function, LayerStateHandl
         status = LAYER_ERROR;
         LEAVE();
     }
-    if (buffer == NULL || size < SERIALIZED_TIME_BYTES + (size_t)n) {
+    if (buffer == NULL || size < SERIALIZED_HEADER_BYTES + (size_t)n) {
         instance_logf(s, LAYER_ERROR, "%s: buffer of %zu bytes for a state of %zu bytes", function, size,
-                      SERIALIZED_TIME_BYTES + (size_t)n);
+                      SERIALIZED_HEADER_BYTES + (size_t)n);
         status = LAYER_ERROR;
         LEAVE();
     }
-    memcpy(buffer, &st->time, SERIALIZED_TIME_BYTES);
-    memcpy(buffer + SERIALIZED_TIME_BYTES, data, (size_t)n);
+    {
+        int64_t phase = st->phase;
+        memcpy(buffer, &st->time, sizeof st->time);
+        memcpy(buffer + sizeof st->time, &phase, sizeof phase);
+    }
+    memcpy(buffer + SERIALIZED_HEADER_BYTES, data, (size_t)n);
     LEAVE();
 }
 
@@ -1806,20 +1874,24 @@ LayerStatus layer_deserialize_state(void *c, const char *function, const char bu
 {
     PyObject *bytes, *object;
     double time = 0.0;
+    int64_t phase = -1;
     ENTER(c, function, 0);
     if (state == NULL || buffer == NULL || size > (size_t)SSIZE_MAX) {
         instance_logf(s, LAYER_ERROR, "%s: NULL state pointer or bad buffer", function);
         status = LAYER_ERROR;
         LEAVE();
     }
-    if (size >= SERIALIZED_TIME_BYTES) memcpy(&time, buffer, SERIALIZED_TIME_BYTES);
-    if (size < SERIALIZED_TIME_BYTES || !isfinite(time)) {
-        instance_logf(s, LAYER_ERROR, "%s: %zu bytes are no serialized FMU state of this FMU (its %zu bytes of time "
-                      "first, a finite number)", function, size, SERIALIZED_TIME_BYTES);
+    if (size >= SERIALIZED_HEADER_BYTES) {
+        memcpy(&time, buffer, sizeof time);
+        memcpy(&phase, buffer + sizeof time, sizeof phase);
+    }
+    if (size < SERIALIZED_HEADER_BYTES || !isfinite(time) || phase < PHASE_INSTANTIATED || phase > PHASE_TERMINATED) {
+        instance_logf(s, LAYER_ERROR, "%s: %zu bytes are no serialized FMU state of this FMU (a header of %zu bytes "
+                      "first: a finite time and a state-machine state)", function, size, SERIALIZED_HEADER_BYTES);
         status = LAYER_ERROR;
         LEAVE();
     }
-    bytes = py.PyBytes_FromStringAndSize(buffer + SERIALIZED_TIME_BYTES, (Py_ssize_t)(size - SERIALIZED_TIME_BYTES));
+    bytes = py.PyBytes_FromStringAndSize(buffer + SERIALIZED_HEADER_BYTES, (Py_ssize_t)(size - SERIALIZED_HEADER_BYTES));
     object = bytes != NULL ? call_python(s->methods[M_STATE_FROM_BYTES], &bytes, 1) : NULL;
     drain_log_queue(s);
     decref(bytes);
@@ -1828,7 +1900,7 @@ LayerStatus layer_deserialize_state(void *c, const char *function, const char bu
         status = LAYER_ERROR;
         LEAVE();
     }
-    status = store_state(s, state, object, time, function);
+    status = store_state(s, state, object, time, (int)phase, function);
     LEAVE();
 }
 
