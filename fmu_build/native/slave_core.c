@@ -1168,11 +1168,13 @@ LayerStatus layer_reset(void *c, const char *function)
     LEAVE();
 }
 
-/* Reference-FMUs' isClose (src/cosimulation.c): a step that ends this near stopTime ends on it. */
+/* Reference-FMUs' isClose (src/cosimulation.c): a step that ends this near stopTime ends on it.
+ * (No fmax: the layer links no libm, and a C host need not have loaded it.) */
 static int is_close(double a, double b)
 {
-    double d = fabs(a - b);
-    return d <= 1e-5 || d <= 1e-5 * fmax(fabs(a), fabs(b));
+    double d = a > b ? a - b : b - a, magnitude = a > -a ? a : -a, other = b > -b ? b : -b;
+    if (other > magnitude) magnitude = other;
+    return d <= 1e-5 || d <= 1e-5 * magnitude;
 }
 
 LayerStatus layer_do_step(void *c, const char *function, double currentCommunicationPoint,
