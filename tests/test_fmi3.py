@@ -342,7 +342,7 @@ def fmu3(unzipped3):
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_fmi3_time_reads_the_current_time(fmu3, name):
     """FMI 3.0 2.4.7.4: the independent variable "may be inquired with fmi3Get{VariableType}" and
-    must not be set; its value starts at startTime (2.2.5). Today's main: fmi3Error for every get."""
+    must not be set; its value starts at startTime (2.2.6). Today's main: fmi3Error for every get."""
     f = fmu3(name)
     assert f.time() == 0.0  # instantiated: no start time given yet
     f.start(start_time=0.25)
@@ -383,7 +383,7 @@ def _getter(kind: str) -> str:
 
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_fmi3_getters_on_every_variable_kind(fmu3, name):
-    """FMI 3.0 2.2.6.2 and the state machine (2.3): fmi3Get{VariableType} of every variable,
+    """FMI 3.0 2.2.7.2 and the state machine (2.3): fmi3Get{VariableType} of every variable,
     whatever its causality (parameter, input, output, local, independent), in every state that
     allows it (instantiated, initialization mode, initialized, terminated), one by one and all of
     a type in one call: fmi3OK, the same values both ways, finite Float64s. Today's main: the
@@ -416,12 +416,12 @@ def test_fmi3_getters_on_every_variable_kind(fmu3, name):
 
 
 def test_fmi3_state_machine_terminate_and_reset(fmu3):
-    """FMI 3.0 2.2.3: "a function call not allowed in the current state according to the
+    """FMI 3.0 2.2.4: "a function call not allowed in the current state according to the
     respective state machine" is fmi3Error. fmi3Terminate leads to Terminated (2.3.4), where no
     step or second terminate is allowed (2.3.8); fmi3EnterInitializationMode only when
     instantiated (2.3.2), fmi3ExitInitializationMode only in initialization mode (2.3.3);
     fmi3Reset from any state back to instantiated (2.3.1); an FMU state restores the state
-    machine's state it was taken in (2.2.6.4). Today's main: a step after terminate is fmi3OK."""
+    machine's state it was taken in (2.2.7.4: all that continuing needs). Today's main: a step after terminate is fmi3OK."""
     f = fmu3("Trajectory")
     h = float(f.md.defaultExperiment.stepSize)
     assert f.status("exitInitializationMode") == FMI3_ERROR
@@ -454,8 +454,8 @@ def test_fmi3_state_machine_terminate_and_reset(fmu3):
 
 def test_fmi3_do_step_refuses_a_step_past_stop_time_or_not_forward(fmu3):
     """FMI 3.0 2.3.2: "If the environment tries to compute past stopTime, the FMU has to return
-    fmi3Error" (a step ending within Reference-FMUs' isClose of stopTime ends on it); 2.2.5: the
-    communication step size is "required to be larger than 0.0". Today's main: both fmi3OK."""
+    fmi3Error" (a step ending within Reference-FMUs' isClose of stopTime ends on it); 4.2.1: the
+    communication step size "must be > 0.0". Today's main: both fmi3OK."""
     f = fmu3("Trajectory")
     h = float(f.md.defaultExperiment.stepSize)
     f.start(stop_time=2 * h)
@@ -482,7 +482,7 @@ def test_fmi3_early_return_allowed_never_returns_early(fmu3):
 
 
 def test_fmi3_value_arrays_count_values(fmu3):
-    """FMI 3.0 2.2.6.2: nValues counts values, "only equal to nValueReferences if all value
+    """FMI 3.0 2.2.7.2: nValues counts values, "only equal to nValueReferences if all value
     references point to scalar variables"; every variable here is a scalar, so any other nValues
     is fmi3Error, for getters as for setters; no references is fmi3OK with NULL arrays."""
     f = fmu3("HydraulicArm")
@@ -497,3 +497,24 @@ def test_fmi3_value_arrays_count_values(fmu3):
                                           "FMU is a scalar)")
     assert get(instance, vrs, ctypes.c_size_t(2), out, ctypes.c_size_t(2)) == 0 and out[1] == 0.0
     assert get(instance, None, ctypes.c_size_t(0), None, ctypes.c_size_t(0)) == 0
+
+
+def test_fmi3_other_interfaces_are_refused_at_instantiation(unzipped3):
+    """FMI 3.0 2.3.1: fmi3InstantiateModelExchange (ScheduledExecution) "is allowed only if
+    modelDescription.xml includes a <ModelExchange> (<ScheduledExecution>) element"; ours have
+    CoSimulation only: NULL, and the FMU "must call logMessage with detailed information"."""
+    from fmpy.fmi3 import fmi3LogMessageCallback
+
+    unzipped = unzipped3["PIDController"]
+    library = ctypes.CDLL(str(unzipped / FMI3_PLATFORM_DIR / "PIDController.so"))
+    messages = []
+    log = fmi3LogMessageCallback(lambda env, status, category, message: messages.append((status, message.decode())))
+    resources = str(unzipped / "resources").encode() + b"/"
+    me = library.fmi3InstantiateModelExchange
+    me.restype = ctypes.c_void_p
+    assert me(b"pid", b"", resources, False, False, None, log) is None
+    se = library.fmi3InstantiateScheduledExecution
+    se.restype = ctypes.c_void_p
+    assert se(b"pid", b"", resources, False, False, None, log, None, None, None) is None
+    assert messages == [(FMI3_ERROR, "fmi3InstantiateModelExchange: this FMU supports co-simulation only"),
+                        (FMI3_ERROR, "fmi3InstantiateScheduledExecution: this FMU supports co-simulation only")]

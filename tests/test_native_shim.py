@@ -818,7 +818,7 @@ def state_misuse_host(tmp_path_factory) -> Path:
 # What the misuse host's calls must return (tests/data/state_misuse_host.c): the right use, then
 # the freed state again every way, a new state in the freed one's slot, garbage, misaligned addresses.
 MISUSE_STATUSES = {
-    "get": OK, "size": OK, "serialize": OK, "free": OK, "free_cleared": 1,
+    "get": OK, "size": OK, "serialize": OK, "free": OK, "free_cleared": 1, "free_null": OK, "free_no_pointer": OK,
     "double_free": ERROR, "freed_as_address_free": ERROR, "freed_as_address_get": ERROR,
     "freed_as_address_deserialize": ERROR, "freed_set": ERROR, "freed_size": ERROR, "freed_serialize": ERROR,
     "freed_get_into": ERROR,

@@ -175,7 +175,7 @@ FMI3_Export fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentComm
                    "or lastSuccessfulTime pointer");
         return fmi3Error;
     }
-    if (!(communicationStepSize > 0.0)) { /* FMI 3.0 2.2.5: "required to be larger than 0.0" */
+    if (!(communicationStepSize > 0.0)) { /* FMI 3.0 4.2.1: "must be > 0.0" */
         layer_logf(instance, LAYER_ERROR, "fmi3DoStep: communicationStepSize = %.17g s at t = %.17g s: it must be "
                    "larger than 0", communicationStepSize, currentCommunicationPoint);
         return fmi3Error;

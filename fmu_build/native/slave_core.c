@@ -1186,7 +1186,7 @@ LayerStatus layer_do_step(void *c, const char *function, double currentCommunica
     /* before initialization the slave refuses the step itself, saying why (a failed one) */
     if (s->phase == PHASE_TERMINATED) REQUIRE_PHASE(function, PHASE_STEPPING);
     if (s->stop_time_defined && end > s->stop_time && !is_close(end, s->stop_time)) {
-        /* FMI 3.0 2.3.2 (fmi3EnterInitializationMode), FMI 2.0 4.2.4: an error past stopTime */
+        /* FMI 3.0 2.3.2 (fmi3EnterInitializationMode), FMI 2.0 2.1.6: an error past stopTime */
         instance_logf(s, LAYER_ERROR, "%s: the step from t = %.17g s by %.17g s ends past stopTime = %.17g s", function,
                       currentCommunicationPoint, communicationStepSize, s->stop_time);
         status = LAYER_ERROR;

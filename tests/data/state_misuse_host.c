@@ -172,6 +172,8 @@ int main(int argc, char **argv)
         copy = state;
         printf("free=%d\n", free_state(a, &state));
         printf("free_cleared=%d\n", state == NULL);
+        printf("free_null=%d\n", free_state(a, &state));    /* *FMUstate NULL: ignored (FMI 3.0 2.2.7.4) */
+        printf("free_no_pointer=%d\n", free_state(a, NULL)); /* no pointer at all: ignored too */
         fflush(stdout);
         /* the freed state again: through the host's copy, and where its variable's address belongs */
         printf("double_free=%d\n", free_state(a, &copy));
