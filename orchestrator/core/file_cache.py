@@ -11,7 +11,16 @@ The kernel releases a flock when its holder dies, however it dies (SIGKILL, a cr
 killer), so "this lock can be taken" means "its owner is gone", race-free across processes:
 a new process takes every lock it can, removes that owner's folder and then the lock.
 An owner removes its folder at exit (atexit: a normal end, sys.exit, and Ctrl-C, which
-ends the process through KeyboardInterrupt or the run's interrupt flag, core/interrupt.py).
+ends the process through KeyboardInterrupt or the run's interrupt flag, core/interrupt.py;
+multiprocessing's exit handlers in a child it started, which ends without atexit).
+
+A folder and a store belong to the process that made them (their pid). A forked child starts
+with neither (os.register_at_fork): its first use makes its own folder, its exit removes only
+that, and the parent's, with the parent's lock, are left as they are.
+
+An extraction is written into a temporary folder beside its place and renamed into it
+(atomic), under a flock of the entry's lock file: two processes that share a store's folder
+never see half an FMU, and one of them extracts it (core/system.py, extracted_fmu).
 
 FmuStore maps sha256 -> (extracted folder, model description, bytes on disk). The process's
 store (fmu_store()) has no size bound; a long-lived Dask worker installs a bounded one
@@ -116,8 +125,12 @@ class ProcessFolder:
         reclaim_dead_owners(self.root)
 
     def remove(self) -> None:
-        """Remove the folder, then its lock, then the root if no one else uses it."""
+        """Remove the folder, then its lock, then the root if no one else uses it (in its owner
+        only: in another process, disown)."""
         if self._lock_fd is None:
+            return
+        if self.pid != os.getpid():
+            self.disown()
             return
         shutil.rmtree(self.path, ignore_errors=True)
         try:
@@ -132,6 +145,16 @@ class ProcessFolder:
             pass
 
 
+    def disown(self) -> None:
+        """In a forked child: close the child's copy of the owner's lock, touching nothing on
+        disk. A flock belongs to the open file, shared with the parent: closing one copy keeps
+        the parent's lock (LOCK_UN would release it), and the child no longer keeps it alive
+        after the parent dies (so the parent's folder can be reclaimed then)."""
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+
 _PROCESS_FOLDER = None
 _LOCK = threading.RLock()
 
@@ -140,10 +163,42 @@ def process_folder() -> ProcessFolder:
     """This process's folder, created (and the dead owners' reclaimed) at the first call; a
     forked child gets its own."""
     global _PROCESS_FOLDER
+    _forget_another_process()
     with _LOCK:
-        if _PROCESS_FOLDER is None or _PROCESS_FOLDER.pid != os.getpid():
+        if _PROCESS_FOLDER is None:
             _PROCESS_FOLDER = ProcessFolder(cache_root())
+            _remove_at_multiprocessing_exit()
         return _PROCESS_FOLDER
+
+
+def _remove_at_multiprocessing_exit() -> None:
+    """A child that multiprocessing started (a Pool worker, a Process) ends with os._exit after
+    multiprocessing's own exit handlers, not atexit: remove the folder in one of those too."""
+    import multiprocessing
+    import multiprocessing.util
+
+    if multiprocessing.parent_process() is not None:
+        multiprocessing.util.Finalize(None, remove_process_folder, exitpriority=0)
+
+
+def _forget_another_process() -> None:
+    """If the folder or the store were made by another process (this is a child forked without
+    the at-fork hook: a fork from C), start this process's own, leaving theirs on disk."""
+    if (_PROCESS_FOLDER is not None and _PROCESS_FOLDER.pid != os.getpid()) or _STORE.pid != os.getpid():
+        _after_fork_in_child()
+
+
+def _after_fork_in_child() -> None:
+    """A forked child keeps no reference to the parent's folder, store or locks (a lock held by
+    another thread of the parent at the fork would never be released in the child); its store
+    has the parent's bound."""
+    global _PROCESS_FOLDER, _STORE, _LOCK
+    _LOCK = threading.RLock()
+    if _PROCESS_FOLDER is not None and _PROCESS_FOLDER.pid != os.getpid():
+        _PROCESS_FOLDER.disown()
+        _PROCESS_FOLDER = None
+    if _STORE.pid != os.getpid():
+        _STORE = FmuStore(max_bytes=_STORE.max_bytes)
 
 
 @atexit.register
@@ -151,8 +206,9 @@ def remove_process_folder() -> None:
     """Remove this process's folder (atexit; also for tests). A second Ctrl-C during the removal
     is ignored, so that it cannot leave half a folder behind."""
     global _PROCESS_FOLDER
+    _forget_another_process()
     folder = _PROCESS_FOLDER
-    if folder is None or folder.pid != os.getpid():
+    if folder is None:
         return
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
@@ -186,6 +242,7 @@ class FmuStore:
         self.evicted = 0
         self.lock = threading.RLock()
         self._local = threading.local()
+        self.pid = os.getpid()
 
     @property
     def folder(self) -> Path:
@@ -209,6 +266,19 @@ class FmuStore:
 
     def entry_folder(self, sha: str) -> Path:
         return self.folder / sha
+
+    @contextmanager
+    def extraction_lock(self, sha: str):
+        """Held while one process writes the entry of sha256 (flock on <entry>/extract.lock):
+        across processes, what store.lock is across the threads of one."""
+        folder = self.entry_folder(sha)
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder / "extract.lock", os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)  # releases the flock
 
     def make_room(self, sha: str, more_bytes: int) -> None:
         """Before writing more_bytes into the entry of sha256: remove what must go so that the
@@ -247,9 +317,19 @@ class FmuStore:
                                f"max_bytes = {self.max_bytes} beside the {self.bytes} bytes the running samples hold")
 
     def remove(self, sha: str) -> None:
+        """Forget the entry and, in the store's own process, remove its folder: first renamed
+        away (atomic), so that no process ever finds half an entry under its name."""
         with self.lock:
             self.entries.pop(sha, None)
-            shutil.rmtree(self.entry_folder(sha), ignore_errors=True)
+            if self.pid != os.getpid():
+                return
+            folder = self.entry_folder(sha)
+            doomed = folder.with_name(f".removed-{sha}-{os.urandom(4).hex()}")
+            try:
+                os.rename(folder, doomed)
+            except FileNotFoundError:
+                return
+            shutil.rmtree(doomed, ignore_errors=True)
 
     def clear(self) -> None:
         """Remove every entry and the store's own folder if it is not the process folder."""
@@ -257,6 +337,8 @@ class FmuStore:
             for sha in list(self.entries):
                 self.remove(sha)
             self.held.clear()
+            if self.pid != os.getpid():
+                return
             if self._folder is not None and (_PROCESS_FOLDER is None or self._folder != _PROCESS_FOLDER.path):
                 shutil.rmtree(self._folder, ignore_errors=True)
 
@@ -290,6 +372,7 @@ _STORE = FmuStore()
 
 def fmu_store() -> FmuStore:
     """The store the runs of this process use now."""
+    _forget_another_process()
     return _STORE
 
 
@@ -306,4 +389,7 @@ def use_store(store: FmuStore) -> FmuStore:
 def hold_fmus():
     """Context manager: the FMUs this thread extracts or writes inside stay on disk until it
     ends (a run's), whatever the store's bound."""
-    return _STORE.holding()
+    return fmu_store().holding()
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)

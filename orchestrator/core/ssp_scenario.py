@@ -25,7 +25,7 @@ PREFIXES = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS, "osp": OSP_NS, "hydroar
 for _prefix, _uri in PREFIXES.items():
     ET.register_namespace(_prefix, _uri)
 
-_EXTRACTED = {}  # sha256 of the .ssp -> folder it was extracted to (once per process)
+_EXTRACTED = {}  # sha256 of the .ssp -> folder it was extracted to (once per process, in its folder)
 
 
 def qualified(prefix: str, tag: str) -> str:
@@ -39,8 +39,9 @@ def extracted_ssp(path) -> Path:
     if not path.is_file():
         raise ScenarioError(f"SSP file not found: {path}")
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    if digest not in _EXTRACTED:
-        folder = process_folder().path / f"ssp-{digest}"  # removed with the process's folder (file_cache.py)
+    owned = process_folder().path
+    if digest not in _EXTRACTED or _EXTRACTED[digest].parent != owned:  # a forked child's own, not its parent's
+        folder = owned / f"ssp-{digest}"  # removed with the process's folder (file_cache.py)
         shutil.rmtree(folder, ignore_errors=True)
         folder.mkdir()
         try:

@@ -9,7 +9,9 @@ core/file_cache.py, removed when the process ends) and reused; an instance is cr
 import ctypes
 import hashlib
 import logging
+import os
 import shutil
+import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from functools import partial
@@ -159,9 +161,16 @@ def extracted_fmu(path: Path):
             with zipfile.ZipFile(path) as archive:
                 store.make_room(sha, sum(i.file_size for i in archive.infolist() if _needed_to_run(i.filename)))
             unzip_dir = store.entry_folder(sha) / "extracted"
-            shutil.rmtree(unzip_dir, ignore_errors=True)  # half an extraction of an interrupted attempt
-            unzip_dir.mkdir(parents=True)
-            extract(str(path), unzipdir=str(unzip_dir), include=_needed_to_run)
+            with store.extraction_lock(sha):  # one process extracts it; another sharing the folder waits
+                if not unzip_dir.is_dir():  # there only whole: renamed into place (file_cache.py)
+                    for stale in unzip_dir.parent.glob("extracted.*.part"):  # an interrupted attempt's
+                        shutil.rmtree(stale, ignore_errors=True)
+                    staging = Path(tempfile.mkdtemp(prefix="extracted.", suffix=".part", dir=unzip_dir.parent))
+                    try:
+                        extract(str(path), unzipdir=str(staging), include=_needed_to_run)
+                        os.rename(staging, unzip_dir)
+                    finally:
+                        shutil.rmtree(staging, ignore_errors=True)  # gone if renamed
             entry = store.put(sha, dir=str(unzip_dir), md=md)
     return entry["dir"], entry["md"], sha
 
