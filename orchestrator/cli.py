@@ -147,8 +147,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vary", action="append", metavar="COMPONENT.NAME=DIST(A,B)", help="random parameter: uniform(lo,hi) or normal(mean,std); repeatable")
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="grid parameter values; repeatable (full factorial)")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same samples and metrics)")
-    p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://HOST:PORT (default: a LocalCluster, one worker process per core)")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler, tls://HOST:PORT (or tcp:// on this machine: plain tcp lets anyone in; default: a LocalCluster, one worker process per core)")
     p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
+    for option, what in (("--tls-ca-file", "the CA that signed the cluster's certificates"),
+                         ("--tls-cert", "the client's certificate"), ("--tls-key", "the client's private key")):
+        p.add_argument(option, metavar="PEM", help=f"with --scheduler tls://...: {what} (default: Dask's configuration, "
+                                                   "distributed.comm.tls.*; see docs/campaigns.md)")
     run_options(p)
     p.add_argument("--out", default="runs/sweep", help="output folder (default: runs/sweep)")
     p.set_defaults(func=lambda args: _lazy("orchestrator.campaigns.campaign", "run_sweep_command")(args))

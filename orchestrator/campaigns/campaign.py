@@ -29,6 +29,7 @@ import numpy as np
 
 from orchestrator.campaigns.campaign_report import (PRIMARY_METRIC, STATUSES, SamplesFile, format_cell, plot_campaign,
                                          row_order_key, summarize, write_summary)
+from orchestrator.campaigns.cluster_security import check_connection, client_security, plain_exposure
 from orchestrator.campaigns.code_identity import hydroarm_code
 from orchestrator.campaigns.fmu_shipping import ShippedFmu, local_fmu_path, shared_value, ship_fmus
 from orchestrator.campaigns.resume import (LOST_RUN, campaign_folder_lock, definition_record, finished_rows,
@@ -196,17 +197,19 @@ def _check_names(scenario, fmus, definition, fixed):
                 raise SystemConfigError(f"{key} is an {var.causality} of {Path(path).name}, not a parameter: it cannot be varied")
 
 
-def start_cluster(scheduler=None, workers=None):
-    """(client, cluster or None, description): an existing scheduler, else a LocalCluster of
-    worker processes (one thread each); a task whose worker dies is run once more, then failed."""
+def start_cluster(scheduler=None, workers=None, security=None):
+    """(client, cluster or None, description): an existing scheduler (security: the client's
+    distributed.Security for a tls:// one, cluster_security.py), else a LocalCluster of worker
+    processes (one thread each); a task whose worker dies is run once more, then failed."""
     import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
         if workers:
             raise CampaignError("--workers applies to the LocalCluster; with --scheduler the cluster is as it is")
+        check_connection(scheduler, security)
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout="10s", security=security)
         except (OSError, TimeoutError, ValueError) as error:
             raise CampaignError(f"--scheduler {scheduler}: cannot connect ({error})") from None
         info = client.scheduler_info()
@@ -246,12 +249,18 @@ def _worker_address() -> str:
 
 def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir, fixed=None, stop_time=None,
                  plant=None, trajectory=None, fmu_dir=None, algorithm=None, scheduler=None, workers=None,
-                 progress_stream=None, rerun_worst=True, worker_cache_bytes=None) -> CampaignResult:
+                 progress_stream=None, rerun_worst=True, worker_cache_bytes=None, tls_ca_file=None, tls_cert=None,
+                 tls_key=None) -> CampaignResult:
     """Run every sample of `definition` for every controller FMU; write and return the results.
     worker_cache_bytes: the bound on each worker's FMU files and extractions on disk (default
-    1 GiB; worker_cache.py's plugin, registered on the client; cleared when the worker closes)."""
+    1 GiB; worker_cache.py's plugin, registered on the client; cleared when the worker closes).
+    tls_*: the client's CA file, certificate and key (PEM) for a tls:// scheduler, else Dask's
+    configuration's (cluster_security.py)."""
     if not controllers:
         raise CampaignError("give at least one --controller FMU")
+    security = client_security(scheduler, tls_ca_file, tls_cert, tls_key)  # before anything is written
+    if scheduler and (exposure := plain_exposure(scheduler)):
+        logging.getLogger("hydroarm.campaign").warning(exposure)
     sc = resolve_scenario(scenario, {"plant": plant, "trajectory": trajectory}, fixed, algorithm, stop_time, fmu_dir)
     for comp in COMPONENTS:
         sc.fmus[comp] = Path(sc.fmus[comp]).resolve()
@@ -298,7 +307,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
             from distributed import as_completed
 
             if todo:
-                client, cluster, cluster_info = start_cluster(scheduler, workers)
+                client, cluster, cluster_info = start_cluster(scheduler, workers, security)
                 check_workers(client)
                 from orchestrator.campaigns.worker_cache import DEFAULT_MAX_BYTES, FmuCachePlugin
 
@@ -459,7 +468,8 @@ def run_sweep_command(args):
             raise CampaignError(f"--workers {args.workers}: must be at least 1")
         result = run_campaign(args.scenario, args.controller, definition, args.out, fixed=fixed,
                               stop_time=args.stop_time, plant=args.plant, fmu_dir=args.fmu_dir, algorithm=args.algorithm,
-                              scheduler=args.scheduler, workers=args.workers, progress_stream=sys.stderr)
+                              scheduler=args.scheduler, workers=args.workers, progress_stream=sys.stderr,
+                              tls_ca_file=args.tls_ca_file, tls_cert=args.tls_cert, tls_key=args.tls_key)
     except CampaignError as error:
         raise CliError(str(error)) from None
     runs = result.manifest["runs"]

@@ -6,7 +6,9 @@ Short runs (step scenario, 1.5 s); one LocalCluster of 2 worker processes is sha
 killed-worker and killed-client tests through its scheduler address.
 """
 import json
+import logging
 import os
+import re
 import shlex
 import shutil
 import signal
@@ -351,3 +353,131 @@ def test_a_second_client_on_the_same_folder_is_refused_until_the_first_is_gone(s
     campaign(setup, out, workers=2)
     assert (out / "samples.csv").read_bytes() == reference
     assert f"pid {os.getpid()} on " in (out / "campaign.lock").read_text()
+
+
+# ----------------------------------------------------------------------------- a cluster on TLS
+
+@pytest.fixture(scope="module")
+def tls_cluster(tmp_path_factory):
+    """(scheduler address, the cluster's certificate files, another CA's): a LocalCluster of one
+    worker process on tls://127.0.0.1, every role with one certificate (Security.temporary: a
+    self-signed certificate that is its own CA, needs the cryptography package)."""
+    from distributed import LocalCluster
+    from distributed.security import Security
+
+    folder = tmp_path_factory.mktemp("tls")
+
+    def written(security, name) -> dict:
+        files = {"ca": security.tls_ca_file, "cert": security.tls_client_cert, "key": security.tls_client_key}
+        for kind, pem in files.items():
+            (folder / f"{name}-{kind}.pem").write_text(pem)
+        return {kind: str(folder / f"{name}-{kind}.pem") for kind in files}
+
+    security = Security.temporary()
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, protocol="tls://", host="127.0.0.1",
+                           security=security, dashboard_address=None, scheduler_kwargs={"dashboard": False})
+    try:
+        yield cluster.scheduler_address, written(security, "cluster"), written(Security.temporary(), "other")
+    finally:
+        cluster.close()
+
+
+def sweep_args(setup, out, *extra) -> list:
+    return ["sweep", setup["scenario"], "--controller", setup["controllers"][1], "--fmu-dir", str(Path(setup["plant"]).parent),
+            "--samples", "2", "--vary", VARY[0], "--seed", "3", "--stop-time", "0.1", "--out", str(out), *extra]
+
+
+def tls_options(files: dict) -> list:
+    return ["--tls-ca-file", files["ca"], "--tls-cert", files["cert"], "--tls-key", files["key"]]
+
+
+def test_a_sweep_on_a_tls_cluster_with_the_clients_certificates_as_options(tls_cluster, setup, tmp_path, capsys):
+    address, files, _ = tls_cluster
+    assert address.startswith("tls://127.0.0.1:")
+    assert main(sweep_args(setup, tmp_path / "tls", "--scheduler", address, *tls_options(files))) == 0
+    manifest = json.loads((tmp_path / "tls" / "manifest.json").read_text())
+    assert manifest["cluster"] == {"kind": "external", "scheduler": address, "workers": 1}
+    assert manifest["runs"]["ok"] == 2 and manifest["runs"]["failed"] == 0
+    assert "2 runs: 2 ok, 0 failed" in capsys.readouterr().out
+
+
+def test_the_clients_certificates_from_dasks_configuration_in_the_environment(tls_cluster):
+    """The variables docs/campaigns.md names, read by Dask at import in a fresh interpreter."""
+    address, files, _ = tls_cluster
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DASK_")}
+    env.update(DASK_DISTRIBUTED__COMM__TLS__CA_FILE=files["ca"], DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT=files["cert"],
+               DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY=files["key"])
+    code = ("import sys; from orchestrator.campaigns.campaign import start_cluster; "
+            "from orchestrator.campaigns.cluster_security import client_security; "
+            "client, _, info = start_cluster(sys.argv[1], security=client_security(sys.argv[1])); "
+            "print(info['workers']); client.close()")
+    done = subprocess.run([sys.executable, "-c", code, address], env=env, cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "1", done.stderr
+
+
+def refusal(args: list, tmp_path) -> subprocess.CompletedProcess:
+    """`hydroarm sweep` in a process of its own, with no Dask TLS configuration."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DASK_")}
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_a_client_without_the_certificates_is_refused_in_one_line(tls_cluster, setup, tmp_path):
+    """Today's fault: a traceback ending in "TypeError: TLS expects a `ssl_context` argument"."""
+    address, _, other = tls_cluster
+    cases = {"none": ([], "is on TLS and the client has no certificates (a CA file nor a client certificate): "
+                          "give --tls-ca-file, --tls-cert and --tls-key, or set Dask's configuration", False),
+             "the cluster's CA only": (["--tls-ca-file", tls_cluster[1]["ca"]], "(a client certificate)", False),
+             "another CA's": (tls_options(other), "cannot connect (TLS certificate does not match", True)}
+    for case, (options, expected, connected) in cases.items():
+        done = refusal(sweep_args(setup, tmp_path / case, "--scheduler", address, *options), tmp_path)
+        assert done.returncode == 1, (case, done.stdout, done.stderr)
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"hydroarm sweep: error: --scheduler {address}"), (case, lines)
+        assert expected in lines[0], (case, lines)
+        # Refused before the campaign folder is made, unless the scheduler had to be asked.
+        assert (tmp_path / case).exists() == connected, case
+
+
+def test_certificates_for_a_plain_scheduler_are_refused(setup, tmp_path, tls_cluster):
+    _, files, _ = tls_cluster
+    for scheduler, expected in (("tcp://127.0.0.1:9", "but --scheduler tcp://127.0.0.1:9 is not on TLS: use tls://"),
+                                (None, "apply to --scheduler tls://")):
+        with pytest.raises(CampaignError, match=re.escape(expected)):
+            campaign(setup, tmp_path / "plain", scheduler=scheduler, tls_ca_file=files["ca"])
+    with pytest.raises(CampaignError, match=re.escape("--tls-cert /nonexistent.pem: no such file")):
+        campaign(setup, tmp_path / "plain", scheduler="tls://127.0.0.1:9", tls_cert="/nonexistent.pem")
+    with pytest.raises(CampaignError, match=r"the client's TLS certificates cannot be used \(.*KEY_VALUES_MISMATCH"):
+        campaign(setup, tmp_path / "plain", scheduler="tls://127.0.0.1:9", tls_ca_file=files["ca"],
+                 tls_cert=files["cert"], tls_key=tls_cluster[2]["key"])  # another certificate's key
+    assert not (tmp_path / "plain").exists()
+
+
+@pytest.mark.parametrize("address, warned", [
+    ("tcp://127.0.0.1:8786", False), ("127.0.0.3:8786", False), ("tcp://[::1]:8786", False),
+    ("tcp://localhost:8786", False), ("tls://10.1.2.3:8786", False),
+    ("tcp://10.1.2.3:8786", True), ("10.1.2.3:8786", True), ("tcp://[2001:db8::5]:8786", True),
+    ("ws://192.0.2.7:8786", True)])
+def test_plain_tcp_beyond_loopback_is_named(address, warned):
+    """Addresses only parsed: nothing is contacted."""
+    from orchestrator.campaigns.cluster_security import plain_exposure
+
+    message = plain_exposure(address)
+    assert (message is not None) == warned, message
+    if warned:
+        assert message.startswith(f"--scheduler {address}: plain ") and "not a loopback address" in message
+
+
+def test_a_sweep_on_plain_tcp_beyond_loopback_warns_before_connecting(setup, tmp_path, monkeypatch, caplog):
+    """The connection is replaced by a refusal, so that no address beyond loopback is contacted."""
+    from orchestrator.campaigns import campaign as campaign_module
+
+    def refuse(address, security):
+        raise CampaignError(f"--scheduler {address}: cannot connect (not tried: the test)")
+
+    monkeypatch.setattr(campaign_module, "check_connection", refuse)
+    with caplog.at_level(logging.WARNING, logger="hydroarm.campaign"):
+        assert main(sweep_args(setup, tmp_path / "far", "--scheduler", "tcp://10.1.2.3:8786")) == 1
+    warnings = [r.getMessage() for r in caplog.records if r.name == "hydroarm.campaign"]
+    assert len(warnings) == 1 and "plain tcp:// to 10.1.2.3, which is not a loopback address" in warnings[0]
