@@ -144,7 +144,6 @@ class ProcessFolder:
         except OSError:
             pass
 
-
     def disown(self) -> None:
         """In a forked child: close the child's copy of the owner's lock, touching nothing on
         disk. A flock belongs to the open file, shared with the parent: closing one copy keeps

@@ -382,7 +382,8 @@ def tls_cluster(tmp_path_factory):
         cluster.close()
 
 
-def sweep_args(setup, out, *extra) -> list:
+def tiny_sweep_args(setup, out, *extra) -> list:
+    """One controller, 2 samples of 0.1 s: what the TLS tests need of a sweep."""
     return ["sweep", setup["scenario"], "--controller", setup["controllers"][1], "--fmu-dir", str(Path(setup["plant"]).parent),
             "--samples", "2", "--vary", VARY[0], "--seed", "3", "--stop-time", "0.1", "--out", str(out), *extra]
 
@@ -394,7 +395,7 @@ def tls_options(files: dict) -> list:
 def test_a_sweep_on_a_tls_cluster_with_the_clients_certificates_as_options(tls_cluster, setup, tmp_path, capsys):
     address, files, _ = tls_cluster
     assert address.startswith("tls://127.0.0.1:")
-    assert main(sweep_args(setup, tmp_path / "tls", "--scheduler", address, *tls_options(files))) == 0
+    assert main(tiny_sweep_args(setup, tmp_path / "tls", "--scheduler", address, *tls_options(files))) == 0
     manifest = json.loads((tmp_path / "tls" / "manifest.json").read_text())
     assert manifest["cluster"] == {"kind": "external", "scheduler": address, "workers": 1}
     assert manifest["runs"]["ok"] == 2 and manifest["runs"]["failed"] == 0
@@ -431,7 +432,7 @@ def test_a_client_without_the_certificates_is_refused_in_one_line(tls_cluster, s
              "the cluster's CA only": (["--tls-ca-file", tls_cluster[1]["ca"]], "(a client certificate)", False),
              "another CA's": (tls_options(other), "cannot connect (TLS certificate does not match", True)}
     for case, (options, expected, connected) in cases.items():
-        done = refusal(sweep_args(setup, tmp_path / case, "--scheduler", address, *options), tmp_path)
+        done = refusal(tiny_sweep_args(setup, tmp_path / case, "--scheduler", address, *options), tmp_path)
         assert done.returncode == 1, (case, done.stdout, done.stderr)
         lines = done.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith(f"hydroarm sweep: error: --scheduler {address}"), (case, lines)
@@ -478,6 +479,6 @@ def test_a_sweep_on_plain_tcp_beyond_loopback_warns_before_connecting(setup, tmp
 
     monkeypatch.setattr(campaign_module, "check_connection", refuse)
     with caplog.at_level(logging.WARNING, logger="hydroarm.campaign"):
-        assert main(sweep_args(setup, tmp_path / "far", "--scheduler", "tcp://10.1.2.3:8786")) == 1
+        assert main(tiny_sweep_args(setup, tmp_path / "far", "--scheduler", "tcp://10.1.2.3:8786")) == 1
     warnings = [r.getMessage() for r in caplog.records if r.name == "hydroarm.campaign"]
     assert len(warnings) == 1 and "plain tcp:// to 10.1.2.3, which is not a loopback address" in warnings[0]
