@@ -111,17 +111,23 @@ def check_connection(address: str, security, timeout_s: float = CONNECT_TIMEOUT_
         comm = await connect(address, timeout=timeout_s, **args)
         await comm.close()
 
+    async def probe_within_timeout():  # connect's timeout does not cover Dask's handshake after it
+        try:
+            await asyncio.wait_for(probe(), timeout_s)
+        except asyncio.TimeoutError:
+            raise TimeoutError(f"no answer within {timeout_s:g} s") from None
+
     quiet = logging.getLogger("distributed.comm")
     level = quiet.level
     quiet.setLevel(logging.CRITICAL)  # its own retry messages; the one line below says it
     try:  # in a thread of its own: the caller may be inside an event loop (a notebook)
         with ThreadPoolExecutor(1) as pool:
-            pool.submit(asyncio.run, probe()).result()
+            pool.submit(asyncio.run, probe_within_timeout()).result()
     except (OSError, TimeoutError, ValueError, TypeError) as error:
         tls = scheme_and_host(address)[0] in ENCRYPTED_SCHEMES
         why = str(error) or type(error).__name__
         hint = (": the scheduler and the client must hold certificates signed by one CA, the client's given by "
-                "--tls-ca-file, --tls-cert, --tls-key or Dask's configuration") if tls else ""
+                "--tls-ca-file, --tls-cert, --tls-key or Dask's configuration") if tls and not isinstance(error, TimeoutError) else ""
         raise CampaignError(f"--scheduler {address}: cannot connect ({why}){hint}") from None
     finally:
         quiet.setLevel(level)

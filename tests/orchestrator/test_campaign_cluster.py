@@ -441,6 +441,24 @@ def test_a_client_without_the_certificates_is_refused_in_one_line(tls_cluster, s
         assert (tmp_path / case).exists() == connected, case
 
 
+def test_an_address_that_accepts_and_never_answers_is_refused_at_the_timeout(tls_cluster):
+    """A listening socket that no one reads: the kernel completes the connection, and Dask's
+    handshake after it (which its connect timeout does not cover) would wait for ever."""
+    import socket
+
+    from orchestrator.campaigns.cluster_security import check_connection, client_security
+
+    _, files, _ = tls_cluster
+    with socket.create_server(("127.0.0.1", 0)) as mute:
+        port = mute.getsockname()[1]
+        for address in (f"tcp://127.0.0.1:{port}", f"tls://127.0.0.1:{port}"):
+            security = client_security(address, files["ca"], files["cert"], files["key"]) if address.startswith("tls") else None
+            t0 = time.monotonic()
+            with pytest.raises(CampaignError, match=re.escape(f"--scheduler {address}: cannot connect (no answer within 1 s)")):
+                check_connection(address, security, timeout_s=1.0)
+            assert time.monotonic() - t0 < 8.0, address  # the 1 s timeout honoured (a bound on a hang, not a speed measure)
+
+
 def test_certificates_for_a_plain_scheduler_are_refused(setup, tmp_path, tls_cluster):
     _, files, _ = tls_cluster
     for scheduler, expected in (("tcp://127.0.0.1:9", "but --scheduler tcp://127.0.0.1:9 is not on TLS: use tls://"),
