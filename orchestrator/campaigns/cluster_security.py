@@ -89,9 +89,9 @@ def client_security(address: str, ca_file=None, cert=None, key=None):
     # only those given: a field passed (even as None) replaces Dask's configuration's
     security = Security(require_encryption=True, **{fields[option]: str(path) for option, path in given.items()})
     if not (security.tls_ca_file and security.tls_client_cert):
-        missing = [name for name, value in (("a CA file", security.tls_ca_file),
-                                            ("a client certificate", security.tls_client_cert)) if not value]
-        raise CampaignError(f"--scheduler {address} is on TLS and the client has no certificates ({' nor '.join(missing)}): "
+        missing = [name for name, value in (("CA file", security.tls_ca_file),
+                                            ("client certificate", security.tls_client_cert)) if not value]
+        raise CampaignError(f"--scheduler {address} is on TLS and the client has no {' and no '.join(missing)}: "
                             + CONFIG_HINT)
     try:
         security.get_connection_args("client")  # loads them: a wrong key or file fails here

@@ -427,9 +427,10 @@ def refusal(args: list, tmp_path) -> subprocess.CompletedProcess:
 def test_a_client_without_the_certificates_is_refused_in_one_line(tls_cluster, setup, tmp_path):
     """Today's fault: a traceback ending in "TypeError: TLS expects a `ssl_context` argument"."""
     address, _, other = tls_cluster
-    cases = {"none": ([], "is on TLS and the client has no certificates (a CA file nor a client certificate): "
+    cases = {"none": ([], "is on TLS and the client has no CA file and no client certificate: "
                           "give --tls-ca-file, --tls-cert and --tls-key, or set Dask's configuration", False),
-             "the cluster's CA only": (["--tls-ca-file", tls_cluster[1]["ca"]], "(a client certificate)", False),
+             "the cluster's CA only": (["--tls-ca-file", tls_cluster[1]["ca"]],
+                                       "is on TLS and the client has no client certificate: give", False),
              "another CA's": (tls_options(other), "cannot connect (TLS certificate does not match", True)}
     for case, (options, expected, connected) in cases.items():
         done = refusal(tiny_sweep_args(setup, tmp_path / case, "--scheduler", address, *options), tmp_path)
