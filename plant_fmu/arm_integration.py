@@ -34,22 +34,40 @@ class ArmIntegrator:
         self.internal_steps = 0
         self.rejected_steps = 0
         self._floor = self.params["p_vapor"]
+        self._relief = self.params["p_relief"]
+        # Seconds of the last advance() with a chamber at the cavitation floor (p1 or p2 <= p_vapor)
+        # and at or above the relief setting (p1 or p2 >= relief_setting): the sum of the accepted
+        # internal steps whose end state (after the floor clamp) is there. A relieving chamber
+        # relaxes in microseconds to a millisecond, far inside a 5 ms communication step, so a
+        # count at the communication points alone would miss it or overstate it.
+        self.last_cavitation_time = 0.0
+        self.last_relief_time = 0.0
 
     def _clamp(self, state):
         if state[2] >= self._floor and state[3] >= self._floor:
             return state
         return arm_model.clamp_to_floor(self.params, state)
 
+    def _count_limits(self, dt, state):
+        if state[2] <= self._floor or state[3] <= self._floor:
+            self.last_cavitation_time += dt
+        if state[2] >= self._relief or state[3] >= self._relief:
+            self.last_relief_time += dt
+
     def advance(self, h: float, i_valve: float, tau_ext: float) -> tuple:
-        """Integrate over h seconds with the inputs held constant; returns the new state."""
+        """Integrate over h seconds with the inputs held constant; returns the new state and sets
+        last_cavitation_time and last_relief_time for this interval."""
         inputs = (i_valve, tau_ext)
+        self.last_cavitation_time = self.last_relief_time = 0.0
         if self.solver == "dopri5":
             self.state, self.h_next, accepted, rejected = dopri5(
-                self.derivatives, self.state, h, self.rtol, ERROR_FLOORS, self.h_next, post_step=self._clamp, args=inputs)
+                self.derivatives, self.state, h, self.rtol, ERROR_FLOORS, self.h_next, post_step=self._clamp, args=inputs,
+                on_accept=self._count_limits)
             self.internal_steps += accepted
             self.rejected_steps += rejected
         else:
-            self.state = rk4(self.derivatives, self.state, h, self.rk4_substeps, post_step=self._clamp, args=inputs)
+            self.state = rk4(self.derivatives, self.state, h, self.rk4_substeps, post_step=self._clamp, args=inputs,
+                             on_accept=self._count_limits)
             self.internal_steps += self.rk4_substeps
         return self.state
 

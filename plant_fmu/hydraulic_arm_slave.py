@@ -32,8 +32,8 @@ OUTPUTS = (
     VariableSpec("theta_deg", "output", "deg", 15.0, "Arm angle in degrees (same as theta)"),
     VariableSpec("f_stop", "output", "N", 0.0, "Contact force of the piston end stops (0 inside the stroke)"),
     VariableSpec("q_relief", "output", "m3/s", 0.0, "Flow through the two chambers' relief valves to tank"),
-    VariableSpec("cavitation_time", "output", "s", 0.0, "Time so far with a chamber pressure held at the cavitation floor p_vapor"),
-    VariableSpec("relief_time", "output", "s", 0.0, "Time so far with a chamber pressure at or above the relief setting p_relief"),
+    VariableSpec("cavitation_time", "output", "s", 0.0, "Time so far with a chamber pressure held at the cavitation floor p_vapor (summed over the integrator's internal steps)"),
+    VariableSpec("relief_time", "output", "s", 0.0, "Time so far with a chamber pressure at or above the relief setting p_relief (summed over the integrator's internal steps)"),
 )
 SOLVER_PARAMETERS = (
     VariableSpec("solver", "parameter", "", "dopri5", "Integrator between communication points: dopri5 (adaptive, default) or rk4 (the paper's fixed-step Runge-Kutta)", "choice", SOLVERS),
@@ -91,16 +91,17 @@ class HydraulicArm(SpecSlave):
             self.report_error(f"state became non-finite at t = {current_time + step_size!r} s: {state!r}")
             self.failed = "non-finite state"
             return False
-        floor = values["p_vapor"]
-        if state[2] <= floor or state[3] <= floor:
+        integrator = self.integrator
+        if integrator.last_cavitation_time > 0.0:
             if values["cavitation_time"] == 0.0:
-                self.log(f"cavitation: a chamber pressure reached p_vapor = {floor!r} Pa at t = {current_time + step_size!r} s", Fmi2Status.warning)
-            values["cavitation_time"] += step_size
-        relief = values["p_relief"]
-        if state[2] >= relief or state[3] >= relief:
+                self.log(f"cavitation: a chamber pressure reached p_vapor = {values['p_vapor']!r} Pa in the step to "
+                         f"t = {current_time + step_size!r} s", Fmi2Status.warning)
+            values["cavitation_time"] += integrator.last_cavitation_time
+        if integrator.last_relief_time > 0.0:
             if values["relief_time"] == 0.0:
-                self.log(f"relief: a chamber pressure reached p_relief = {relief!r} Pa at t = {current_time + step_size!r} s", Fmi2Status.warning)
-            values["relief_time"] += step_size
+                self.log(f"relief: a chamber pressure reached the relief setting p_relief = {values['p_relief']!r} Pa "
+                         f"in the step to t = {current_time + step_size!r} s", Fmi2Status.warning)
+            values["relief_time"] += integrator.last_relief_time
         self._publish()
         return True
 

@@ -20,10 +20,14 @@ class StepFailure(RuntimeError):
     """The integrator could not reach the end of the communication step."""
 
 
-def rk4(f, state, h, substeps=1, post_step=None, args=()):
+def rk4(f, state, h, substeps=1, post_step=None, args=(), on_accept=None):
     """Classical fourth-order Runge-Kutta with `substeps` equal steps over h (s), for the arm's
     five states. Written out as dopri5 is: the controller's one-period prediction runs it at every
-    sample, and the loops over zip() cost as much as the right-hand sides (docs/performance.md)."""
+    sample, and the loops over zip() cost as much as the right-hand sides (docs/performance.md).
+
+    post_step(y) -> y is applied to the end state of every substep; then on_accept(dt, y), if
+    given, is called with the substep's length dt = h / substeps (s) and that (post_step'd) end
+    state, once per substep, in order."""
     dt = h / substeps
     half = 0.5 * dt
     sixth = dt / 6.0
@@ -43,15 +47,20 @@ def rk4(f, state, h, substeps=1, post_step=None, args=()):
         )
         if post_step is not None:
             y = post_step(y)
+        if on_accept is not None:
+            on_accept(dt, y)
     return y
 
 
-def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000, args=()):
+def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000, args=(), on_accept=None):
     """Adaptive Dormand-Prince 5(4) over an interval of length h (s), for the arm's five states.
 
     The local error of component i is measured against rtol * (scale[i] + |y_i|), so `scale`
     gives each state its absolute-tolerance floor in its own unit. Returns
     (state at the end, step size to try next, accepted steps, rejected steps).
+    post_step(y) -> y is applied to the end state of every accepted step; then on_accept(dt, y),
+    if given, is called with that step's length dt (s; the steps' dt sum to h) and that
+    (post_step'd) end state, once per accepted step, in order; never for a rejected step.
     The stages are written out for five states: this is the innermost loop of every run, and
     the written-out arithmetic costs a third of the same loops over zip() (docs/performance.md).
     """
@@ -131,6 +140,8 @@ def dopri5(f, state, h, rtol, scale, h_try, post_step=None, max_steps=100000, ar
             accepted += 1
             factor = 5.0 if err == 0.0 else min(5.0, 0.9 * err ** -0.2)
             y = y_new if post_step is None else post_step(y_new)
+            if on_accept is not None:
+                on_accept(dt, y)
             if last:
                 # A step cut short to land on h says nothing against the natural step size.
                 return y, max(dt_natural, dt * factor), accepted, rejected
