@@ -291,10 +291,22 @@ def model_parameters(params: dict) -> dict:
 def make_predictor(params: dict, Tc: float):
     """Return predict(meas, x_spool_est, i_valve, tau_est) -> (theta, omega, p1, p2, x_spool) one
     period Tc (s) later, by the controller's model (the plant's equations, model_parameters) with
-    the current i_valve (mA) and the torque tau_est (N.m) held: RK4 with predictor_substeps steps."""
+    the current i_valve (mA) and the torque tau_est (N.m) held: RK4 with predictor_substeps steps.
+
+    The plant's relief valve is sized to pass its whole flow at 10 % override: a relieving chamber
+    relaxes in V / (beta k_relief), about 9 us at mid-stroke, far below a 1.25 ms RK4 substep
+    (RK4 diverges beyond h / tau = 2.79). The prediction's relief is therefore softened, where it
+    must be, to the gain whose time constant in the smallest chamber of the stroke (V0, at either
+    end) is one substep: h / tau <= 1 wherever the piston is within its stroke. It then relieves
+    slower than the plant, which the prediction residual and the next measurement correct; the
+    relief only acts above its setting, which the law does not seek (docs/controller.md)."""
     model = model_parameters(params)
-    derivatives = arm_model.make_derivatives(model)
     substeps = int(params["predictor_substeps"])
+    stable_gain = model["V0"] / (model["beta_e"] * (Tc / substeps))  # m3/(s.Pa)
+    full_gain = arm_model.relief_gain(model)
+    if full_gain > stable_gain:
+        model["relief_capacity"] *= stable_gain / full_gain
+    derivatives = arm_model.make_derivatives(model)
 
     def clamp(state):
         return arm_model.clamp_to_floor(model, state)

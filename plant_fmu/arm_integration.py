@@ -34,7 +34,7 @@ class ArmIntegrator:
         self.internal_steps = 0
         self.rejected_steps = 0
         self._floor = self.params["p_vapor"]
-        self._relief = self.params["p_relief"]
+        self._relief = arm_model.relief_setting(self.params)
         # Seconds of the last advance() with a chamber at the cavitation floor (p1 or p2 <= p_vapor)
         # and at or above the relief setting (p1 or p2 >= relief_setting): the sum of the accepted
         # internal steps whose end state (after the floor clamp) is there. A relieving chamber

@@ -33,8 +33,8 @@ PARAMETERS = (
     VariableSpec("beta_e", "parameter", "Pa", 15e9, "Bulk modulus of the oil without air (paper prints 15e9; 1.5e9 is typical)", "positive"),
     VariableSpec("air_fraction", "parameter", "1", 0.0, "Volume fraction of undissolved air in the oil at atmospheric pressure (0 = pure oil; 0.01 = 1 %); makes the bulk modulus pressure-dependent (docs/model.md)", "nonnegative"),
     VariableSpec("air_polytropic_index", "parameter", "1", 1.0, "Polytropic index n of the entrained air, p V^n = const (1 = isothermal, 1.4 = adiabatic)", "positive"),
-    VariableSpec("p_relief", "parameter", "Pa", 346.5e5, "Cracking pressure of the relief valves, one per chamber to tank (gauge; 1.1 Ps, docs/model.md)"),
-    VariableSpec("k_relief", "parameter", "m3/(s.Pa)", 1.4e-10, "Flow gain of each relief valve above its cracking pressure: q = k_relief (p - p_relief); 0 = no relief", "nonnegative"),
+    VariableSpec("relief_ratio", "parameter", "1", 1.1, "Setting of the relief valves, one per chamber to tank, as a ratio over tank: they crack at Pr + relief_ratio (Ps - Pr), so the setting follows Ps and Pr (docs/model.md)", "positive"),
+    VariableSpec("relief_capacity", "parameter", "1", 1.0, "Flow gain of each relief valve as a multiple of the one sized from the model (1: it passes the servo valve's flow at 200 mA across Ps plus the piston's displacement at the valve's top speed at 10 % override, docs/model.md); 0 = no relief", "nonnegative"),
     VariableSpec("A1", "parameter", "m2", 0.002, "Piston area, head side", "positive"),
     VariableSpec("A2", "parameter", "m2", 0.001, "Annulus area, rod side", "positive"),
     VariableSpec("V0", "parameter", "m3", 5e-4, "Dead volume of each chamber", "positive"),
@@ -123,6 +123,38 @@ def inertia_and_gravity(params: dict) -> tuple:
     return (params["M"] + params["m"] / 3.0) * L * L, (params["M"] + params["m"] / 2.0) * params["g"] * L
 
 
+# mA: the current at which the relief valves are sized, the controllers' current limit i_max
+# (docs/controller.md): the largest flow the servo valve can be commanded to pass.
+RELIEF_SIZING_CURRENT_MA = 200.0
+# The relief passes its sizing flow at this override, a fraction of the setting over tank.
+RELIEF_SIZING_OVERRIDE = 0.1
+
+
+def relief_setting(params: dict) -> float:
+    """Cracking pressure (Pa, gauge) of each chamber's relief valve: Pr + relief_ratio (Ps - Pr)."""
+    return params["Pr"] + params["relief_ratio"] * (params["Ps"] - params["Pr"])
+
+
+def relief_sizing_flow(params: dict) -> float:
+    """The flow (m3/s) a relief valve is sized to pass (docs/model.md, "Pressure relief"): the
+    servo valve's flow at RELIEF_SIZING_CURRENT_MA across the whole supply, kq K_I i sqrt(Ps - Pr),
+    plus the piston's displacement into the compressed chamber at the fastest speed that flow
+    can drive the piston, all of it into the smaller area: A_big v = (A_big / A_small) q_valve."""
+    q_valve = params["kq"] * params["K_I"] * RELIEF_SIZING_CURRENT_MA * math.sqrt(params["Ps"] - params["Pr"])
+    A1, A2 = params["A1"], params["A2"]
+    return q_valve * (1.0 + max(A1, A2) / min(A1, A2))
+
+
+def relief_gain(params: dict) -> float:
+    """Flow gain k_relief (m3/(s.Pa)) of each relief valve, q = k_relief (p - setting) above its
+    setting: relief_capacity times the gain that passes relief_sizing_flow at
+    RELIEF_SIZING_OVERRIDE of the setting over tank."""
+    if params["relief_capacity"] == 0.0:
+        return 0.0
+    margin = RELIEF_SIZING_OVERRIDE * (relief_setting(params) - params["Pr"])
+    return params["relief_capacity"] * relief_sizing_flow(params) / margin
+
+
 def validate_parameters(params: dict) -> None:
     """Raise ParameterError naming the first non-physical parameter or initial state."""
     validate_values(PARAMETERS + INITIAL_STATE, params)
@@ -144,8 +176,6 @@ def validate_parameters(params: dict) -> None:
     if params["air_fraction"] > 0.0 and not params["p_vapor"] > -P_ATM:
         raise ParameterError("p_vapor", params["p_vapor"], f"must be above absolute vacuum (-{P_ATM!r} Pa gauge) when air_fraction > 0: "
                              "the entrained air's bulk modulus is its absolute pressure")
-    if not params["p_relief"] > params["Pr"]:
-        raise ParameterError("p_relief", params["p_relief"], f"relief cracking pressure must exceed tank pressure Pr = {params['Pr']!r}")
 
 
 def make_effective_bulk_modulus(params: dict):
@@ -196,7 +226,7 @@ def make_derivatives(params: dict):
     p_lam = params["p_laminar"]
     inv_sqrt_p_lam = 1.0 / math.sqrt(p_lam)
     k_stop, c_stop = params["k_stop"], params["c_stop"]
-    p_relief, k_relief = params["p_relief"], params["k_relief"]
+    p_relief, k_relief = relief_setting(params), relief_gain(params)
     # None without entrained air: then both chambers use beta_e itself (the numbers of the plant
     # before air was modelled, bit for bit, at the cost of one test per call).
     bulk_modulus = make_effective_bulk_modulus(params)
@@ -245,8 +275,8 @@ def make_derivatives(params: dict):
         # (x = y - y_retracted) ...
         inflow1 = q1 - A1 * y_dot - leak
         inflow2 = A2 * y_dot - q2 + leak
-        # ... less the relief valves', one per chamber to tank: closed up to p_relief, then a
-        # linear characteristic (docs/model.md).
+        # ... less the relief valves', one per chamber to tank: closed up to their setting
+        # p_relief, then a linear characteristic (docs/model.md).
         if p1 > p_relief:
             inflow1 -= k_relief * (p1 - p_relief)
         if p2 > p_relief:
@@ -296,7 +326,7 @@ def make_published_quantities(params: dict):
     p_lam = params["p_laminar"]
     inv_sqrt_p_lam = 1.0 / math.sqrt(p_lam)
     k_stop, c_stop = params["k_stop"], params["c_stop"]
-    p_relief, k_relief = params["p_relief"], params["k_relief"]
+    p_relief, k_relief = relief_setting(params), relief_gain(params)
     y_min = retracted_length(params)
     sqrt, cos, sin = math.sqrt, math.cos, math.sin
 

@@ -33,7 +33,7 @@ OUTPUTS = (
     VariableSpec("f_stop", "output", "N", 0.0, "Contact force of the piston end stops (0 inside the stroke)"),
     VariableSpec("q_relief", "output", "m3/s", 0.0, "Flow through the two chambers' relief valves to tank"),
     VariableSpec("cavitation_time", "output", "s", 0.0, "Time so far with a chamber pressure held at the cavitation floor p_vapor (summed over the integrator's internal steps)"),
-    VariableSpec("relief_time", "output", "s", 0.0, "Time so far with a chamber pressure at or above the relief setting p_relief (summed over the integrator's internal steps)"),
+    VariableSpec("relief_time", "output", "s", 0.0, "Time so far with a chamber pressure at or above the relief setting Pr + relief_ratio (Ps - Pr) (summed over the integrator's internal steps)"),
 )
 SOLVER_PARAMETERS = (
     VariableSpec("solver", "parameter", "", "dopri5", "Integrator between communication points: dopri5 (adaptive, default) or rk4 (the paper's fixed-step Runge-Kutta)", "choice", SOLVERS),
@@ -99,7 +99,7 @@ class HydraulicArm(SpecSlave):
             values["cavitation_time"] += integrator.last_cavitation_time
         if integrator.last_relief_time > 0.0:
             if values["relief_time"] == 0.0:
-                self.log(f"relief: a chamber pressure reached the relief setting p_relief = {values['p_relief']!r} Pa "
+                self.log(f"relief: a chamber pressure reached the relief setting {arm_model.relief_setting(values)!r} Pa "
                          f"in the step to t = {current_time + step_size!r} s", Fmi2Status.warning)
             values["relief_time"] += integrator.last_relief_time
         self._publish()

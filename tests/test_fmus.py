@@ -11,6 +11,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from orchestrator.core.system import Component, value_type
+from plant_fmu import arm_model
+from plant_fmu.arm_integration import ArmIntegrator
 
 FMU_NAMES = ("HydraulicArm", "SlidingModeController", "PIDController", "Trajectory")
 
@@ -145,8 +147,8 @@ def test_non_finite_input_is_fmi2error_and_keeps_value(fmu_dir, value, caplog):
 
 @pytest.mark.parametrize("name,value", [("m", -1.0), ("L", 0.0), ("A2", -1e-3), ("V0", 0.0), ("beta_e", -1.0),
                                         ("tau_v", 0.0), ("Ps", -5.0), ("theta0", math.radians(-60.0)),
-                                        ("air_fraction", 1.5), ("air_polytropic_index", -1.0), ("p_relief", -2e5),
-                                        ("k_relief", -1e-10)])
+                                        ("air_fraction", 1.5), ("air_polytropic_index", -1.0), ("relief_ratio", -0.5),
+                                        ("relief_capacity", -1.0)])
 def test_bad_parameter_is_fmi2error_naming_it(fmu_dir, name, value):
     comp = Component.load("bad", fmu_dir / "HydraulicArm.fmu")
     comp.instantiate("bad")
@@ -262,18 +264,33 @@ def test_tunable_payload_changes_the_dynamics_and_fixed_parameters_refuse(fmu_di
 
 
 def test_relief_flow_and_time_are_published(fmu_dir):
-    """A relief setting below the initial rod pressure (p_relief = 250 bar, p2_0 = 300 bar) and
-    a slow valve (k_relief = 1e-13 m3/(s.Pa): V2 / (beta k) = 0.67 s, so p2 stays above the
-    setting): every 5 ms step ends relieving, relief_time counts it, q_relief = k (p2 - p_relief)."""
-    comp = started(fmu_dir, "HydraulicArm", {"p_relief": 250e5, "k_relief": 1e-13})
+    """A relief setting below the initial rod pressure (relief_ratio = 0.8: 252 bar, p2_0 = 300
+    bar) and a slow valve (relief_capacity = 1e-5: k = 1e-5 * 2.587917e-2 m3/s / 25.2e5 Pa =
+    1.026951e-13 m3/(s.Pa), V2 / (beta k) = 0.65 s, so p2 stays above the setting): every 5 ms step
+    relieves throughout, relief_time counts it, q_relief = k (p2 - 252e5)."""
+    comp = started(fmu_dir, "HydraulicArm", {"relief_ratio": 0.8, "relief_capacity": 1e-5})
     try:
         s = comp.slave
         for k in range(3):
             s.doStep(k * 0.005, 0.005)
             p1, p2, q_relief, relief_time = s.getReal(vr(comp, "p1", "p2", "q_relief", "relief_time"))
-            assert p1 < 250e5 < p2
-            assert q_relief == pytest.approx(1e-13 * (p2 - 250e5), rel=1e-12)
+            assert p1 < 252e5 < p2
+            assert q_relief == pytest.approx(1.026951e-13 * (p2 - 252e5), rel=1e-6)
             assert relief_time == pytest.approx(0.005 * (k + 1), rel=1e-12)
+    finally:
+        comp.free()
+    # A relief that opens and closes inside one 5 ms step (p2_0 = 360 bar, the default valve:
+    # 13.5e5 Pa over the setting relaxes in V2 / (beta k) = 1e-3 / (15e9 * 7.468737e-9) = 8.9 us, and
+    # the arm's motion takes p2 below it before the step ends): the step's relief_time is the part
+    # of it spent relieving, as the plant's own integrator located it, neither 0 nor the whole step.
+    comp = started(fmu_dir, "HydraulicArm", {"p2_0": 360e5})
+    try:
+        comp.slave.doStep(0.0, 0.005)
+        p2, relief_time = comp.slave.getReal(vr(comp, "p2", "relief_time"))
+        assert p2 < 346.5e5 and 0.0 < relief_time < 0.005
+        arm = ArmIntegrator({**arm_model.default_parameters(), "p2_0": 360e5})
+        arm.advance(0.005, 0.0, 0.0)
+        assert relief_time == arm.last_relief_time
     finally:
         comp.free()
     # The defaults on the same start: nothing reaches 346.5 bar, no relief.

@@ -18,6 +18,14 @@ DEG = math.pi / 180.0
 BETA = 15e9          # Pa, the paper's printed bulk modulus (default)
 KQ = 1.5370e-5       # m2/(s.Pa0.5)
 PS = 315e5           # Pa
+# The relief defaults by hand (docs/model.md, "Pressure relief"): setting Pr + 1.1 (Ps - Pr) =
+# 346.5e5 Pa; the valve at 200 mA across Ps passes kq K_I 200 sqrt(315e5) = 1.537e-5 * 0.1 *
+# 5612.486 = 8.62639e-3 m3/s, which drives the piston at most at 8.62639e-3 / A2 = 8.626 m/s
+# (all of it into the annulus), where the head side's displacement is A1 8.626 = 1.72528e-2 m3/s;
+# together 2.58792e-2 m3/s, passed at 10 % override (34.65e5 Pa): k = 7.46874e-9 m3/(s.Pa).
+P_RELIEF = 346.5e5                                                  # Pa
+Q_RELIEF = KQ * 5e-4 * 200.0 * math.sqrt(315e5) * (1.0 + 0.002 / 0.001)  # m3/s, 2.587917e-2
+K_RELIEF = Q_RELIEF / (0.1 * 346.5e5)                                   # m3/(s.Pa), 7.468737e-9
 C1_NOMINAL = (22.0 + 20.0 / 3.0) * 2.0 ** 2      # kg.m2 = 114.666...
 C2_NOMINAL = (22.0 + 20.0 / 2.0) * 9.81 * 2.0    # N.m   = 627.84
 
@@ -62,11 +70,13 @@ def test_defaults_are_the_papers_printed_parameters():
     assert p["b2"] == 3.0  # the paper prints -3 (anti-damping); docs/model.md, "Friction"
     assert p["g"] == 9.81 and p["Pr"] == 0.0 and p["p_vapor"] == -1e5
     # Not in the paper (docs/model.md): pure oil, and a relief valve per chamber cracking at
-    # 1.1 Ps whose gain passes the valve's flow at 10 mA and full supply, 4.313e-4 m3/s, at 1.2 Ps.
+    # Pr + 1.1 (Ps - Pr) = 346.5e5 Pa whose gain passes, at 10 % override (381.15e5 Pa), the
+    # valve's flow at 200 mA across Ps plus the piston's displacement at the valve's top speed.
     assert p["air_fraction"] == 0.0 and p["air_polytropic_index"] == 1.0
-    assert p["p_relief"] == pytest.approx(1.1 * 315e5, rel=1e-15)
-    assert p["k_relief"] == 1.4e-10
-    assert KQ * 5e-4 * 10.0 * math.sqrt(315e5) / (0.1 * 315e5) == pytest.approx(1.4e-10, rel=0.03)
+    assert p["relief_ratio"] == 1.1 and p["relief_capacity"] == 1.0
+    assert arm_model.relief_setting(p) == pytest.approx(P_RELIEF, rel=1e-15)
+    assert arm_model.relief_sizing_flow(p) == pytest.approx(2.587917e-2, rel=1e-6) == Q_RELIEF
+    assert arm_model.relief_gain(p) == pytest.approx(7.468737e-9, rel=1e-6) == K_RELIEF
     assert arm_model.initial_state(p) == (15 * DEG, 0.0, 200e5, 300e5, 0.0)
 
 
@@ -541,41 +551,49 @@ def test_entrained_air_softens_the_piston_motion_term():
 
 # ---------------------------------------------------------------- pressure relief
 
-P_RELIEF, K_RELIEF = 346.5e5, 1.4e-10  # Pa, m3/(s.Pa): the defaults
 
 
 def test_relief_valve_is_closed_up_to_its_setting():
-    """At rest, valve closed, no leakage: no pressure moves at or below p_relief."""
+    """At rest, valve closed, no leakage: no pressure moves at or below the setting."""
     for p in (300e5, P_RELIEF):
         (_, _, d_p1, d_p2, _), d = rates(plant(Clm=0.0), p1=p, p2=p)
         assert (d_p1, d_p2, d["q_relief"]) == (0.0, 0.0, 0.0)
-    # Half a pascal above it, it opens: q = 0.7e-10 m3/s, p1' = -15e9 / 1.5e-3 * 0.7e-10 = -700 Pa/s,
-    # p2' = -15e9 / 1e-3 * 0.7e-10 = -1050 Pa/s.
+    # Half a pascal above it, it opens: q = 0.5 * 7.46874e-9 = 3.73437e-9 m3/s,
+    # p1' = -15e9 / 1.5e-3 * 3.73437e-9 = -37343.7 Pa/s, p2' = -15e9 / 1e-3 * 3.73437e-9 = -56015.6 Pa/s.
     (_, _, d_p1, d_p2, _), d = rates(plant(Clm=0.0), p1=P_RELIEF + 0.5, p2=P_RELIEF + 0.5)
-    assert d_p1 == pytest.approx(-700.0, rel=1e-6) and d_p2 == pytest.approx(-1050.0, rel=1e-6)
-    assert d["q_relief"] == pytest.approx(1.4e-10, rel=1e-6)
+    assert d_p1 == pytest.approx(-37343.7, rel=1e-5) and d_p2 == pytest.approx(-56015.6, rel=1e-5)
+    assert d["q_relief"] == pytest.approx(2 * 3.73437e-9, rel=1e-5)
 
 
 def test_relief_valve_flow_above_its_setting():
-    """p1 = 360 bar: q = 1.4e-10 (360e5 - 346.5e5) = 1.89e-4 m3/s to tank, p1' = -15e9 / 1.5e-3
-    * 1.89e-4 = -1.89e9 Pa/s; p2 = 400 bar: q = 1.4e-10 * 53.5e5 = 7.49e-4 m3/s, p2' = -15e9 / 1e-3
-    * 7.49e-4 = -1.1235e10 Pa/s. q_relief is the sum of both chambers' flows."""
+    """p1 = 360 bar: q = 7.46874e-9 (360e5 - 346.5e5) = 1.008280e-2 m3/s to tank, p1' = -15e9 /
+    1.5e-3 * 1.008280e-2 = -1.008280e11 Pa/s; p2 = 400 bar: q = 7.46874e-9 * 53.5e5 = 3.995776e-2
+    m3/s, p2' = -15e9 / 1e-3 * 3.995776e-2 = -5.993664e11 Pa/s. q_relief is the sum of both."""
     (_, _, d_p1, d_p2, _), d = rates(plant(Clm=0.0), p1=360e5, p2=100e5)
-    assert d_p1 == pytest.approx(-1.89e9, rel=1e-11) and d_p2 == 0.0
-    assert d["q_relief"] == pytest.approx(1.89e-4, rel=1e-11)
+    assert d_p1 == pytest.approx(-1.008280e11, rel=1e-6) and d_p2 == 0.0
+    assert d["q_relief"] == pytest.approx(1.008280e-2, rel=1e-6)
     (_, _, d_p1, d_p2, _), d = rates(plant(Clm=0.0), p1=100e5, p2=400e5)
-    assert d_p1 == 0.0 and d_p2 == pytest.approx(-1.1235e10, rel=1e-11)
+    assert d_p1 == 0.0 and d_p2 == pytest.approx(-5.993664e11, rel=1e-6)
     (_, _, d_p1, d_p2, _), d = rates(plant(Clm=0.0), p1=360e5, p2=400e5)
-    assert d["q_relief"] == pytest.approx(1.89e-4 + 7.49e-4, rel=1e-11)
-    assert (d_p1, d_p2) == pytest.approx((-1.89e9, -1.1235e10), rel=1e-11)
+    assert d["q_relief"] == pytest.approx(1.008280e-2 + 3.995776e-2, rel=1e-6)
+    assert (d_p1, d_p2) == pytest.approx((-1.008280e11, -5.993664e11), rel=1e-6)
 
 
-def test_relief_setting_and_gain_are_the_parameters():
-    """p_relief = 200 bar, k_relief = 1e-9: at p2 = 250 bar, q = 1e-9 * 50e5 = 5e-3 m3/s and
-    p2' = -15e9 / 1e-3 * 5e-3 = -7.5e10 Pa/s; with k_relief = 0 there is no relief at all."""
-    (_, _, _, d_p2, _), d = rates(plant(Clm=0.0, p_relief=200e5, k_relief=1e-9), p2=250e5)
-    assert d_p2 == pytest.approx(-7.5e10, rel=1e-11) and d["q_relief"] == pytest.approx(5e-3, rel=1e-11)
-    (_, _, _, d_p2, _), d = rates(plant(Clm=0.0, p_relief=200e5, k_relief=0.0), p2=250e5)
+def test_relief_setting_follows_supply_and_tank_and_the_gain_its_sizing():
+    """Ps = 250 bar, Pr = 10 bar, relief_ratio = 1.2: the setting is 10e5 + 1.2 * 240e5 = 298e5 Pa,
+    above Ps (a fixed gauge setting would have had to be moved by hand). relief_capacity = 0.5:
+    the sizing flow is 3 kq K_I 200 sqrt(240e5) = 3 * 1.537e-5 * 0.1 * 4898.979 = 2.258919e-2 m3/s,
+    half of it at 10 % of 288e5 Pa: k = 1.129460e-2 / 28.8e5 = 3.921735e-9 m3/(s.Pa). At p2 = 320
+    bar, q = 3.921735e-9 * 22e5 = 8.627817e-3 m3/s and p2' = -15e9 / 1e-3 * q = -1.294173e11 Pa/s;
+    at 297 bar (above Ps, below the setting) nothing; with relief_capacity = 0 no relief at all."""
+    params = plant(Clm=0.0, Ps=250e5, Pr=10e5, relief_ratio=1.2, relief_capacity=0.5)
+    assert arm_model.relief_setting(params) == pytest.approx(298e5, rel=1e-15)
+    assert arm_model.relief_gain(params) == pytest.approx(3.921735e-9, rel=1e-6)
+    (_, _, _, d_p2, _), d = rates(params, p1=10e5, p2=320e5)
+    assert d_p2 == pytest.approx(-1.294173e11, rel=1e-6) and d["q_relief"] == pytest.approx(8.627817e-3, rel=1e-6)
+    (_, _, _, d_p2, _), d = rates(params, p1=10e5, p2=297e5)
+    assert d_p2 == 0.0 and d["q_relief"] == 0.0
+    (_, _, _, d_p2, _), d = rates(plant(Clm=0.0, relief_capacity=0.0), p2=400e5)
     assert d_p2 == 0.0 and d["q_relief"] == 0.0
 
 
@@ -587,7 +605,7 @@ def test_relief_adds_to_the_other_flows_and_sees_the_air():
     q2 = KQ * math.sqrt(p2) * xv
     y_dot = LEVER_MID * omega
     leak = 2e-12 * (p1 - p2)
-    relief2 = K_RELIEF * (p2 - P_RELIEF)                     # 4.69e-4 m3/s
+    relief2 = K_RELIEF * (p2 - P_RELIEF)                     # 2.50140e-2 m3/s
     (_, _, d_p1, d_p2, _), _ = rates(plant(), omega=omega, p1=p1, p2=p2, xv=xv)
     assert d_p1 == pytest.approx(BETA / 1.5e-3 * (q1 - 0.002 * y_dot - leak), rel=1e-11)
     assert d_p2 == pytest.approx(BETA / 1e-3 * (0.001 * y_dot - q2 + leak - relief2), rel=1e-11)
@@ -600,11 +618,11 @@ def test_relief_holds_a_blocked_chamber_near_its_setting():
     """Integrated: the head chamber starts at 400 bar with the valve closed and no leakage, the
     arm held still by a huge payload (M = 1e9 kg, g = 0, at mid-stroke). Only the relief valve
     moves p1: p1' = -(beta / V1) k_relief (p1 - p_relief), so p1 - p_relief = 53.5e5 Pa decays
-    with the time constant V1 / (beta k_relief) = 1.5e-3 / (15e9 * 1.4e-10) = 0.714 ms."""
+    with the time constant V1 / (beta k_relief) = 1.5e-3 / (15e9 * 7.46874e-9) = 13.39 us."""
     from plant_fmu.arm_integration import ArmIntegrator
 
     params = plant(Clm=0.0, g=0.0, M=1e9, b1=0.0, b2=0.0, theta0=22.5 * DEG, p1_0=400e5, p2_0=0.0)
     arm = ArmIntegrator(params, rtol=1e-10)
-    arm.advance(0.001, 0.0, 0.0)
-    tau = 1.5e-3 / (15e9 * 1.4e-10)
-    assert arm.state[2] == pytest.approx(P_RELIEF + 53.5e5 * math.exp(-0.001 / tau), rel=1e-6)
+    arm.advance(2e-5, 0.0, 0.0)
+    tau = 13.3891e-6
+    assert arm.state[2] == pytest.approx(P_RELIEF + 53.5e5 * math.exp(-2e-5 / tau), rel=1e-6)

@@ -113,8 +113,8 @@ def test_chamber_mass_balance_with_valve_closed():
 @pytest.mark.parametrize("name,value", [("m", -1.0), ("M", -0.1), ("L", 0.0), ("A1", 0.0), ("V0", -1e-4),
                                         ("beta_e", 0.0), ("tau_v", 0.0), ("Ps", 0.0), ("L0", -1.0),
                                         ("theta0", math.radians(-60)), ("kq", math.nan), ("K_I", math.inf),
-                                        ("air_fraction", -0.01), ("air_polytropic_index", 0.0), ("k_relief", -1e-10),
-                                        ("p_relief", math.nan)])
+                                        ("air_fraction", -0.01), ("air_polytropic_index", 0.0), ("relief_capacity", -0.1),
+                                        ("relief_ratio", math.nan), ("relief_ratio", 0.0)])
 def test_non_physical_parameters_are_rejected(name, value):
     params = nominal(**{name: value})
     with pytest.raises(ParameterError) as info:
@@ -173,7 +173,6 @@ def test_rk4_option_matches_dopri_when_substepped():
     ({"air_fraction": 0.01, "p_vapor": -101325.0, "p1_0": 0.0, "p2_0": 0.0}, "p_vapor",
      "p_vapor = -101325.0: must be above absolute vacuum (-101325.0 Pa gauge) when air_fraction > 0: "
      "the entrained air's bulk modulus is its absolute pressure"),
-    ({"p_relief": 0.0}, "p_relief", "p_relief = 0.0: relief cracking pressure must exceed tank pressure Pr = 0.0"),
 ])
 def test_cross_parameter_checks_name_the_variable_value_and_reason(changes, name, message):
     with pytest.raises(ParameterError) as info:
@@ -204,7 +203,7 @@ def test_boundaries_that_are_accepted():
     # below (nothing then needs an absolute pressure), a relief set below the supply, no relief.
     arm_model.validate_parameters(nominal(air_fraction=0.01))
     arm_model.validate_parameters(nominal(air_fraction=0.0, p_vapor=-2e5))
-    arm_model.validate_parameters(nominal(p_relief=100e5, k_relief=0.0))
+    arm_model.validate_parameters(nominal(relief_ratio=0.3, relief_capacity=0.0))
     params = nominal()
     y_mid = arm_model.cylinder_length(params, params["theta_mid_stroke"])
     y_15 = arm_model.cylinder_length(params, math.radians(15))

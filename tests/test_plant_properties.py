@@ -5,7 +5,7 @@ paper's equations (docs/model.md); plant_fmu only supplies the rates being judge
 counts are modest and the search is derandomized, so the file is fast and gives the same
 verdict on every run.
 
-Energy with the valve closed, no leakage and no relief flow (k_relief = 0: a relief valve, like
+Energy with the valve closed, no leakage and no relief flow (relief_capacity = 0: a relief valve, like
 the leakage, lets oil out of the closed volume this energy is about). Along the dynamics each chamber keeps
 ln V + p / beta constant (linear compressibility), so the work the oil does on the piston,
 p A v, is the decrease of E_oil = -(p + beta) V: d/dt[-(p + beta) V] = -p' V - (p + beta) V' and
@@ -88,7 +88,7 @@ def test_closed_valve_power_is_minus_the_friction_power(theta, omega, p1, p2, b1
     """Inside the stroke, valve closed, no leakage: the oil and gravity exchange energy with
     the arm without loss or gain; only friction changes E: dE/dt = -omega T_f(omega) exactly,
     whatever the sign of b2 (the identity checks every conservative term's sign and factor)."""
-    params = plant(Clm=0.0, k_relief=0.0, b1=b1, b2=b2, M=M)
+    params = plant(Clm=0.0, relief_capacity=0.0, b1=b1, b2=b2, M=M)
     p, round_off = power(params, (theta, omega, p1, p2, 0.0))
     assert p == pytest.approx(-omega * friction_by_hand(params, omega), abs=round_off)
 
@@ -101,7 +101,7 @@ def test_closed_valve_power_is_minus_the_friction_power(theta, omega, p1, p2, b1
 def test_closed_valve_energy_never_grows(theta, omega, p1, p2, b1, b2, c_stop, L0):
     """The same with the end stops (both reachable with L0 = 0.3 m) and the cavitation floor,
     and dissipative friction b1, b2 >= 0 (the model's default b2 = +3): dE/dt <= 0."""
-    params = plant(Clm=0.0, k_relief=0.0, b1=b1, b2=b2, c_stop=c_stop, L0=L0)
+    params = plant(Clm=0.0, relief_capacity=0.0, b1=b1, b2=b2, c_stop=c_stop, L0=L0)
     # At most 5 cm into a stop (a stop force of 5e6 N, 80 times the largest cylinder force):
     # far above the volume floor of the model.
     assume(abs(by_hand(params, theta, omega)["past_stop"]) <= 0.05)
@@ -115,7 +115,7 @@ def test_closed_valve_energy_never_grows(theta, omega, p1, p2, b1, b2, c_stop, L
 def test_integrated_energy_never_grows(theta0, p1_0, p2_0, b1, b2):
     """Integrated for 0.1 s from a state that is not balanced (the arm rings on the oil
     column at about 60 Hz): E never rises by more than the integration error."""
-    params = plant(Clm=0.0, k_relief=0.0, b1=b1, b2=b2, theta0=theta0, p1_0=p1_0, p2_0=p2_0)
+    params = plant(Clm=0.0, relief_capacity=0.0, b1=b1, b2=b2, theta0=theta0, p1_0=p1_0, p2_0=p2_0)
     arm = ArmIntegrator(params, rtol=1e-10)
     before = energy(params, arm.state)
     for _ in range(20):
@@ -199,12 +199,14 @@ def test_integrated_equilibrium_with_leakage_stays_still():
 
 @FAST
 @given(theta=st.floats(-20 * DEG, 75 * DEG), omega=speeds, p1=st.floats(0.0, 40e6), p2=st.floats(0.0, 40e6),
-       Clm=st.floats(0.0, 1e-10), k_relief=st.sampled_from([0.0, 1.4e-10, 1e-8]))
-def test_oil_volume_balance_with_the_valve_closed(theta, omega, p1, p2, Clm, k_relief):
+       Clm=st.floats(0.0, 1e-10), capacity=st.sampled_from([0.0, 0.02, 1.0]))
+def test_oil_volume_balance_with_the_valve_closed(theta, omega, p1, p2, Clm, capacity):
     """Leakage only moves oil from one chamber to the other, and each relief valve takes
-    k_relief (p - 346.5e5 Pa) out to tank above its setting: sum V p' / beta = -(A1 - A2) v - relief,
+    k_relief (p - 346.5e5 Pa) out to tank above its setting (k_relief = capacity * 7.46874e-9
+    m3/(s.Pa): 3 kq K_I 200 mA sqrt(Ps) over 10 % of the setting, docs/model.md): sum V p' / beta = -(A1 - A2) v - relief,
     the volume the piston sweeps net of the rod less what the relief valves let out."""
-    params = plant(Clm=Clm, k_relief=k_relief)
+    params = plant(Clm=Clm, relief_capacity=capacity)
+    k_relief = capacity * 3.0 * 1.537e-5 * 5e-4 * 200.0 * math.sqrt(315e5) / (0.1 * 346.5e5)
     _, _, p1_dot, p2_dot, _ = arm_model.make_derivatives(params)((theta, omega, p1, p2, 0.0), 0.0, 0.0)
     h = by_hand(params, theta, omega)
     beta = params["beta_e"]

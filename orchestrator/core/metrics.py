@@ -42,8 +42,14 @@ def _time_where(t, signals, at_limit) -> float:
 def pressure_limits(plant_parameters: dict) -> dict:
     """compute_metrics's limits from a run's plant parameters (SimulationRun.parameters['plant']:
     the scenario's values over the FMU's start values): {'p_vapor_pa', 'p_relief_pa'}, None for
-    a limit the plant does not declare."""
-    return {"p_vapor_pa": plant_parameters.get("p_vapor"), "p_relief_pa": plant_parameters.get("p_relief")}
+    a limit the plant does not declare. The relief setting is the parameter p_relief of a plant
+    that declares one, else Pr + relief_ratio (Ps - Pr) of a plant that declares its setting as
+    a ratio over tank (ours: docs/model.md, "Pressure relief")."""
+    p_relief = plant_parameters.get("p_relief")
+    if p_relief is None and all(name in plant_parameters for name in ("relief_ratio", "Ps", "Pr")):
+        Pr = plant_parameters["Pr"]
+        p_relief = Pr + plant_parameters["relief_ratio"] * (plant_parameters["Ps"] - Pr)
+    return {"p_vapor_pa": plant_parameters.get("p_vapor"), "p_relief_pa": p_relief}
 
 
 def constraint_breaches(metrics: dict) -> list:

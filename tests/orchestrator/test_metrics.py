@@ -284,6 +284,8 @@ def test_time_at_a_limit_of_a_single_sample_and_of_nan():
 def test_pressure_limits_come_from_the_plant_parameters():
     assert pressure_limits({"p_vapor": -0.5e5, "p_relief": 300e5, "M": 22.0}) == {"p_vapor_pa": -0.5e5, "p_relief_pa": 300e5}
     assert pressure_limits({"p_vapor": -1e5}) == {"p_vapor_pa": -1e5, "p_relief_pa": None}  # a plant without relief
+    # ours: the setting as a ratio over tank, 10e5 + 1.2 (200e5 - 10e5) = 238e5 Pa
+    assert pressure_limits({"p_vapor": -1e5, "relief_ratio": 1.2, "Ps": 200e5, "Pr": 10e5}) == {"p_vapor_pa": -1e5, "p_relief_pa": pytest.approx(238e5, rel=1e-15)}
 
 
 @pytest.mark.parametrize("cavitation, relief, broken", [
