@@ -34,6 +34,12 @@ from bench.provenance import load_average, source_commit
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = REPO / "scenarios" / "sine.toml"
 STEP = 0.005  # s, the scenario's communication step
+# The plant setting of the overhead section: physics made as cheap as the plant runs stably.
+# rk4 x1 (the paper's RK4 at 5 ms) is not: on this sine its rod side's orifice allows 3.5 ms at
+# 0.035 s (arm_model.make_rk4_step_bounds) and the run goes non-finite at 0.63 s. rk4 x2 (2.5 ms)
+# stays inside the estimated stable step for the whole 10 s (tests/test_benchmark_smoke.py).
+OVERHEAD_PLANT = {"solver": "rk4", "rk4_substeps": 2}
+FULL_HEADLINE_STOP = 10.0  # s, the headline and overhead runs without --quick
 CLI = [sys.executable, "-c", "import sys; from orchestrator.cli import main; sys.exit(main())"]  # = `hydroarm`
 
 
@@ -425,7 +431,7 @@ def main(argv=None) -> int:
     clock = CLOCKS[args.clock]
     quick = args.quick
     repeat = args.repeat or (1 if quick else 5)
-    headline_stop = 0.05 if quick else 10.0
+    headline_stop = 0.05 if quick else FULL_HEADLINE_STOP
     scaling_stops = (0.01, 0.05, 0.1) if quick else (1.0, 10.0, 100.0)
     accuracy_stop = 0.05 if quick else 10.0
     memory_stop = 0.1 if quick else 1000.0
@@ -455,8 +461,8 @@ def main(argv=None) -> int:
     table.add("  max |theta_cosim - theta_mono|", f"{same:.1e} rad", "~1e-12")
     section("headline")
 
-    # 3: master overhead, physics made as cheap as the plant allows (rk4, one substep).
-    cheap = {"solver": "rk4", "rk4_substeps": 1}
+    # 3: master overhead, physics made as cheap as the plant runs stably (OVERHEAD_PLANT).
+    cheap = OVERHEAD_PLANT
     # A one-step run gives the fixed cost of a run (load, instantiate, initialize, free), which
     # is taken out so that what remains is the cost of the stepping loop beyond the physics.
     times = interleaved({"cosim": lambda: cosim(headline_stop, cheap), "mono": lambda: mono(headline_stop, cheap),
@@ -467,7 +473,7 @@ def main(argv=None) -> int:
     table.add("fixed cost of a run (load, instantiate, init, free: a 1-step run)", fmt_s(setup))
     calls = fmi_calls_per_step(headline_stop)
     n_calls = sum(calls.values())
-    table.add("overhead per macro step (cosim - mono, plant rk4 x1)", f"{per_step * 1e6:.1f} us", "<= 15 us")
+    table.add(f"overhead per macro step (cosim - mono, plant rk4 x{OVERHEAD_PLANT['rk4_substeps']})", f"{per_step * 1e6:.1f} us", "<= 15 us")
     table.add(f"  FMI calls per step ({', '.join(f'{v:g} {k[4:]}' for k, v in calls.items())})", f"{n_calls:g}")
     table.add("  overhead per FMI call (incl. the FMU-side plumbing)", f"{per_step / n_calls * 1e6:.1f} us")
     for what, cost in single_fmi_calls(repeat, 200 if quick else 5000).items():

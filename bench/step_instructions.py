@@ -4,8 +4,8 @@ valgrind's callgrind: a figure that other jobs on a shared machine do not move, 
 
     python -m bench.step_instructions        # four valgrind runs, about 1.5 minutes on 2 CPUs
 
-Each run is the sine scenario with the plant at its cheapest setting (rk4, one substep), as the
-benchmark's overhead row, in co-simulation or in the monolithic loop, for 1 s and for 3 s of
+Each run is the sine scenario with the plant at the benchmark's overhead setting (OVERHEAD_PLANT:
+the cheapest that runs stably, rk4 with two substeps; one goes non-finite within 1 s), in co-simulation or in the monolithic loop, for 1 s and for 3 s of
 simulated time. Only the measured call is counted (callgrind collects inside functools.reduce,
 which wraps it; imports and a warm-up run are left out). Per step = (3 s count - 1 s count) /
 400 steps; the fixed cost of a run = the 1 s count - 200 steps.
@@ -15,8 +15,10 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from bench.benchmark import OVERHEAD_PLANT
+
 REPO = Path(__file__).resolve().parent.parent
-CHEAP = {"solver": "rk4", "rk4_substeps": 1}
+CHEAP = dict(OVERHEAD_PLANT)
 
 # Run in the child, under valgrind: kind ("cosim" or "mono") and stop time from argv.
 CHILD = f"""

@@ -42,6 +42,11 @@ class ArmIntegrator:
         # count at the communication points alone would miss it or overstate it.
         self.last_cavitation_time = 0.0
         self.last_relief_time = 0.0
+        # rk4 only: (substep s, estimated stable step s, its mode) at the first advance() whose
+        # substep exceeds the stable step estimated from the state it starts from
+        # (arm_model.make_rk4_step_bounds); None until then. The step is taken all the same.
+        self.rk4_step_exceeded = None
+        self._rk4_bounds = arm_model.make_rk4_step_bounds(self.params) if solver == "rk4" else None
 
     def _clamp(self, state):
         if state[2] >= self._floor and state[3] >= self._floor:
@@ -53,6 +58,12 @@ class ArmIntegrator:
             self.last_cavitation_time += dt
         if state[2] >= self._relief or state[3] >= self._relief:
             self.last_relief_time += dt
+
+    def _check_rk4_step(self, substep):
+        bounds = self._rk4_bounds(self.state)
+        mode = min(bounds, key=bounds.get)
+        if substep > bounds[mode]:
+            self.rk4_step_exceeded = (substep, bounds[mode], mode)
 
     def advance(self, h: float, i_valve: float, tau_ext: float) -> tuple:
         """Integrate over h seconds with the inputs held constant; returns the new state and sets
@@ -66,6 +77,8 @@ class ArmIntegrator:
             self.internal_steps += accepted
             self.rejected_steps += rejected
         else:
+            if self.rk4_step_exceeded is None:
+                self._check_rk4_step(h / self.rk4_substeps)
             self.state = rk4(self.derivatives, self.state, h, self.rk4_substeps, post_step=self._clamp, args=inputs,
                              on_accept=self._count_limits)
             self.internal_steps += self.rk4_substeps

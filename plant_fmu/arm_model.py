@@ -306,6 +306,71 @@ def make_derivatives(params: dict):
     return derivatives
 
 
+# Stability limits of the classical RK4 for a linear mode h*lambda: on the negative real axis
+# (a decaying mode) |h lambda| <= 2.785, on the imaginary axis (an undamped oscillation) 2 sqrt(2).
+RK4_REAL_LIMIT = 2.785
+RK4_IMAGINARY_LIMIT = 2.0 * math.sqrt(2.0)
+
+
+def make_rk4_step_bounds(params: dict):
+    """Return bounds(state) -> {mode: the largest stable RK4 step (s) for that fast mode of the
+    model linearised at the state}; the smallest is the bound (docs/model.md, "Integration
+    between communication points"). An estimate: each mode alone, as if the others were frozen.
+
+    hydraulic: the oil springs beta_i A_i^2 / V_i of both chambers (N/m; plus the end stop's
+        k_stop past a stop) against the arm's inertia seen at the piston, C1 / lever^2: omega_n^2
+        = (sum beta_i A_i^2 / V_i) lever^2 / C1, stable for h <= 2 sqrt(2) / omega_n.
+    chamber1, chamber2: each chamber's pressure decays at beta_i / V_i times its linearised
+        outflow conductance: its orifice, kq |x_v| / (2 sqrt|dp|) (kq |x_v| / sqrt(p_laminar) in
+        the laminar band), the leakage Clm, and its relief valve's k_relief while at or above the
+        setting; stable for h <= 2.785 / rate.
+    valve: the spool's first-order lag, h <= 2.785 tau_v.
+    beta_i is the bulk modulus at the chamber's pressure (entrained air softens it)."""
+    A1, A2, L0, k_stop = params["A1"], params["A2"], params["L0"], params["k_stop"]
+    Ps, Pr, kq, Clm = params["Ps"], params["Pr"], params["kq"], params["Clm"]
+    p_lam = params["p_laminar"]
+    laminar_slope = 1.0 / math.sqrt(p_lam)
+    inv_C1 = 1.0 / inertia_and_gravity(params)[0]
+    setting, k_relief = relief_setting(params), relief_gain(params)
+    bulk_modulus = make_effective_bulk_modulus(params)
+    beta_e = params["beta_e"]
+    valve = RK4_REAL_LIMIT * params["tau_v"]
+    y_min, V0 = retracted_length(params), params["V0"]
+    V_floor = MIN_VOLUME_FRACTION * V0
+    ll0, ysq, alpha = params["l"] * params["l0"], params["l"] ** 2 + params["l0"] ** 2, params["alpha"]
+    sqrt, cos, sin = math.sqrt, math.cos, math.sin
+
+    def chamber(beta, V, p, dp, xv):
+        slope = laminar_slope if abs(dp) < p_lam else 0.5 / math.sqrt(abs(dp))
+        rate = beta / V * (kq * abs(xv) * slope + Clm + (k_relief if p >= setting else 0.0))
+        return RK4_REAL_LIMIT / rate if rate > 0.0 else math.inf
+
+    def bounds(state):
+        theta, omega, p1, p2, xv = state
+        # eq. (6) and eq. (12), as in chamber_volumes, written out: this runs at every step
+        phase = theta + alpha
+        y = sqrt(ysq - 2.0 * ll0 * cos(phase))
+        lever = ll0 * sin(phase) / y
+        x = y - y_min
+        V1, V2 = max(V0 + A1 * x, V_floor), max(V0 + A2 * (L0 - x), V_floor)
+        beta1 = beta_e if bulk_modulus is None else bulk_modulus(p1)
+        beta2 = beta_e if bulk_modulus is None else bulk_modulus(p2)
+        stiffness = beta1 * A1 * A1 / V1 + beta2 * A2 * A2 / V2 + (k_stop if (x < 0.0 or x > L0) else 0.0)
+        omega_n = sqrt(stiffness * lever * lever * inv_C1)
+        if xv >= 0.0:
+            dp1, dp2 = Ps - p1, p2 - Pr
+        else:
+            dp1, dp2 = p1 - Pr, Ps - p2
+        return {
+            "hydraulic": RK4_IMAGINARY_LIMIT / omega_n if omega_n > 0.0 else math.inf,
+            "chamber1": chamber(beta1, V1, p1, dp1, xv),
+            "chamber2": chamber(beta2, V2, p2, dp2, xv),
+            "valve": valve,
+        }
+
+    return bounds
+
+
 # The quantities a plant publishes beside its state, in the order make_published_quantities gives.
 PUBLISHED_QUANTITIES = ("y_cyl", "x_cyl", "p_load", "force", "q1", "q2", "f_stop", "q_relief")
 

@@ -55,6 +55,7 @@ class HydraulicArm(SpecSlave):
         super().__init__(**kwargs)
         self.description = "Electro-hydraulic single-arm robot: rigid arm, asymmetric cylinder, servo valve, chamber pressures, friction"
         self.integrator = None
+        self._rk4_warned = False  # one warning per instance when the rk4 substep exceeds the estimated stable step
         self._model_names = tuple(spec.name for spec in arm_model.PARAMETERS + arm_model.INITIAL_STATE)
 
     def _model_parameters(self):
@@ -85,8 +86,10 @@ class HydraulicArm(SpecSlave):
         try:
             state = self.integrator.advance(step_size, values["i_valve"], values["tau_ext"])
         except StepFailure as failure:
+            self._warn_rk4_step(current_time)
             self.report_error(f"integration failed at t = {current_time!r} s: {failure}")
             return False
+        self._warn_rk4_step(current_time)
         if not math.isfinite(sum(state)) and not all(map(math.isfinite, state)):  # the sum: one test per step
             self.report_error(f"state became non-finite at t = {current_time + step_size!r} s: {state!r}")
             self.failed = "non-finite state"
@@ -104,6 +107,18 @@ class HydraulicArm(SpecSlave):
             values["relief_time"] += integrator.last_relief_time
         self._publish()
         return True
+
+    def _warn_rk4_step(self, current_time):
+        """Log once per instance, the first time the integrator found its rk4 substep beyond the
+        stable step estimated from the state (it goes on: a user may want to see it fail)."""
+        exceeded = self.integrator.rk4_step_exceeded
+        if exceeded is None or self._rk4_warned:
+            return
+        self._rk4_warned = True
+        substep, bound, mode = exceeded
+        self.log(f"rk4: the substep {substep!r} s exceeds the stable step estimated from the state in the step from "
+                 f"t = {current_time!r} s, {bound:.3g} s (its {mode} mode; docs/model.md, \"Integration between "
+                 f"communication points\"): the run may diverge; use solver = dopri5, or more rk4_substeps", Fmi2Status.warning)
 
     def internal_state(self):
         return {"state": list(self.integrator.state), "h_next": self.integrator.h_next} if self.integrator else None

@@ -69,3 +69,33 @@ def test_a_run_that_ends_short_of_the_stop_time_is_refused(ssp, monkeypatch):
     monkeypatch.setitem(benchmark.ENGINE_SCRIPTS, "hydroarm", short)
     with pytest.raises(RuntimeError, match=r"hydroarm's last sample is at t = 0\.095 s, not at the stop time 0\.1 s"):
         benchmark.run_engine("hydroarm", ssp, STOP)
+
+
+def test_the_overhead_setting_runs_the_full_headline_stably(fmus_for_subprocesses, monkeypatch):
+    """The overhead section's plant setting (benchmark.OVERHEAD_PLANT) over the full benchmark's
+    10 s, not --quick's 0.05 s: the monolithic loop never finds its rk4 substep beyond the stable
+    step estimated from the state, and the co-simulation completes with finite states. The paper's
+    rk4 x1, which the section used before, trips that estimate within 0.1 s (measured: 0.035 s,
+    the rod side's orifice near tank) and went non-finite at 1.48 s (at 0.63 s with the relief
+    sized for 200 mA)."""
+    from orchestrator.core.monolithic import simulate_monolithic
+    from plant_fmu.arm_integration import ArmIntegrator
+
+    flagged = []
+    advance = ArmIntegrator.advance
+
+    def recording(self, h, i_valve, tau_ext):
+        state = advance(self, h, i_valve, tau_ext)
+        if self.rk4_step_exceeded is not None and not flagged:
+            flagged.append(self.rk4_step_exceeded)
+        return state
+
+    monkeypatch.setattr(ArmIntegrator, "advance", recording)
+    result = simulate_monolithic(0.1, Tc=benchmark.STEP, solver="rk4", rk4_substeps=1)
+    assert flagged and flagged[0][0] == benchmark.STEP  # the check has teeth
+    flagged.clear()
+    result = simulate_monolithic(benchmark.FULL_HEADLINE_STOP, Tc=benchmark.STEP, **benchmark.OVERHEAD_PLANT)
+    assert not flagged, flagged
+    assert all(math.isfinite(v) for name in ("theta", "p1", "p2") for v in result[name])
+    cosim = benchmark.cosim(benchmark.FULL_HEADLINE_STOP, benchmark.OVERHEAD_PLANT)  # raises unless complete
+    assert cosim["time"][-1] == pytest.approx(benchmark.FULL_HEADLINE_STOP) and all(map(math.isfinite, cosim["plant.theta"]))

@@ -1,0 +1,99 @@
+"""The RK4 option's stable step, estimated from the state (arm_model.make_rk4_step_bounds;
+docs/model.md, "Integration between communication points"), against figures worked out by hand,
+and the one warning the plant logs when its rk4 substep exceeds it."""
+import logging
+import math
+
+import pytest
+
+from orchestrator.core.system import Component
+from plant_fmu import arm_model
+from plant_fmu.arm_integration import ArmIntegrator
+
+DEG = math.pi / 180.0
+C1 = (22.0 + 20.0 / 3.0) * 4.0  # kg.m2, 114.667
+CLM = 2e-12  # m3/(s.Pa)
+
+
+def bounds(state, **changes):
+    return arm_model.make_rk4_step_bounds(dict(arm_model.default_parameters(), **changes))(state)
+
+
+def test_hydraulic_mode_at_mid_stroke_on_15e9_oil():
+    """theta = 22.5 deg: phase 122.5 deg, y = sqrt(0.9604 + 0.7225 + 1.666 * 0.537300) = 1.605628 m,
+    lever = 0.833 * 0.843391 / 1.605628 = 0.437549 m, x = 0.5 m, V1 = 1.5e-3, V2 = 1e-3 m3.
+    K = 15e9 (0.002^2 / 1.5e-3 + 0.001^2 / 1e-3) = 5.5e7 N/m; omega_n^2 = K lever^2 / C1 =
+    5.5e7 * 0.191449 / 114.667 = 91829, omega_n = 303.03 rad/s: h <= 2 sqrt(2) / 303.03 = 9.334 ms.
+    The chambers, valve shut: only the leakage, beta / V Clm = 1e13 * 2e-12 = 20 and 30 1/s:
+    h <= 2.785 / 20 = 139.25 ms and 92.83 ms. The spool: 2.785 * 2.5 ms = 6.9625 ms."""
+    b = bounds((22.5 * DEG, 0.0, 150e5, 150e5, 0.0))
+    assert b["hydraulic"] == pytest.approx(9.334e-3, rel=1e-3)
+    assert b["chamber1"] == pytest.approx(0.13925, rel=1e-9) and b["chamber2"] == pytest.approx(0.092833, rel=1e-5)
+    assert b["valve"] == pytest.approx(6.9625e-3, rel=1e-12)
+
+
+def test_hydraulic_mode_near_the_retracted_end_on_30e9_oil():
+    """theta = -10 deg: phase 90 deg, y = sqrt(1.6829) = 1.297266 m, lever = 0.833 / 1.297266 =
+    0.642119 m, x = 1.297266 - 1.105628 = 0.191638 m, V1 = 8.83276e-4, V2 = 1.308362e-3 m3.
+    K = 30e9 (4e-6 / 8.83276e-4 + 1e-6 / 1.308362e-3) = 1.587873e8 N/m, omega_n^2 = 1.587873e8 *
+    0.412317 / 114.667 = 570965, omega_n = 755.62 rad/s: h <= 3.743 ms, below the paper's 5 ms."""
+    b = bounds((-10.0 * DEG, 0.0, 150e5, 150e5, 0.0), beta_e=30e9)
+    assert b["hydraulic"] == pytest.approx(3.743e-3, rel=1e-3)
+    assert min(b.values()) < 0.005
+
+
+def test_relief_mode_follows_the_capacity():
+    """Mid-stroke, the rod side at 360 bar, over the 346.5 bar setting: its relief adds k_relief =
+    7.468737e-9 to the leakage, beta / V2 (Clm + k) = 1.5e13 * 7.470737e-9 = 112061 1/s:
+    h <= 2.785 / 112061 = 24.85 us. The gain before issue 24 (1.4e-10) gave 1.5e13 * 1.42e-10 =
+    2130 1/s, h <= 1.307 ms; no relief (capacity 0), the leakage's 92.83 ms."""
+    state = (22.5 * DEG, 0.0, 150e5, 360e5, 0.0)
+    assert bounds(state)["chamber2"] == pytest.approx(24.85e-6, rel=1e-3)
+    assert bounds(state, relief_capacity=1.4e-10 / 7.468737e-9)["chamber2"] == pytest.approx(1.3075e-3, rel=1e-3)
+    assert bounds(state, relief_capacity=0.0)["chamber2"] == pytest.approx(0.092833, rel=1e-5)
+    assert bounds((22.5 * DEG, 0.0, 150e5, 346.4e5, 0.0))["chamber2"] == pytest.approx(0.092833, rel=1e-5)  # below: shut
+
+
+def test_orifice_mode_near_its_laminar_band():
+    """x_v = 0.01 m (20 mA held), mid-stroke. p1 = Ps - 5e3 Pa: the supply orifice is in its laminar
+    band (|dp| < 1e4), conductance kq x_v / sqrt(1e4) = 1.537e-9 m3/(s.Pa), plus Clm: 1e13 *
+    1.539e-9 = 15390 1/s, h <= 0.18096 ms. At p1 = 150 bar (dp = 165e5): kq x_v / (2 sqrt(165e5))
+    = 1.537e-7 * 1.23092e-4 = 1.89192e-11, plus Clm: 209.19 1/s, h <= 13.313 ms. The rod side to
+    tank at p2 = 0 is laminar too: 1.5e13 * 1.539e-9 = 23085 1/s, h <= 0.12064 ms."""
+    b = bounds((22.5 * DEG, 0.0, 315e5 - 5e3, 0.0, 0.01))
+    assert b["chamber1"] == pytest.approx(0.18096e-3, rel=1e-4)
+    assert b["chamber2"] == pytest.approx(0.12064e-3, rel=1e-4)
+    assert bounds((22.5 * DEG, 0.0, 150e5, 150e5, 0.01))["chamber1"] == pytest.approx(13.313e-3, rel=1e-4)
+
+
+def test_the_integrator_flags_the_first_step_beyond_the_bound_and_goes_on():
+    arm = ArmIntegrator(dict(arm_model.default_parameters(), p2_0=360e5), solver="rk4", rk4_substeps=1)
+    arm.advance(0.005, 0.0, 0.0)
+    substep, bound, mode = arm.rk4_step_exceeded  # the rod side relieving at 15 deg (V2 = 1.06e-3 m3)
+    assert (substep, mode) == (0.005, "chamber2") and 20e-6 < bound < 30e-6
+    first = arm.rk4_step_exceeded
+    arm.advance(0.005, 0.0, 0.0)  # not refused
+    assert arm.rk4_step_exceeded is first
+    # within the bound (4 ms of the 6.96 ms spool limit, mid-stroke, nothing relieving): no flag
+    arm = ArmIntegrator(dict(arm_model.default_parameters(), theta0=22.5 * DEG, p1_0=150e5, p2_0=150e5), solver="rk4", rk4_substeps=1)
+    arm.advance(0.004, 0.0, 0.0)
+    assert arm.rk4_step_exceeded is None
+    assert ArmIntegrator(arm_model.default_parameters()).rk4_step_exceeded is None  # dopri5: not estimated
+
+
+def test_the_plant_fmu_logs_one_warning_and_runs_on(fmu_dir, caplog):
+    comp = Component.load("rk4bound", fmu_dir / "HydraulicArm.fmu")
+    comp.instantiate("rk4bound")
+    try:
+        comp.slave.setupExperiment(startTime=0.0)
+        comp.set_start_values({"solver": "rk4", "rk4_substeps": 1, "p2_0": 360e5})
+        comp.slave.enterInitializationMode()
+        comp.slave.exitInitializationMode()
+        with caplog.at_level(logging.WARNING, logger="hydroarm.fmu.rk4bound"):
+            for k in range(3):
+                comp.slave.doStep(k * 0.005, 0.005)
+        warnings = [r.getMessage() for r in caplog.records if r.getMessage().startswith("rk4:")]
+        assert len(warnings) == 1, warnings
+        assert "the substep 0.005 s exceeds the stable step" in warnings[0] and "s (its chamber2 mode" in warnings[0]
+    finally:
+        comp.free()
