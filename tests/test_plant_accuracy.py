@@ -75,12 +75,16 @@ def test_default_solver_within_1e6_rad_of_scipy(stop_time):
 
 def test_paper_rk4_is_measurably_worse():
     """The paper's plain RK4 at the 5 ms period: reported in docs/model.md; it must differ, by
-    as much as measured (0.045 rad over 1 s): an rk4 option that quietly substeps (5 substeps:
-    4.6e-6 rad over 10 s, docs/model.md) or falls back on dopri5 (1e-8 rad) fails the 0.02 rad
-    bound."""
+    as much as measured: over 1 s it was 0.045 rad off with the relief sized for 10 mA, and since
+    issue 24's relief (sized for 200 mA) it diverges before 1 s (its state overflows into a math
+    domain error at 0.63 s). An rk4 option that quietly substeps (5 substeps: 4.6e-6 rad over
+    10 s, docs/model.md) or falls back on dopri5 (1e-8 rad) fails the 0.02 rad bound."""
     params = arm_model.default_parameters()
     reference = scipy_reference(params, 1.0)
-    with np.errstate(all="ignore"):
-        rk4 = ours(params, 1.0, solver="rk4")
-    error = np.nanmax(np.abs(rk4 - reference)) if np.all(np.isfinite(rk4)) else math.inf
+    try:
+        with np.errstate(all="ignore"):
+            rk4 = ours(params, 1.0, solver="rk4")
+        error = np.nanmax(np.abs(rk4 - reference)) if np.all(np.isfinite(rk4)) else math.inf
+    except (ValueError, OverflowError):  # cos(inf) of a diverged state: the integration failed
+        error = math.inf
     assert error > 0.02, f"max |theta - theta_scipy| = {error:.3g} rad"

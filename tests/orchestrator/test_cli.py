@@ -56,7 +56,9 @@ def test_simulate_writes_a_run_folder(fmu_dir, scenarios_dir, tmp_path, capsys):
 def test_simulate_with_pid_controller(fmu_dir, scenarios_dir, tmp_path, capsys):
     # Issue 10's stiff-oil gains (given, not the rule's): the PID's kick empties the head side
     # (measured: from 0.04 s on): metrics.json counts the time at the floor from the recorded
-    # pressures, the same as the plant's own count.
+    # pressures, sample interval by sample interval; the plant's own count sums its internal
+    # steps (docs/model.md), so the two differ by less than one 5 ms step per entry to or exit
+    # from the floor that the samples show.
     code, out, _ = run_cli(capsys, "simulate", scenarios_dir / "sine.toml", "--fmu-dir", fmu_dir, "--stop-time", "0.5",
                            "--controller", fmu_dir / "PIDController.fmu", "--out", tmp_path / "pid",
                            "--set", "controller.gain_rule=given", "--set", "controller.Kp=700", "--set", "controller.Ki=5600")
@@ -67,7 +69,11 @@ def test_simulate_with_pid_controller(fmu_dir, scenarios_dir, tmp_path, capsys):
     with open(tmp_path / "pid" / "results.csv", newline="") as handle:
         last = list(csv.DictReader(handle))[-1]
     assert metrics["cavitation_time_s"] > 0.0
-    assert metrics["cavitation_time_s"] == pytest.approx(float(last["plant.cavitation_time"]), abs=1e-12)
+    with open(tmp_path / "pid" / "results.csv", newline="") as handle:
+        at_floor = [min(float(row["plant.p1"]), float(row["plant.p2"])) <= -1e5 for row in csv.DictReader(handle)]
+    crossings = sum(a != b for a, b in zip(at_floor, at_floor[1:]))
+    assert crossings >= 1
+    assert abs(metrics["cavitation_time_s"] - float(last["plant.cavitation_time"])) < 0.005 * crossings
     assert metrics["relief_time_s"] == 0.0 == float(last["plant.relief_time"])
     assert f"cavitation_time_s                  {metrics['cavitation_time_s']}" in out
 
