@@ -133,8 +133,9 @@ def test_compare_report_html_in_chromium(chromium, compare_dir, tmp_path):
                           higher_is_better={"min_pressure_pa"}, ranked_rows=ranked)
         assert not any(c["best"] for c in cells if c["table"] == table and c["column"] in ("cavitation_time_s", "relief_time_s"))
     # The PID cavitates on both (sine 0.045 s, step 0.065 s) and its step relieves (25 ms at
-    # 346.5 bar): flagged, and never the best, although its ISE on the step (15.7 against 17.75
-    # deg2.s) and its IAE on the sine (0.60 against 0.70 deg.s) are smaller than the SMC's.
+    # 346.5 bar): flagged, and never the best, although its ISE on the step (17.6 against 17.75
+    # deg2.s; 15.7 with the relief sized for 10 mA before issue 24) and its IAE on the sine (0.60
+    # against 0.70 deg.s) are smaller than the SMC's.
     pid = {(c["table"], c["column"]): c for c in cells if c["row"] == "PIDController"}
     assert pid["metrics-sine", "constraints"]["text"] == "cavitation"
     assert pid["metrics-step", "constraints"]["text"] == "cavitation, relief"
