@@ -39,7 +39,12 @@ PACKAGES = ["plant_fmu", "controller_fmu", "orchestrator", "slave_support", "fmu
 TARGETS = {
     "plant": (["plant_fmu/arm_model.py", "plant_fmu/ode_solvers.py", "plant_fmu/arm_integration.py"],
               ["tests/test_plant_equations.py", "tests/test_plant_properties.py", "tests/test_plant_model.py",
-               "tests/test_ode_solvers.py",
+               "tests/test_ode_solvers.py", "tests/test_rk4_stability_bound.py",
+               # the relief and cavitation times over the internal steps (the closed-loop relief checks
+               # of that file take seconds each: they run in the suite, not per mutant)
+               "tests/test_relief_sizing.py::test_relief_time_is_summed_over_the_internal_steps",
+               "tests/test_relief_sizing.py::test_cavitation_time_is_summed_over_the_internal_steps",
+               "--deselect", "tests/test_rk4_stability_bound.py::test_the_plant_fmu_logs_one_warning_and_runs_on",  # needs the FMUs
                # stiff resting on an end stop (5.8 s in the full pass on f516e76); tests/test_plant_equations.py pins the stop.
                "--deselect", "tests/test_plant_model.py::test_end_stop_keeps_volumes_positive"]),
     "metrics": (["orchestrator/core/metrics.py"],
