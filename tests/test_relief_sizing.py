@@ -100,6 +100,10 @@ def test_relief_time_is_summed_over_the_internal_steps():
     assert arm.last_relief_time == pytest.approx(9.4426e-3 - 6.4425e-3, abs=5e-5)
     arm.advance(0.005, 0.0, 0.0)
     assert arm.last_relief_time == 0.0
+    # the head side alike: p1_0 = 400 bar relieves for part of the first step only (the head side counts too)
+    arm = ArmIntegrator(dict(arm_model.default_parameters(), p1_0=400e5))
+    arm.advance(0.005, 0.0, 0.0)
+    assert arm.state[2] < SETTING and 0.0 < arm.last_relief_time < 0.005  # measured: 2.08 ms
     # rk4: each of the substeps whose end state relieves counts its h / substeps
     arm = ArmIntegrator(dict(arm_model.default_parameters(), p2_0=360e5, relief_capacity=0.01), solver="rk4", rk4_substeps=50)
     arm.advance(0.005, 0.0, 0.0)
@@ -117,6 +121,17 @@ def test_cavitation_time_is_summed_over_the_internal_steps():
         if 0.0 < arm.last_cavitation_time < 0.005:
             partial.append(arm.last_cavitation_time)
     assert len(partial) >= 2, partial
+    # The head side: valve shut, p1_0 = p2_0 = 10 bar, 3000 N.m lifting the arm: the head side
+    # empties 3.06 ms into the first step and stays at the floor through the next two, which
+    # count whole (every accepted step's dt, summed to 5 ms, not the last one's alone).
+    arm = ArmIntegrator(dict(arm_model.default_parameters(), p1_0=10e5, p2_0=10e5))
+    times = []
+    for _ in range(3):
+        arm.advance(0.005, 0.0, 3000.0)
+        times.append(arm.last_cavitation_time)
+        assert arm.state[2] == -1e5 < arm.state[3]
+    assert times[0] == pytest.approx(0.005 - 3.06e-3, abs=5e-5)
+    assert times[1:] == [pytest.approx(0.005, rel=1e-12)] * 2
 
 
 @pytest.mark.parametrize("theta0", [-26.0 * DEG, 22.5 * DEG])

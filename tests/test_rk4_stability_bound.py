@@ -66,6 +66,52 @@ def test_orifice_mode_near_its_laminar_band():
     assert bounds((22.5 * DEG, 0.0, 150e5, 150e5, 0.01))["chamber1"] == pytest.approx(13.313e-3, rel=1e-4)
 
 
+def hand_beta_eff(eps, beta, p_abs):
+    """docs/model.md, "Entrained air", isothermal: (1 - eps + r) / ((1 - eps) / beta + r / P), r = eps P_atm / P."""
+    r = eps * 101325.0 / p_abs
+    return (1.0 - eps + r) / ((1.0 - eps) / beta + r / p_abs)
+
+
+def test_hydraulic_mode_with_air_sees_each_chambers_modulus():
+    """1 % air, mid-stroke, p1 = 150 bar, p2 = 50 bar: beta1 = 1.40549e10, beta2 = 9.43622e9 Pa
+    (each at its own absolute pressure), K = beta1 * 2.667e-3 + beta2 * 1e-3 = 4.69159e7 N/m,
+    omega_n^2 = K * 0.191449 / 114.667, h <= 2 sqrt(2) / omega_n = 10.106 ms (9.334 without air)."""
+    beta1, beta2 = hand_beta_eff(0.01, 15e9, 150e5 + 101325.0), hand_beta_eff(0.01, 15e9, 50e5 + 101325.0)
+    assert (beta1, beta2) == (pytest.approx(1.40549e10, rel=1e-5), pytest.approx(9.43622e9, rel=1e-5))
+    y = math.sqrt(0.98 ** 2 + 0.85 ** 2 - 2 * 0.833 * math.cos(122.5 * DEG))
+    lever = 0.833 * math.sin(122.5 * DEG) / y
+    K = beta1 * 0.002 ** 2 / 1.5e-3 + beta2 * 0.001 ** 2 / 1e-3
+    b = bounds((22.5 * DEG, 0.0, 150e5, 50e5, 0.0), air_fraction=0.01)
+    assert b["hydraulic"] == pytest.approx(2 * math.sqrt(2) / math.sqrt(K * lever ** 2 / C1), rel=1e-6) == pytest.approx(10.106e-3, rel=1e-3)
+    assert b["chamber2"] == pytest.approx(2.785 / (beta2 / 1e-3 * CLM), rel=1e-6)
+
+
+def test_hydraulic_mode_past_the_end_stop_adds_its_stiffness():
+    """theta = -27 deg: phase 73 deg, y = sqrt(1.6829 - 1.666 * 0.292372) = 1.093530 m, x = -0.012098 m
+    (past the retracted stop), V1 = 4.75804e-4, V2 = 1.512098e-3 m3, lever 0.728467 m: K = 15e9 *
+    9.06816e-3 + k_stop 1e8 = 2.36022e8 N/m, omega_n = 1045.1 rad/s, h <= 2.706 ms."""
+    assert bounds((-27.0 * DEG, 0.0, 150e5, 150e5, 0.0))["hydraulic"] == pytest.approx(2.706e-3, rel=1e-3)
+
+
+def test_orifice_mode_with_the_spool_reversed_and_a_tank_pressure():
+    """Pr = 5 bar. x_v = +0.01: the rod side drains to tank across p2 - Pr = 5e3 Pa (laminar):
+    1.5e13 * (1.537e-5 * 0.01 / 100 + 2e-12) = 23085 1/s, h <= 0.12064 ms. x_v = -0.01: the head
+    side drains across p1 - Pr = 5e3 Pa (laminar, 0.18096 ms) and the rod side fills across
+    Ps - p2 = 165e5 Pa: 1.5e13 * (1.537e-7 / (2 sqrt(165e5)) + 2e-12) = 313.79 1/s, h <= 8.875 ms."""
+    b = bounds((22.5 * DEG, 0.0, 150e5, 5e5 + 5e3, 0.01), Pr=5e5)
+    assert b["chamber2"] == pytest.approx(0.12064e-3, rel=1e-4)
+    b = bounds((22.5 * DEG, 0.0, 5e5 + 5e3, 150e5, -0.01), Pr=5e5)
+    assert b["chamber1"] == pytest.approx(0.18096e-3, rel=1e-4)
+    assert b["chamber2"] == pytest.approx(8.875e-3, rel=1e-4)
+
+
+def test_a_chamber_with_nothing_to_drain_it_has_no_bound():
+    """No leakage, valve shut, below the setting: the chamber's rate is 0 and its bound infinite;
+    a tiny leakage Clm = 1e-17 gives 1e13 * 1e-17 = 1e-4 1/s, h <= 27850 s."""
+    assert bounds((22.5 * DEG, 0.0, 150e5, 150e5, 0.0), Clm=0.0)["chamber1"] == math.inf
+    assert bounds((22.5 * DEG, 0.0, 150e5, 150e5, 0.0), Clm=1e-17)["chamber1"] == pytest.approx(27850.0, rel=1e-9)
+
+
 def test_the_integrator_flags_the_first_step_beyond_the_bound_and_goes_on():
     arm = ArmIntegrator(dict(arm_model.default_parameters(), p2_0=360e5), solver="rk4", rk4_substeps=1)
     arm.advance(0.005, 0.0, 0.0)
@@ -79,6 +125,13 @@ def test_the_integrator_flags_the_first_step_beyond_the_bound_and_goes_on():
     arm.advance(0.004, 0.0, 0.0)
     assert arm.rk4_step_exceeded is None
     assert ArmIntegrator(arm_model.default_parameters()).rk4_step_exceeded is None  # dopri5: not estimated
+    # the substep is h / rk4_substeps: 8 ms in two substeps of 4 ms passes (the spool allows 6.96 ms)
+    arm = ArmIntegrator(dict(arm_model.default_parameters(), theta0=22.5 * DEG, p1_0=150e5, p2_0=150e5), solver="rk4", rk4_substeps=2)
+    arm.advance(0.008, 0.0, 0.0)
+    assert arm.rk4_step_exceeded is None
+    arm = ArmIntegrator(dict(arm_model.default_parameters(), p2_0=360e5), solver="rk4", rk4_substeps=4)
+    arm.advance(0.005, 0.0, 0.0)
+    assert arm.rk4_step_exceeded[0] == 0.00125
 
 
 def test_the_plant_fmu_logs_one_warning_and_runs_on(fmu_dir, caplog):
