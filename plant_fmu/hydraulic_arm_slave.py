@@ -32,8 +32,8 @@ OUTPUTS = (
     VariableSpec("theta_deg", "output", "deg", 15.0, "Arm angle in degrees (same as theta)"),
     VariableSpec("f_stop", "output", "N", 0.0, "Contact force of the piston end stops (0 inside the stroke)"),
     VariableSpec("q_relief", "output", "m3/s", 0.0, "Flow through the two chambers' relief valves to tank"),
-    VariableSpec("cavitation_time", "output", "s", 0.0, "Time so far with a chamber pressure held at the cavitation floor p_vapor"),
-    VariableSpec("relief_time", "output", "s", 0.0, "Time so far with a chamber pressure at or above the relief setting p_relief"),
+    VariableSpec("cavitation_time", "output", "s", 0.0, "Time so far with a chamber pressure held at the cavitation floor p_vapor (summed over the integrator's internal steps)"),
+    VariableSpec("relief_time", "output", "s", 0.0, "Time so far with a chamber pressure at or above the relief setting Pr + relief_ratio (Ps - Pr) (summed over the integrator's internal steps)"),
 )
 SOLVER_PARAMETERS = (
     VariableSpec("solver", "parameter", "", "dopri5", "Integrator between communication points: dopri5 (adaptive, default) or rk4 (the paper's fixed-step Runge-Kutta)", "choice", SOLVERS),
@@ -55,6 +55,7 @@ class HydraulicArm(SpecSlave):
         super().__init__(**kwargs)
         self.description = "Electro-hydraulic single-arm robot: rigid arm, asymmetric cylinder, servo valve, chamber pressures, friction"
         self.integrator = None
+        self._rk4_warned = False  # one warning per instance when the rk4 substep exceeds the estimated stable step
         self._model_names = tuple(spec.name for spec in arm_model.PARAMETERS + arm_model.INITIAL_STATE)
 
     def _model_parameters(self):
@@ -85,24 +86,39 @@ class HydraulicArm(SpecSlave):
         try:
             state = self.integrator.advance(step_size, values["i_valve"], values["tau_ext"])
         except StepFailure as failure:
+            self._warn_rk4_step(current_time)
             self.report_error(f"integration failed at t = {current_time!r} s: {failure}")
             return False
+        self._warn_rk4_step(current_time)
         if not math.isfinite(sum(state)) and not all(map(math.isfinite, state)):  # the sum: one test per step
             self.report_error(f"state became non-finite at t = {current_time + step_size!r} s: {state!r}")
             self.failed = "non-finite state"
             return False
-        floor = values["p_vapor"]
-        if state[2] <= floor or state[3] <= floor:
+        integrator = self.integrator
+        if integrator.last_cavitation_time > 0.0:
             if values["cavitation_time"] == 0.0:
-                self.log(f"cavitation: a chamber pressure reached p_vapor = {floor!r} Pa at t = {current_time + step_size!r} s", Fmi2Status.warning)
-            values["cavitation_time"] += step_size
-        relief = values["p_relief"]
-        if state[2] >= relief or state[3] >= relief:
+                self.log(f"cavitation: a chamber pressure reached p_vapor = {values['p_vapor']!r} Pa in the step to "
+                         f"t = {current_time + step_size!r} s", Fmi2Status.warning)
+            values["cavitation_time"] += integrator.last_cavitation_time
+        if integrator.last_relief_time > 0.0:
             if values["relief_time"] == 0.0:
-                self.log(f"relief: a chamber pressure reached p_relief = {relief!r} Pa at t = {current_time + step_size!r} s", Fmi2Status.warning)
-            values["relief_time"] += step_size
+                self.log(f"relief: a chamber pressure reached the relief setting {arm_model.relief_setting(values)!r} Pa "
+                         f"in the step to t = {current_time + step_size!r} s", Fmi2Status.warning)
+            values["relief_time"] += integrator.last_relief_time
         self._publish()
         return True
+
+    def _warn_rk4_step(self, current_time):
+        """Log once per instance, the first time the integrator found its rk4 substep beyond the
+        stable step estimated from the state (it goes on: a user may want to see it fail)."""
+        exceeded = self.integrator.rk4_step_exceeded
+        if exceeded is None or self._rk4_warned:
+            return
+        self._rk4_warned = True
+        substep, bound, mode = exceeded
+        self.log(f"rk4: the substep {substep!r} s exceeds the stable step estimated from the state in the step from "
+                 f"t = {current_time!r} s, {bound:.3g} s (its {mode} mode; docs/model.md, \"Integration between "
+                 f"communication points\"): the run may diverge; use solver = dopri5, or more rk4_substeps", Fmi2Status.warning)
 
     def internal_state(self):
         return {"state": list(self.integrator.state), "h_next": self.integrator.h_next} if self.integrator else None
