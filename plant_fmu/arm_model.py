@@ -241,16 +241,14 @@ def make_derivatives(params: dict):
         friction = b1 * tanh(omega / w_coulomb) + b2 * omega
         omega_dot = ((force + f_stop) * lever - C2 * cos(theta) - friction + tau_ext) * inv_C1
         leak = Clm * (p1 - p2)
+        # The relief valves, one per chamber to tank: closed up to p_relief, then a linear
+        # characteristic (docs/model.md). Closed, the 0.0 taken off below changes no bit.
+        q_relief1 = k_relief * (p1 - p_relief) if p1 > p_relief else 0.0
+        q_relief2 = k_relief * (p2 - p_relief) if p2 > p_relief else 0.0
         # Net oil flow into each chamber: continuity, eq. (12), with the piston velocity y'
-        # (x = y - y_retracted) ...
-        inflow1 = q1 - A1 * y_dot - leak
-        inflow2 = A2 * y_dot - q2 + leak
-        # ... less the relief valves', one per chamber to tank: closed up to p_relief, then a
-        # linear characteristic (docs/model.md).
-        if p1 > p_relief:
-            inflow1 -= k_relief * (p1 - p_relief)
-        if p2 > p_relief:
-            inflow2 -= k_relief * (p2 - p_relief)
+        # (x = y - y_retracted), less the relief valves'.
+        inflow1 = q1 - A1 * y_dot - leak - q_relief1
+        inflow2 = A2 * y_dot - q2 + leak - q_relief2
         if bulk_modulus is None:
             p1_dot = beta / V1 * inflow1
             p2_dot = beta / V2 * inflow2
@@ -269,8 +267,7 @@ def make_derivatives(params: dict):
         return rates, {
             "y_cyl": y, "x_cyl": x, "lever": lever, "q1": q1, "q2": q2, "force": force,
             "p_load": p1 - A2 / A1 * p2, "V1": V1, "V2": V2, "friction": friction, "f_stop": f_stop,
-            "q_relief": ((k_relief * (p1 - p_relief) if p1 > p_relief else 0.0)
-                         + (k_relief * (p2 - p_relief) if p2 > p_relief else 0.0)),
+            "q_relief": q_relief1 + q_relief2,
         }
 
     return derivatives
@@ -281,48 +278,14 @@ PUBLISHED_QUANTITIES = ("y_cyl", "x_cyl", "p_load", "force", "q1", "q2", "f_stop
 
 
 def make_published_quantities(params: dict):
-    """Return g(state) -> the PUBLISHED_QUANTITIES at that state: the same numbers, bit for bit,
-    as the details of make_derivatives's f (none of them depends on the inputs), without the
-    rates. A plant publishes them after every communication step, so this is about half a
-    right-hand side instead of a whole one with its details dict (docs/performance.md).
-    tests/test_plant_equations.py holds the two equal."""
-    l, l0, alpha = params["l"], params["l0"], params["alpha"]
-    ll0_2 = 2.0 * l * l0
-    ll0 = l * l0
-    ysq = l * l + l0 * l0
-    Ps, Pr = params["Ps"], params["Pr"]
-    A1, A2, L0 = params["A1"], params["A2"], params["L0"]
-    kq = params["kq"]
-    p_lam = params["p_laminar"]
-    inv_sqrt_p_lam = 1.0 / math.sqrt(p_lam)
-    k_stop, c_stop = params["k_stop"], params["c_stop"]
-    p_relief, k_relief = params["p_relief"], params["k_relief"]
-    y_min = retracted_length(params)
-    sqrt, cos, sin = math.sqrt, math.cos, math.sin
+    """Return g(state) -> the PUBLISHED_QUANTITIES at that state: the details of make_derivatives's
+    f, which is their one source (none of them depends on the inputs). The native kernel
+    (plant_fmu/native_kernel.py) computes them in C from the same function."""
+    derivatives = make_derivatives(params)
 
     def published(state):
-        theta, omega, p1, p2, xv = state
-        phase = theta + alpha
-        y = sqrt(ysq - ll0_2 * cos(phase))
-        x = y - y_min
-        # The expressions of make_derivatives, in the same order (equal results, not just close).
-        if x < 0.0:
-            f_stop = -k_stop * x - c_stop * (ll0 * sin(phase) / y * omega)
-            f_stop = f_stop if f_stop > 0.0 else 0.0
-        elif x > L0:
-            f_stop = -k_stop * (x - L0) - c_stop * (ll0 * sin(phase) / y * omega)
-            f_stop = f_stop if f_stop < 0.0 else 0.0
-        else:
-            f_stop = 0.0
-        if xv >= 0.0:
-            dp1, dp2 = Ps - p1, p2 - Pr
-        else:
-            dp1, dp2 = p1 - Pr, Ps - p2
-        g1 = sqrt(dp1) if dp1 >= p_lam else (-sqrt(-dp1) if dp1 <= -p_lam else dp1 * inv_sqrt_p_lam)
-        g2 = sqrt(dp2) if dp2 >= p_lam else (-sqrt(-dp2) if dp2 <= -p_lam else dp2 * inv_sqrt_p_lam)
-        q_relief = ((k_relief * (p1 - p_relief) if p1 > p_relief else 0.0)
-                    + (k_relief * (p2 - p_relief) if p2 > p_relief else 0.0))
-        return y, x, p1 - A2 / A1 * p2, p1 * A1 - p2 * A2, kq * g1 * xv, kq * g2 * xv, f_stop, q_relief
+        details = derivatives(state, 0.0, 0.0, True)[1]
+        return tuple([details[name] for name in PUBLISHED_QUANTITIES])
 
     return published
 
