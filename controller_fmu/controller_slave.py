@@ -17,6 +17,7 @@ declared but not used: setting an input does not change an output. doStep must b
 from controller_fmu.controller_interface import COMMON_PARAMETERS, INPUTS, OUTPUT, SampledController
 from slave_support.adapter import SpecSlave
 from slave_support.specs import validate_values
+from pythonfmu.enums import Fmi2Status
 
 _INPUT_NAMES = tuple(spec.name for spec in INPUTS)
 
@@ -59,6 +60,9 @@ class ControllerSlave(SpecSlave):
         validate_values(COMMON_PARAMETERS, v)
         params = {name: v[name] for name in self._law_parameter_names}
         self.controller = SampledController(self.LAW(params, v["Tc"]), v["i_max"], v["omega_source"], v["timing"])
+        note = getattr(self.controller.law, "kernel_note", None)  # a law that integrates the plant's model
+        if note is not None:
+            self.log(f"kernel = native unavailable, running the Python model: {note}", Fmi2Status.warning)
         self._refresh_outputs()
 
     def step(self, current_time, step_size):

@@ -37,7 +37,7 @@ from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
 from controller_fmu.controller_interface import extrapolate_reference
 from controller_fmu.startup_profiles import (pressure_limited_accelerations, pressure_limited_offset,
                                              pressure_limited_plan, startup_offset)
-from plant_fmu import arm_model
+from plant_fmu import arm_model, native_kernel
 from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
 
@@ -92,6 +92,7 @@ GAINS = (
     VariableSpec("payload_margin", "parameter", "", 0.5, "The pressure-limited start-up is planned for a payload up to (1 + payload_margin) M: 0.5 covers a payload half as heavy again as the model's", "nonnegative"),
     VariableSpec("startup_derating", "parameter", "", 0.8, "Share in (0, 1] of the steady-metering acceleration bounds the pressure-limited start-up uses (the rest for compressibility, valve lag and the loop's transient)", "positive"),
     VariableSpec("predictor_substeps", "parameter", "", 4, "RK4 steps of the one-period prediction with the controller's model", "positive"),
+    VariableSpec("kernel", "parameter", "", "native", "native: the one-period prediction in one call of the plant's C kernel, bit for bit the Python's (docs/performance.md); python: the Python RK4. Where the native kernel cannot load, the FMU logs it once and runs the Python", "choice", native_kernel.KERNELS),
     VariableSpec("beta_adaptation", "parameter", "", 0.3, "Share of the log-error of the bulk-modulus estimate removed per well-excited sample (beta_e is then the initial estimate); 0 keeps beta_e fixed", "nonnegative"),
     VariableSpec("beta_e_min", "parameter", "Pa", 2e8, "Lower bound of the bulk-modulus estimate (oil with entrained air at low pressure)", "positive"),
     VariableSpec("beta_e_max", "parameter", "Pa", 5e10, "Upper bound of the bulk-modulus estimate", "positive"),
@@ -291,7 +292,9 @@ def model_parameters(params: dict) -> dict:
 def make_predictor(params: dict, Tc: float):
     """Return predict(meas, x_spool_est, i_valve, tau_est) -> (theta, omega, p1, p2, x_spool) one
     period Tc (s) later, by the controller's model (the plant's equations, model_parameters) with
-    the current i_valve (mA) and the torque tau_est (N.m) held: RK4 with predictor_substeps steps."""
+    the current i_valve (mA) and the torque tau_est (N.m) held: RK4 with predictor_substeps steps.
+    kernel = native (the default) runs it in the plant's C kernel, bit for bit; predict.kernel_note
+    says why not where it cannot load, and a step the kernel hands back is redone in Python."""
     model = model_parameters(params)
     derivatives = arm_model.make_derivatives(model)
     substeps = int(params["predictor_substeps"])
@@ -299,10 +302,25 @@ def make_predictor(params: dict, Tc: float):
     def clamp(state):
         return arm_model.clamp_to_floor(model, state)
 
-    def predict(meas, x_spool_est, i_valve, tau_est):
+    def python_predict(meas, x_spool_est, i_valve, tau_est):
         return rk4(derivatives, tuple(meas) + (x_spool_est,), Tc, substeps, post_step=clamp, args=(i_valve, tau_est))
 
-    return predict
+    note = None
+    if params.get("kernel", "native") == "native":
+        try:
+            kernel = native_kernel.load()
+            step = kernel.rk4(derivatives, substeps)
+        except native_kernel.KernelUnavailable as why:
+            note = str(why)
+        else:
+            def predict(meas, x_spool_est, i_valve, tau_est):
+                done = step((*meas, x_spool_est), Tc, i_valve, tau_est)
+                return python_predict(meas, x_spool_est, i_valve, tau_est) if done is None else done[0]
+
+            predict.kernel_note = None
+            return predict
+    python_predict.kernel_note = note
+    return python_predict
 
 
 def spool_estimate_after(params: dict, Tc: float, x_spool_est: float, i_valve: float) -> float:
@@ -385,6 +403,11 @@ class SlidingModeController:
         self.law = _law_with_gains(model, self.Tc)
         self.predict = make_predictor(model, self.Tc)
         self._built_beta = beta
+
+    @property
+    def kernel_note(self):
+        """Why the prediction runs in Python where kernel = native was asked for, else None."""
+        return self.predict.kernel_note
 
     @property
     def bulk_modulus_estimate(self) -> float:

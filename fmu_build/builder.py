@@ -23,6 +23,7 @@ from pythonfmu.builder import FmuBuilder
 
 from fmu_build.fmi3_build import FMI3_SUBDIR, build_fmi3_fmu
 from fmu_build.fmu_archive import rewrite_fmu
+from fmu_build.kernel_build import pack_kernel, uses_kernel
 from fmu_build.native_shim import PLATFORM_FOLDERS, install_native_shim
 from fmu_build.runtime_code import pack_runtime_code
 
@@ -111,6 +112,10 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
             while str(staging) in sys.path:
                 sys.path.remove(str(staging))
     pack_runtime_code(dest)
+    # The plant's native kernel beside the packed native_kernel.py, in the FMUs that integrate the
+    # model (the FMI 3.0 build copies the resources as they are).
+    if uses_kernel(modules):
+        pack_kernel(dest, vendor)
     # Our layer for every platform, in the folders FMI 2.0 names (native_shim.PLATFORM_FOLDERS).
     if install_native_shim(dest, recipe.model_identifier, PLATFORM_FOLDERS["2.0"]):
         add_runtime_note(dest)

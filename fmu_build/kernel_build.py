@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from fmu_build import kernel_codegen
 from fmu_build.fmu_archive import rewrite_fmu
 from fmu_build.native_shim import (COMPILE_TIMEOUT_S, NATIVE_DIR, TARGETS, NativeShimError, Target, _cache_dir,
                                    c_compiler_env, find_c_compiler, native_target)
+
 
 KERNEL_SOURCE = NATIVE_DIR / "arm_kernel.c"
 # The library's file stem, and the folder beside native_kernel.py that holds one per target: the
@@ -102,18 +104,17 @@ def uses_kernel(packed: list) -> bool:
 
 def pack_kernel(fmu_path: Path, vendor: str) -> list[str]:
     """Put the kernel of every target that can be built into the FMU's resources, beside the packed
-    native_kernel.py of the vendor package; returns the targets packed. This machine's target
-    must build (else NativeShimError); a cross target that cannot (no ziglang) is left out, and
-    the FMU then runs the Python model there (native_kernel.py logs it)."""
+    native_kernel.py of the vendor package; returns the targets packed. A target that cannot be
+    built (no compiler) gets a warning and is left out: the FMU then runs the Python model there
+    and logs it once. A model outside the translator's subset stops the build (TranslationError)."""
     fmu_path = Path(fmu_path)
     libraries = {}
-    native = native_target()
     for name, target in TARGETS.items():
         try:
             libraries[name] = build_kernel(target)
-        except NativeShimError:
-            if target == native:
-                raise
+        except NativeShimError as exc:
+            warnings.warn(f"{fmu_path.name}: no native kernel for {name} ({exc}); the FMU runs the Python model there",
+                          RuntimeWarning, stacklevel=2)
     folder = f"resources/{vendor}/plant_fmu/{KERNEL_DIR}"
     paths = {f"{folder}/{name}/{kernel_file_name(TARGETS[name])}": path for name, path in libraries.items()}
 

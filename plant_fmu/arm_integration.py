@@ -2,7 +2,7 @@
 
 Pure Python, standard library only; used by the FMU adapter and by the monolithic benchmark loop.
 """
-from plant_fmu import arm_model
+from plant_fmu import arm_model, native_kernel
 from plant_fmu.ode_solvers import dopri5, rk4
 
 SOLVERS = ("dopri5", "rk4")
@@ -17,12 +17,19 @@ class ArmIntegrator:
 
     solver "dopri5" (default) is adaptive Dormand-Prince 5(4) with relative tolerance `rtol`;
     "rk4" is the paper's classical Runge-Kutta with `rk4_substeps` equal steps per communication step.
+    kernel "native" (default) takes each communication step in one call of the C kernel
+    (plant_fmu/native_kernel.py), bit for bit the Python's; a step the kernel returns unvouched
+    for is redone in Python (counted in redone_steps). Where the kernel cannot load, kernel_note
+    says why and the Python runs; "python" runs the Python integrators.
     """
 
-    def __init__(self, params: dict, solver: str = "dopri5", rtol: float = 1e-6, rk4_substeps: int = 1):
+    def __init__(self, params: dict, solver: str = "dopri5", rtol: float = 1e-6, rk4_substeps: int = 1,
+                 kernel: str = "native"):
         arm_model.validate_parameters(params)
         if solver not in SOLVERS:
             raise ValueError(f"solver = {solver!r}: must be one of {', '.join(SOLVERS)}")
+        if kernel not in native_kernel.KERNELS:
+            raise ValueError(f"kernel = {kernel!r}: must be one of {', '.join(native_kernel.KERNELS)}")
         self.params = dict(params)
         self.solver = solver
         self.rtol = rtol
@@ -34,6 +41,21 @@ class ArmIntegrator:
         self.internal_steps = 0
         self.rejected_steps = 0
         self._floor = self.params["p_vapor"]
+        self.kernel = kernel
+        self.kernel_note = None  # why the native kernel is not used, where it was asked for
+        self.redone_steps = 0  # communication steps the native kernel handed back to the Python
+        self._native = None
+        self._published = (None, ())  # (state, its published quantities) from the kernel's last step
+        if kernel == "native":
+            try:
+                self._native = self._native_stepper(native_kernel.load())
+            except native_kernel.KernelUnavailable as why:
+                self.kernel_note = str(why)
+
+    def _native_stepper(self, kernel):
+        if self.solver == "dopri5":
+            return kernel.dopri5(self.derivatives, self.rtol, ERROR_FLOORS, arm_model.PUBLISHED_QUANTITIES)
+        return kernel.rk4(self.derivatives, self.rk4_substeps, arm_model.PUBLISHED_QUANTITIES)
 
     def _clamp(self, state):
         if state[2] >= self._floor and state[3] >= self._floor:
@@ -42,6 +64,25 @@ class ArmIntegrator:
 
     def advance(self, h: float, i_valve: float, tau_ext: float) -> tuple:
         """Integrate over h seconds with the inputs held constant; returns the new state."""
+        if self._native is not None:
+            if self.solver == "dopri5":
+                done = self._native(self.state, h, self.h_next, i_valve, tau_ext)
+                if done is not None:
+                    state, self.h_next, accepted, rejected, _, _, published = done
+                    self.internal_steps += accepted
+                    self.rejected_steps += rejected
+                    self.state = state
+                    self._published = state, published
+                    return state
+            else:
+                done = self._native(self.state, h, i_valve, tau_ext)
+                if done is not None:
+                    state, _, _, published = done
+                    self.internal_steps += self.rk4_substeps
+                    self.state = state
+                    self._published = state, published
+                    return state
+            self.redone_steps += 1  # and on in Python, which raises where the kernel stopped
         inputs = (i_valve, tau_ext)
         if self.solver == "dopri5":
             self.state, self.h_next, accepted, rejected = dopri5(
@@ -55,6 +96,9 @@ class ArmIntegrator:
 
     def published(self) -> tuple:
         """The state followed by arm_model.PUBLISHED_QUANTITIES at the current state."""
+        state, published = self._published
+        if state is self.state:
+            return state + published
         return self.state + self.published_quantities(self.state)
 
     def outputs(self, i_valve: float, tau_ext: float) -> dict:

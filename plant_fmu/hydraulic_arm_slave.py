@@ -4,7 +4,7 @@ Module and class names are unique among our FMUs: pythonfmu shares one sys.modul
 """
 import math
 
-from plant_fmu import arm_model
+from plant_fmu import arm_model, native_kernel
 from plant_fmu.arm_integration import SOLVERS, ArmIntegrator
 from plant_fmu.ode_solvers import StepFailure
 from slave_support.adapter import SpecSlave
@@ -39,6 +39,7 @@ SOLVER_PARAMETERS = (
     VariableSpec("solver", "parameter", "", "dopri5", "Integrator between communication points: dopri5 (adaptive, default) or rk4 (the paper's fixed-step Runge-Kutta)", "choice", SOLVERS),
     VariableSpec("rtol", "parameter", "", 1e-6, "Relative tolerance of dopri5 (absolute floors in docs/model.md)", "positive"),
     VariableSpec("rk4_substeps", "parameter", "", 1, "rk4: equal steps per communication step (1 = the paper's RK4 at Tc)", "positive"),
+    VariableSpec("kernel", "parameter", "", "native", "native: each communication step in one call of the C kernel generated from the model, bit for bit the Python's (docs/performance.md); python: the Python integrators. Where the native kernel cannot load, the FMU logs it once and runs the Python", "choice", native_kernel.KERNELS),
 )
 
 # The outputs, in the order of integrator.published(), copied in one dict update.
@@ -63,11 +64,14 @@ class HydraulicArm(SpecSlave):
     def start(self):
         validate_values(SOLVER_PARAMETERS, self.values)
         self.integrator = self._new_integrator()
+        if self.integrator.kernel_note is not None:
+            self.log(f"kernel = native unavailable, running the Python model: {self.integrator.kernel_note}", Fmi2Status.warning)
         self._publish()
 
     def _new_integrator(self):
         values = self.values
-        return ArmIntegrator(self._model_parameters(), values["solver"], values["rtol"], int(values["rk4_substeps"]))
+        return ArmIntegrator(self._model_parameters(), values["solver"], values["rtol"], int(values["rk4_substeps"]),
+                             values["kernel"])
 
     def _publish(self):
         published = self.integrator.published()

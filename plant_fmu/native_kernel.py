@@ -15,14 +15,17 @@ import ctypes
 import operator
 import os
 import platform
+import struct
 import sys
 
 KERNELS = ("native", "python")
 KERNEL_NAME = "hydroarm_kernel"
 KERNEL_DIR = "kernel"
 _ABI = 1
-# The error floors' count and the state's: the kernel's integrators are written for five states.
+# The state's length: the kernel's integrators are written for five states.
 _N = 5
+# Where the rates and the details at the end state start in a stepper's io array (HK_IO_DETAILS).
+_IO_DETAILS = 10
 
 
 class KernelUnavailable(RuntimeError):
@@ -147,44 +150,55 @@ class Kernel:
         missing = [name for name in names if name not in self.detail_names]
         if missing:
             raise KernelUnavailable(f"the kernel's details lack {', '.join(missing)}: built from another model")
-        return [8 + _N + self.detail_names.index(name) for name in names]
+        return [_IO_DETAILS + _N + self.detail_names.index(name) for name in names]
 
-    def dopri5(self, P, rtol, floors, p_floor, published=(), max_steps=100000):
+    def _limits(self, derivatives):
+        """(P, p_vapor Pa, relief setting Pa) of the right-hand side ``derivatives``: the clamp's
+        floor (arm_model.clamp_to_floor's p_vapor) and the relief's setting are its own."""
+        return self.parameters(derivatives), float(_lookup(derivatives, "p_vapor")), float(_lookup(derivatives, "p_relief"))
+
+    def dopri5(self, derivatives, rtol, floors, published=(), max_steps=100000):
         """step(state, h, h_try, i_valve, tau_ext) -> (state, h_next, accepted, rejected,
-        published values) of one macro step of ode_solvers.dopri5 with the cavitation clamp at
-        p_floor (Pa) and the error floors ``floors``, or None: redo it in Python. ``published``
-        names the details (arm_model.PUBLISHED_QUANTITIES) wanted at the end state."""
-        cfg = (ctypes.c_double * 9)(rtol, *floors, p_floor, float(max_steps), 1.0 if published else 0.0)
-        io = (ctypes.c_double * (8 + _N + len(self.detail_names)))()
+        cavitation s, relief s, published values) of one macro step of ode_solvers.dopri5 over
+        the right-hand side ``derivatives`` (arm_model.make_derivatives), with the cavitation
+        clamp at its p_vapor and the error floors ``floors``, or None: redo it in Python. The
+        cavitation and relief seconds sum the accepted steps whose end state has a chamber at or
+        below p_vapor, and at or above the relief setting. ``published`` names the details
+        (arm_model.PUBLISHED_QUANTITIES) wanted at the end state."""
+        P, p_floor, p_relief = self._limits(derivatives)
+        cfg = (ctypes.c_double * 10)(rtol, *floors, p_floor, float(max_steps), 1.0 if published else 0.0, p_relief)
+        io = (ctypes.c_double * (_IO_DETAILS + _N + len(self.detail_names)))()
         pick = operator.itemgetter(*self._published_indices(published)) if published else None
         call = self._lib.hk_dopri5
-        whole = slice(0, len(io))
+        # struct's pack_into/unpack_from: half the cost of ctypes' slice get/set (measured).
+        pack, unpack = struct.Struct("9d").pack_into, struct.Struct(f"{len(io)}d").unpack_from
 
         def step(state, h, h_try, i_valve, tau_ext):
-            io[0:9] = (*state, h, h_try, i_valve, tau_ext)
+            pack(io, 0, *state, h, h_try, i_valve, tau_ext)
             if call(P, cfg, io):
                 return None
-            out = io[whole]
-            return tuple(out[:5]), out[5], int(out[6]), int(out[7]), (pick(out) if pick else ())
+            out = unpack(io)
+            return out[:5], out[5], int(out[6]), int(out[7]), out[8], out[9], (pick(out) if pick else ())
 
         return step
 
-    def rk4(self, P, substeps, p_floor, published=()):
-        """step(state, h, i_valve, tau_ext) -> (state, published values) of one macro step of
-        ode_solvers.rk4 with `substeps` steps and the clamp at p_floor (Pa), or None: redo it in
-        Python."""
-        cfg = (ctypes.c_double * 3)(float(substeps), p_floor, 1.0 if published else 0.0)
-        io = (ctypes.c_double * (8 + _N + len(self.detail_names)))()
+    def rk4(self, derivatives, substeps, published=()):
+        """step(state, h, i_valve, tau_ext) -> (state, cavitation s, relief s, published values)
+        of one macro step of ode_solvers.rk4 with `substeps` steps and the clamp, over
+        ``derivatives`` as dopri5's, or None: redo it in Python."""
+        P, p_floor, p_relief = self._limits(derivatives)
+        cfg = (ctypes.c_double * 4)(float(substeps), p_floor, 1.0 if published else 0.0, p_relief)
+        io = (ctypes.c_double * (_IO_DETAILS + _N + len(self.detail_names)))()
         pick = operator.itemgetter(*self._published_indices(published)) if published else None
         call = self._lib.hk_rk4
-        whole = slice(0, len(io))
+        pack, unpack = struct.Struct("8d").pack_into, struct.Struct(f"{len(io)}d").unpack_from
 
         def step(state, h, i_valve, tau_ext):
-            io[0:8] = (*state, h, i_valve, tau_ext)
+            pack(io, 0, *state, h, i_valve, tau_ext)
             if call(P, cfg, io):
                 return None
-            out = io[whole]
-            return tuple(out[:5]), (pick(out) if pick else ())
+            out = unpack(io)
+            return out[:5], out[8], out[9], (pick(out) if pick else ())
 
         return step
 

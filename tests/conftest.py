@@ -22,3 +22,16 @@ def fmu_dir(tmp_path_factory):
 def scenarios_dir():
     return REPO / "scenarios"
 
+
+
+@pytest.fixture(scope="session", autouse=True)
+def native_kernel_library():
+    """The plant's native kernel, built from the working tree's model, for every in-process
+    ArmIntegrator and SMC prediction of the session (an FMU loads the one packed in it)."""
+    from fmu_build.kernel_build import build_kernel
+    from plant_fmu import native_kernel
+
+    path = build_kernel()
+    native_kernel.use_library(path)
+    yield path
+    native_kernel.use_library(None)

@@ -27,6 +27,8 @@
 #define HK_PYTHON_RAISES 1
 #define HK_STEP_FAILURE 2
 #define HK_NON_FINITE 4
+/* Where the rates and details at the end state start in a stepper's io array. */
+#define HK_IO_DETAILS 10
 
 /* The math functions. On Windows CPython calls the UCRT's (ucrtbase.dll), whose cos/sin/tanh/pow
  * are not MinGW's: the Python side hands the UCRT's over (hk_set_math) so that the kernel calls
@@ -159,32 +161,46 @@ static inline int finite5(const double *y)
     return isfinite(y[0]) && isfinite(y[1]) && isfinite(y[2]) && isfinite(y[3]) && isfinite(y[4]);
 }
 
-/* After a macro step: the end state checked, the details at it written from io[8] on. */
+/* The seconds of the accepted internal steps whose end state (after the clamp) has a chamber
+ * at the cavitation floor, and at or above the relief setting: summed in the order of the
+ * steps, as the Python integrators' on_accept callers sum them. */
+static inline void count_limits(double dt, const double *y, double p_floor, double p_relief, double *cavitation,
+                                double *relief)
+{
+    if (y[2] <= p_floor || y[3] <= p_floor)
+        *cavitation += dt;
+    if (y[2] >= p_relief || y[3] >= p_relief)
+        *relief += dt;
+}
+
+/* After a macro step: the end state checked, the details at it written from io[HK_IO_DETAILS] on. */
 static int finish(const double *P, const double *y, int want_details, double *io)
 {
     int st = 0;
     if (!finite5(y))
         return HK_NON_FINITE;
     if (want_details) {
-        k_details(P, &st, y, 0.0, 0.0, io + 8);
+        k_details(P, &st, y, 0.0, 0.0, io + HK_IO_DETAILS);
     }
     return st;
 }
 
 /* ode_solvers.dopri5 with post_step = the clamp, over one macro step.
- * cfg: rtol, the five error floors, p_vapor (Pa, the clamp's floor), max_steps, want_details.
+ * cfg: rtol, the five error floors, p_vapor (Pa, the clamp's floor), max_steps, want_details,
+ * the relief setting (Pa).
  * io in: state[5], h (s), h_try (s), i_valve (mA), tau_ext (N.m);
- * io out: state[5], h_next (s), accepted, rejected, then (want_details) rates[5] and the details. */
+ * io out: state[5], h_next (s), accepted, rejected, cavitation and relief seconds (count_limits),
+ * then (want_details) rates[5] and the details. */
 HK_EXPORT int hk_dopri5(const double *P, const double *cfg, double *io)
 {
     const double rtol = cfg[0], floor0 = cfg[1], floor1 = cfg[2], floor2 = cfg[3], floor3 = cfg[4], floor4 = cfg[5];
-    const double p_floor = cfg[6], max_steps = cfg[7];
+    const double p_floor = cfg[6], max_steps = cfg[7], p_relief = cfg[9];
     const int want_details = cfg[8] != 0.0;
     const double h = io[5], h_try = io[6], i_valve = io[7], tau_ext = io[8];
     double y[5], yn[5], k1[5], k2[5], k3[5], k4[5], k5[5], k6[5], k7[5], s[5];
     double t = 0.0, dt_natural, dt, w1, w2, w3, w4, w5, w6, err, factor;
-    double accepted = 0.0, rejected = 0.0;
-    int st = 0, last, i;
+    double accepted = 0.0, rejected = 0.0, cavitation = 0.0, relief = 0.0;
+    int st = 0, last, clamped, i;
 
     for (i = 0; i < 5; i++)
         y[i] = io[i];
@@ -248,17 +264,20 @@ HK_EXPORT int hk_dopri5(const double *P, const double *cfg, double *io)
             factor = err == 0.0 ? 5.0 : hk_min2(5.0, 0.9 * hk_pow(err, -0.2, &st));
             for (i = 0; i < 5; i++)
                 y[i] = yn[i];
+            clamped = clamp_to_floor(y, p_floor);
+            count_limits(dt, y, p_floor, p_relief, &cavitation, &relief);
             if (last) {
                 /* A step cut short to land on h says nothing against the natural step size. */
-                clamp_to_floor(y, p_floor);
                 for (i = 0; i < 5; i++)
                     io[i] = y[i];
                 io[5] = hk_max2(dt_natural, dt * factor);
                 io[6] = accepted;
                 io[7] = rejected;
+                io[8] = cavitation;
+                io[9] = relief;
                 return st | finish(P, y, want_details, io);
             }
-            if (clamp_to_floor(y, p_floor)) {
+            if (clamped) {
                 k_rates(P, &st, y, i_valve, tau_ext, k1); /* the rates at the clamped state */
                 if (st)
                     return st;
@@ -278,15 +297,16 @@ HK_EXPORT int hk_dopri5(const double *P, const double *cfg, double *io)
 }
 
 /* ode_solvers.rk4 with post_step = the clamp.
- * cfg: substeps, p_vapor (Pa), want_details. io in: state[5], h (s), i_valve (mA), tau_ext (N.m);
- * io out: state[5], then (want_details) from io[8] on rates[5] and the details. */
+ * cfg: substeps, p_vapor (Pa), want_details, the relief setting (Pa).
+ * io in: state[5], h (s), i_valve (mA), tau_ext (N.m); io out: state[5], io[8] and io[9] the
+ * cavitation and relief seconds (count_limits), then (want_details) rates[5] and the details. */
 HK_EXPORT int hk_rk4(const double *P, const double *cfg, double *io)
 {
-    const double substeps = cfg[0], p_floor = cfg[1];
+    const double substeps = cfg[0], p_floor = cfg[1], p_relief = cfg[3];
     const int want_details = cfg[2] != 0.0;
     const double h = io[5], i_valve = io[6], tau_ext = io[7];
     const double dt = h / substeps, half = 0.5 * dt, sixth = dt / 6.0;
-    double y[5], a[5], b[5], c[5], d[5], s[5];
+    double y[5], a[5], b[5], c[5], d[5], s[5], cavitation = 0.0, relief = 0.0;
     int st = 0, i;
     long n, count = (long)substeps;
 
@@ -314,8 +334,11 @@ HK_EXPORT int hk_rk4(const double *P, const double *cfg, double *io)
         for (i = 0; i < 5; i++)
             y[i] = y[i] + sixth * (a[i] + 2.0 * (b[i] + c[i]) + d[i]);
         clamp_to_floor(y, p_floor);
+        count_limits(dt, y, p_floor, p_relief, &cavitation, &relief);
     }
     for (i = 0; i < 5; i++)
         io[i] = y[i];
+    io[8] = cavitation;
+    io[9] = relief;
     return finish(P, y, want_details, io);
 }
