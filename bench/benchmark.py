@@ -74,17 +74,18 @@ def fmt_s(seconds: float) -> str:
 
 
 # --- the runs ----------------------------------------------------------------------------------
-def cosim(stop_time, plant=None, scenario=SCENARIO):
-    run = simulate(scenario, stop_time=stop_time, overrides={"plant": plant} if plant else None)
+def cosim(stop_time, plant=None, scenario=SCENARIO, controller=None):
+    overrides = {name: values for name, values in (("plant", plant), ("controller", controller)) if values}
+    run = simulate(scenario, stop_time=stop_time, overrides=overrides or None)
     if not run.complete:
         raise RuntimeError(run.message)
     return run.result
 
 
-def mono(stop_time, plant=None):
+def mono(stop_time, plant=None, controller=None):
     plant = dict(plant or {})
-    solver = {key: plant.pop(key) for key in ("solver", "rtol", "rk4_substeps") if key in plant}
-    return simulate_monolithic(stop_time, Tc=STEP, **solver)
+    solver = {key: plant.pop(key) for key in ("solver", "rtol", "rk4_substeps", "kernel") if key in plant}
+    return simulate_monolithic(stop_time, Tc=STEP, controller=controller, **solver)
 
 
 class CallCounter:
@@ -114,6 +115,119 @@ class CallCounter:
 
     def __exit__(self, *exc):
         system.unconverted_function = self._original
+
+
+# --- the native kernel (issue 25) ----------------------------------------------------------------
+PYTHON_KERNEL = {"plant": {"kernel": "python"}, "controller": {"kernel": "python"}}
+
+
+def use_native_kernel() -> str:
+    """Build the plant's native kernel from the working tree and have this process's pure modules
+    (the monolithic loop, the plant integrator timed below) load it, as an FMU loads its packed
+    copy; returns its path."""
+    from fmu_build.kernel_build import build_kernel
+    from plant_fmu import native_kernel
+
+    path = build_kernel()
+    native_kernel.use_library(path)
+    native_kernel.load()  # raises here, not silently in the loop, if it does not load
+    return str(path)
+
+
+class DoStepTimer:
+    """CPU time (the benchmark's clock) of every fmi2DoStep of a co-simulation, per model identifier."""
+
+    def __enter__(self):
+        self.seconds, self.calls = {}, {}
+        self._original = system.unconverted_function
+        seconds, calls, original = self.seconds, self.calls, self._original
+
+        def timing(slave, name):
+            function = original(slave, name)
+            if name != "fmi2DoStep":
+                return function
+            who = getattr(slave, "modelIdentifier", "?")
+            seconds.setdefault(who, 0.0)
+            calls.setdefault(who, 0)
+
+            def timed_step(*args):
+                start = clock()
+                status = function(*args)
+                seconds[who] += clock() - start
+                calls[who] += 1
+                return status
+
+            return timed_step
+
+        system.unconverted_function = timing
+        return self
+
+    def __exit__(self, *exc):
+        system.unconverted_function = self._original
+
+
+def plant_step_costs(stop_time, repeat) -> dict:
+    """{kernel: [s per communication step]} of the plant's doStep physics (ArmIntegrator.advance
+    and the published quantities, what HydraulicArm.step runs) on the currents of a sine
+    co-simulation, native and python interleaved."""
+    from plant_fmu import arm_model
+    from plant_fmu.arm_integration import ArmIntegrator
+
+    currents = cosim(stop_time)["controller.i_valve"]
+    params = arm_model.default_parameters()
+
+    def run(kernel):
+        arm = ArmIntegrator(params, kernel=kernel)
+        if kernel == "native" and arm.kernel_note:
+            raise RuntimeError(arm.kernel_note)
+        for i in currents[:-1]:
+            arm.advance(STEP, float(i), 0.0)
+            arm.published()
+
+    times = interleaved({"native": lambda: run("native"), "python": lambda: run("python")}, repeat)
+    return {kernel: [t / (len(currents) - 1) for t in values] for kernel, values in times.items()}
+
+
+def kernel_comparison(table, repeat, stop_time) -> None:
+    """The rows of the native kernel: plant doStep and the whole sine per macro step, native
+    against python (ratios of runs side by side), the monolithic loop on the same kernel, and
+    the per-step cost of each FMU's doStep and of the master (the rest of the loop)."""
+    steps = int(round(stop_time / STEP))
+    plant = plant_step_costs(stop_time, repeat)
+    table.add("plant doStep physics, native kernel (advance + published)", f"{med(plant['native']) * 1e6:.1f} us")
+    table.add("plant doStep physics, python kernel", f"{med(plant['python']) * 1e6:.1f} us")
+    table.add("  plant doStep: python / native", f"{median_ratio(plant, 'python', 'native'):.1f}x", ">= 6x")
+    # The fixed cost of a run (a one-step run: load, instantiate, initialize, free) is taken out
+    # of each co-simulation, so that what is compared is the cost of a macro step.
+    times = interleaved({"native": lambda: cosim(stop_time), "python": lambda: cosim(stop_time, **PYTHON_KERNEL),
+                         "setup": lambda: cosim(STEP), "setup_python": lambda: cosim(STEP, **PYTHON_KERNEL),
+                         "mono": lambda: mono(stop_time), "mono_python": lambda: mono(stop_time, {"kernel": "python"},
+                                                                                       {"kernel": "python"})}, repeat)
+    per_step = {"native": [(a - b) / steps for a, b in zip(times["native"], times["setup"])],
+                "python": [(a - b) / steps for a, b in zip(times["python"], times["setup_python"])],
+                "mono": [a / steps for a in times["mono"]], "mono_python": [a / steps for a in times["mono_python"]]}
+    table.add("sine per macro step, native kernel (3 FMUs, dopri5 rtol 1e-6; a 1-step run's cost taken out)",
+              f"{med(per_step['native']) * 1e6:.1f} us")
+    table.add("sine per macro step, python kernel", f"{med(per_step['python']) * 1e6:.1f} us")
+    table.add("  whole sine co-simulation per macro step: python / native", f"{median_ratio(per_step, 'python', 'native'):.2f}x",
+              ">= 2.5x")
+    table.add("monolithic loop per macro step, native / python kernel",
+              f"{med(per_step['mono']) * 1e6:.1f} / {med(per_step['mono_python']) * 1e6:.1f} us")
+    table.add("  co-simulation / monolithic per macro step, both native", f"{median_ratio(per_step, 'native', 'mono'):.2f}")
+    table.add("  FMI crossing per macro step (cosim - mono, native)",
+              f"{statistics.median(a - b for a, b in zip(per_step['native'], per_step['mono'])) * 1e6:.1f} us")
+    for label, controller_plant in (("native", {}), ("python", PYTHON_KERNEL)):
+        per_fmu, totals = {}, []
+        setup = med(times["setup" if label == "native" else "setup_python"])
+        for _ in range(repeat):
+            with DoStepTimer() as timer:
+                totals.append(timed(lambda: cosim(stop_time, **controller_plant))[0] - setup)
+            for who, seconds in timer.seconds.items():
+                per_fmu.setdefault(who, []).append(seconds / timer.calls[who])
+        parts = ", ".join(f"{who} {med(values) * 1e6:.1f}" for who, values in sorted(per_fmu.items()))
+        master = med(totals) / steps - sum(med(values) for values in per_fmu.values())
+        table.add(f"  per-step cost with the {label} kernel: doStep of each FMU; master (the rest)",
+                  f"{parts}; master {master * 1e6:.1f} us")
 
 
 def fmi_calls_per_step(stop_time) -> dict:
@@ -440,6 +554,8 @@ def main(argv=None) -> int:
         print(f"  [{name}: {now - section_start[0]:.1f} s]", file=sys.stderr, flush=True)
         section_start[0] = now
 
+    # The monolithic loop runs the kernel the FMUs carry (built from the same sources).
+    print(f"native kernel: {use_native_kernel()}", file=sys.stderr)
     # Warm up once: FMU extraction (once per process) and imports are not what we measure.
     cosim(0.01)
     mono(0.01)
@@ -454,6 +570,10 @@ def main(argv=None) -> int:
     table.add("  co-simulation / monolithic", f"{median_ratio(times, 'cosim', 'mono'):.2f}", "<= 1.3")
     table.add("  max |theta_cosim - theta_mono|", f"{same:.1e} rad", "~1e-12")
     section("headline")
+
+    # 2b: the native kernel against the Python model (issue 25).
+    kernel_comparison(table, repeat, 0.1 if quick else 2.0)
+    section("kernel")
 
     # 3: master overhead, physics made as cheap as the plant allows (rk4, one substep).
     cheap = {"solver": "rk4", "rk4_substeps": 1}

@@ -20,13 +20,14 @@ def simulate_monolithic(stop_time: float = 10.0, Tc: float = 0.005, law: str = "
                         plant: dict = None, controller: dict = None, trajectory: dict = None,
                         solver: str = "dopri5", rtol: float = 1e-6, rk4_substeps: int = 1,
                         i_max: float = 200.0, omega_source: str = "measured", tau_ext=None,
-                        timing: str = "predictive"):
+                        timing: str = "predictive", kernel: str = "native"):
     """Run the closed loop; returns a structured array with time, the references, the plant
     state, the current and the law's analysis outputs, one row per sample (including t = stop).
 
     plant/controller/trajectory are parameter overrides by name; tau_ext is None or a function
     of time (s) giving the external torque (N.m) held over each period; timing is the
-    controller's (controller_interface.TIMINGS).
+    controller's (controller_interface.TIMINGS); kernel is the plant's (ArmIntegrator: the
+    controller's own is its parameter `kernel`).
     """
     plant_params = arm_model.default_parameters()
     plant_params.update(plant or {})
@@ -37,7 +38,7 @@ def simulate_monolithic(stop_time: float = 10.0, Tc: float = 0.005, law: str = "
     traj_params.update(trajectory or {})
 
     reference = trajectory_shapes.make_reference(traj_params)
-    arm = ArmIntegrator(plant_params, solver=solver, rtol=rtol, rk4_substeps=rk4_substeps)
+    arm = ArmIntegrator(plant_params, solver=solver, rtol=rtol, rk4_substeps=rk4_substeps, kernel=kernel)
     ctrl = SampledController(law_cls(law_params, Tc), i_max, omega_source, timing)
     extra_names = [spec.name for spec in law_cls.OUTPUTS]
     n = int(round(stop_time / Tc))
