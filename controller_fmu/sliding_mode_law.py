@@ -178,7 +178,7 @@ def _law_with_gains(params: dict, Tc: float):
     C1, C2 = arm_model.inertia_and_gravity(params)
     A1, A2 = params["A1"], params["A2"]
     ratio = A2 / A1
-    beta, Clm, V0, L0 = params["beta_e"], params["Clm"], params["V0"], params["L0"]
+    beta, Clm, L0 = params["beta_e"], params["Clm"], params["L0"]
     Ps, Pr = params["Ps"], params["Pr"]
     flow_gain = beta * params["kq"] * params["K_I"]  # times g/V: load-pressure rate (Pa/s) per mA
     w1, w2, w3, lam, K, phi = (params[k] for k in ("w1", "w2", "w3", "lam", "K", "phi"))
@@ -186,6 +186,7 @@ def _law_with_gains(params: dict, Tc: float):
     friction_offset = params["f_c"] * C1 * params["gamma"]
     y_min = arm_model.retracted_length(params)
     geometry = arm_model.cylinder_geometry
+    chamber_volumes = arm_model.chamber_volumes
     surface_start = params["integrator_init"] == "surface"
     accel_from_pressure = params["accel_model"] == "pressure"
     K_I = params["K_I"]
@@ -223,8 +224,7 @@ def _law_with_gains(params: dict, Tc: float):
         y, J, _ = geometry(params, theta)
         x = y - y_min
         xc = min(max(x, 0.0), L0)
-        V1 = V0 + A1 * xc
-        V2 = V0 + A2 * (L0 - xc)
+        V1, V2 = chamber_volumes(params, xc)  # the plant's (inside the stroke its floor never binds)
         _, J_d, dJ_d = geometry(params, theta_d)
         # Desired load pressure, eq. (22) with the estimated lumped torque, and its exact time
         # derivative along the reference (tau_est is held constant over the period).

@@ -53,6 +53,9 @@ def packed_library():
     return os.path.join(os.path.dirname(os.path.abspath(__file__)), KERNEL_DIR, target, KERNEL_NAME + suffix)
 
 
+# Macro steps the steppers of this process were asked for, and those they handed back to Python
+# (bench/kernel_redo_share.py reports the share).
+STEP_COUNTS = {"steps": 0, "handed_back": 0}
 _chosen = None  # the library use_library named (the repository's runs), else the packed one
 _loaded = {}    # path -> Kernel or the KernelUnavailable met loading it
 
@@ -173,9 +176,13 @@ class Kernel:
         # struct's pack_into/unpack_from: half the cost of ctypes' slice get/set (measured).
         pack, unpack = struct.Struct("9d").pack_into, struct.Struct(f"{len(io)}d").unpack_from
 
+        counts = STEP_COUNTS
+
         def step(state, h, h_try, i_valve, tau_ext):
             pack(io, 0, *state, h, h_try, i_valve, tau_ext)
+            counts["steps"] += 1
             if call(P, cfg, io):
+                counts["handed_back"] += 1
                 return None
             out = unpack(io)
             return out[:5], out[5], int(out[6]), int(out[7]), out[8], out[9], (pick(out) if pick else ())
@@ -193,9 +200,13 @@ class Kernel:
         call = self._lib.hk_rk4
         pack, unpack = struct.Struct("8d").pack_into, struct.Struct(f"{len(io)}d").unpack_from
 
+        counts = STEP_COUNTS
+
         def step(state, h, i_valve, tau_ext):
             pack(io, 0, *state, h, i_valve, tau_ext)
+            counts["steps"] += 1
             if call(P, cfg, io):
+                counts["handed_back"] += 1
                 return None
             out = unpack(io)
             return out[:5], out[8], out[9], (pick(out) if pick else ())
