@@ -13,9 +13,7 @@ its platform with ctypes (KERNEL_DIR/<target>/<KERNEL_NAME><suffix>).
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
-import subprocess
 import tempfile
 import warnings
 import zipfile
@@ -23,9 +21,8 @@ from pathlib import Path
 
 from fmu_build import kernel_codegen
 from fmu_build.fmu_archive import rewrite_fmu
-from fmu_build.native_shim import (COMPILE_TIMEOUT_S, NATIVE_DIR, TARGETS, NativeShimError, Target, _cache_dir,
-                                   c_compiler_env, find_c_compiler, native_target)
-
+from fmu_build.native_shim import (NATIVE_DIR, TARGETS, NativeShimError, Target, _cache_dir, find_c_compiler,
+                                   native_target, run_c_compiler)
 
 KERNEL_SOURCE = NATIVE_DIR / "arm_kernel.c"
 # The library's file stem, and the folder beside native_kernel.py that holds one per target: the
@@ -83,15 +80,7 @@ def build_kernel(target: Target | None = None, dest: Path | None = None) -> Path
         (work / "arm_rhs.h").write_text(generated.source)
         tmp_out = work / kernel_file_name(target)
         cmd = cc + flags + [f"-I{work}", "-o", str(tmp_out), str(KERNEL_SOURCE)] + libs
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S, env=c_compiler_env(cc),
-                                  cwd=work)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise NativeShimError(f"running the C compiler failed: {' '.join(cmd)}: {exc}") from exc
-        if proc.returncode != 0 or not tmp_out.is_file():
-            raise NativeShimError(f"compiling the arm kernel for {target.name} failed (exit {proc.returncode}): "
-                                  f"{' '.join(cmd)}\n{proc.stderr.strip()}")
-        os.replace(tmp_out, out)
+        run_c_compiler(cmd, cc, work, tmp_out, out, f"the arm kernel for {target.name}")
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return out

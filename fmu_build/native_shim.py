@@ -277,20 +277,23 @@ def compile_shim(libpython: Path | None, dest: Path | None = None, target: Targe
         + list(target.libs)
     )
     try:
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S, env=c_compiler_env(cc),
-                                  cwd=work)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise NativeShimError(f"running the C compiler failed: {' '.join(cmd)}: {exc}") from exc
-        if proc.returncode != 0 or not tmp_out.is_file():
-            raise NativeShimError(
-                f"compiling the FMI layer for {target.name} failed (exit {proc.returncode}): {' '.join(cmd)}\n"
-                f"{proc.stderr.strip()}"
-            )
-        os.replace(tmp_out, out)
+        run_c_compiler(cmd, cc, work, tmp_out, out, f"the FMI layer for {target.name}")
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return out
+
+
+def run_c_compiler(cmd: list[str], cc: list[str], work: Path, built: Path, out: Path, what: str) -> None:
+    """Run the compiler command ``cmd`` (of the compiler ``cc``) in ``work`` and move the library it
+    built (``built``) to ``out``; raises NativeShimError naming ``what`` and the command."""
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S, env=c_compiler_env(cc),
+                              cwd=work)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise NativeShimError(f"running the C compiler failed: {' '.join(cmd)}: {exc}") from exc
+    if proc.returncode != 0 or not built.is_file():
+        raise NativeShimError(f"compiling {what} failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr.strip()}")
+    os.replace(built, out)
 
 
 def install_native_shim(fmu_path: Path, model_identifier: str, platform_folders: dict | None = None,
