@@ -18,6 +18,7 @@ declared but not used: setting an input does not change an output. doStep must b
 from controller_fmu.controller_interface import COMMON_PARAMETERS, INPUTS, OUTPUT, SampledController
 from slave_support.adapter import SpecSlave
 from slave_support.specs import validate_values
+from pythonfmu.enums import Fmi2Status
 
 _INPUT_NAMES = tuple(spec.name for spec in INPUTS)
 
@@ -63,6 +64,9 @@ class ControllerSlave(SpecSlave):
         # `timing` reads the timing in force from here on: a law may fix it (the SMC's preset =
         # paper: same_instant), and a master checks it against its algorithm.
         v["timing"] = "predictive" if self.controller.predictive else "same_instant"
+        note = getattr(self.controller.law, "kernel_note", None)  # a law that integrates the plant's model
+        if note is not None:
+            self.log(f"kernel = native unavailable, running the Python model: {note}", Fmi2Status.warning)
         self._refresh_outputs()
 
     def step(self, current_time, step_size):
