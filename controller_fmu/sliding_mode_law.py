@@ -36,7 +36,8 @@ from controller_fmu import smc_gain_rule
 from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
 from controller_fmu.controller_interface import extrapolate_reference
 from controller_fmu.startup_profiles import (pressure_limited_accelerations, pressure_limited_offset,
-                                             pressure_limited_plan, startup_offset)
+                                             pressure_limited_plan, startup_offset,
+                                             startup_ramp_duration)
 from plant_fmu import arm_model
 from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
@@ -106,12 +107,6 @@ GAINS = (
 REFERENCE_JUMP = 1e-6  # rad
 # The law and the predictor are built anew when the estimate has moved by more than this (0.5 %).
 _REBUILD_LOG_BETA = 0.005
-# The duration of each change of level of the pressure-limited start-up's acceleration, in sample
-# periods: about three time constants of the pressure loop (K/phi = 1/(3 Tc), smc_gain_rule), so
-# that the load pressure follows the plan's swing rather than overshooting it: raised-cosine
-# pulses of 12 periods (6-period ramps) let the stiff, heavy corner (M 33 kg, beta_e 30e9)
-# overshoot its load pressure into cavitation (docs/controller.md section 7.3).
-RAMP_PERIODS = 10.0
 # Keeps the orifice square roots real when a measured pressure leaves [Pr, Ps].
 _MIN_ORIFICE_DP = 1e3  # Pa
 
@@ -362,7 +357,9 @@ class SlidingModeController:
         self._startup_limits = pressure_limited_accelerations(self.params, self.params["p_margin"], self.params["startup_derating"],
                                                               self.params["payload_margin"])
         self._plan = (None, None)  # ((e0, e0_dot, a0), pressure_limited_plan) of the blend in force
-        self._ramp = RAMP_PERIODS * Tc
+        # The duration of each change of level of the start's acceleration: from the model, the
+        # reserve its plan keeps to the vapour floor and the loop's lag (docs/controller.md 7.3).
+        self._ramp = startup_ramp_duration(self.params, Tc, smc_gain_rule.REACHING_PER_SAMPLE)
         self._beta_gain = self.params["beta_adaptation"]
         self._dp_scale = self.params["dp_excitation"]
         self._memory_decay = math.exp(-Tc / self.params["beta_memory"])

@@ -160,3 +160,52 @@ def pressure_limited_offset(t, plan):
             if t < t0 + duration:
                 return _state_in_segment(x, v, a, b, t - t0, duration)
     return 0.0, 0.0, 0.0, 0.0
+
+
+def feedforward_error_share(params: dict, payload_margin: float) -> float:
+    """The share of a planned load-pressure swing that the law's feed-forward can get wrong
+    towards the vapour floor (docs/controller.md section 7.3): a payload up to (1 + payload_margin)
+    M needs C1(M (1 + payload_margin)) / C1(M) times the model's swing, and an oil up to the
+    estimate's bound beta_e_max (Pa) gives (beta_e_max / beta_e) times the pressure rate per mA that
+    the model (beta_e, the initial estimate) expects, i.e. (omega_h(beta_e_max) / omega_h(beta_e))^2.
+    Both make the arm outrun a deceleration the model plans, the one that empties the head side;
+    the share is the sum of the two excesses, in 1 (a lighter arm or softer oil errs the other way)."""
+    C1, _ = arm_model.inertia_and_gravity(params)
+    C1_heavy, _ = arm_model.inertia_and_gravity(dict(params, M=params["M"] * (1.0 + payload_margin)))
+    return (C1_heavy / C1 - 1.0) + (1.0 - params["beta_e"] / params["beta_e_max"])
+
+
+def pressure_feedback_lag(params: dict, Tc: float, reaching_per_sample: float) -> float:
+    """tau_fb (s): the time the sampled law takes to remove a load-pressure error it did not plan:
+    the reaching law's time constant Tc / reaching_per_sample (ds/dt = -(K/phi) s inside the
+    boundary layer), the period by which the current is computed ahead (predictive timing) and the
+    zero-order hold's mean delay Tc/2, and the servo valve's lag tau_v (s), which the law's static
+    valve model does not compensate."""
+    return Tc / reaching_per_sample + 1.5 * Tc + params["tau_v"]
+
+
+def startup_ramp_duration(params: dict, Tc: float, reaching_per_sample: float) -> float:
+    """The duration (s) of each change of level of the pressure-limited start-up's acceleration,
+    from the controller's model params (docs/controller.md section 7.3 derives it):
+
+        T_r = (pi/2) eps tau_fb D / (D_floor - D), rounded up to a whole number of periods Tc,
+
+    with D the extending move's planned deceleration (pressure_limited_accelerations at p_margin,
+    startup_derating and payload_margin: the head side, which feeds the piston, at p_margin) and
+    D_floor the one at which the head side reaches the vapour floor p_vapor (full derating, no
+    reserve). A half-cosine change of the level by D over T_r asks the load pressure to move at up
+    to (pi/2) D / T_r (in rad/s2 per s, times C1/(A1 J)); the share eps of that rate that the
+    feed-forward gets wrong (feedforward_error_share) is left to the feedback, which lags it by
+    tau_fb (pressure_feedback_lag): the head side then falls below its plan by about
+    eps tau_fb (pi/2) D / T_r, which the reserve D_floor - D must hold. The other levels' bounds
+    are set by a chamber the moving piston compresses (the rod side accelerating upwards, the head
+    side going down) or by the supply, not by the chamber that feeds the piston."""
+    p_vapor = params.get("p_vapor", arm_model.default_parameters()["p_vapor"])
+    payload_margin = params["payload_margin"]
+    planned = pressure_limited_accelerations(params, params["p_margin"], params["startup_derating"], payload_margin)[1][1]
+    floor = pressure_limited_accelerations(params, p_vapor, 1.0, payload_margin)[1][1]
+    if not (planned > 0.0 and floor > planned):
+        raise ValueError(f"the planned deceleration {planned!r} rad/s2 leaves no reserve to the vapour floor's {floor!r} rad/s2")
+    lag = feedforward_error_share(params, payload_margin) * pressure_feedback_lag(params, Tc, reaching_per_sample)
+    duration = 0.5 * math.pi * lag * planned / (floor - planned)
+    return max(1.0, math.ceil(duration / Tc - 1e-9)) * Tc
