@@ -167,6 +167,18 @@ def make_law(params: dict, Tc: float):
     return _law_with_gains(smc_gain_rule.resolve_gains(params, params["beta_e"], Tc), Tc)
 
 
+def flow_lead_time(params: dict, Tc: float) -> float:
+    """How much later (s) than the sample the valve's flow for the current computed there arrives,
+    on average: the zero-order hold's half period Tc/2 plus, with the static valve model (which
+    leaves the spool's lag to the plant), the spool's time constant tau_v. The law takes the flow
+    the piston's motion needs at the velocity the reference reaches by then (docs/controller.md
+    section 9: a 1 Hz sine lagged by these 5 ms missed 0.02 deg). 0 for preset = paper: the law as
+    printed."""
+    if params["preset"] == "paper":
+        return 0.0
+    return 0.5 * Tc + (params["tau_v"] * (1.0 - params["valve_comp"]) if params["valve_model"] != "static" else params["tau_v"])
+
+
 def _law_with_gains(params: dict, Tc: float):
     """make_law's law for validated params whose gains are all given."""
     C1, C2 = arm_model.inertia_and_gravity(params)
@@ -196,6 +208,7 @@ def _law_with_gains(params: dict, Tc: float):
     c = params["valve_comp"]
     lag_gain = 1.0 + c * (1.0 / (1.0 - m) - 1.0)
     lag_memory = c * m / (1.0 - m) / lag_gain  # so that lag_gain * lag_memory = c m / (1 - m)
+    flow_lead = flow_lead_time(params, Tc)
     sqrt, cos, sin = math.sqrt, math.cos, math.sin
 
     if switching == "sign":
@@ -246,8 +259,11 @@ def _law_with_gains(params: dict, Tc: float):
             # measured load pressure is fed back through w3 e3 only (docs/controller.md section 7).
             accel = alpha_d + C2 * (cos(theta_d) - cos(theta)) / C1
         leak = Clm * (p1 - p2)
-        p1_rate = beta / V1 * (-A1 * J * omega - leak)
-        p2_rate = beta / V2 * (A2 * J * omega + leak)
+        # The flow the piston's motion asks is that of the arm's velocity when the held current's
+        # flow arrives (flow_lead later: docs/controller.md section 9), taken along the reference.
+        omega_flow = omega + flow_lead * alpha_d
+        p1_rate = beta / V1 * (-A1 * J * omega_flow - leak)
+        p2_rate = beta / V2 * (A2 * J * omega_flow + leak)
         drift = (w1 * (accel - alpha_d) + w2 * e1_dot + w3 * ((p1_rate - ratio * p2_rate) - p_load_ref_dot)
                  + lam * e_c_dot)
         # ds/dt = drift + w3 * b * I, with b of eq. (21) depending on the flow direction.
