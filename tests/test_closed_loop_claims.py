@@ -131,19 +131,46 @@ def test_smc_current_variation_within_twice_the_pid(runs):
 # Every tracking metric of `hydroarm compare` (docs/controller.md section 8). The squared errors
 # (RMS, ISE) are set by the first 0.3 s: the SMC follows its pressure-limited start from the
 # paper's initial state (section 7.3), the PID closes the error with a kick and then overshoots
-# (6.1 deg on the step). Until the start took up the arm's initial acceleration and held its
-# levels (section 7.3), RMS and ISE were strict xfails on both scenarios (SMC 1.04x..1.23x the PID).
+# (6.1 deg on the step). Since the start's ramp comes from its rule (13 periods, section 7.3) and
+# no longer from the 10 chosen on this very ISE, the step's RMS and ISE are known losses (below);
+# every other metric, and all of the sine's, the SMC wins.
 TRACKING_METRICS = ("max_abs_error_after_settle_deg", "iae_deg_s", "rms_error_deg", "ise_deg2_s", "itae_deg_s2", "overshoot_deg")
+STEP_SQUARED = ("rms_error_deg", "ise_deg2_s")
 
 
-@pytest.mark.parametrize("scenario", ["sine", "step"])
-@pytest.mark.parametrize("metric", TRACKING_METRICS)
+@pytest.mark.parametrize("metric, scenario", [(m, s) for m in TRACKING_METRICS for s in ("sine", "step")
+                                              if not (s == "step" and m in STEP_SQUARED)],
+                         ids=lambda v: v)
 def test_smc_beats_pid_on_tracking(runs, metric, scenario):
-    """Measured (SMC vs PID, both at their defaults: gains from their rules), sine / step: max error
-    after 0.5 s 0.0022 vs 0.626 deg / 0.0006 vs 1.404; IAE 0.702 vs 3.218 deg.s / 1.610 vs 2.913;
-    RMS 0.640 vs 0.725 deg / 1.913 vs 1.949; ISE 3.95 vs 5.12 deg2.s / 17.75 vs 18.45; ITAE 0.060
-    vs 10.38 deg.s2 / 0.106 vs 0.823; overshoot 0.094 vs 2.70 deg / 0 vs 6.14."""
+    """Measured (SMC vs PID, both at their defaults: gains from their rules; monolithic loop, which
+    the FMUs match), sine / step: max error after 0.5 s 0.0022 vs 0.626 deg / 0.0002 vs 1.404; IAE
+    0.783 vs 3.218 deg.s / 1.768 vs 2.913; RMS 0.652 vs 0.725 deg (sine); ISE 4.11 vs 5.12 deg2.s
+    (sine); ITAE 0.062 vs 10.38 deg.s2 / 0.130 vs 0.823; overshoot 0.0022 vs 2.70 deg / 0.0016 vs 6.14."""
     assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_pid_on_step_rms")
+def test_smc_beats_pid_on_step_rms(runs):
+    """Measured: 1.976 against the PID's 1.949 deg (1.4 % more): docs/controller.md section 8."""
+    assert runs["step", "smc"][1]["rms_error_deg"] < runs["step", "pid"][1]["rms_error_deg"]
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_pid_on_step_ise")
+def test_smc_beats_pid_on_step_ise(runs):
+    """Measured: 18.98 against the PID's 18.45 deg2.s (2.9 % more): docs/controller.md section 8."""
+    assert runs["step", "smc"][1]["ise_deg2_s"] < runs["step", "pid"][1]["ise_deg2_s"]
+
+
+STEP_RMS_FLOOR, STEP_ISE_FLOOR = 1.05, 1.10  # the bounds the two losses above must stay within (measured 1.014x, 1.029x)
+
+
+def test_smc_step_squared_errors_stay_within_their_floor(runs):
+    """The two known losses above have a floor: on the step the SMC's RMS is at most 1.05x and its
+    ISE at most 1.10x the PID's (measured 1.014x and 1.029x; the ramp of 10 periods chosen on them
+    won by 2 % and 4 %; a start that cavitates or a slow one is at 1.2x and more)."""
+    smc, pid = runs["step", "smc"][1], runs["step", "pid"][1]
+    assert smc["rms_error_deg"] <= STEP_RMS_FLOOR * pid["rms_error_deg"]
+    assert smc["ise_deg2_s"] <= STEP_ISE_FLOOR * pid["ise_deg2_s"]
 
 
 @pytest.mark.parametrize("scenario", ["sine", "step"])

@@ -195,3 +195,36 @@ def test_the_start_is_refused_exactly_where_its_first_level_passes_the_stop_boun
         assert -P1 <= D * (1 + 1e-9)
     # at the first D that plans, the first level is near it: the refusal is at the bound, not far below
     assert -_levels(plans[given[0]])[0][1] > 0.9 * given[0]
+
+
+# The start's ramp rule (docs/controller.md section 7.3), by hand for the shipped model (M 22 kg,
+# beta_e 15e9 initial estimate, beta_e_max 5e10, tau_v 2.5 ms, p_margin 10 bar, derating 0.8,
+# payload 1.5 M, p_vapor -1 bar, Tc 5 ms):
+# - the planned arm's C1 = (33 + 20/3) 4 = 158.667 kg.m2 against the model's 114.667: share
+#   0.38372, plus 1 - 15e9/5e10 = 0.7: eps = 1.08372;
+# - tau_fb = 5 ms / (1/3) + 1.5 x 5 ms + 2.5 ms = 25 ms;
+# - with 1.5 M the hold is C2 = 43 9.81 2 = 843.66 N.m: p_hold = 843.66 0.92388 / (0.002 0.43755)
+#   = 8.907 bar; the extending stop reaches p_L = 10 - 0.5 (315 - 10)/4 = -28.125 bar with the head
+#   side at 10 bar, -1 - 0.5 (315 + 1)/4 = -40.5 bar with it at the floor: D/(D_floor - D) =
+#   0.8 (8.907 + 28.125) / ((8.907 + 40.5) - 0.8 (8.907 + 28.125)) = 29.626 / 19.781 = 1.4977;
+# - T_r = (pi/2) 1.08372 0.025 1.4977 = 0.063737 s: 12.75 periods, rounded up to 13 (0.065 s).
+def test_ramp_rule_by_hand():
+    p = sliding_mode_law.default_parameters()
+    assert startup_profiles.feedforward_error_share(p, 0.5) == pytest.approx(1.08372, rel=1e-5)
+    assert startup_profiles.pressure_feedback_lag(p, 0.005, 1.0 / 3.0) == pytest.approx(0.025, rel=1e-12)
+    assert startup_profiles.startup_ramp_duration(p, 0.005, 1.0 / 3.0) == pytest.approx(0.065, rel=1e-12)
+    # At Tc 2.5 ms: tau_fb = 7.5 + 3.75 + 2.5 = 13.75 ms, T_r = 0.063737 13.75/25 = 0.035055 s = 14.02
+    # periods, 15 of them.
+    assert startup_profiles.startup_ramp_duration(p, 0.0025, 1.0 / 3.0) == pytest.approx(0.0375, rel=1e-12)
+    # No reserve to the floor left by the plan: refused, not a ramp of any length.
+    with pytest.raises(ValueError, match="reserve"):
+        startup_profiles.startup_ramp_duration(dict(p, startup_derating=1.0, p_margin=-1e5), 0.005, 1.0 / 3.0)
+
+
+def test_the_law_starts_with_the_rule_s_ramp():
+    """The controller's plan ramps over the rule's duration (the start chosen on the corners had 10
+    periods: 0.05 s), and a model with a stiffer oil bound or a slower valve ramps longer."""
+    p = sliding_mode_law.default_parameters()
+    assert sliding_mode_law.SlidingModeController(p, 0.005)._ramp == pytest.approx(0.065, rel=1e-12)
+    slower = sliding_mode_law.SlidingModeController(dict(p, tau_v=0.005), 0.005)._ramp
+    assert slower == pytest.approx(math.ceil(0.063737 * 0.0275 / 0.025 / 0.005) * 0.005, rel=1e-9)
