@@ -96,11 +96,22 @@ def plant_without_friction(p):
     return plant
 
 
-def sliding_rate_on_the_plant(p, ref, meas, i_valve, tau):
+# The law takes the flow the piston's motion needs at the velocity the reference reaches when the
+# held current's flow arrives: Tc/2 (the hold's mean delay) + tau_v (the static valve model's
+# spool lag) later, 2.5 + 2.5 = 5 ms here (docs/controller.md section 9).
+FLOW_LEAD = 0.5 * TC + 0.0025  # s
+
+
+def sliding_rate_on_the_plant(p, ref, meas, i_valve, tau, flow_lead=FLOW_LEAD):
     """ds/dt when the current i_valve (mA) drives the plant's own equations with a static valve
-    (spool at K_I I) and the torque tau on the arm: docs/controller.md section 4, term by term."""
-    rates = arm_model.make_derivatives(plant_without_friction(p))(tuple(meas) + (p["K_I"] * i_valve,), i_valve, tau)
-    _, omega_dot, p1_dot, p2_dot, _ = rates
+    (spool at K_I I) and the torque tau on the arm: docs/controller.md section 4, term by term;
+    the chambers' pressure rates taken with the piston at omega + flow_lead alpha_ref, the
+    velocity for which the law meters the flow (friction is left out, so the arm's acceleration
+    does not depend on omega)."""
+    derivatives = arm_model.make_derivatives(plant_without_friction(p))
+    omega_dot = derivatives(tuple(meas) + (p["K_I"] * i_valve,), i_valve, tau)[1]
+    ahead = (meas[0], meas[1] + flow_lead * ref[2], meas[2], meas[3], p["K_I"] * i_valve)
+    _, _, p1_dot, p2_dot, _ = derivatives(ahead, i_valve, tau)
     ratio = p["A2"] / p["A1"]
     e1, e1_dot = meas[0] - ref[0], meas[1] - ref[1]
     e3 = meas[2] - ratio * meas[3] - desired_load_pressure(p, ref[0], ref[2], tau)
@@ -279,9 +290,12 @@ def test_valve_lag_compensation_puts_the_spool_on_the_static_target(valve_model,
     """first_order: the mean spool over the period is the static law's K_I I; first_order_end:
     the spool at the end of the period is. valve_comp blends the current with the static one."""
     x0 = 2e-4  # m, the spool estimate at this sample
-    static, _, static_out = sliding_mode_law.make_law(smc(), TC)(REF, MEAS, (0.0, 0.0), x0, False, 0.0)
+    # A reference without acceleration: the flow lead (Tc/2 + tau_v with the static valve, Tc/2 +
+    # (1 - valve_comp) tau_v with these) then meters the same flow in both laws.
+    ref = (REF[0], REF[1], 0.0, REF[3])
+    static, _, static_out = sliding_mode_law.make_law(smc(), TC)(ref, MEAS, (0.0, 0.0), x0, False, 0.0)
     p = smc(valve_model=valve_model, valve_comp=valve_comp)
-    i, _, out = sliding_mode_law.make_law(p, TC)(REF, MEAS, (0.0, 0.0), x0, False, 0.0)
+    i, _, out = sliding_mode_law.make_law(p, TC)(ref, MEAS, (0.0, 0.0), x0, False, 0.0)
     n = 2000
     if valve_model == "first_order":  # midpoint rule over the period
         spool = sum(spool_over_period(x0, i, p, (k + 0.5) * TC / n) for k in range(n)) / n
@@ -539,3 +553,24 @@ def test_each_bound_itself_is_accepted(name, value):
 def test_make_law_validates_its_parameters():
     with pytest.raises(ParameterError, match="f_c = 2.0"):
         sliding_mode_law.make_law(smc(f_c=2.0), TC)
+
+
+def test_flow_lead_by_hand():
+    """Tc/2 + tau_v = 2.5 + 2.5 ms with the static valve model; with the lag compensated (valve_comp
+    1) only the hold's 2.5 ms, half of tau_v at valve_comp 0.5; none for the paper's law."""
+    assert sliding_mode_law.flow_lead_time(smc(), TC) == pytest.approx(0.005, rel=1e-12)
+    assert sliding_mode_law.flow_lead_time(smc(valve_model="first_order"), TC) == pytest.approx(0.0025, rel=1e-12)
+    assert sliding_mode_law.flow_lead_time(smc(valve_model="first_order_end", valve_comp=0.5), TC) == pytest.approx(0.00375, rel=1e-12)
+    assert sliding_mode_law.flow_lead_time(smc(preset="paper"), TC) == 0.0
+
+
+def test_the_flow_is_metered_for_the_velocity_when_it_arrives():
+    """With the reference accelerating (REF: -0.3 rad/s2), ds/dt = -K sw(s) holds on the plant with
+    the piston taken 5 ms later (sliding_rate_on_the_plant), and not with the piston as it is now:
+    the difference is w3 times the pressure rate of 0.3 x 5 ms of piston velocity."""
+    p = smc(accel_model="pressure")
+    integrals = (int_e1_for(p, REF, MEAS, 2e4, 0.0, 30.0), 2e4)
+    i, _, _ = sliding_mode_law.make_law(p, TC)(REF, MEAS, integrals, 0.0, False, 0.0)
+    target = -p["K"] * switching(p, 30.0)
+    assert sliding_rate_on_the_plant(p, REF, MEAS, i, 0.0) == pytest.approx(target, abs=1e-6)
+    assert abs(sliding_rate_on_the_plant(p, REF, MEAS, i, 0.0, flow_lead=0.0) - target) > 1.0
