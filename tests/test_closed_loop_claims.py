@@ -104,22 +104,13 @@ def test_sine_current_smooth_after_settle(runs):
     assert _tv_per_s(result, 0.5) <= 2.0 * _reference_tv(0.5)
 
 
-START_TV_FLOOR = 2.5  # the bound the loss below must stay within (measured 2.16x)
-
-
-@known_loss("tests/test_closed_loop_claims.py::test_sine_current_smooth_including_initial_transient")
 def test_sine_current_smooth_including_initial_transient(runs):
     """Issue 10's claim, over the whole run: TV at most 2x the reference's (issue 10's quintic
-    blend: 1.9x; the pressure-limited start: 2.16x)."""
+    blend: 1.9x; issue 18's pressure-limited start with 50 ms ramps: 2.16x, a strict xfail; with
+    the ramps from their rule and the flow lead of issue 26: 1.9x, 10.95 against 5.77 mA/s on the
+    monolithic loop)."""
     result, _ = runs["sine", "smc"]
     assert _tv_per_s(result, 0.0) <= 2.0 * _reference_tv(1e-9)
-
-
-def test_sine_current_smoothness_including_the_start_stays_within_its_floor(runs):
-    """The strict xfail above has a floor: TV over the whole run at most START_TV_FLOOR x the
-    reference's (measured 2.16x; a chattering start is at 10x and more)."""
-    result, _ = runs["sine", "smc"]
-    assert _tv_per_s(result, 0.0) <= START_TV_FLOOR * _reference_tv(1e-9)
 
 
 def test_smc_current_variation_within_twice_the_pid(runs):

@@ -9,6 +9,7 @@ omega_h^2 = beta J^2 (A1^2/V1 + A2^2/V2) / C1 = 15e9 0.191451 3.66667e-3 / 114.6
 import math
 
 import pytest
+from known_losses import known_loss
 
 from controller_fmu import pid_law, sliding_mode_law, smc_gain_rule
 from controller_fmu.bulk_modulus_estimate import MAX_RATIO_PER_SAMPLE, updated_log_bulk_modulus
@@ -140,18 +141,35 @@ def test_one_sample_moves_it_by_at_most_the_ratio_cap_and_never_past_the_bounds(
     assert _update(math.log(2.1e8), (1e4, 0.0), (1e6, 0.0), 1.0, 1e-9)[0] == BOUNDS[0]
 
 
-def test_the_controller_finds_a_soft_oil_within_a_tenth_of_a_second():
-    """Closed loop, plant at 1.5e9 Pa, controller starting from its default 15e9: the estimate is
-    within 6 % of the plant's beta_e after 0.1 s and within 2.5 % at 2 s (measured 5.8 % from 0.1 s,
-    where the start's excitation ends, to 1 s, and 1.9 % at 2 s, once the sine has excited it
-    again; the estimate without its memory of the excitation reached 1.3 % by 0.1 s, and fell
-    to a twelfth of a stiff oil's value while the pressures rang after the start, section 7.2)."""
+def _soft_oil_estimate():
+    """beta_hat / beta_e - 1 over a 2 s sine, plant at 1.5e9 Pa, controller from its default 15e9."""
     from orchestrator.core.monolithic import simulate_monolithic
     r = simulate_monolithic(2.0, TC, law="smc", plant={"beta_e": 1.5e9}, trajectory={"shape": "sine"})
-    late = r["time"] >= 0.1
     assert r["beta_e_est"][1] == 15e9  # the first period holds 0 mA and no output (predictive timing)
-    assert max(abs(r["beta_e_est"][late] / 1.5e9 - 1.0)) < 0.06
-    assert abs(r["beta_e_est"][-1] / 1.5e9 - 1.0) < 0.025
+    return r["time"], r["beta_e_est"] / 1.5e9 - 1.0
+
+
+SOFT_OIL_FLOOR = 0.10  # the bound the loss below must stay within (measured 6.9 %)
+
+
+@known_loss("tests/test_gain_rules.py::test_the_controller_finds_a_soft_oil_within_a_tenth_of_a_second")
+def test_the_controller_finds_a_soft_oil_within_a_tenth_of_a_second():
+    """Closed loop, plant at 1.5e9 Pa, controller starting from its default 15e9: the estimate is
+    within 6 % of the plant's beta_e from 0.1 s on (issue 18 measured 5.8 % from 0.1 s, where the
+    start's excitation ends, to 1 s; the estimate without its memory of the excitation reached
+    1.3 % by 0.1 s, and fell to a twelfth of a stiff oil's value while the pressures rang after
+    the start, section 7.2). Since issue 26 (the start's 65 ms ramps and the flow lead) it is at
+    6.9 %, held from 0.1 s until the sine excites it again."""
+    t, error = _soft_oil_estimate()
+    assert max(abs(error[t >= 0.1])) < 0.06
+
+
+def test_the_soft_oil_estimate_stays_within_its_floor_and_converges_by_two_seconds():
+    """The strict xfail above has a floor: within 10 % from 0.1 s (measured 6.9 %; the estimate
+    without its memory fell to a twelfth); and within 2.5 % at 2 s (measured 2.1 %)."""
+    t, error = _soft_oil_estimate()
+    assert max(abs(error[t >= 0.1])) < SOFT_OIL_FLOOR
+    assert abs(error[-1]) < 0.025
 
 
 def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
