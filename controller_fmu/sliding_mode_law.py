@@ -21,7 +21,12 @@ Added to the paper's law (docs/controller.md, sections 1 and 7):
   pressure loop stable for a plant up to twice as stiff as the model (section 7);
 - a start-up move (startup): the law tracks the reference plus the initial error brought to 0 as
   fast as the chamber pressures allow (startup_profiles), so that the paper's initial state is left
-  without cavitation (section 7.3); it restarts where the reference's angle jumps (a step).
+  without cavitation (section 7.3); it restarts where the reference's angle jumps (a step). Its
+  changes of level last as long as startup_profiles.startup_ramp_duration derives from the model
+  (issue 26);
+- the flow the piston's motion takes from the chambers metered for the velocity the reference
+  reaches when the held current's flow arrives, Tc/2 + tau_v later (flow_lead_time; issue 26,
+  docs/controller.md section 9).
 
 Added by issue 18 (docs/controller.md section 7), so that the law holds on real oil at its defaults:
 - the gains from the controller's own model (smc_gain_rule: the hydraulic natural frequency and
