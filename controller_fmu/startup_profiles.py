@@ -11,6 +11,9 @@ sample, a0 rad/s2) and reaches 0 with zero velocity and acceleration. Two shapes
   duration (acceleration and jerk continuous), with the levels the pressures allow for the
   direction of the move (pressure_limited_accelerations): a move of this cylinder is fast to
   start and slow to stop, since stopping an extending piston empties the head side.
+- startup_ramp_duration: that fixed duration, from the model: long enough that the load-pressure
+  transient a change of level leaves to the feedback stays within the reserve the plan keeps
+  between its stop and the one that puts the head side at the vapour floor (section 7.3).
 """
 import math
 
