@@ -21,7 +21,12 @@ Added to the paper's law (docs/controller.md, sections 1 and 7):
   pressure loop stable for a plant up to twice as stiff as the model (section 7);
 - a start-up move (startup): the law tracks the reference plus the initial error brought to 0 as
   fast as the chamber pressures allow (startup_profiles), so that the paper's initial state is left
-  without cavitation (section 7.3); it restarts where the reference's angle jumps (a step).
+  without cavitation (section 7.3); it restarts where the reference's angle jumps (a step). Its
+  changes of level last as long as startup_profiles.startup_ramp_duration derives from the model
+  (issue 26);
+- the flow the piston's motion takes from the chambers metered for the velocity the reference
+  reaches when the held current's flow arrives, Tc/2 + tau_v later (flow_lead_time; issue 26,
+  docs/controller.md section 9).
 
 Added by issue 18 (docs/controller.md section 7), so that the law holds on real oil at its defaults:
 - the gains from the controller's own model (smc_gain_rule: the hydraulic natural frequency and
@@ -36,7 +41,8 @@ from controller_fmu import smc_gain_rule
 from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
 from controller_fmu.controller_interface import extrapolate_reference
 from controller_fmu.startup_profiles import (pressure_limited_accelerations, pressure_limited_offset,
-                                             pressure_limited_plan, startup_offset)
+                                             pressure_limited_plan, startup_offset,
+                                             startup_ramp_duration)
 from plant_fmu import arm_model, native_kernel
 from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
@@ -107,12 +113,6 @@ GAINS = (
 REFERENCE_JUMP = 1e-6  # rad
 # The law and the predictor are built anew when the estimate has moved by more than this (0.5 %).
 _REBUILD_LOG_BETA = 0.005
-# The duration of each change of level of the pressure-limited start-up's acceleration, in sample
-# periods: about three time constants of the pressure loop (K/phi = 1/(3 Tc), smc_gain_rule), so
-# that the load pressure follows the plan's swing rather than overshooting it: raised-cosine
-# pulses of 12 periods (6-period ramps) let the stiff, heavy corner (M 33 kg, beta_e 30e9)
-# overshoot its load pressure into cavitation (docs/controller.md section 7.3).
-RAMP_PERIODS = 10.0
 # Keeps the orifice square roots real when a measured pressure leaves [Pr, Ps].
 _MIN_ORIFICE_DP = 1e3  # Pa
 
@@ -173,6 +173,18 @@ def make_law(params: dict, Tc: float):
     return _law_with_gains(smc_gain_rule.resolve_gains(params, params["beta_e"], Tc), Tc)
 
 
+def flow_lead_time(params: dict, Tc: float) -> float:
+    """How much later (s) than the sample the valve's flow for the current computed there arrives,
+    on average: the zero-order hold's half period Tc/2 plus, with the static valve model (which
+    leaves the spool's lag to the plant), the spool's time constant tau_v. The law takes the flow
+    the piston's motion needs at the velocity the reference reaches by then (docs/controller.md
+    section 9: a 1 Hz sine lagged by these 5 ms missed 0.02 deg). 0 for preset = paper: the law as
+    printed."""
+    if params["preset"] == "paper":
+        return 0.0
+    return 0.5 * Tc + (params["tau_v"] * (1.0 - params["valve_comp"]) if params["valve_model"] != "static" else params["tau_v"])
+
+
 def _law_with_gains(params: dict, Tc: float):
     """make_law's law for validated params whose gains are all given."""
     C1, C2 = arm_model.inertia_and_gravity(params)
@@ -203,6 +215,7 @@ def _law_with_gains(params: dict, Tc: float):
     c = params["valve_comp"]
     lag_gain = 1.0 + c * (1.0 / (1.0 - m) - 1.0)
     lag_memory = c * m / (1.0 - m) / lag_gain  # so that lag_gain * lag_memory = c m / (1 - m)
+    flow_lead = flow_lead_time(params, Tc)
     sqrt, cos, sin = math.sqrt, math.cos, math.sin
 
     if switching == "sign":
@@ -252,8 +265,11 @@ def _law_with_gains(params: dict, Tc: float):
             # measured load pressure is fed back through w3 e3 only (docs/controller.md section 7).
             accel = alpha_d + C2 * (cos(theta_d) - cos(theta)) / C1
         leak = Clm * (p1 - p2)
-        p1_rate = beta / V1 * (-A1 * J * omega - leak)
-        p2_rate = beta / V2 * (A2 * J * omega + leak)
+        # The flow the piston's motion asks is that of the arm's velocity when the held current's
+        # flow arrives (flow_lead later: docs/controller.md section 9), taken along the reference.
+        omega_flow = omega + flow_lead * alpha_d
+        p1_rate = beta / V1 * (-A1 * J * omega_flow - leak)
+        p2_rate = beta / V2 * (A2 * J * omega_flow + leak)
         drift = (w1 * (accel - alpha_d) + w2 * e1_dot + w3 * ((p1_rate - ratio * p2_rate) - p_load_ref_dot)
                  + lam * e_c_dot)
         # ds/dt = drift + w3 * b * I, with b of eq. (21) depending on the flow direction.
@@ -393,7 +409,9 @@ class SlidingModeController:
         self._startup_limits = pressure_limited_accelerations(self.params, self.params["p_margin"], self.params["startup_derating"],
                                                               self.params["payload_margin"])
         self._plan = (None, None)  # ((e0, e0_dot, a0), pressure_limited_plan) of the blend in force
-        self._ramp = RAMP_PERIODS * Tc
+        # The duration of each change of level of the start's acceleration: from the model, the
+        # reserve its plan keeps to the vapour floor and the loop's lag (docs/controller.md 7.3).
+        self._ramp = startup_ramp_duration(self.params, Tc, smc_gain_rule.REACHING_PER_SAMPLE)
         self._beta_gain = self.params["beta_adaptation"]
         self._dp_scale = self.params["dp_excitation"]
         self._memory_decay = math.exp(-Tc / self.params["beta_memory"])
