@@ -42,7 +42,7 @@ def random_state(rng, p):
         if kind == 1:
             return rng.uniform(p["p_vapor"] - 5e4, p["p_vapor"] + 1e3)
         if kind == 2:
-            return p["p_relief"] + rng.uniform(0.0, 2e6)
+            return arm_model.relief_setting(p) + rng.uniform(0.0, 2e6)
         if kind == 3:
             return Ps + rng.uniform(-2 * p_lam, 2 * p_lam)
         if kind == 4:
@@ -185,7 +185,9 @@ def test_cavitation_and_relief_seconds_over_accepted_steps():
     """The kernel's sums of the accepted internal steps that end at the floor / past the relief
     setting (for the plant's cavitation_time and relief_time), against the same sums taken in
     Python step by step (rk4: every substep is h / substeps = 1.25 ms long)."""
-    p = arm_model.default_parameters()
+    # A relief at a hundredth of its capacity: the full one takes p2 back under its setting
+    # within microseconds, before the first substep ends.
+    p = dict(arm_model.default_parameters(), relief_capacity=0.01)
     f = arm_model.make_derivatives(p)
     state = (0.3, 2.0, -1e5, 3.6e7, 0.0)  # p1 at the floor and expanding, p2 past the relief setting
     _, cavitation, relief, _ = kernel().rk4(f, 4, ())(state, 0.005, 0.0, 0.0)
@@ -193,7 +195,7 @@ def test_cavitation_and_relief_seconds_over_accepted_steps():
     ends = []
     rk4(f, state, 0.005, 4, post_step=lambda y: ends.append(arm_model.clamp_to_floor(p, y)) or ends[-1], args=(0.0, 0.0))
     expected_cavitation = sum(0.00125 for y in ends if y[2] <= p["p_vapor"] or y[3] <= p["p_vapor"])
-    expected_relief = sum(0.00125 for y in ends if y[2] >= p["p_relief"] or y[3] >= p["p_relief"])
+    expected_relief = sum(0.00125 for y in ends if y[2] >= arm_model.relief_setting(p) or y[3] >= arm_model.relief_setting(p))
     assert 0.0 < cavitation == pytest.approx(expected_cavitation, rel=1e-12)
     assert 0.0 < relief == pytest.approx(expected_relief, rel=1e-12)
 

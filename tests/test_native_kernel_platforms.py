@@ -60,11 +60,11 @@ def requests(seed=7, count=300):
             if not all(map(math.isfinite, arm.state)):
                 continue  # the kernel hands such a step back (its own test)
             if solver == "dopri5":
-                cfg = [1e-6, *ERROR_FLOORS, p["p_vapor"], 100000.0, 0.0, p["p_relief"]]
+                cfg = [1e-6, *ERROR_FLOORS, p["p_vapor"], 100000.0, 0.0, arm_model.relief_setting(p)]
                 lines.append(_line("p", P, cfg, [*state, 0.005, h_next, i_valve, tau] + [0.0] * 30))
                 expected.append(("p", [*arm.state, arm.h_next, float(arm.internal_steps), float(arm.rejected_steps)]))
             else:
-                lines.append(_line("k", P, [float(substeps), p["p_vapor"], 0.0, p["p_relief"]],
+                lines.append(_line("k", P, [float(substeps), p["p_vapor"], 0.0, arm_model.relief_setting(p)],
                                    [*state, 0.005, i_valve, tau] + [0.0] * 30))
                 expected.append(("k", list(arm.state)))
     return lines, expected

@@ -37,6 +37,9 @@ def internal_peak(monkeypatch):
         count(self, dt, state)
 
     monkeypatch.setattr(ArmIntegrator, "_count_limits", recording)
+    # The Python integrators, where the hook sees every accepted step: the native kernel takes
+    # the same steps bit for bit (tests/test_native_kernel.py) but reports only their sums.
+    monkeypatch.setattr(ArmIntegrator, "_native_stepper", lambda self, kernel: None)
     return peak
 
 
