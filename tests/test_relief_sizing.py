@@ -100,10 +100,11 @@ def test_relief_time_is_summed_over_the_internal_steps():
     assert arm.last_relief_time == pytest.approx(9.4426e-3 - 6.4425e-3, abs=5e-5)
     arm.advance(0.005, 0.0, 0.0)
     assert arm.last_relief_time == 0.0
-    # the head side alike: p1_0 = 400 bar relieves for part of the first step only (the head side counts too)
-    arm = ArmIntegrator(dict(arm_model.default_parameters(), p1_0=400e5))
+    # the head side alike (p2_0 = 100 bar, which stays below the setting): p1_0 = 400 bar relieves
+    # for part of the first step only (measured: 74 us)
+    arm = ArmIntegrator(dict(arm_model.default_parameters(), p1_0=400e5, p2_0=100e5))
     arm.advance(0.005, 0.0, 0.0)
-    assert arm.state[2] < SETTING and 0.0 < arm.last_relief_time < 0.005  # measured: 2.08 ms
+    assert arm.state[2] < SETTING and arm.state[3] < SETTING and 0.0 < arm.last_relief_time < 0.001
     # rk4: each of the substeps whose end state relieves counts its h / substeps
     arm = ArmIntegrator(dict(arm_model.default_parameters(), p2_0=360e5, relief_capacity=0.01), solver="rk4", rk4_substeps=50)
     arm.advance(0.005, 0.0, 0.0)
