@@ -8,7 +8,7 @@ VariableSpecs write the FMI 2.0 modelDescription (pythonfmu + SpecSlave.to_xml),
 :func:`fmi3_model_description` translates that document element by element (each variable keeps
 its name, value reference, causality, variability, description, unit, display unit and start);
 the same resources/ (slave script, packed modules, pythonfmu's run-time code) run in the same
-native core (fmu_build/native/slave_core.c) through fmi3_functions.c. docs/interop.md says more.
+native core (fmu_build/native/slave_*.c) through fmi3_functions.c. docs/interop.md says more.
 
 Layout: fmus/<id>.fmu is FMI 2.0 (unchanged), fmus/fmi3/<id>.fmu is FMI 3.0
 (builder.build_all).

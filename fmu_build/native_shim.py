@@ -1,7 +1,7 @@
 """Install our native FMI layer into our FMUs, for every platform we ship.
 
 :func:`install_native_shim` compiles an FMI version's entry points (``native/fmi2_functions.c``
-or ``native/fmi3_functions.c``) over the shared core ``native/slave_core.c`` (every call
+or ``native/fmi3_functions.c``) over the shared core ``native/slave_*.c`` (every call
 implemented on the Python slave object through the C API, the FMU-state store) with the
 platform's Python runtime (``native/python_runtime.c`` on Linux, ``native/python_runtime_win32.c``
 on Windows: finds, loads and starts a CPython when the host has none) for each target of
@@ -37,8 +37,11 @@ __all__ = ["find_libpython", "find_c_compiler", "c_compiler_env", "install_nativ
            "LAYER_MARKER", "LAYER_MARKERS", "Target", "TARGETS", "PLATFORM_FOLDERS", "native_target"]
 
 NATIVE_DIR = Path(__file__).parent / "native"
-# The shared core of every FMI version's layer: the calls into the Python slave, the state store.
-CORE_SOURCES = (NATIVE_DIR / "slave_core.c", NATIVE_DIR / "slave_core.h")
+# The shared core of every FMI version's layer, one job a file (slave_internal.h says which): the
+# calls into the Python slave, logging, the state machine, values, the state store.
+CORE_SOURCES = tuple(NATIVE_DIR / name for name in (
+    "slave_api.c", "slave_logging.c", "slave_calls.c", "slave_instance.c", "slave_lifecycle.c", "slave_values.c",
+    "slave_states.c", "slave_internal.h", "slave_core.h"))
 # The entry points of each FMI version over the core (translating calls and statuses only).
 ENTRY_SOURCES = {"2.0": NATIVE_DIR / "fmi2_functions.c", "3.0": NATIVE_DIR / "fmi3_functions.c"}
 LAYER_SOURCE = ENTRY_SOURCES["2.0"]
@@ -51,7 +54,7 @@ PYTHON_RUNTIME_WIN32_SOURCES = (NATIVE_DIR / "python_runtime_win32.c", NATIVE_DI
 LAYER_MARKERS = {"2.0": b"hydroarm-fmi2-slave-layer 1", "3.0": b"hydroarm-fmi3-slave-layer 1"}
 LAYER_MARKER = LAYER_MARKERS["2.0"]
 # -z nodelete: the library stays mapped after dlclose, because Python objects made while it ran
-# may outlive the host's handle (slave_core.c, header). On Windows the layer pins itself
+# may outlive the host's handle (slave_internal.h, header). On Windows the layer pins itself
 # (GetModuleHandleEx with GET_MODULE_HANDLE_EX_FLAG_PIN) for the same reason.
 _CFLAGS = ["-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden", "-Wl,-z,nodelete"]
 _CFLAGS_WINDOWS = ["-shared", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden"]

@@ -7,7 +7,7 @@ Standard library and pythonfmu only: packed into every FMU's resources.
 Error protocol: a slave never raises on purpose. It logs the reason with status fmi2Error
 (report_error), keeps its previous values, and returns False from do_step.
 
-Native layer protocol (fmu_build/native/slave_core.c, the FMU's binary on every platform): the layer
+Native layer protocol (fmu_build/native/slave_*.c, the FMU's binary on every platform): the layer
 calls the fmi2_* methods below, once per FMI call. Those that change something return the
 call's fmi2 status as an int: the worst status the slave logged during the call (log() keeps
 it in call_status), so an error report becomes fmi2Error without the layer reading the log.

@@ -2,7 +2,7 @@
  * fmi2_functions.c -- the FMI 2.0 co-simulation API of our FMUs: every function translates the
  * call and its status onto the shared core (slave_core.h), and does nothing else.
  *
- * Built with slave_core.c and python_runtime.c into binaries/linux64/<modelIdentifier>.so
+ * Built with the core's slave_*.c and python_runtime.c into binaries/linux64/<modelIdentifier>.so
  * (fmu_build/native_shim.py). The FMI 2.0 types are declared here as the standard's
  * fmi2TypesPlatform.h and fmi2FunctionTypes.h define them (the layer needs no headers).
  */

@@ -2,7 +2,7 @@
  * fmi3_functions.c -- the FMI 3.0 co-simulation API of our FMUs: every function translates the
  * call and its status onto the shared core (slave_core.h), and does nothing else.
  *
- * Built with slave_core.c and python_runtime.c into binaries/x86_64-linux/<modelIdentifier>.so
+ * Built with the core's slave_*.c and python_runtime.c into binaries/x86_64-linux/<modelIdentifier>.so
  * (fmu_build/native_shim.py, fmu_build/fmi3_build.py), against the standard's own headers
  * (fmi3Functions.h, as the fmpy package ships them): the compiler checks every signature here
  * against the standard's.

@@ -6,7 +6,8 @@
  * fmi3_functions.c) that translates the standard's calls and statuses and nothing else, as the
  * Reference-FMUs do with src/fmi2Functions.c and src/fmi3Functions.c over one model. One
  * library is built per version: the core, one entry file and python_runtime.c
- * (fmu_build/native_shim.py).
+ * (fmu_build/native_shim.py). The core is slave_*.c, one job a file, over slave_internal.h, which
+ * says which file does what; this header is all that the entry files see of it.
  *
  * Every layer_* function taking an instance checks it, holds the GIL for the call (the host
  * may call from any thread, one call at a time per instance) and returns a LayerStatus, whose
@@ -106,7 +107,7 @@ LayerStatus layer_set(void *instance, const char *function, LayerValueType type,
                       size_t nvr, const void *values);
 
 /* FMU states. A handle is a number naming a slot of its instance's table and the slot's
- * generation, never an address (slave_core.c, LayerState): every call below decodes the host's
+ * generation, never an address (slave_internal.h, LayerState): every call below decodes the host's
  * handle by value, so a freed state (and every copy of it, for the instance's life), another
  * instance's state or any other value is an error with a log line, never a dereference. Where
  * the address of the host's state variable belongs (get, free, deserialize), a pointer is read

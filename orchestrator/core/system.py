@@ -316,7 +316,7 @@ def unconverted_function(slave, name: str):
 
     It is called with the GIL held (ctypes.PyDLL's calling convention), not released as fmpy's
     CDLL functions do: the master runs one thread, and an FMU with Python inside (ours, through
-    fmu_build/native/slave_core.c) takes the GIL back at once, so releasing it costs two
+    fmu_build/native/slave_*.c) takes the GIL back at once, so releasing it costs two
     handovers per call for nothing (about 0.1 us a call). An FMU must still return promptly:
     no other Python thread runs during the call."""
     library = slave.dll
