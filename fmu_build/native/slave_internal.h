@@ -18,7 +18,7 @@
  * Installed as binaries/<platform>/<modelIdentifier>.so in place of pythonfmu 0.7.0's C++
  * library (fmu_build/native_shim.py), for x86-64 and aarch64 Linux and (as <id>.dll) x86-64
  * Windows, in the platform folders each FMI version names (native_shim.PLATFORM_FOLDERS). The
- * few _WIN32 parts: exports (slave_core.h), own file name, pinning, resource URI.
+ * few _WIN32 parts: exports (slave_core.h); own file name, pinning, resource URI (slave_instance.c).
  * Why our own layer (docs/performance.md, docs/interop.md):
  *   - pythonfmu's library costs about 2 us a call (a new list per call, a method looked up by
  *     name, the log queue read through attribute lookups) and can only return OK, Discard or
