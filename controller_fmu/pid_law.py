@@ -1,53 +1,85 @@
-"""A position PID for the arm, the baseline the seed paper argues against (docs/controller.md).
+"""The servo-hydraulic axis controller, the baseline the seed paper argues against (docs/controller.md
+section 7.4): PI on position, velocity and acceleration feed-forward from the valve's flow model,
+and dynamic load-pressure feedback for damping (the standard structure of Jelali & Kroll,
+"Hydraulic Servo-systems", ch. 7; Merritt, "Hydraulic Control Systems", sec. 8).
 
 Pure Python, standard library only (it runs inside the controller FMU). Same interface as
 sliding_mode_law.SlidingModeController (controller_interface.py): compute(ref, meas) changes
 nothing, advance(ref, meas, i_applied) commits one sample, `state` is a tuple of floats.
 
-Law, one sample k every Tc seconds, e = theta_ref - theta (rad):
-    i_p = Kp e
-    i_i = Ki * Tc * sum_{j<k} e_j  (+ anti-windup correction), kept in mA
-    i_d = Kd * d_k, d_k = a d_{k-1} + (1 - a) (y_k - y_{k-1}) / Tc, a = tau_d / (tau_d + Tc)
-          (first-order filtered backward difference; y = e, or y = -theta when
-          derivative_on = measurement, which avoids the derivative kick at a reference step)
-    i_ff = Kff * omega_ref (optional velocity feed-forward; 0 by default)
-    i = i_p + i_i + i_d + i_ff   (saturated to +-i_max by controller_interface.SampledController)
+Law, one sample k every Tc seconds, e = theta_ref - theta (rad), meas = (theta, omega, p1, p2),
+ref = (theta_ref, omega_ref, alpha_ref, jerk_ref):
+    i_p  = Kp e
+    i_i  = Ki * Tc * sum_{j<k} e_j  (+ anti-windup correction), kept in mA
+    i_d  = Kd * d_k, d_k = a d_{k-1} + (1 - a) (y_k - y_{k-1}) / Tc, a = tau_d / (tau_d + Tc)
+           (first-order filtered backward difference; y = e, or y = -theta when
+           derivative_on = measurement; Kd = 0 by default: the pressure feedback damps instead)
+    i_ff = x_v / K_I with x_v = arm_model.spool_for_velocity(model, theta_ref, omega_ref + t_lead alpha_ref,
+           p_L,ref): the spool opening whose steady flow moves the arm at the reference velocity against the
+           load pressure the reference needs, p_L,ref = arm_model.holding_load_pressure(model, theta_ref,
+           alpha_ref), lead t_lead on the acceleration (feed_forward = flow; none: 0)
+    i_pf = -Kpf h_k, h_k = b (h_{k-1} + q_k - q_{k-1}), b = tau_hp / (tau_hp + Tc), q = (p1 - r p2) - p_L,ref:
+           the load pressure's deviation from the reference's, high-passed (backward Euler), so that a
+           steady load the model does not know (payload, friction) is not fought; q_{-1} = q_0
+    i = i_p + i_i + i_d + i_ff + i_pf   (saturated to +-i_max by controller_interface.SampledController)
 Anti-windup uses the applied (saturated) current and the requested one that advance() receives:
     back_calculation: i_i += Ki Tc e + (Tc / Tt) (i_applied - i_requested)
     clamping: the integral is not advanced while saturated and e would drive further into it
     none: i_i += Ki Tc e
 One-period prediction (for the predictive timing of controller_interface.SampledController): the
-PID has no model of the plant; it extrapolates the angle with the velocity it is given,
+PID has no dynamic model of the plant; it extrapolates the angle with the velocity it is given,
 theta(t + Tc) = theta + Tc omega, and keeps the other measurements.
 """
 import math
 
-from controller_fmu import smc_gain_rule
 from plant_fmu import arm_model
 from slave_support.specs import ParameterError, VariableSpec, validate_values
 
 ANTI_WINDUP = ("back_calculation", "clamping", "none")
 DERIVATIVE_ON = ("measurement", "error")
+FEED_FORWARDS = ("flow", "none")
 
-# gain_rule = model (the default): Kp and Ki from the PID's own model of the plant (pid_gains,
-# docs/controller.md section 7): the payload M and the bulk modulus beta_e, whose default is the
-# soft end of real oil (1e9 Pa) since a PID has no estimate of it and must hold on every oil.
-# gain_rule = given: Kp and Ki as given (0 is a gain then: a PD or an I controller).
-PID_MODEL_NAMES = ("M", "beta_e")
-CROSSOVER_FRACTION = 0.08  # position-loop crossover as a fraction of omega_h
+# gain_rule = model (the default): every gain of RULE_GAINS left at 0 comes from the rule over the
+# PID's own model of the plant (pid_gains, docs/controller.md section 7.4): the payload M and the
+# bulk modulus beta_e, whose default is the soft end of real oil (1e9 Pa) since a PID has no
+# estimate of it and must hold on every oil; the geometry, valve and supply are the plant's
+# defaults. A gain set (not 0) wins over the rule, as the SMC's do.
+# gain_rule = given: every gain as set (0 is a gain then: no integral, no pressure feedback).
+PID_MODEL_NAMES = ("M", "beta_e", "beta_e_max")
+RULE_GAINS = ("Kp", "Ki", "Kpf", "tau_hp", "t_lead", "decel_up", "decel_down", "accel_limit")
 GAIN_RULES = ("model", "given")
+
+# The rule's constants (docs/controller.md section 7.4 derives each):
+STIFF_DAMPING = 0.35      # zeta the load-pressure feedback gives the stiffest oil's mode (its loop gain there 2 zeta < 1)
+GAIN_MARGIN = 2.0         # of the damped hydraulic mode: K_v = 2 zeta omega_h / GAIN_MARGIN
+DELAY_PHASE = 0.25        # rad: the phase the loop's dead time may take at the crossover, omega_c T_d
+INTEGRAL_FRACTION = 0.2   # the integral's corner as a fraction of the crossover
+HIGH_PASS_FRACTION = 0.5  # the pressure feedback's high-pass corner as a fraction of the crossover
+# The braking curve's decelerations: the metering bounds (arm_model.metered_accelerations) with both
+# chambers at least BRAKING_MARGIN above gauge zero, for a payload up to 1.5 M, derated for the loop's lag.
+BRAKING_MARGIN = 10e5     # Pa
+BRAKING_DERATING = 0.8
+BRAKING_PAYLOAD_MARGIN = 0.5
+
 MODEL = (
-    VariableSpec("gain_rule", "parameter", "", "model", "model: Kp and Ki from the PID's plant model (M, beta_e) and Tc, docs/controller.md section 7; given: Kp and Ki as set", "choice", GAIN_RULES),
-    VariableSpec("M", "parameter", "kg", 22.0, "PID's plant model: payload mass at the arm tip (for the gain rule)", "nonnegative"),
-    VariableSpec("beta_e", "parameter", "Pa", 1e9, "PID's plant model: bulk modulus of the oil (for the gain rule; the soft end of real oil by default)", "positive"),
+    VariableSpec("gain_rule", "parameter", "", "model", "model: gains left at 0 from the PID's plant model (M, beta_e) and Tc, docs/controller.md section 7.4; given: every gain as set", "choice", GAIN_RULES),
+    VariableSpec("M", "parameter", "kg", 22.0, "PID's plant model: payload mass at the arm tip (gain rule and feed-forward)", "nonnegative"),
+    VariableSpec("beta_e", "parameter", "Pa", 1e9, "PID's plant model: bulk modulus of the oil the gains are designed for (gain rule; the soft end of real oil by default)", "positive"),
+    VariableSpec("beta_e_max", "parameter", "Pa", 30e9, "PID's plant model: the stiffest oil the loop must stay stable on (caps the pressure feedback, gain rule)", "positive"),
 )
 GAINS = (
-    VariableSpec("Kp", "parameter", "mA/rad", 0.0, "Proportional gain on e = theta_ref - theta (used with gain_rule = given)", "nonnegative"),
-    VariableSpec("Ki", "parameter", "mA/(rad.s)", 0.0, "Integral gain (used with gain_rule = given)", "nonnegative"),
-    VariableSpec("Kd", "parameter", "mA.s/rad", 0.0, "Derivative gain (on the filtered derivative)", "nonnegative"),
+    VariableSpec("Kp", "parameter", "mA/rad", 0.0, "Proportional gain on e = theta_ref - theta (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("Ki", "parameter", "mA/(rad.s)", 0.0, "Integral gain (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("Kd", "parameter", "mA.s/rad", 0.0, "Derivative gain (on the filtered derivative; not part of the rule)", "nonnegative"),
     VariableSpec("tau_d", "parameter", "s", 0.01, "Time constant of the first-order derivative filter", "nonnegative"),
     VariableSpec("derivative_on", "parameter", "", "measurement", "Differentiate the error (error) or -theta (measurement, no kick at reference steps)", "choice", DERIVATIVE_ON),
-    VariableSpec("Kff", "parameter", "mA.s/rad", 0.0, "Velocity feed-forward gain on omega_ref", "nonnegative"),
+    VariableSpec("Kpf", "parameter", "mA/Pa", 0.0, "Dynamic load-pressure feedback gain on the high-passed p_L - p_L,ref (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("tau_hp", "parameter", "s", 0.0, "Time constant of the pressure feedback's high-pass filter (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("feed_forward", "parameter", "", "flow", "flow: the valve current whose steady flow moves the arm at the reference velocity against the reference's load pressure (the PID's model); none", "choice", FEED_FORWARDS),
+    VariableSpec("t_lead", "parameter", "s", 0.0, "Acceleration feed-forward: the flow feed-forward is taken at omega_ref + t_lead alpha_ref (0 with gain_rule = model: from the rule, the valve lag plus half a sample)", "nonnegative"),
+    VariableSpec("decel_up", "parameter", "rad/s2", 0.0, "Braking curve of the position loop for a move up (piston extending): the velocity asked for at an error e is at most sqrt(2 decel_up |e|) (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("decel_down", "parameter", "rad/s2", 0.0, "Braking curve for a move down (piston retracting), as decel_up (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("accel_limit", "parameter", "rad/s2", 0.0, "Rate limit of the command, as the arm acceleration it asks: |i_k - i_k-1| <= accel_limit Tc / G_v (0 with gain_rule = model: from the rule, the smaller braking deceleration)", "nonnegative"),
     VariableSpec("anti_windup", "parameter", "", "back_calculation", "Anti-windup: back_calculation (tracking time Tt), clamping (conditional integration) or none", "choice", ANTI_WINDUP),
     VariableSpec("Tt", "parameter", "s", 0.05, "Tracking time constant of the back-calculation anti-windup (>= Tc)", "positive"),
 )
@@ -57,19 +89,64 @@ def default_parameters() -> dict:
     return {spec.name: spec.start for spec in MODEL + GAINS}
 
 
+def plant_model(model: dict) -> dict:
+    """The PID's model of the plant: arm_model's defaults with the PID's M and beta_e."""
+    return dict(arm_model.default_parameters(), **model)
+
+
+def velocity_gain(plant: dict) -> float:
+    """G_v (rad/s per mA): the arm's steady velocity per valve current at mid-stroke, holding the
+    arm there (arm_model.spool_for_velocity at the holding load pressure, linear in omega)."""
+    theta = plant["theta_mid_stroke"]
+    spool_per_omega = arm_model.spool_for_velocity(plant, theta, 1.0, arm_model.holding_load_pressure(plant, theta))
+    return plant["K_I"] / spool_per_omega
+
+
 def pid_gains(model: dict, Tc: float) -> dict:
-    """Kp (mA/rad) and Ki (mA/(rad.s)) from the plant model (model: the PID's M and beta_e over the
-    plant's defaults). The arm follows the valve as a velocity source below omega_h: omega per mA
-    is G_v = kq sqrt((Ps - Pr)/2) K_I / (A1 J) at mid-stroke, so Kp = omega_c / G_v puts the
-    position loop's crossover at omega_c = CROSSOVER_FRACTION omega_h (capped at 0.1/Tc), and
-    Ki = 1.5 Kp omega_c puts the integral corner just above the crossover (the soft-oil tuning of
-    issue 10, Kp 180 / Ki 1800 at 1.5e9, has it at 1.6 omega_c: the integral removes the payload error fast)."""
-    plant = dict(arm_model.default_parameters(), **model)
-    J, _, _ = smc_gain_rule.mid_stroke_lever_and_volumes(plant)
-    velocity_gain = plant["kq"] * math.sqrt(0.5 * (plant["Ps"] - plant["Pr"])) * plant["K_I"] / (plant["A1"] * J)
-    crossover = min(CROSSOVER_FRACTION * smc_gain_rule.hydraulic_natural_frequency(plant, plant["beta_e"]), 0.1 / Tc)
-    Kp = crossover / velocity_gain
-    return {"Kp": Kp, "Ki": 1.5 * Kp * crossover}
+    """The rule's gains from the PID's model (its M, beta_e and beta_e_max over the plant's defaults)
+    and Tc: Kp (mA/rad), Ki (mA/(rad.s)), Kpf (mA/Pa), tau_hp (s), t_lead (s), decel_up and
+    decel_down (rad/s2). docs/controller.md 7.4 derives each.
+
+    Linearised at mid-stroke, the valve a velocity source G_v below the hydraulic mode:
+        theta/i = G_v / (s (s^2/omega_h^2 + 2 zeta s/omega_h + 1))
+    with zeta ~ 0 (zero-lapped valve at rest, leakage 2e-12). Feeding back the load pressure,
+    i -= Kpf p_L, puts into the torque equation d(tau)/dt = K_h (G_v i - omega) the term
+    -(K_h G_v Kpf / (A1 J)) tau: 2 zeta omega_h = K_h G_v Kpf / (A1 J), and with K_h = C1 omega_h^2,
+    zeta = Kpf G_v C1 omega_h / (2 A1 J) grows as sqrt(beta_e) for a fixed Kpf.
+    On the stiffest oil the mode sits near the Nyquist frequency (omega_h Tc ~ 2 at 30e9) where the
+    loop's dead time has turned its phase around: there the feedback may only stay below unit loop
+    gain, 2 zeta < 1, and STIFF_DAMPING = 0.35 at beta_e_max sets Kpf; the design oil beta_e gets
+    zeta_d = STIFF_DAMPING sqrt(beta_e / beta_e_max).
+    The position loop's gain K_v = Kp G_v (1/s) is the crossover omega_c, the smaller of
+        2 zeta_d omega_h(beta_e) / GAIN_MARGIN   (gain margin of the damped mode of the design oil)
+        DELAY_PHASE / T_d, T_d = 1.5 Tc + tau_v (the predictive timing's period, half the hold, the valve)
+    Ki = INTEGRAL_FRACTION omega_c Kp; tau_hp = 1 / (HIGH_PASS_FRACTION omega_c);
+    t_lead = tau_v + Tc / 2 (the valve lag and the hold's half period the flow arrives late by);
+    decel_up, decel_down: arm_model.metered_accelerations' decelerations (BRAKING_* constants)."""
+    plant = plant_model(model)
+    J, _, _ = arm_model.mid_stroke_lever_and_volumes(plant)
+    C1, _ = arm_model.inertia_and_gravity(plant)
+    G_v = velocity_gain(plant)
+    omega_h_stiff = arm_model.hydraulic_natural_frequency(plant, plant["beta_e_max"])
+    Kpf = 2.0 * STIFF_DAMPING * plant["A1"] * J / (G_v * C1 * omega_h_stiff)
+    design_damping = STIFF_DAMPING * math.sqrt(plant["beta_e"] / plant["beta_e_max"])
+    omega_h = arm_model.hydraulic_natural_frequency(plant, plant["beta_e"])
+    dead_time = 1.5 * Tc + plant["tau_v"]
+    crossover = min(2.0 * design_damping * omega_h / GAIN_MARGIN, DELAY_PHASE / dead_time)
+    Kp = crossover / G_v
+    limits = arm_model.metered_accelerations(plant, BRAKING_MARGIN, BRAKING_DERATING, BRAKING_PAYLOAD_MARGIN)
+    return {"Kp": Kp, "Ki": INTEGRAL_FRACTION * crossover * Kp, "Kpf": Kpf,
+            "tau_hp": 1.0 / (HIGH_PASS_FRACTION * crossover), "t_lead": plant["tau_v"] + 0.5 * Tc,
+            "decel_up": limits[1][1], "decel_down": limits[-1][1], "accel_limit": min(limits[1][1], limits[-1][1])}
+
+
+def resolve_gains(params: dict, Tc: float) -> dict:
+    """params with, for gain_rule = model, every gain of RULE_GAINS left at 0 replaced by the rule's;
+    a gain set stays as set (gain_rule = given: all stay as set)."""
+    if params["gain_rule"] != "model":
+        return dict(params)
+    rule = pid_gains({name: params[name] for name in PID_MODEL_NAMES}, Tc)
+    return dict(params, **{name: rule[name] for name in RULE_GAINS if params[name] == 0.0})
 
 
 def validate_parameters(params: dict, Tc: float) -> None:
@@ -79,10 +156,12 @@ def validate_parameters(params: dict, Tc: float) -> None:
 
 
 class PIDController:
-    """Discrete PID with filtered derivative, anti-windup and optional velocity feed-forward.
+    """Discrete PI(D) with flow feed-forward, dynamic load-pressure feedback and anti-windup.
 
     state = (i_i mA: integral part in force for the next sample, d rad/s: filtered derivative
-    at the last sample, y_prev rad: differentiated signal at the last sample, samples taken).
+    at the last sample, y_prev rad: differentiated signal at the last sample, samples taken,
+    h Pa: high-passed pressure deviation at the last sample, q_prev Pa: the deviation itself,
+    i_last mA: the current applied over the last period, which the rate limit counts from).
     """
 
     PARAMETERS = MODEL + GAINS
@@ -91,50 +170,91 @@ class PIDController:
         VariableSpec("i_p", "output", "mA", 0.0, "Proportional part of the current"),
         VariableSpec("i_i", "output", "mA", 0.0, "Integral part of the current"),
         VariableSpec("i_d", "output", "mA", 0.0, "Derivative part of the current"),
-        VariableSpec("i_ff", "output", "mA", 0.0, "Velocity feed-forward part of the current"),
+        VariableSpec("i_ff", "output", "mA", 0.0, "Flow feed-forward part of the current (reference velocity and acceleration)"),
+        VariableSpec("i_pf", "output", "mA", 0.0, "Dynamic load-pressure feedback part of the current"),
     )
 
     def __init__(self, params: dict, Tc: float):
         full = default_parameters()
         full.update({k: v for k, v in params.items() if k in full})
         validate_parameters(full, Tc)
-        if full["gain_rule"] == "model":
-            full.update(pid_gains({name: full[name] for name in PID_MODEL_NAMES}, Tc))
+        full = resolve_gains(full, Tc)
         self.params = full
         self.Tc = Tc
+        self.model = plant_model({name: full[name] for name in PID_MODEL_NAMES})
+        self.area_ratio = self.model["A2"] / self.model["A1"]
         self.a = full["tau_d"] / (full["tau_d"] + Tc)
+        self.b = full["tau_hp"] / (full["tau_hp"] + Tc)
         self.on_error = full["derivative_on"] == "error"
-        self.state = (0.0, 0.0, 0.0, 0.0)
+        self.flow_feed_forward = full["feed_forward"] == "flow"
+        # The position loop's velocity gain K_v = Kp G_v (1/s) and where the braking curve takes over
+        # from it: |e| > decel / K_v^2 (rad), for a move up (+1) and down (-1).
+        loop_gain = full["Kp"] * velocity_gain(self.model)
+        self.braking = {1: full["decel_up"], -1: full["decel_down"]}
+        self.loop_gain = loop_gain
+        self.max_change = full["accel_limit"] * Tc / velocity_gain(self.model)  # mA per sample
+        self.state = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def _evaluate(self, ref, meas):
         p = self.params
-        i_int, d_prev, y_prev, samples = self.state
-        e = ref[0] - meas[0]
-        y = e if self.on_error else -meas[0]
+        i_int, d_prev, y_prev, samples, h_prev, q_prev, i_last = self.state
+        theta_ref, omega_ref, alpha_ref, _ = ref
+        theta, _, p1, p2 = meas
+        e = theta_ref - theta
+        y = e if self.on_error else -theta
+        p_load_ref = arm_model.holding_load_pressure(self.model, theta_ref, alpha_ref)
+        q = p1 - self.area_ratio * p2 - p_load_ref
         if samples == 0.0:
-            d = 0.0  # no previous sample: no derivative yet
+            d = 0.0  # no previous sample: no derivative yet, and the pressure filter starts at rest
+            h = 0.0
         else:
             d = self.a * d_prev + (1.0 - self.a) * (y - y_prev) / self.Tc
-        i_p = p["Kp"] * e
+            h = self.b * (h_prev + q - q_prev)
+        if self.flow_feed_forward:
+            omega_ff = omega_ref + p["t_lead"] * alpha_ref
+            i_ff = arm_model.spool_for_velocity(self.model, theta_ref, omega_ff, p_load_ref, p1 - p2) / self.model["K_I"]
+        else:
+            i_ff = 0.0
+        i_p = p["Kp"] * self._braked_error(e)
         i_d = p["Kd"] * d
-        i_ff = p["Kff"] * ref[1]
-        i = i_p + i_int + i_d + i_ff
-        outputs = {"e1": -e, "i_p": i_p, "i_i": i_int, "i_d": i_d, "i_ff": i_ff}
-        return i, e, y, d, outputs
+        i_pf = -p["Kpf"] * h
+        i = i_p + i_int + i_d + i_ff + i_pf
+        if self.max_change > 0.0:
+            i = min(i_last + self.max_change, max(i_last - self.max_change, i))
+        outputs = {"e1": -e, "i_p": i_p, "i_i": i_int, "i_d": i_d, "i_ff": i_ff, "i_pf": i_pf}
+        return i, e, y, d, h, q, outputs
+
+    def _braked_error(self, e):
+        """e (rad) where the loop is linear; beyond |e| = D / K_v^2 the error whose K_v times is the
+        braking curve's velocity sqrt(2 D (|e| - D / (2 K_v^2))) (value and slope continuous there),
+        so that the arm, following the asked velocity, decelerates at D at most."""
+        direction = 1 if e >= 0.0 else -1
+        decel, k_v = self.braking[direction], self.loop_gain
+        if decel <= 0.0 or k_v <= 0.0:
+            return e
+        linear_end = decel / (k_v * k_v)
+        if abs(e) <= linear_end:
+            return e
+        return direction * math.sqrt(2.0 * decel * (abs(e) - 0.5 * linear_end)) / k_v
+
+    def _in_linear_range(self, e):
+        decel, k_v = self.braking[1 if e >= 0.0 else -1], self.loop_gain
+        return decel <= 0.0 or k_v <= 0.0 or abs(e) <= decel / (k_v * k_v)
 
     def compute(self, ref, meas):
-        i, _, _, _, outputs = self._evaluate(ref, meas)
+        i, _, _, _, _, _, outputs = self._evaluate(ref, meas)
         return i, outputs
 
     def advance(self, ref, meas, i_applied, i_requested=None):
         """Commit the sample; i_requested (mA) is the command before saturation that produced
         i_applied (default: this sample's own command). Returns the predicted measurements at t + Tc."""
         p = self.params
-        i, e, y, d, _ = self._evaluate(ref, meas)
+        i, e, y, d, h, q, _ = self._evaluate(ref, meas)
         if i_requested is not None:
             i = i_requested
         i_int = self.state[0]
-        step = p["Ki"] * self.Tc * e
+        # On the braking curve the loop is not linear and the move is not the integral's to make.
+        step = p["Ki"] * self.Tc * e if self._in_linear_range(e) else 0.0
         mode = p["anti_windup"]
         if mode == "back_calculation":
             i_int += step + self.Tc / p["Tt"] * (i_applied - i)
@@ -144,6 +264,6 @@ class PIDController:
                 i_int += step
         else:
             i_int += step
-        self.state = (i_int, d, y, self.state[3] + 1.0)
+        self.state = (i_int, d, y, self.state[3] + 1.0, h, q, i_applied)
         theta, omega, p1, p2 = meas
         return theta + self.Tc * omega, omega, p1, p2

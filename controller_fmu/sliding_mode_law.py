@@ -35,8 +35,7 @@ import math
 from controller_fmu import smc_gain_rule
 from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
 from controller_fmu.controller_interface import extrapolate_reference
-from controller_fmu.startup_profiles import (pressure_limited_accelerations, pressure_limited_offset,
-                                             pressure_limited_plan, startup_offset)
+from controller_fmu.startup_profiles import pressure_limited_offset, pressure_limited_plan, startup_offset
 from plant_fmu import arm_model
 from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
@@ -359,8 +358,8 @@ class SlidingModeController:
         self._pressure_gain = self.params["pressure_gain"]
         self._t_blend = self.params["t_blend"]
         self._startup = self.params["startup"]
-        self._startup_limits = pressure_limited_accelerations(self.params, self.params["p_margin"], self.params["startup_derating"],
-                                                              self.params["payload_margin"])
+        self._startup_limits = arm_model.metered_accelerations(self.params, self.params["p_margin"], self.params["startup_derating"],
+                                                         self.params["payload_margin"])
         self._plan = (None, None)  # ((e0, e0_dot, a0), pressure_limited_plan) of the blend in force
         self._ramp = RAMP_PERIODS * Tc
         self._beta_gain = self.params["beta_adaptation"]
@@ -370,7 +369,7 @@ class SlidingModeController:
         # (omega_h Tc)^2 per Pa of the estimate: the estimate's gain is cut by 1/(omega_h Tc)^2 where
         # the oil column swings within a period (omega_h Tc > 1), since the pressure change over a
         # period is then set by the swing more than by beta_e (docs/controller.md section 7.2).
-        self._swing_per_beta = (smc_gain_rule.hydraulic_natural_frequency(self.params, 1.0) * Tc) ** 2
+        self._swing_per_beta = (arm_model.hydraulic_natural_frequency(self.params, 1.0) * Tc) ** 2
         self._built_beta = None
         self.gains = None  # the gains in force (given or from the rule at the estimate), by name
         self._build(self.params["beta_e"])

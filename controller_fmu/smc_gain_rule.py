@@ -35,28 +35,12 @@ LAYER_SCALE = 1.5  # s per (rad/s): phi = 1.5 omega_h
 GAIN_NAMES = ("w1", "w2", "w3", "lam", "K", "phi")
 
 
-def mid_stroke_lever_and_volumes(params: dict) -> tuple:
-    """(J m/rad, V1 m3, V2 m3) at the angle where the piston is at mid-stroke."""
-    _, lever, _ = arm_model.cylinder_geometry(params, params["theta_mid_stroke"])
-    half = 0.5 * params["L0"]
-    return lever, params["V0"] + params["A1"] * half, params["V0"] + params["A2"] * half
-
-
-def hydraulic_natural_frequency(params: dict, beta_e: float) -> float:
-    """omega_h (rad/s) of the arm on its two oil columns at mid-stroke, valve closed:
-    omega_h^2 = beta_e J^2 (A1^2/V1 + A2^2/V2) / C1 (beta_e in Pa, params the controller's model)."""
-    J, V1, V2 = mid_stroke_lever_and_volumes(params)
-    C1, _ = arm_model.inertia_and_gravity(params)
-    stiffness = beta_e * J * J * (params["A1"] ** 2 / V1 + params["A2"] ** 2 / V2)  # N.m/rad
-    return math.sqrt(stiffness / C1)
-
-
 def model_gains(params: dict, beta_e: float, Tc: float) -> dict:
     """The gains w1 (1/s), w2 (1/s2), w3 (rad/(Pa.s2)), lam (1/s), K (rad/s3), phi (rad/s2) for
     the controller's model params with bulk modulus beta_e (Pa) and sample period Tc (s)."""
-    J, _, _ = mid_stroke_lever_and_volumes(params)
+    J, _, _ = arm_model.mid_stroke_lever_and_volumes(params)
     C1, _ = arm_model.inertia_and_gravity(params)
-    omega_h = hydraulic_natural_frequency(params, beta_e)
+    omega_h = arm_model.hydraulic_natural_frequency(params, beta_e)
     w1 = FAST_FRACTION * omega_h * max(1.0, omega_h * Tc / QUARTER_SWING)
     phi = LAYER_SCALE * omega_h
     return {"w1": w1, "w2": SLOW_RATE_PER_SAMPLE / Tc * w1, "w3": params["A1"] * J / C1,

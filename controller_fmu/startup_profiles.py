@@ -9,7 +9,7 @@ sample, a0 rad/s2) and reaches 0 with zero velocity and acceleration. Two shapes
   delta'' goes from a0 to a level P1 towards the reference, holds it, returns to 0, then to a
   level P2 against it, holds it and returns to 0, each change of level a half cosine of a fixed
   duration (acceleration and jerk continuous), with the levels the pressures allow for the
-  direction of the move (pressure_limited_accelerations): a move of this cylinder is fast to
+  direction of the move (arm_model.metered_accelerations): a move of this cylinder is fast to
   start and slow to stop, since stopping an extending piston empties the head side.
 """
 import math
@@ -35,32 +35,6 @@ def startup_offset(t, t_blend, e0, e0_dot):
     return a * q, e0_dot * q + a * q1, 2.0 * e0_dot * q1 + a * q2, 3.0 * e0_dot * q2 + a * q3
 
 
-def pressure_limited_accelerations(params: dict, p_margin: float, derating: float, payload_margin: float = 0.0) -> dict:
-    """{+1: (accel, decel), -1: (accel, decel)} in rad/s2 for a move up (+1, the piston extending)
-    and down (-1): the arm accelerations that the load pressure can give, away from the one that
-    holds the arm at mid-stroke, with both chambers at least p_margin (Pa gauge) and no chamber
-    above the supply, in the valve's steady metering (both orifices at the same opening x:
-    Ps - p1 = (A1/A2)^2 (p2 - Pr) when extending, p1 - Pr = (A1/A2)^2 (Ps - p2) when retracting),
-    times derating in (0, 1] for what the steady view leaves out (compressibility, the valve lag,
-    the loop's own transient), for a payload up to (1 + payload_margin) times the model's M (a
-    heavier arm has less of both to spare). Values <= 0 mean the arm cannot be held or moved that way."""
-    Ps, Pr, A1, A2 = params["Ps"], params["Pr"], params["A1"], params["A2"]
-    ratio, area_ratio_sq = A2 / A1, (A1 / A2) ** 2
-    theta = params["theta_mid_stroke"]
-    _, J, _ = arm_model.cylinder_geometry(params, theta)
-    C1, C2 = arm_model.inertia_and_gravity(dict(params, M=params["M"] * (1.0 + payload_margin)))
-    p_hold = C2 * math.cos(theta) / (A1 * J)
-    to_accel = derating * A1 * J / C1  # rad/s2 per Pa of load pressure
-    # Extending: p_L = p1 - r p2 is largest with p2 at the margin, smallest with p1 at it.
-    ext_max = (Ps - area_ratio_sq * (p_margin - Pr)) - ratio * p_margin
-    ext_min = p_margin - ratio * (Pr + (Ps - p_margin) / area_ratio_sq)
-    # Retracting: largest with p1 at the supply (no intensification counted on), smallest with p1 at the margin.
-    ret_max = Ps - ratio * (Ps - (Ps - Pr) / area_ratio_sq)
-    ret_min = p_margin - ratio * (Ps - (p_margin - Pr) / area_ratio_sq)
-    return {1: ((ext_max - p_hold) * to_accel, (p_hold - ext_min) * to_accel),
-            -1: ((p_hold - ret_min) * to_accel, (ret_max - p_hold) * to_accel)}
-
-
 def pressure_limited_plan(e0, e0_dot, limits, ramp, a0=0.0):
     """The plan that takes the offset from (e0 rad, e0_dot rad/s, a0 rad/s2) to rest at 0: a tuple
     of segments (t_start s, duration s, delta rad and delta' rad/s at the segment's start, delta''
@@ -71,7 +45,7 @@ def pressure_limited_plan(e0, e0_dot, limits, ramp, a0=0.0):
     the reference, then 0 -> P2, hold P2, P2 -> 0 against it. Every change of level is a half
     cosine lasting `ramp` s (the load pressure swings from one level to the next at the pressure
     loop's own rate; acceleration and jerk stay continuous). |P1| <= accel and |P2| <= decel of
-    limits = pressure_limited_accelerations(...), held at the bound wherever the move is long
+    limits = arm_model.metered_accelerations(...), held at the bound wherever the move is long
     enough. a0 is the offset's acceleration at the start (the arm's less the reference's): the
     load pressure cannot jump, so the plan starts from it. v1 is found by bisection: the distance
     the two halves cover grows with it."""

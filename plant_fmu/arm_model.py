@@ -123,6 +123,86 @@ def inertia_and_gravity(params: dict) -> tuple:
     return (params["M"] + params["m"] / 3.0) * L * L, (params["M"] + params["m"] / 2.0) * params["g"] * L
 
 
+def mid_stroke_lever_and_volumes(params: dict) -> tuple:
+    """(J m/rad, V1 m3, V2 m3) at the angle where the piston is at mid-stroke (theta_mid_stroke):
+    the lever of eq. (6) and the chamber volumes of eq. (12) at x = L0/2."""
+    _, lever, _ = cylinder_geometry(params, params["theta_mid_stroke"])
+    half = 0.5 * params["L0"]
+    return lever, params["V0"] + params["A1"] * half, params["V0"] + params["A2"] * half
+
+
+def hydraulic_stiffness(params: dict, beta_e: float) -> float:
+    """K_h (N.m/rad): the torque per radian of the arm on its two oil columns at mid-stroke, valve
+    closed, K_h = beta_e J^2 (A1^2/V1 + A2^2/V2) (beta_e in Pa): eq. (12)'s pressure changes
+    dp1 = -beta_e A1 J dtheta / V1, dp2 = beta_e A2 J dtheta / V2 times eq. (14b)'s lever."""
+    J, V1, V2 = mid_stroke_lever_and_volumes(params)
+    return beta_e * J * J * (params["A1"] ** 2 / V1 + params["A2"] ** 2 / V2)
+
+
+def hydraulic_natural_frequency(params: dict, beta_e: float) -> float:
+    """omega_h (rad/s) of the arm on its two oil columns at mid-stroke, valve closed:
+    omega_h^2 = K_h / C1 = beta_e J^2 (A1^2/V1 + A2^2/V2) / C1 (beta_e in Pa)."""
+    C1, _ = inertia_and_gravity(params)
+    return math.sqrt(hydraulic_stiffness(params, beta_e) / C1)
+
+
+def metering_pressure_drop(params: dict, p_load: float, extending: bool) -> float:
+    """dp (Pa) such that the valve's head-side flow at a steady piston speed is kq sqrt(dp / (1 + r^3)) x_v,
+    r = A2/A1, with load pressure p_load = p1 - r p2 (Pa), both orifices of eq. (11) open by x_v:
+    extending, q1 = A1 v through Ps -> p1 and q2 = A2 v = r q1 through p2 -> Pr give
+    (Ps - p1) + r (p2 - Pr) = Ps - r Pr - p_load = (1 + r^3) (q1 / (kq x_v))^2;
+    retracting, p1 -> Pr and Ps -> p2 give p_load + r Ps - Pr. Returned as the sum (the load's
+    pressure drop), held at or above p_laminar (a load the valve cannot drive gets the laminar slope)."""
+    r = params["A2"] / params["A1"]
+    Ps, Pr = params["Ps"], params["Pr"]
+    dp = Ps - r * Pr - p_load if extending else p_load + r * Ps - Pr
+    return max(dp, params["p_laminar"])
+
+
+def spool_for_velocity(params: dict, theta: float, omega: float, p_load: float, dp_leak: float = 0.0) -> float:
+    """x_v (m) that makes the valve's steady flow move the arm at omega (rad/s) at angle theta (rad)
+    against the load pressure p_load (Pa), with the internal leakage at the chambers' difference
+    dp_leak = p1 - p2 (Pa), compressibility left out (eq. 12 with dp1/dt = 0):
+    x_v = (A1 J omega + Clm dp_leak) sqrt(1 + r^3) / (kq sqrt(dp)), dp of metering_pressure_drop."""
+    r = params["A2"] / params["A1"]
+    flow = params["A1"] * cylinder_lever(params, theta) * omega + params["Clm"] * dp_leak  # m3/s into the head side
+    dp = metering_pressure_drop(params, p_load, flow >= 0.0)
+    return flow * math.sqrt(1.0 + r ** 3) / (params["kq"] * math.sqrt(dp))
+
+
+def holding_load_pressure(params: dict, theta: float, alpha: float = 0.0) -> float:
+    """p_L = p1 - r p2 (Pa) that gives the arm the angular acceleration alpha (rad/s2) at theta
+    (rad), friction left out: eq. (14b), A1 J p_L = C1 alpha + C2 cos theta."""
+    C1, C2 = inertia_and_gravity(params)
+    return (C1 * alpha + C2 * math.cos(theta)) / (params["A1"] * cylinder_lever(params, theta))
+
+
+def metered_accelerations(params: dict, p_margin: float, derating: float, payload_margin: float = 0.0) -> dict:
+    """{+1: (accel, decel), -1: (accel, decel)} in rad/s2 for a move up (+1, the piston extending)
+    and down (-1): the arm accelerations that the load pressure can give, away from the one that
+    holds the arm at mid-stroke, with both chambers at least p_margin (Pa gauge) and no chamber
+    above the supply, in the valve's steady metering (both orifices at the same opening x:
+    Ps - p1 = (A1/A2)^2 (p2 - Pr) when extending, p1 - Pr = (A1/A2)^2 (Ps - p2) when retracting),
+    times derating in (0, 1] for what the steady view leaves out (compressibility, the valve lag,
+    the loop's own transient), for a payload up to (1 + payload_margin) times the model's M (a
+    heavier arm has less of both to spare). Values <= 0 mean the arm cannot be held or moved that way."""
+    Ps, Pr, A1, A2 = params["Ps"], params["Pr"], params["A1"], params["A2"]
+    ratio, area_ratio_sq = A2 / A1, (A1 / A2) ** 2
+    theta = params["theta_mid_stroke"]
+    _, J, _ = cylinder_geometry(params, theta)
+    C1, C2 = inertia_and_gravity(dict(params, M=params["M"] * (1.0 + payload_margin)))
+    p_hold = C2 * math.cos(theta) / (A1 * J)
+    to_accel = derating * A1 * J / C1  # rad/s2 per Pa of load pressure
+    # Extending: p_L = p1 - r p2 is largest with p2 at the margin, smallest with p1 at it.
+    ext_max = (Ps - area_ratio_sq * (p_margin - Pr)) - ratio * p_margin
+    ext_min = p_margin - ratio * (Pr + (Ps - p_margin) / area_ratio_sq)
+    # Retracting: largest with p1 at the supply (no intensification counted on), smallest with p1 at the margin.
+    ret_max = Ps - ratio * (Ps - (Ps - Pr) / area_ratio_sq)
+    ret_min = p_margin - ratio * (Ps - (p_margin - Pr) / area_ratio_sq)
+    return {1: ((ext_max - p_hold) * to_accel, (p_hold - ext_min) * to_accel),
+            -1: ((p_hold - ret_min) * to_accel, (ret_max - p_hold) * to_accel)}
+
+
 def validate_parameters(params: dict) -> None:
     """Raise ParameterError naming the first non-physical parameter or initial state."""
     validate_values(PARAMETERS + INITIAL_STATE, params)

@@ -12,6 +12,7 @@ import pytest
 
 from controller_fmu import pid_law, sliding_mode_law, smc_gain_rule
 from controller_fmu.bulk_modulus_estimate import MAX_RATIO_PER_SAMPLE, updated_log_bulk_modulus
+from plant_fmu import arm_model
 
 TC = 0.005
 J_MID = 0.98 * 0.85 * math.sin(math.radians(122.5)) / math.sqrt(0.98 ** 2 + 0.85 ** 2 - 2 * 0.98 * 0.85 * math.cos(math.radians(122.5)))
@@ -26,10 +27,10 @@ def test_hand_values_of_the_geometry():
 
 def test_hydraulic_natural_frequency_by_hand_and_its_square_root_law():
     p = sliding_mode_law.default_parameters()
-    assert smc_gain_rule.hydraulic_natural_frequency(p, 15e9) == pytest.approx(OMEGA_H_15E9, rel=1e-9)
-    assert smc_gain_rule.hydraulic_natural_frequency(p, 1.5e9) == pytest.approx(OMEGA_H_15E9 / math.sqrt(10.0), rel=1e-9)
+    assert arm_model.hydraulic_natural_frequency(p, 15e9) == pytest.approx(OMEGA_H_15E9, rel=1e-9)
+    assert arm_model.hydraulic_natural_frequency(p, 1.5e9) == pytest.approx(OMEGA_H_15E9 / math.sqrt(10.0), rel=1e-9)
     heavy = dict(p, M=33.0)
-    assert smc_gain_rule.hydraulic_natural_frequency(heavy, 15e9) == pytest.approx(
+    assert arm_model.hydraulic_natural_frequency(heavy, 15e9) == pytest.approx(
         OMEGA_H_15E9 * math.sqrt(C1 / ((33.0 + 20.0 / 3.0) * 4.0)), rel=1e-9)
 
 
@@ -193,7 +194,7 @@ def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
 def test_the_rule_uses_the_stroke_and_the_areas_of_the_controllers_model():
     """A stroke of 0.8 m and a rod side of 0.0012 m2: V1 = 5e-4 + 0.002 0.4, V2 = 5e-4 + 0.0012 0.4."""
     p = dict(sliding_mode_law.default_parameters(), L0=0.8, A2=0.0012)
-    J, V1, V2 = smc_gain_rule.mid_stroke_lever_and_volumes(p)
+    J, V1, V2 = arm_model.mid_stroke_lever_and_volumes(p)
     assert (V1, V2) == pytest.approx((5e-4 + 0.002 * 0.4, 5e-4 + 0.0012 * 0.4), rel=1e-12)
-    assert smc_gain_rule.hydraulic_natural_frequency(p, 15e9) == pytest.approx(
+    assert arm_model.hydraulic_natural_frequency(p, 15e9) == pytest.approx(
         math.sqrt(15e9 * J * J * (0.002 ** 2 / V1 + 0.0012 ** 2 / V2) / C1), rel=1e-12)

@@ -11,6 +11,7 @@ import math
 import pytest
 
 from controller_fmu import sliding_mode_law, startup_profiles
+from plant_fmu import arm_model
 
 PER_BAR = 0.002 * 0.4375516 / ((22.0 + 20.0 / 3.0) * 4.0) * 1e5  # rad/s2 per bar of load pressure
 P_HOLD = (32.0 * 9.81 * 2.0) * math.cos(math.radians(22.5)) / (0.002 * 0.4375516) / 1e5  # bar
@@ -23,13 +24,13 @@ def test_hand_values():
 
 def test_accelerations_by_hand():
     p = sliding_mode_law.default_parameters()
-    limits = startup_profiles.pressure_limited_accelerations(p, 10e5, 1.0)
+    limits = arm_model.metered_accelerations(p, 10e5, 1.0)
     assert limits[1] == pytest.approx(((270.0 - P_HOLD) * PER_BAR, (P_HOLD + 28.125) * PER_BAR), rel=1e-5)
     assert limits[-1] == pytest.approx(((P_HOLD + 146.25) * PER_BAR, (196.875 - P_HOLD) * PER_BAR), rel=1e-5)
     # Derating scales all four; a heavier planned payload leaves less to spare.
-    half = startup_profiles.pressure_limited_accelerations(p, 10e5, 0.5)
+    half = arm_model.metered_accelerations(p, 10e5, 0.5)
     assert half[1][1] == pytest.approx(0.5 * limits[1][1], rel=1e-12)
-    heavy = startup_profiles.pressure_limited_accelerations(p, 10e5, 1.0, payload_margin=0.5)
+    heavy = arm_model.metered_accelerations(p, 10e5, 1.0, payload_margin=0.5)
     assert heavy[1][0] < limits[1][0] and heavy[1][1] < limits[1][1]
 
 
@@ -135,7 +136,7 @@ def test_the_bounds_are_the_valves_steady_metering_on_another_cylinder():
     C1, C2 = arm_model.inertia_and_gravity(p)
     p_hold = C2 * math.cos(p["theta_mid_stroke"]) / (A1 * J)
     per_pa = A1 * J / C1
-    limits = startup_profiles.pressure_limited_accelerations(p, margin, 1.0)
+    limits = arm_model.metered_accelerations(p, margin, 1.0)
     r = A2 / A1
     ext_max = p_hold + limits[1][0] / per_pa      # p2 at the margin
     ext_min = p_hold - limits[1][1] / per_pa      # p1 at the margin
