@@ -46,7 +46,7 @@ FEED_FORWARDS = ("flow", "none")
 # defaults. A gain set (not 0) wins over the rule, as the SMC's do.
 # gain_rule = given: every gain as set (0 is a gain then: no integral, no pressure feedback).
 PID_MODEL_NAMES = ("M", "beta_e", "beta_e_max")
-RULE_GAINS = ("Kp", "Ki", "Kpf", "tau_hp", "t_lead", "decel_up", "decel_down", "accel_limit")
+RULE_GAINS = ("Kp", "Ki", "Kpf", "tau_hp", "t_lead", "accel_up", "decel_up", "accel_down", "decel_down")
 GAIN_RULES = ("model", "given")
 
 # The rule's constants (docs/controller.md section 7.4 derives each):
@@ -77,9 +77,10 @@ GAINS = (
     VariableSpec("tau_hp", "parameter", "s", 0.0, "Time constant of the pressure feedback's high-pass filter (0 with gain_rule = model: from the rule)", "nonnegative"),
     VariableSpec("feed_forward", "parameter", "", "flow", "flow: the valve current whose steady flow moves the arm at the reference velocity against the reference's load pressure (the PID's model); none", "choice", FEED_FORWARDS),
     VariableSpec("t_lead", "parameter", "s", 0.0, "Acceleration feed-forward: the flow feed-forward is taken at omega_ref + t_lead alpha_ref (0 with gain_rule = model: from the rule, the valve lag plus half a sample)", "nonnegative"),
-    VariableSpec("decel_up", "parameter", "rad/s2", 0.0, "Braking curve of the position loop for a move up (piston extending): the velocity asked for at an error e is at most sqrt(2 decel_up |e|) (0 with gain_rule = model: from the rule)", "nonnegative"),
-    VariableSpec("decel_down", "parameter", "rad/s2", 0.0, "Braking curve for a move down (piston retracting), as decel_up (0 with gain_rule = model: from the rule)", "nonnegative"),
-    VariableSpec("accel_limit", "parameter", "rad/s2", 0.0, "Rate limit of the command, as the arm acceleration it asks: |i_k - i_k-1| <= accel_limit Tc / G_v (0 with gain_rule = model: from the rule, the smaller braking deceleration)", "nonnegative"),
+    VariableSpec("accel_up", "parameter", "rad/s2", 0.0, "Largest arm acceleration the command may ask for when speeding up a move up (piston extending): rate limit |i_k - i_k-1| <= accel_up Tc / G_v (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("decel_up", "parameter", "rad/s2", 0.0, "Largest deceleration of a move up: the rate limit while slowing it, and the braking curve, velocity at most sqrt(2 decel_up |e|) (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("accel_down", "parameter", "rad/s2", 0.0, "As accel_up, for a move down (piston retracting)", "nonnegative"),
+    VariableSpec("decel_down", "parameter", "rad/s2", 0.0, "As decel_up, for a move down", "nonnegative"),
     VariableSpec("anti_windup", "parameter", "", "back_calculation", "Anti-windup: back_calculation (tracking time Tt), clamping (conditional integration) or none", "choice", ANTI_WINDUP),
     VariableSpec("Tt", "parameter", "s", 0.05, "Tracking time constant of the back-calculation anti-windup (>= Tc)", "positive"),
 )
@@ -137,7 +138,7 @@ def pid_gains(model: dict, Tc: float) -> dict:
     limits = arm_model.metered_accelerations(plant, BRAKING_MARGIN, BRAKING_DERATING, BRAKING_PAYLOAD_MARGIN)
     return {"Kp": Kp, "Ki": INTEGRAL_FRACTION * crossover * Kp, "Kpf": Kpf,
             "tau_hp": 1.0 / (HIGH_PASS_FRACTION * crossover), "t_lead": plant["tau_v"] + 0.5 * Tc,
-            "decel_up": limits[1][1], "decel_down": limits[-1][1], "accel_limit": min(limits[1][1], limits[-1][1])}
+            "accel_up": limits[1][0], "decel_up": limits[1][1], "accel_down": limits[-1][0], "decel_down": limits[-1][1]}
 
 
 def resolve_gains(params: dict, Tc: float) -> dict:
@@ -192,7 +193,10 @@ class PIDController:
         loop_gain = full["Kp"] * velocity_gain(self.model)
         self.braking = {1: full["decel_up"], -1: full["decel_down"]}
         self.loop_gain = loop_gain
-        self.max_change = full["accel_limit"] * Tc / velocity_gain(self.model)  # mA per sample
+        # The rate limit in mA per sample: (speeding up, slowing down) for a command up (+1) and down (-1).
+        per_sample = Tc / velocity_gain(self.model)
+        self.max_change = {1: (full["accel_up"] * per_sample, full["decel_up"] * per_sample),
+                           -1: (full["accel_down"] * per_sample, full["decel_down"] * per_sample)}
         self.state = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def _evaluate(self, ref, meas):
@@ -219,8 +223,7 @@ class PIDController:
         i_d = p["Kd"] * d
         i_pf = -p["Kpf"] * h
         i = i_p + i_int + i_d + i_ff + i_pf
-        if self.max_change > 0.0:
-            i = min(i_last + self.max_change, max(i_last - self.max_change, i))
+        i = self._rate_limited(i, i_last)
         outputs = {"e1": -e, "i_p": i_p, "i_i": i_int, "i_d": i_d, "i_ff": i_ff, "i_pf": i_pf}
         return i, e, y, d, h, q, outputs
 
@@ -236,6 +239,18 @@ class PIDController:
         if abs(e) <= linear_end:
             return e
         return direction * math.sqrt(2.0 * decel * (abs(e) - 0.5 * linear_end)) / k_v
+
+    def _rate_limited(self, i, i_last):
+        """i (mA) moved towards i_last so that the arm's asked acceleration stays within the
+        metered bounds: speeding a move up or down by accel_*, slowing it by decel_* (a limit of 0: none)."""
+        direction = 1 if i_last > 0.0 or (i_last == 0.0 and i >= 0.0) else -1
+        speed_up, slow_down = self.max_change[direction]
+        rise, fall = (speed_up, slow_down) if direction == 1 else (slow_down, speed_up)
+        if rise > 0.0 and i > i_last + rise:
+            i = i_last + rise
+        if fall > 0.0 and i < i_last - fall:
+            i = i_last - fall
+        return i
 
     def _in_linear_range(self, e):
         decel, k_v = self.braking[1 if e >= 0.0 else -1], self.loop_gain
