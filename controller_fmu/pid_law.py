@@ -53,7 +53,7 @@ GAIN_RULES = ("model", "given")
 STIFF_DAMPING = 0.35      # zeta the load-pressure feedback gives the stiffest oil's mode (its loop gain there 2 zeta < 1)
 GAIN_MARGIN = 2.0         # of the damped hydraulic mode: K_v = 2 zeta omega_h / GAIN_MARGIN
 DELAY_PHASE = 0.25        # rad: the phase the loop's dead time may take at the crossover, omega_c T_d
-INTEGRAL_FRACTION = 0.2   # the integral's corner as a fraction of the crossover
+INTEGRAL_FRACTION = 0.0   # the integral's corner as a fraction of the crossover: none (P), docs/controller.md 7.4
 HIGH_PASS_FRACTION = 0.5  # the pressure feedback's high-pass corner as a fraction of the crossover
 # The braking curve's decelerations: the metering bounds (arm_model.metered_accelerations) with both
 # chambers at least BRAKING_MARGIN above gauge zero, for a payload up to 1.5 M, derated for the loop's lag.

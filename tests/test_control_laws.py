@@ -146,16 +146,17 @@ def test_pid_derivative_on_measurement_has_no_kick():
 
 
 def test_pid_compute_changes_nothing_and_state_roundtrip():
-    law = pid_law.PIDController(pid(Kff=36.0), 0.005)
-    ref, meas = (0.3, 0.2, 0.0, 0.0), (0.25, 0.1, 0.0, 0.0)
+    law = pid_law.PIDController(pid(Kpf=1e-6, tau_hp=0.05, t_lead=0.0075), 0.005)
+    ref, meas = (0.3, 0.2, 0.0, 0.0), (0.25, 0.1, 100e5, 150e5)
     law.advance(ref, meas, 50.0)
     saved = law.state
+    meas = (0.26, 0.1, 105e5, 150e5)
     i1, o1 = law.compute(ref, meas)
     i2, o2 = law.compute(ref, meas)
     assert law.state == saved and i1 == i2 and o1 == o2
-    assert o1["i_ff"] == pytest.approx(36.0 * 0.2)
-    assert i1 == pytest.approx(o1["i_p"] + o1["i_i"] + o1["i_d"] + o1["i_ff"])
-    other = pid_law.PIDController(pid(Kff=36.0), 0.005)
+    assert o1["i_ff"] > 0.0 and o1["i_pf"] != 0.0  # every term is in play (tests/test_pid_and_interface_values.py has their values)
+    assert i1 == pytest.approx(o1["i_p"] + o1["i_i"] + o1["i_d"] + o1["i_ff"] + o1["i_pf"])
+    other = pid_law.PIDController(pid(Kpf=1e-6, tau_hp=0.05, t_lead=0.0075), 0.005)
     other.state = saved
     assert other.compute(ref, meas) == (i1, o1)
     assert all(isinstance(v, float) for v in saved)

@@ -18,10 +18,11 @@ TC = 0.005  # s
 
 
 def pid(**overrides):
-    """The PID's defaults with its gains given (gain_rule = given): the value tests check the law
-    for the gains it is handed; tests/test_gain_rules.py checks the rule."""
+    """The PID's defaults with its gains given (gain_rule = given: no pressure feedback, no braking
+    curve, no rate limit unless set) and no feed-forward: the value tests check each term for the
+    gains it is handed; tests/test_gain_rules.py checks the rule."""
     params = pid_law.default_parameters()
-    params.update(gain_rule="given", Kp=700.0, Ki=5600.0)
+    params.update(gain_rule="given", Kp=700.0, Ki=5600.0, feed_forward="none")
     params.update(overrides)
     return params
 
@@ -32,14 +33,96 @@ def law(**overrides):
 
 # --- the terms ---------------------------------------------------------------------------------
 
-def test_proportional_feed_forward_and_the_error_output():
-    ctrl = law(Kp=300.0, Ki=0.0, Kd=0.0, Kff=20.0)
+def test_proportional_part_and_the_error_output():
+    ctrl = law(Kp=300.0, Ki=0.0, Kd=0.0)
     i, out = ctrl.compute((0.5, 0.3, 0.0, 0.0), (0.4, -0.2, 1e7, 2e7))
     assert out["i_p"] == pytest.approx(300.0 * 0.1, rel=1e-12)
-    assert out["i_ff"] == pytest.approx(20.0 * 0.3, rel=1e-12)  # omega_ref, not the measured omega
-    assert out["i_i"] == 0.0 and out["i_d"] == 0.0
+    assert out["i_i"] == 0.0 and out["i_d"] == 0.0 and out["i_ff"] == 0.0 and out["i_pf"] == 0.0
     assert out["e1"] == pytest.approx(-0.1, rel=1e-12)  # theta - theta_ref, as the SMC
-    assert i == pytest.approx(36.0, rel=1e-12)
+    assert i == pytest.approx(30.0, rel=1e-12)
+
+
+# The flow feed-forward by hand, nominal model (M 22 kg): at theta_ref = 22.5 deg (mid-stroke)
+# J = 0.43755 m, C1 = 114.667 kg.m2, C2 = (22 + 10) 9.81 2 = 627.84 N.m; omega_ref 0.2 rad/s,
+# alpha_ref 0.5 rad/s2: p_L,ref = (57.333 + 580.05) / 8.7511e-4 = 728,350 Pa.
+# Extending: dp = Ps - r Pr - p_L = 315e5 - 728,350 = 30,771,650 Pa; with t_lead = 0.01 s the
+# flow is A1 J (0.2 + 0.01 0.5) + Clm (p1 - p2) = 0.002 J 0.205 - 2e-12 1e7 m3/s;
+# x_v = flow sqrt(1 + 0.125) / (kq sqrt(dp)); i_ff = x_v / 5e-4.
+J_MID = 0.98 * 0.85 * math.sin(math.radians(122.5)) / math.sqrt(0.98 ** 2 + 0.85 ** 2 - 2 * 0.98 * 0.85 * math.cos(math.radians(122.5)))
+P_LOAD_REF = ((22.0 + 20.0 / 3.0) * 4.0 * 0.5 + 32.0 * 9.81 * 2.0 * math.cos(math.radians(22.5))) / (0.002 * J_MID)
+
+
+def test_hand_value_of_the_reference_load_pressure():
+    assert P_LOAD_REF == pytest.approx(728350.0, rel=1e-5)
+
+
+def test_flow_feed_forward_by_hand():
+    ctrl = law(Kp=0.0, Ki=0.0, feed_forward="flow", t_lead=0.01)
+    theta_ref = math.radians(22.5)
+    _, out = ctrl.compute((theta_ref, 0.2, 0.5, 0.0), (theta_ref, 0.0, 1e7, 2e7))
+    flow = 0.002 * J_MID * 0.205 - 2e-12 * 1e7
+    expected = flow * math.sqrt(1.125) / (1.5370e-5 * math.sqrt(315e5 - P_LOAD_REF)) / 5e-4
+    assert out["i_ff"] == pytest.approx(expected, rel=1e-9)
+    # Retracting (omega_ref < 0): dp = p_L + r Ps - Pr = 728,350 + 157.5e5 Pa, the same flow formula.
+    _, down = ctrl.compute((theta_ref, -0.2, 0.5, 0.0), (theta_ref, 0.0, 1e7, 2e7))
+    flow_down = 0.002 * J_MID * (-0.195) - 2e-12 * 1e7
+    assert down["i_ff"] == pytest.approx(flow_down * math.sqrt(1.125) / (1.5370e-5 * math.sqrt(P_LOAD_REF + 157.5e5)) / 5e-4, rel=1e-9)
+
+
+def test_pressure_feedback_is_the_high_passed_deviation_from_the_reference_load_pressure():
+    """h_0 = 0 (the filter starts at rest), h_k = b (h_k-1 + q_k - q_k-1), b = tau_hp/(tau_hp + Tc),
+    q = p1 - 0.5 p2 - p_L,ref; i_pf = -Kpf h. Reference at rest at 22.5 deg (alpha 0):
+    p_L,ref = 580.05 / 8.7511e-4 = 662,834 Pa."""
+    Kpf, tau_hp = 2e-6, 0.02
+    b = tau_hp / (tau_hp + TC)
+    ctrl = law(Kp=0.0, Ki=0.0, Kpf=Kpf, tau_hp=tau_hp)
+    theta_ref = math.radians(22.5)
+    p_hold = 32.0 * 9.81 * 2.0 * math.cos(theta_ref) / (0.002 * J_MID)
+    assert p_hold == pytest.approx(662834.0, rel=1e-5)
+    ref = (theta_ref, 0.0, 0.0, 0.0)
+    pressures = ((100e5, 150e5), (110e5, 150e5), (110e5, 140e5))
+    q = [p1 - 0.5 * p2 - p_hold for p1, p2 in pressures]
+    h = [0.0]
+    for k in (1, 2):
+        h.append(b * (h[-1] + q[k] - q[k - 1]))
+    for k, (p1, p2) in enumerate(pressures):
+        i, out = ctrl.compute(ref, (theta_ref, 0.0, p1, p2))
+        assert out["i_pf"] == pytest.approx(-Kpf * h[k], rel=1e-9, abs=1e-12)
+        assert i == out["i_pf"]
+        ctrl.advance(ref, (theta_ref, 0.0, p1, p2), i, i)
+    assert h[2] == pytest.approx(b * (b * 10e5 + 5e5), rel=1e-12)  # 10 bar up in p1, then 10 bar down in p2
+
+
+def test_braking_curve_by_hand():
+    """K_v = Kp G_v; beyond |e| = D / K_v^2 the error is sqrt(2 D (|e| - D / (2 K_v^2))) / K_v, and the
+    integral stops. G_v from pid_law.velocity_gain; D = 20 rad/s2 up, 80 down; Kp 500 mA/rad."""
+    ctrl = law(Kp=500.0, Ki=1000.0, decel_up=20.0, decel_down=80.0, anti_windup="none")
+    k_v = 500.0 * pid_law.velocity_gain(pid_law.plant_model({"M": 22.0, "beta_e": 1e9}))
+    end_up = 20.0 / k_v ** 2
+    inside, outside = 0.5 * end_up, 3.0 * end_up
+    assert ctrl.compute((inside, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))[1]["i_p"] == pytest.approx(500.0 * inside, rel=1e-12)
+    braked = math.sqrt(2.0 * 20.0 * (outside - 0.5 * end_up)) / k_v
+    assert ctrl.compute((outside, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))[1]["i_p"] == pytest.approx(500.0 * braked, rel=1e-12)
+    down = -3.0 * 80.0 / k_v ** 2
+    assert ctrl.compute((down, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))[1]["i_p"] == pytest.approx(
+        -500.0 * math.sqrt(2.0 * 80.0 * (-down - 0.5 * 80.0 / k_v ** 2)) / k_v, rel=1e-12)
+    ctrl.advance((outside, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
+    assert ctrl.state[0] == 0.0  # on the braking curve: no integration
+    ctrl.advance((inside, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
+    assert ctrl.state[0] == pytest.approx(1000.0 * TC * inside, rel=1e-12)
+
+
+def test_rate_limit_by_hand():
+    """|i_k - i_k-1| <= a Tc / G_v, a = accel_up while a command up grows, decel_up while it shrinks."""
+    ctrl = law(Kp=1e4, Ki=0.0, accel_up=100.0, decel_up=20.0, accel_down=60.0, decel_down=40.0)
+    per_sample = TC / pid_law.velocity_gain(pid_law.plant_model({"M": 22.0, "beta_e": 1e9}))
+    ref, meas = (0.1, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0)
+    assert ctrl.compute(ref, meas)[0] == pytest.approx(100.0 * per_sample, rel=1e-12)  # from 0, up: accel_up
+    ctrl.advance(ref, meas, 30.0, 30.0)  # 30 mA were applied over the last period
+    assert ctrl.compute((-0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(30.0 - 20.0 * per_sample, rel=1e-12)
+    ctrl.advance(ref, meas, -30.0, -30.0)
+    assert ctrl.compute((-0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(-30.0 - 60.0 * per_sample, rel=1e-12)
+    assert ctrl.compute((0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(-30.0 + 40.0 * per_sample, rel=1e-12)
 
 
 def test_integral_is_the_sum_of_the_past_errors_without_anti_windup():
@@ -79,7 +162,7 @@ def test_back_calculation_one_step_by_hand():
 ])
 def test_clamping_integrates_unless_saturated_and_winding_further(applied, requested, e, integrates):
     ctrl = law(Kp=0.0, Ki=1000.0, Kd=0.0, anti_windup="clamping")
-    ctrl.state = (3.0, 0.0, 0.0, 1.0)
+    ctrl.state = (3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
     ctrl.advance((e, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), applied, requested)
     assert ctrl.state[0] == pytest.approx(3.0 + (1000.0 * TC * e if integrates else 0.0), rel=1e-12)
 
@@ -110,7 +193,7 @@ def test_filtered_derivative_two_samples_by_hand(on):
         assert out["i_d"] == pytest.approx(2.0 * d[k], rel=1e-12, abs=1e-15)
         assert i == out["i_d"]  # Kp = Ki = 0: the command is the derivative part, with its sign
         ctrl.advance(ref, meas, 0.0, 0.0)
-        assert ctrl.state[1:] == pytest.approx((d[k], y[k], k + 1.0), rel=1e-12, abs=1e-15)
+        assert ctrl.state[1:4] == pytest.approx((d[k], y[k], k + 1.0), rel=1e-12, abs=1e-15)
 
 
 def test_prediction_extrapolates_the_angle_and_keeps_the_rest():
@@ -138,7 +221,8 @@ def test_tracking_time_is_not_checked_against_the_period_without_back_calculatio
 
 @pytest.mark.parametrize("name, value, reason", [
     ("Ki", -1.0, "must not be negative"), ("Kd", -1.0, "must not be negative"), ("tau_d", -0.01, "must not be negative"),
-    ("Kff", -1.0, "must not be negative"), ("Tt", 0.0, "must be positive"), ("Kp", math.nan, "must be finite"),
+    ("Kpf", -1.0, "must not be negative"), ("tau_hp", -0.1, "must not be negative"), ("decel_up", -1.0, "must not be negative"),
+    ("Tt", 0.0, "must be positive"), ("Kp", math.nan, "must be finite"), ("feed_forward", "velocity", "must be one of flow, none"),
     ("anti_windup", "hold", "must be one of back_calculation, clamping, none"),
     ("derivative_on", "setpoint", "must be one of measurement, error"),
 ])
@@ -150,7 +234,7 @@ def test_each_gain_check_names_the_variable_and_the_value(name, value, reason):
 
 def test_unknown_parameters_are_ignored_and_missing_ones_take_the_defaults():
     ctrl = pid_law.PIDController({"Kp": 123.0, "gain_rule": "given", "i_max": 50.0}, TC)
-    assert ctrl.params == pid(Kp=123.0, Ki=0.0)
+    assert ctrl.params == pid(Kp=123.0, Ki=0.0, feed_forward="flow")
 
 
 # --- the interface ---------------------------------------------------------------------------------
@@ -222,13 +306,13 @@ def test_reference_extrapolation_term_by_term():
 def test_state_holds_the_law_the_held_command_and_the_previous_angle():
     ctrl = SampledController(pid_law.PIDController(pid(), TC), 200.0, "difference", "predictive")
     fresh = ctrl.state
-    assert math.isnan(fresh[-1]) and fresh[:-1] == (0.0,) * (4 + 2 + 5)
+    assert math.isnan(fresh[-1]) and fresh[:-1] == (0.0,) * (7 + 2 + 6)
     ref = (0.3, 0.1, 0.0, 0.0)
     ctrl.advance(ref, 0.25, 0.0, 1e7, 2e7)
     ctrl.advance(ref, 0.26, 0.0, 1e7, 2e7)
     saved = ctrl.state
     assert saved[-1] == 0.26
-    assert saved[4:6] == (ctrl.held[0], ctrl.held[1])
+    assert saved[7:9] == (ctrl.held[0], ctrl.held[1])
     copy = SampledController(pid_law.PIDController(pid(), TC), 200.0, "difference", "predictive")
     copy.state = saved
     assert copy.state == saved
