@@ -59,6 +59,9 @@ def _objective(x, shape):
 
 def optimise(shape, evaluations):
     start = pid_law.pid_gains({"M": 22.0, "beta_e": NOMINAL_PLANT["beta_e"], "beta_e_max": 30e9}, 0.005)
+    # The rule has no integral (Ki 0, docs/controller.md 7.4); the search starts it at a corner of
+    # 1 rad/s (Ki = Kp 1/s), from where the log scale can take it as low as it pays.
+    start["Ki"] = start["Kp"] * 1.0
     x0 = np.log([start[name] for name in OPTIMISED])
     result = minimize(_objective, x0, args=(shape,), method="Nelder-Mead",
                       options={"maxfev": evaluations, "xatol": 0.02, "fatol": 1e-3, "initial_simplex": _simplex(x0)})
