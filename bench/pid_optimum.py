@@ -11,7 +11,8 @@ It starts from the rule told the scenario's oil (controller beta_e 15e9) and pri
 optimum, the rule at its defaults (designed for 1e9, the soft end) and the rule told the oil.
 
 envelope: bench.real_oil_envelope.latin_hypercube (seed 20261218), the PID at its defaults on both
-scenarios: stable (max |e| over the last second <= 1.2 x the max over [2, 3] s), cavitation and
+scenarios: stable (max |e| over the last second <= 1.2 x the max over [2, 3] s; for the sine also
+over whole periods, the last 4 s against [2, 6] s, since its error is periodic), cavitation and
 relief time (orchestrator.core.metrics), IAE. Nothing of the rule was chosen on these points.
 """
 import argparse
@@ -32,6 +33,7 @@ NOMINAL_PLANT = {"beta_e": 15e9}  # scenarios/sine.toml and step.toml
 OPTIMISED = ("Kp", "Ki", "Kpf", "tau_hp")
 PENALTY = 100.0  # deg.s added to the IAE of a run that cavitates or relieves
 STABILITY_RATIO = 1.2
+SINE_PERIOD = 4.0  # s, scenarios/sine.toml's 0.25 Hz
 
 
 def evaluate(shape, plant=None, controller=None):
@@ -44,6 +46,11 @@ def evaluate(shape, plant=None, controller=None):
     t, e = r["time"], np.abs(r["theta"] - r["theta_ref"]) / DEG
     m["late"] = float(e[t >= t[-1] - 1.0 - 1e-9].max())
     m["early"] = float(e[(t >= 2.0) & (t <= 3.0)].max())
+    # The sine's error is periodic (4 s): the two windows above see different phases of it. The
+    # same test over whole periods: the last period against the one from 2 s.
+    period = SINE_PERIOD if shape == "sine" else 1.0
+    m["late_period"] = float(e[t >= t[-1] - period - 1e-9].max())
+    m["early_period"] = float(e[(t >= 2.0) & (t <= 2.0 + period)].max())
     return m
 
 
@@ -107,14 +114,17 @@ def envelope_report(n, seed):
     with Pool(2) as pool:
         rows = pool.map(_envelope_job, [(p, s) for p in latin_hypercube(n, seed) for s in ("sine", "step")], chunksize=2)
     print(f"PID at its defaults, Latin hypercube of {n} points (seed {seed}), both scenarios, monolithic loop")
-    print("| scenario | stable (late <= 1.2 early) | no cavitation | no relief | worst late/early | worst max err after 0.5 s (deg) | median IAE | lowest pressure (bar) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| scenario | stable: last 1 s <= 1.2 x [2, 3] s | the same over whole periods | no cavitation | no relief | worst ratio (1 s / periods) | max err after 0.5 s: median, best, worst (deg) | median IAE (deg s) | lowest pressure (bar) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for shape in ("sine", "step"):
         ms = [m for _, s, m in rows if s == shape]
         ratios = [m["late"] / m["early"] if m["early"] > 0 else math.inf for m in ms]
-        print("| %s | %d / %d | %d / %d | %d / %d | %.3f | %.4f | %.3f | %.1f |" % (
-            shape, sum(r <= STABILITY_RATIO for r in ratios), len(ms), sum(m["cavitation_time_s"] <= 0 for m in ms), len(ms),
-            sum(m["relief_time_s"] <= 0 for m in ms), len(ms), max(ratios), max(m["max_abs_error_after_settle_deg"] for m in ms),
+        period_ratios = [m["late_period"] / m["early_period"] if m["early_period"] > 0 else math.inf for m in ms]
+        errors = [m["max_abs_error_after_settle_deg"] for m in ms]
+        print("| %s | %d / %d | %d / %d | %d / %d | %d / %d | %.3f / %.3f | %.4f, %.4f, %.4f | %.3f | %.1f |" % (
+            shape, sum(r <= STABILITY_RATIO for r in ratios), len(ms), sum(r <= STABILITY_RATIO for r in period_ratios), len(ms),
+            sum(m["cavitation_time_s"] <= 0 for m in ms), len(ms), sum(m["relief_time_s"] <= 0 for m in ms), len(ms),
+            max(ratios), max(period_ratios), float(np.median(errors)), min(errors), max(errors),
             float(np.median([m["iae_deg_s"] for m in ms])), min(m["min_pressure_pa"] for m in ms) / 1e5))
     print("\nLargest late/early ratios:")
     for plant, shape, m in sorted(rows, key=lambda row: -row[2]["late"] / max(row[2]["early"], 1e-12))[:5]:

@@ -10,7 +10,8 @@ nothing, advance(ref, meas, i_applied) commits one sample, `state` is a tuple of
 Law, one sample k every Tc seconds, e = theta_ref - theta (rad), meas = (theta, omega, p1, p2),
 ref = (theta_ref, omega_ref, alpha_ref, jerk_ref):
     i_p  = Kp e
-    i_i  = Ki * Tc * sum_{j<k} e_j  (+ anti-windup correction), kept in mA
+    i_i  = Ki * Tc * sum_{j<k} e_j  (+ anti-windup correction), kept in mA; a sample counts only
+           where |e| <= integral_window and the loop is off its braking curve
     i_d  = Kd * d_k, d_k = a d_{k-1} + (1 - a) (y_k - y_{k-1}) / Tc, a = tau_d / (tau_d + Tc)
            (first-order filtered backward difference; y = e, or y = -theta when
            derivative_on = measurement; Kd = 0 by default: the pressure feedback damps instead)
@@ -46,14 +47,14 @@ FEED_FORWARDS = ("flow", "none")
 # defaults. A gain set (not 0) wins over the rule, as the SMC's do.
 # gain_rule = given: every gain as set (0 is a gain then: no integral, no pressure feedback).
 PID_MODEL_NAMES = ("M", "beta_e", "beta_e_max")
-RULE_GAINS = ("Kp", "Ki", "Kpf", "tau_hp", "t_lead", "accel_up", "decel_up", "accel_down", "decel_down")
+RULE_GAINS = ("Kp", "Ki", "integral_window", "Kpf", "tau_hp", "t_lead", "accel_up", "decel_up", "accel_down", "decel_down")
 GAIN_RULES = ("model", "given")
 
 # The rule's constants (docs/controller.md section 7.4 derives each):
 STIFF_DAMPING = 0.35      # zeta the load-pressure feedback gives the stiffest oil's mode (its loop gain there 2 zeta < 1)
 GAIN_MARGIN = 2.0         # of the damped hydraulic mode: K_v = 2 zeta omega_h / GAIN_MARGIN
 DELAY_PHASE = 0.25        # rad: the phase the loop's dead time may take at the crossover, omega_c T_d
-INTEGRAL_FRACTION = 0.0   # the integral's corner as a fraction of the crossover: none (P), docs/controller.md 7.4
+INTEGRAL_FRACTION = 0.2   # the integral's corner as a fraction of the crossover (it acts inside integral_window only)
 HIGH_PASS_FRACTION = 0.5  # the pressure feedback's high-pass corner as a fraction of the crossover
 # The braking curve's decelerations: the metering bounds (arm_model.metered_accelerations) with both
 # chambers at least BRAKING_MARGIN above gauge zero, for a payload up to 1.5 M, derated for the loop's lag.
@@ -70,6 +71,7 @@ MODEL = (
 GAINS = (
     VariableSpec("Kp", "parameter", "mA/rad", 0.0, "Proportional gain on e = theta_ref - theta (0 with gain_rule = model: from the rule)", "nonnegative"),
     VariableSpec("Ki", "parameter", "mA/(rad.s)", 0.0, "Integral gain (0 with gain_rule = model: from the rule)", "nonnegative"),
+    VariableSpec("integral_window", "parameter", "rad", 0.0, "The integral advances only while |e| is within this window (0: everywhere; with gain_rule = model, 0 takes the rule's: the error the cylinder's leakage at full supply leaves the P loop with)", "nonnegative", display_unit="deg"),
     VariableSpec("Kd", "parameter", "mA.s/rad", 0.0, "Derivative gain (on the filtered derivative; not part of the rule)", "nonnegative"),
     VariableSpec("tau_d", "parameter", "s", 0.01, "Time constant of the first-order derivative filter", "nonnegative"),
     VariableSpec("derivative_on", "parameter", "", "measurement", "Differentiate the error (error) or -theta (measurement, no kick at reference steps)", "choice", DERIVATIVE_ON),
@@ -121,7 +123,9 @@ def pid_gains(model: dict, Tc: float) -> dict:
     The position loop's gain K_v = Kp G_v (1/s) is the crossover omega_c, the smaller of
         2 zeta_d omega_h(beta_e) / GAIN_MARGIN   (gain margin of the damped mode of the design oil)
         DELAY_PHASE / T_d, T_d = 1.5 Tc + tau_v (the predictive timing's period, half the hold, the valve)
-    Ki = INTEGRAL_FRACTION omega_c Kp; tau_hp = 1 / (HIGH_PASS_FRACTION omega_c);
+    Ki = INTEGRAL_FRACTION omega_c Kp, advancing only within integral_window = Clm (Ps - Pr) / (A1 J K_v):
+    the integral is for the steady flows the feed-forward does not know (leakage, at most Clm (Ps - Pr),
+    friction), not for the move, whose error the cylinder's own integration closes; tau_hp = 1 / (HIGH_PASS_FRACTION omega_c);
     t_lead = tau_v + Tc / 2 (the valve lag and the hold's half period the flow arrives late by);
     decel_up, decel_down: arm_model.metered_accelerations' decelerations (BRAKING_* constants)."""
     plant = plant_model(model)
@@ -136,7 +140,8 @@ def pid_gains(model: dict, Tc: float) -> dict:
     crossover = min(2.0 * design_damping * omega_h / GAIN_MARGIN, DELAY_PHASE / dead_time)
     Kp = crossover / G_v
     limits = arm_model.metered_accelerations(plant, BRAKING_MARGIN, BRAKING_DERATING, BRAKING_PAYLOAD_MARGIN)
-    return {"Kp": Kp, "Ki": INTEGRAL_FRACTION * crossover * Kp, "Kpf": Kpf,
+    window = plant["Clm"] * (plant["Ps"] - plant["Pr"]) / (plant["A1"] * J * crossover)
+    return {"Kp": Kp, "Ki": INTEGRAL_FRACTION * crossover * Kp, "integral_window": window, "Kpf": Kpf,
             "tau_hp": 1.0 / (HIGH_PASS_FRACTION * crossover), "t_lead": plant["tau_v"] + 0.5 * Tc,
             "accel_up": limits[1][0], "decel_up": limits[1][1], "accel_down": limits[-1][0], "decel_down": limits[-1][1]}
 
@@ -252,7 +257,11 @@ class PIDController:
             i = i_last - fall
         return i
 
-    def _in_linear_range(self, e):
+    def _integrates(self, e):
+        """Inside the integral's window (if any) and on the linear part of the loop."""
+        window = self.params["integral_window"]
+        if window > 0.0 and abs(e) > window:
+            return False
         decel, k_v = self.braking[1 if e >= 0.0 else -1], self.loop_gain
         return decel <= 0.0 or k_v <= 0.0 or abs(e) <= decel / (k_v * k_v)
 
@@ -268,8 +277,8 @@ class PIDController:
         if i_requested is not None:
             i = i_requested
         i_int = self.state[0]
-        # On the braking curve the loop is not linear and the move is not the integral's to make.
-        step = p["Ki"] * self.Tc * e if self._in_linear_range(e) else 0.0
+        # Outside its window, or on the braking curve, the move is not the integral's to make.
+        step = p["Ki"] * self.Tc * e if self._integrates(e) else 0.0
         mode = p["anti_windup"]
         if mode == "back_calculation":
             i_int += step + self.Tc / p["Tt"] * (i_applied - i)

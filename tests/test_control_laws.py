@@ -177,13 +177,19 @@ def test_smc_sine_closed_loop():
 
 
 def test_pid_step_closed_loop():
-    """PID defaults (its gain rule at the soft end of oil), the paper's step: no saturation
-    (measured 52.7 mA), settles (measured 0.0075 deg from 2 s on, 0.0016 deg from 2.5 s on)."""
+    """PID defaults (its rule for the soft end of oil: K_v = 5 1/s, Kp 108.7 mA/rad), the paper's
+    step on the nominal plant. The P loop closes the 15 deg as e0 exp(-K_v t): by 1 s the error is
+    inside the integral's window, 0.825 deg (measured 0.105 deg over [1, 1.5] s), and it keeps
+    settling (measured 0.0317 deg over [2.5, 3] s, against 0.105). The current stays below
+    Kp e0 = 108.7 x 0.2618 = 28.5 mA (measured 27.6; the rate limit and braking curve are not
+    reached at this gain), no chamber below 10 bar (measured 20.0 bar), no relief."""
     r = simulate_monolithic(3.0, 0.005, law="pid", trajectory={"shape": "step"})
-    e = np.abs(r["theta"] - r["theta_ref"]) / DEG
-    assert np.max(np.abs(r["i_valve"])) < 60.0
-    assert np.max(e[r["time"] > 2.0]) < 0.01
-    assert np.max(e[r["time"] > 2.5]) < 0.002
+    t, e = r["time"], np.abs(r["theta"] - r["theta_ref"]) / DEG
+    assert np.max(np.abs(r["i_valve"])) < 108.7 * 15.0 * DEG
+    assert np.max(e[t >= 1.0]) < 0.825
+    assert np.max(e[t >= 2.5]) < 0.5 * np.max(e[(t >= 1.0) & (t < 1.5)])
+    assert min(r["p1"].min(), r["p2"].min()) > 10e5
+    assert max(r["p1"].max(), r["p2"].max()) < 346.5e5
 
 
 # --- timing, one-period prediction, torque estimate (issue 10, docs/controller.md sections 1 and 7)

@@ -76,12 +76,13 @@ def vendored_modules(fmu_path):
 def test_each_fmu_packs_the_modules_its_slave_imports_and_no_other(fmu_dir):
     packed = {recipe.model_identifier: vendored_modules(fmu_dir / f"{recipe.model_identifier}.fmu") for recipe in RECIPES}
     # Worked out by reading the slaves' imports: the plant needs no controller code, the
-    # trajectory no plant code, the PID the plant's geometry for its gain rule but not its
+    # trajectory no plant code, the PID the plant's model for its gain rule and feed-forward (not the SMC's rule) but not its
     # integrators; the SMC predicts with the plant's model.
     assert not any(m.startswith("controller_fmu/") for m in packed["HydraulicArm"])
     assert {"plant_fmu/arm_model.py", "plant_fmu/ode_solvers.py", "plant_fmu/arm_integration.py"} <= packed["HydraulicArm"]
     assert not any(m.startswith("plant_fmu/") for m in packed["Trajectory"])
-    assert {"plant_fmu/arm_model.py", "controller_fmu/smc_gain_rule.py"} <= packed["PIDController"]
+    assert "plant_fmu/arm_model.py" in packed["PIDController"]
+    assert "controller_fmu/smc_gain_rule.py" not in packed["PIDController"]  # the plant facts are the plant model's
     assert not {"plant_fmu/ode_solvers.py", "plant_fmu/arm_integration.py"} & packed["PIDController"]
     assert {"plant_fmu/arm_model.py", "controller_fmu/sliding_mode_law.py"} <= packed["SlidingModeController"]
     assert "controller_fmu/pid_law.py" not in packed["SlidingModeController"]

@@ -64,18 +64,43 @@ def test_the_law_and_its_outputs_use_the_rule_at_the_models_beta():
 
 
 def test_pid_gains_by_hand():
-    """Velocity gain G_v = kq sqrt(Ps/2) K_I / (A1 J) = 1.537e-5 3968.6 5e-4 / (0.002 J) rad/s per mA;
-    at beta_e 1e9 omega_h = 303.03 / sqrt(15) = 78.24 rad/s, crossover 0.08 of it = 6.259 rad/s."""
-    G_v = 1.537e-5 * math.sqrt(0.5 * 315e5) * 5e-4 / (0.002 * J_MID)
-    crossover = 0.08 * OMEGA_H_15E9 / math.sqrt(15.0)
-    g = pid_law.pid_gains({"M": 22.0, "beta_e": 1e9}, TC)
+    """docs/controller.md 7.4. Holding pressure at mid-stroke p_hold = (22 + 10) 9.81 2 cos 22.5 deg /
+    (0.002 J) = 662,834 Pa; velocity gain G_v = kq K_I sqrt((Ps - p_hold) / (1 + 0.5^3)) / (A1 J)
+    = 1.537e-5 5e-4 5235.6 / 8.7510e-4 = 0.045978 rad/s per mA. omega_h at 30e9 = 303.03 sqrt 2 =
+    428.55 rad/s: Kpf = 2 0.35 A1 J / (G_v C1 428.55) = 2.7112e-7 mA/Pa. Design oil 1e9: zeta_d =
+    0.35 sqrt(1/30) = 0.0639, omega_h = 303.03 / sqrt 15 = 78.24 rad/s, crossover = zeta_d omega_h =
+    5.000 rad/s (gain margin 2), below the dead-time bound 0.25 / (1.5 0.005 + 0.0025) = 25 rad/s."""
+    p_hold = 32.0 * 9.81 * 2.0 * math.cos(math.radians(22.5)) / (0.002 * J_MID)
+    G_v = 1.537e-5 * 5e-4 * math.sqrt((315e5 - p_hold) / 1.125) / (0.002 * J_MID)
+    assert G_v == pytest.approx(0.045978, rel=1e-4)
+    Kpf = 2.0 * 0.35 * 0.002 * J_MID / (G_v * C1 * OMEGA_H_15E9 * math.sqrt(2.0))
+    assert Kpf == pytest.approx(2.7112e-7, rel=1e-4)
+    crossover = 0.35 * math.sqrt(1.0 / 30.0) * OMEGA_H_15E9 / math.sqrt(15.0)
+    assert crossover == pytest.approx(5.000, rel=1e-3)
+    g = pid_law.pid_gains({"M": 22.0, "beta_e": 1e9, "beta_e_max": 30e9}, TC)
     assert g["Kp"] == pytest.approx(crossover / G_v, rel=1e-9)
-    assert g["Ki"] == pytest.approx(1.5 * crossover * crossover / G_v, rel=1e-9)
-    # On stiff oil the crossover is capped at 0.1 / Tc = 20 rad/s (0.08 omega_h would be 24.2).
-    assert pid_law.pid_gains({"M": 22.0, "beta_e": 15e9}, TC)["Kp"] == pytest.approx(20.0 / G_v, rel=1e-9)
-    # The defaults take the rule; gain_rule = given keeps what is set.
+    assert g["Ki"] == pytest.approx(0.2 * crossover * crossover / G_v, rel=1e-9)
+    # The integral acts within the error the leakage at full supply leaves the P loop with:
+    # Clm Ps / (A1 J K_v) = 2e-12 315e5 / (8.7510e-4 5.000) = 0.014399 rad (0.825 deg).
+    assert g["integral_window"] == pytest.approx(2e-12 * 315e5 / (0.002 * J_MID * crossover), rel=1e-9)
+    assert g["integral_window"] == pytest.approx(0.014399, rel=1e-3)
+    assert g["Kpf"] == pytest.approx(Kpf, rel=1e-9)
+    assert g["tau_hp"] == pytest.approx(2.0 / crossover, rel=1e-9)
+    assert g["t_lead"] == pytest.approx(0.0025 + 0.0025, rel=1e-12)
+    # The braking curve and the rate limit: the SMC start's metered bounds for 1.5 M at 80 % and
+    # 10 bar (docs/controller.md 7.3: A = 115.2, D = 16.3 rad/s2 for a move up).
+    assert (g["accel_up"], g["decel_up"]) == pytest.approx((115.2, 16.34), rel=1e-3)
+    # Told the paper's oil (15e9): zeta_d = 0.35 sqrt(0.5), 2 zeta_d omega_h / 2 = 75 rad/s, so the
+    # dead time sets the crossover, 25 rad/s; Kpf stays the stiff end's.
+    told = pid_law.pid_gains({"M": 22.0, "beta_e": 15e9, "beta_e_max": 30e9}, TC)
+    assert told["Kp"] == pytest.approx(25.0 / G_v, rel=1e-9)
+    assert told["Kpf"] == g["Kpf"]
+    # The defaults take the rule; a gain set wins over it (as the SMC's); given keeps what is set.
     assert pid_law.PIDController({}, TC).params["Kp"] == pytest.approx(crossover / G_v, rel=1e-9)
+    assert pid_law.PIDController({"Kp": 300.0}, TC).params["Kp"] == 300.0
+    assert pid_law.PIDController({"Kp": 300.0}, TC).params["Kpf"] == pytest.approx(Kpf, rel=1e-9)
     assert pid_law.PIDController({"gain_rule": "given", "Kp": 10.0}, TC).params["Kp"] == 10.0
+    assert pid_law.PIDController({"gain_rule": "given", "Kp": 10.0}, TC).params["Kpf"] == 0.0
 
 
 # --- the bulk-modulus estimate -------------------------------------------------------------------

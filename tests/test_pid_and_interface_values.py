@@ -112,6 +112,14 @@ def test_braking_curve_by_hand():
     assert ctrl.state[0] == pytest.approx(1000.0 * TC * inside, rel=1e-12)
 
 
+def test_integral_window():
+    """With integral_window w the integral takes a sample only where |e| <= w (0: everywhere)."""
+    ctrl = law(Kp=0.0, Ki=1000.0, integral_window=0.01, anti_windup="none")
+    for e in (0.02, -0.005, -0.011, 0.01):
+        ctrl.advance((e, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
+    assert ctrl.state[0] == pytest.approx(1000.0 * TC * (-0.005 + 0.01), rel=1e-12)
+
+
 def test_rate_limit_by_hand():
     """|i_k - i_k-1| <= a Tc / G_v, a = accel_up while a command up grows, decel_up while it shrinks."""
     ctrl = law(Kp=1e4, Ki=0.0, accel_up=100.0, decel_up=20.0, accel_down=60.0, decel_down=40.0)
