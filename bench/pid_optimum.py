@@ -41,8 +41,10 @@ def evaluate(shape, plant=None, controller=None):
     limits), plus 'late' (max |e| over the last second, deg) and 'early' (over [2, 3] s)."""
     r = run(shape, law="pid", plant=plant, controller=controller)
     limits = dict(arm_model.default_parameters(), **(plant or {}))
+    # The relief setting: p_relief, or on a plant whose setting follows Ps (relief_ratio), its setting.
+    p_relief = limits["p_relief"] if "p_relief" in limits else arm_model.relief_setting(limits)
     m = compute_metrics(r, theta="theta", theta_ref="theta_ref", current="i_valve", pressures=("p1", "p2"),
-                        p_vapor_pa=limits["p_vapor"], p_relief_pa=limits["p_relief"])
+                        p_vapor_pa=limits["p_vapor"], p_relief_pa=p_relief)
     t, e = r["time"], np.abs(r["theta"] - r["theta_ref"]) / DEG
     m["late"] = float(e[t >= t[-1] - 1.0 - 1e-9].max())
     m["early"] = float(e[(t >= 2.0) & (t <= 3.0)].max())
