@@ -1,5 +1,6 @@
 """The servo-hydraulic axis controller, the baseline the seed paper argues against (docs/controller.md
-section 7.4): PI on position, velocity and acceleration feed-forward from the valve's flow model,
+section 7.4): P on position (an integral for the steady flows only), velocity and acceleration
+feed-forward from the valve's flow model,
 and dynamic load-pressure feedback for damping (the standard structure of Jelali & Kroll,
 "Hydraulic Servo-systems", ch. 7; Merritt, "Hydraulic Control Systems", sec. 8).
 
@@ -9,7 +10,9 @@ nothing, advance(ref, meas, i_applied) commits one sample, `state` is a tuple of
 
 Law, one sample k every Tc seconds, e = theta_ref - theta (rad), meas = (theta, omega, p1, p2),
 ref = (theta_ref, omega_ref, alpha_ref, jerk_ref):
-    i_p  = Kp e
+    i_p  = Kp e_b(e), e_b = e for |e| <= D / K_v^2 (K_v = Kp G_v, velocity_gain; D = decel_up for
+           e >= 0, decel_down below), beyond it sign(e) sqrt(2 D (|e| - D / (2 K_v^2))) / K_v: the
+           braking curve, so that the arm following the asked velocity stops at D at most
     i_i  = Ki * Tc * sum_{j<k} e_j  (+ anti-windup correction), kept in mA; a sample counts only
            where |e| <= integral_window and the loop is off its braking curve
     i_d  = Kd * d_k, d_k = a d_{k-1} + (1 - a) (y_k - y_{k-1}) / Tc, a = tau_d / (tau_d + Tc)
@@ -22,7 +25,10 @@ ref = (theta_ref, omega_ref, alpha_ref, jerk_ref):
     i_pf = -Kpf h_k, h_k = b (h_{k-1} + q_k - q_{k-1}), b = tau_hp / (tau_hp + Tc), q = (p1 - r p2) - p_L,ref:
            the load pressure's deviation from the reference's, high-passed (backward Euler), so that a
            steady load the model does not know (payload, friction) is not fought; q_{-1} = q_0
-    i = i_p + i_i + i_d + i_ff + i_pf   (saturated to +-i_max by controller_interface.SampledController)
+    i = i_p + i_i + i_d + i_ff + i_pf, then moved towards the current applied over the last period so
+        that |i - i_last| <= a Tc / G_v, a = accel_up (a command up growing), decel_up (shrinking),
+        accel_down, decel_down likewise: the rate limit (saturated to +-i_max by
+        controller_interface.SampledController)
 Anti-windup uses the applied (saturated) current and the requested one that advance() receives:
     back_calculation: i_i += Ki Tc e + (Tc / Tt) (i_applied - i_requested)
     clamping: the integral is not advanced while saturated and e would drive further into it
@@ -63,7 +69,7 @@ BRAKING_DERATING = 0.8
 BRAKING_PAYLOAD_MARGIN = 0.5
 
 MODEL = (
-    VariableSpec("gain_rule", "parameter", "", "model", "model: gains left at 0 from the PID's plant model (M, beta_e) and Tc, docs/controller.md section 7.4; given: every gain as set", "choice", GAIN_RULES),
+    VariableSpec("gain_rule", "parameter", "", "model", "model: gains left at 0 from the PID's plant model (M, beta_e, beta_e_max) and Tc, docs/controller.md section 7.4, a gain set used as set; given: every gain as set, 0 included", "choice", GAIN_RULES),
     VariableSpec("M", "parameter", "kg", 22.0, "PID's plant model: payload mass at the arm tip (gain rule and feed-forward)", "nonnegative"),
     VariableSpec("beta_e", "parameter", "Pa", 1e9, "PID's plant model: bulk modulus of the oil the gains are designed for (gain rule; the soft end of real oil by default)", "positive"),
     VariableSpec("beta_e_max", "parameter", "Pa", 30e9, "PID's plant model: the stiffest oil the loop must stay stable on (caps the pressure feedback, gain rule)", "positive"),
