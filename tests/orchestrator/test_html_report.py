@@ -35,13 +35,15 @@ READ_IMAGES = "Array.from(document.images).map(i => ({complete: i.complete, widt
 
 
 def _with_stiff_oil_pid(scenarios_dir, folder):
-    """The paper's scenarios with issue 10's stiff-oil PID gains given (Kp 700, Ki 5600): that PID
-    cavitates and relieves, which is what the report's flags and best marks are checked on (the
-    rule-tuned default PID keeps the limits, docs/controller.md 7.4)."""
+    """The paper's scenarios with issue 10's stiff-oil PID given (Kp 700, Ki 5600, and none of issue
+    26's feed-forward, pressure feedback, braking curve or rate limit: gain_rule = given with
+    feed_forward = none is that law exactly): that PID cavitates and relieves, which is what the
+    report's flags and best marks are checked on (the rule-tuned default PID keeps the limits,
+    docs/controller.md 7.4)."""
     folder.mkdir(parents=True, exist_ok=True)
     for s in SCENARIOS:
         text = (scenarios_dir / f"{s}.toml").read_text()
-        (folder / f"{s}.toml").write_text(text + '\n[controller.PIDController]\ngain_rule = "given"\nKp = 700.0\nKi = 5600.0\n')
+        (folder / f"{s}.toml").write_text(text + '\n[controller.PIDController]\ngain_rule = "given"\nKp = 700.0\nKi = 5600.0\nfeed_forward = "none"\n')
     return folder
 
 
