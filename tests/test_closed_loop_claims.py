@@ -15,10 +15,13 @@ PAPER_BOUND_DEG = 0.02  # the paper's band, also the envelope bound of issue 10
 NOMINAL_BOUND_DEG = 0.01  # issue 10: nominal plant, every master
 SINE_LATE_BOUND_DEG = 0.006  # issue 10: sine after 2 s
 CONTROLLERS = (("smc", "SlidingModeController.fmu"), ("pid", "PIDController.fmu"))
+# The better baseline (docs/controller.md 7.4 and 8): the PID's rule told the scenarios' oil
+# (beta_e 15e9) instead of its default design for the soft end (1e9).
+PID_TOLD_THE_OIL = {"controller": {"beta_e": 15e9}}
 
 
 def _run(fmu_dir, scenarios_dir, scenario, label, algorithm=None, overrides=None):
-    fmu = dict(CONTROLLERS)[label]
+    fmu = dict(CONTROLLERS, pid_told="PIDController.fmu")[label]
     run = simulate(scenarios_dir / f"{scenario}.toml", fmus={"controller": fmu_dir / fmu}, fmu_dir=fmu_dir,
                    algorithm=algorithm, overrides=overrides)
     assert run.complete, run.message
@@ -27,8 +30,11 @@ def _run(fmu_dir, scenarios_dir, scenario, label, algorithm=None, overrides=None
 
 @pytest.fixture(scope="module")
 def runs(fmu_dir, scenarios_dir):
-    return {(scenario, label): _run(fmu_dir, scenarios_dir, scenario, label)
-            for scenario in ("sine", "step") for label, _ in CONTROLLERS}
+    found = {(scenario, label): _run(fmu_dir, scenarios_dir, scenario, label)
+             for scenario in ("sine", "step") for label, _ in CONTROLLERS}
+    found.update({(scenario, "pid_told"): _run(fmu_dir, scenarios_dir, scenario, "pid_told", overrides=PID_TOLD_THE_OIL)
+                  for scenario in ("sine", "step")})
+    return found
 
 
 def _error_after(result, t_from):
@@ -124,7 +130,7 @@ def test_sine_current_smoothness_including_the_start_stays_within_its_floor(runs
 
 def test_smc_current_variation_within_twice_the_pid(runs):
     """Issue 10: on the nominal sine the SMC's current TV is at most 2x the PID's (measured
-    12.47 against 11.77 mA/s: 1.06x)."""
+    12.47 against 9.76 mA/s: 1.28x; issue 18's PID: 11.77)."""
     assert runs["sine", "smc"][1]["current_total_variation_per_s"] <= 2.0 * runs["sine", "pid"][1]["current_total_variation_per_s"]
 
 
@@ -140,15 +146,49 @@ TRACKING_METRICS = ("max_abs_error_after_settle_deg", "iae_deg_s", "rms_error_de
 @pytest.mark.parametrize("metric", TRACKING_METRICS)
 def test_smc_beats_pid_on_tracking(runs, metric, scenario):
     """Measured (SMC vs PID, both at their defaults: gains from their rules), sine / step: max error
-    after 0.5 s 0.0022 vs 0.626 deg / 0.0006 vs 1.404; IAE 0.702 vs 3.218 deg.s / 1.610 vs 2.913;
-    RMS 0.640 vs 0.725 deg / 1.913 vs 1.949; ISE 3.95 vs 5.12 deg2.s / 17.75 vs 18.45; ITAE 0.060
-    vs 10.38 deg.s2 / 0.106 vs 0.823; overshoot 0.094 vs 2.70 deg / 0 vs 6.14."""
+    after 0.5 s 0.0022 vs 0.361 deg / 0.0006 vs 0.845; IAE 0.702 vs 1.695 deg.s / 1.610 vs 3.007;
+    RMS 0.640 vs 0.792 deg / 1.913 vs 2.227; ISE 3.95 vs 6.13 deg2.s / 17.75 vs 24.27; ITAE 0.060
+    vs 1.338 deg.s2 / 0.106 vs 0.708; overshoot 0.094 vs 0.125 deg / 0 vs 0.105."""
     assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
+
+
+# Against the PID told the oil the SMC loses the integrated and squared errors, which the first
+# 0.3 s set: both close the paper's initial error within the same metered deceleration, but the
+# SMC's start changes its acceleration in 50 ms half-cosine ramps planned for 1.5 M at 80 % with 10
+# bar in reserve (docs/controller.md 7.3), where the PID's braking curve asks for the deceleration
+# at once and its rate limit bounds the acceleration but not the jerk: it gets there sooner and
+# spends pressure margin the SMC keeps (lowest chamber pressure on the step 9.3 bar, SMC 16.4).
+# Recorded losses, measured (SMC vs PID told the oil, docs/controller.md section 8).
+KNOWN_LOSSES_TO_THE_PID_TOLD_THE_OIL = {
+    ("sine", "iae_deg_s"): "0.702 vs 0.492 deg.s", ("sine", "rms_error_deg"): "0.640 vs 0.521 deg",
+    ("sine", "ise_deg2_s"): "3.95 vs 2.57 deg2.s",
+    ("step", "iae_deg_s"): "1.610 vs 1.280 deg.s", ("step", "rms_error_deg"): "1.913 vs 1.629 deg",
+    ("step", "ise_deg2_s"): "17.75 vs 12.72 deg2.s", ("step", "itae_deg_s2"): "0.106 vs 0.082 deg.s2",
+}
+
+
+def _against_the_pid_told_the_oil():
+    cases = []
+    for scenario in ("sine", "step"):
+        for metric in TRACKING_METRICS:
+            loss = KNOWN_LOSSES_TO_THE_PID_TOLD_THE_OIL.get((scenario, metric))
+            marks = [pytest.mark.xfail(strict=True, raises=AssertionError, reason=f"SMC vs PID told the oil: {loss}")] if loss else []
+            cases.append(pytest.param(scenario, metric, marks=marks, id=f"{metric}-{scenario}"))
+    return cases
+
+
+@pytest.mark.parametrize("scenario, metric", _against_the_pid_told_the_oil())
+def test_smc_against_the_pid_told_the_oil(runs, scenario, metric):
+    """Where the SMC still wins against the better baseline (measured, sine / step): max error after
+    0.5 s 0.0022 vs 0.0069 deg / 0.0006 vs 0.0123; ITAE on the sine 0.060 vs 0.077 deg.s2;
+    overshoot 0.094 vs 0.163 deg / 0 vs 1.41. The rest are the recorded losses above."""
+    assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid_told"][1][metric]
 
 
 @pytest.mark.parametrize("scenario", ["sine", "step"])
 def test_smc_settles_before_pid(runs, scenario):
-    """Measured: SMC 0.31 s (sine), 0.37 s (step) into +-0.02 deg; PID never (sine), 1.85 s (step)."""
+    """Measured: SMC 0.31 s (sine), 0.37 s (step) into +-0.02 deg; PID never (sine), 2.785 s (step).
+    (Told the oil, the PID settles in 0.325 s on the sine and 0.37 s on the step: a tie there.)"""
     smc, pid = runs[scenario, "smc"][1]["settling_time_s"], runs[scenario, "pid"][1]["settling_time_s"]
     assert smc is not None and (pid is None or smc < pid)
 
