@@ -192,6 +192,30 @@ def test_pid_step_closed_loop():
     assert max(r["p1"].max(), r["p2"].max()) < 346.5e5
 
 
+UNSEEN_POINTS = (0, 2)  # of bench.real_oil_envelope.latin_hypercube(30, 1812): no PID choice was made on them
+
+
+@pytest.mark.parametrize("point", UNSEEN_POINTS)
+@pytest.mark.parametrize("shape", ["sine", "step"])
+def test_pid_defaults_on_real_oil_points_nobody_tuned_on(point, shape):
+    """Issue 26: the PID at its defaults stable, no cavitation, no relief, on two points of the
+    test's own draw (docs/controller.md 7.4 names the points the rule's choices were made on):
+    point 0 (beta_e 9.51e9, M 31.9 kg, b1 3.31, air 0.80 %), point 2 (1.04e9, M 12.0 kg, b1 0.24,
+    air 0.20 %). Stable: max |e| over the last period at most 1.2x the one from 2 s (a period: the
+    sine's 4 s; the step's hold, 1 s); measured ratios sine 0.808 / 0.998, step 0.059 / 0.249.
+    Lowest chamber pressure measured 16.5 / 34.4 bar (sine), 20.7 / 29.9 bar (step); highest 304.7 bar."""
+    from bench.real_oil_envelope import latin_hypercube
+
+    plant = latin_hypercube(30, 1812)[point]
+    stop = 10.0 if shape == "sine" else 5.0
+    r = simulate_monolithic(stop, 0.005, law="pid", plant=plant, trajectory={"shape": shape})
+    t, e = r["time"], np.abs(r["theta"] - r["theta_ref"])
+    period = 4.0 if shape == "sine" else 1.0
+    assert np.max(e[t >= stop - period - 1e-9]) <= 1.2 * np.max(e[(t >= 2.0) & (t <= 2.0 + period)])
+    assert min(r["p1"].min(), r["p2"].min()) > 10e5  # the 10 bar of test_closed_loop_claims' test_no_cavitation_*
+    assert max(r["p1"].max(), r["p2"].max()) < 346.5e5  # below the relief setting
+
+
 # --- timing, one-period prediction, torque estimate (issue 10, docs/controller.md sections 1 and 7)
 
 def test_reference_extrapolation_is_exact_for_a_cubic():
