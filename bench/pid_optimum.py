@@ -1,6 +1,6 @@
 """The PID's rule against the best gains an optimiser finds (issue 26 section 1, docs/controller.md 7.4).
 
-    python -m bench.pid_optimum optimum [--evaluations N]   # Nelder-Mead per nominal scenario (sine, step)
+    python -m bench.pid_optimum optimum [--evaluations N] [--no-speed-up-limit]   # Nelder-Mead per nominal scenario (sine, step)
     python -m bench.pid_optimum envelope [--points N]       # the PID at its defaults on the real-oil hypercube
 
 optimum: scipy.optimize Nelder-Mead over (Kp, Ki, Kpf, tau_hp) in logarithms (the rule's feed-forward,
@@ -9,6 +9,8 @@ braking curve and rate limit kept), on the monolithic loop, for each of the nomi
 constraints no cavitation and no relief as a penalty (a run that breaks one counts 100 deg.s more).
 It starts from the rule told the scenario's oil (controller beta_e 15e9) and prints, beside the
 optimum, the rule at its defaults (designed for 1e9, the soft end) and the rule told the oil.
+--no-speed-up-limit: the search's runs (not the rule's) without the rate limit on speeding up
+(accel_up = accel_down = 1e6 rad/s2), so the optimum may also drop that part of the rule.
 
 envelope: bench.real_oil_envelope.latin_hypercube (seed 20261218), the PID at its defaults on both
 scenarios: stable (max |e| over the last second <= 1.2 x the max over [2, 3] s; for the sine also
@@ -60,22 +62,26 @@ def kept_limits(m):
     return m["cavitation_time_s"] <= 0.0 and m["relief_time_s"] <= 0.0
 
 
-def _objective(x, shape):
+NO_SPEED_UP_LIMIT = {"accel_up": 1e6, "accel_down": 1e6}
+
+
+def _objective(x, shape, extra):
     gains = dict(zip(OPTIMISED, np.exp(x)))
-    m = evaluate(shape, NOMINAL_PLANT, dict(gains, beta_e=NOMINAL_PLANT["beta_e"]))
+    m = evaluate(shape, NOMINAL_PLANT, dict(gains, beta_e=NOMINAL_PLANT["beta_e"], **extra))
     return m["iae_deg_s"] + (0.0 if kept_limits(m) else PENALTY)
 
 
-def optimise(shape, evaluations):
+def optimise(shape, evaluations, extra=None):
     start = pid_law.pid_gains({"M": 22.0, "beta_e": NOMINAL_PLANT["beta_e"], "beta_e_max": 30e9}, 0.005)
     # The rule has no integral (Ki 0, docs/controller.md 7.4); the search starts it at a corner of
     # 1 rad/s (Ki = Kp 1/s), from where the log scale can take it as low as it pays.
     start["Ki"] = start["Kp"] * 1.0
     x0 = np.log([start[name] for name in OPTIMISED])
-    result = minimize(_objective, x0, args=(shape,), method="Nelder-Mead",
+    extra = extra or {}
+    result = minimize(_objective, x0, args=(shape, extra), method="Nelder-Mead",
                       options={"maxfev": evaluations, "xatol": 0.02, "fatol": 1e-3, "initial_simplex": _simplex(x0)})
     gains = dict(zip(OPTIMISED, np.exp(result.x)))
-    return shape, gains, evaluate(shape, NOMINAL_PLANT, dict(gains, beta_e=NOMINAL_PLANT["beta_e"])), result.nfev
+    return shape, gains, evaluate(shape, NOMINAL_PLANT, dict(gains, beta_e=NOMINAL_PLANT["beta_e"], **extra)), result.nfev
 
 
 def _simplex(x0):
@@ -89,9 +95,12 @@ def _row(label, gains, m):
         m["ise_deg2_s"], m["min_pressure_pa"] / 1e5, "ok" if kept_limits(m) else "broken")
 
 
-def optimum_report(evaluations):
+def optimum_report(evaluations, no_speed_up_limit=False):
+    extra = NO_SPEED_UP_LIMIT if no_speed_up_limit else {}
     with Pool(2) as pool:
-        optima = pool.starmap(optimise, [(shape, evaluations) for shape in ("sine", "step")])
+        optima = pool.starmap(optimise, [(shape, evaluations, extra) for shape in ("sine", "step")])
+    if no_speed_up_limit:
+        print("The search without the rate limit on speeding up (accel_up = accel_down = 1e6 rad/s2); the rule's rows with it")
     defaults = pid_law.PIDController({}, 0.005).params
     told = pid_law.PIDController({"beta_e": NOMINAL_PLANT["beta_e"]}, 0.005).params
     print("Nominal plant (beta_e 15e9), monolithic loop; IAE deg.s, max error after 0.5 s deg, ISE deg2.s, lowest chamber pressure bar")
@@ -138,11 +147,12 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("optimum", "envelope"))
     parser.add_argument("--evaluations", type=int, default=80)
+    parser.add_argument("--no-speed-up-limit", action="store_true")
     parser.add_argument("--points", type=int, default=100)
     parser.add_argument("--seed", type=int, default=SEED)
     args = parser.parse_args(argv)
     if args.what == "optimum":
-        optimum_report(args.evaluations)
+        optimum_report(args.evaluations, args.no_speed_up_limit)
     else:
         envelope_report(args.points, args.seed)
 
