@@ -163,6 +163,8 @@ def resolve_gains(params: dict, Tc: float) -> dict:
 
 def validate_parameters(params: dict, Tc: float) -> None:
     validate_values(MODEL + GAINS, params)
+    if params["beta_e_max"] < params["beta_e"]:
+        raise ParameterError("beta_e_max", params["beta_e_max"], f"must not be below the design oil's beta_e = {params['beta_e']!r} Pa (it is the stiffest oil the loop must hold on)")
     if params["anti_windup"] == "back_calculation" and params["Tt"] < Tc:
         raise ParameterError("Tt", params["Tt"], f"must not be below the sample period Tc = {Tc!r} s (the discrete tracking loop would overshoot)")
 

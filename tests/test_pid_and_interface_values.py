@@ -222,6 +222,13 @@ def test_tracking_time_below_the_sample_period_names_it_and_the_period():
                                "(the discrete tracking loop would overshoot)")
 
 
+def test_a_stiffest_oil_below_the_design_oil_names_both():
+    with pytest.raises(ParameterError) as info:
+        pid_law.PIDController(pid(beta_e=15e9, beta_e_max=1e10), TC)
+    assert str(info.value) == ("beta_e_max = 10000000000.0: must not be below the design oil's beta_e = 15000000000.0 Pa "
+                               "(it is the stiffest oil the loop must hold on)")
+
+
 @pytest.mark.parametrize("mode", ["clamping", "none"])
 def test_tracking_time_is_not_checked_against_the_period_without_back_calculation(mode):
     pid_law.PIDController(pid(Tt=0.001, anti_windup=mode), TC)
