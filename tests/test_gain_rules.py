@@ -87,9 +87,16 @@ def test_pid_gains_by_hand():
     assert g["Kpf"] == pytest.approx(Kpf, rel=1e-9)
     assert g["tau_hp"] == pytest.approx(2.0 / crossover, rel=1e-9)
     assert g["t_lead"] == pytest.approx(0.0025 + 0.0025, rel=1e-12)
-    # The braking curve and the rate limit: the SMC start's metered bounds for 1.5 M at 80 % and
-    # 10 bar (docs/controller.md 7.3: A = 115.2, D = 16.3 rad/s2 for a move up).
-    assert (g["accel_up"], g["decel_up"]) == pytest.approx((115.2, 16.34), rel=1e-3)
+    # The braking curve and the rate limit: the metered bounds (tests/test_startup_profiles.py's
+    # load pressures, 10 bar in reserve) for 1.5 M = 33 kg at 80 %: C1 = (33 + 20/3) 4 = 158.67,
+    # hold (33 + 10) 9.81 2 cos 22.5 deg / (0.002 J) = 8.907 bar, 0.8 A1 J / C1 = 0.44121 rad/s2 per
+    # bar; up (270 - 8.907), (8.907 + 28.125); down (8.907 + 146.25), (196.875 - 8.907) bar.
+    per_bar = 0.8 * 0.002 * J_MID / ((33.0 + 20.0 / 3.0) * 4.0) * 1e5
+    hold = 43.0 * 9.81 * 2.0 * math.cos(math.radians(22.5)) / (0.002 * J_MID) / 1e5
+    assert (per_bar, hold) == pytest.approx((0.44121, 8.907), rel=1e-4)
+    assert (g["accel_up"], g["decel_up"], g["accel_down"], g["decel_down"]) == pytest.approx(
+        ((270.0 - hold) * per_bar, (hold + 28.125) * per_bar, (hold + 146.25) * per_bar, (196.875 - hold) * per_bar), rel=1e-6)
+    assert (g["accel_up"], g["decel_up"], g["accel_down"], g["decel_down"]) == pytest.approx((115.20, 16.340, 68.460, 82.937), rel=1e-4)
     # Told the paper's oil (15e9): zeta_d = 0.35 sqrt(0.5), 2 zeta_d omega_h / 2 = 75 rad/s, so the
     # dead time sets the crossover, 25 rad/s; Kpf stays the stiff end's.
     told = pid_law.pid_gains({"M": 22.0, "beta_e": 15e9, "beta_e_max": 30e9}, TC)

@@ -93,6 +93,21 @@ def test_pressure_feedback_is_the_high_passed_deviation_from_the_reference_load_
     assert h[2] == pytest.approx(b * (b * 10e5 + 5e5), rel=1e-12)  # 10 bar up in p1, then 10 bar down in p2
 
 
+def test_the_pressure_feedback_follows_the_reference_load_pressure():
+    """A reference acceleration of 1 rad/s2 raises p_L,ref by C1 / (A1 J) = 114.667 / 8.7510e-4 =
+    131,033 Pa: with the chambers held, q falls by that much and h_1 = -b 131,033 Pa."""
+    Kpf, tau_hp = 2e-6, 0.02
+    b = tau_hp / (tau_hp + TC)
+    ctrl = law(Kp=0.0, Ki=0.0, Kpf=Kpf, tau_hp=tau_hp)
+    theta_ref = math.radians(22.5)
+    meas = (theta_ref, 0.0, 100e5, 150e5)
+    ctrl.advance((theta_ref, 0.0, 0.0, 0.0), meas, 0.0, 0.0)
+    _, out = ctrl.compute((theta_ref, 0.0, 1.0, 0.0), meas)
+    rise = (22.0 + 20.0 / 3.0) * 4.0 / (0.002 * J_MID)
+    assert rise == pytest.approx(131033.0, rel=1e-4)
+    assert out["i_pf"] == pytest.approx(Kpf * b * rise, rel=1e-9)
+
+
 def test_braking_curve_by_hand():
     """K_v = Kp G_v; beyond |e| = D / K_v^2 the error is sqrt(2 D (|e| - D / (2 K_v^2))) / K_v, and the
     integral stops. G_v from pid_law.velocity_gain; D = 20 rad/s2 up, 80 down; Kp 500 mA/rad."""
@@ -106,10 +121,37 @@ def test_braking_curve_by_hand():
     down = -3.0 * 80.0 / k_v ** 2
     assert ctrl.compute((down, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))[1]["i_p"] == pytest.approx(
         -500.0 * math.sqrt(2.0 * 80.0 * (-down - 0.5 * 80.0 / k_v ** 2)) / k_v, rel=1e-12)
+    # A gentle curve and a low gain brake too (no threshold but 0): D 0.5 rad/s2, Kp 10 mA/rad.
+    gentle = law(Kp=10.0, Ki=0.0, decel_up=0.5)
+    k_gentle = 10.0 * pid_law.velocity_gain(pid_law.plant_model({"M": 22.0, "beta_e": 1e9}))
+    assert k_gentle < 1.0
+    far = 10.0 * 0.5 / k_gentle ** 2
+    assert gentle.compute((far, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))[1]["i_p"] == pytest.approx(
+        10.0 * math.sqrt(2.0 * 0.5 * (far - 0.25 / k_gentle ** 2)) / k_gentle, rel=1e-12)
+    # Kp 0: no loop gain, no curve (and no division by it); the integral still runs.
+    idle = law(Kp=0.0, Ki=1000.0, decel_up=20.0, anti_windup="none")
+    assert idle.compute((0.3, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))[1]["i_p"] == 0.0
+    idle.advance((0.3, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
+    assert idle.state[0] == pytest.approx(1000.0 * TC * 0.3, rel=1e-12)
     ctrl.advance((outside, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
     assert ctrl.state[0] == 0.0  # on the braking curve: no integration
     ctrl.advance((inside, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
     assert ctrl.state[0] == pytest.approx(1000.0 * TC * inside, rel=1e-12)
+    # Each direction's own curve stops the integral: -0.5 (80 / K_v^2) is inside the move down's
+    # linear range; -2 (20 / K_v^2), beyond the move up's end but inside the move down's, integrates.
+    down = law(Kp=500.0, Ki=1000.0, decel_up=20.0, decel_down=80.0, anti_windup="none")
+    e_down = -2.0 * end_up
+    down.advance((e_down, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
+    assert down.state[0] == pytest.approx(1000.0 * TC * e_down, rel=1e-12)
+    beyond = law(Kp=500.0, Ki=1000.0, decel_up=80.0, decel_down=20.0, anti_windup="none")
+    beyond.advance((e_down, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
+    assert beyond.state[0] == 0.0
+    # A gentle curve stops it too (D 0.5: 0.3 rad is beyond 0.5 / 23.0^2 = 9.4e-4 rad), and so does
+    # a low gain (K_v = 0.46 1/s, D 0.01: beyond 0.01 / 0.46^2 = 0.047 rad).
+    for kp, decel in ((500.0, 0.5), (10.0, 0.01)):
+        stopped = law(Kp=kp, Ki=1000.0, decel_up=decel, anti_windup="none")
+        stopped.advance((0.3, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0)
+        assert stopped.state[0] == 0.0, (kp, decel)
 
 
 def test_integral_window():
@@ -131,6 +173,17 @@ def test_rate_limit_by_hand():
     ctrl.advance(ref, meas, -30.0, -30.0)
     assert ctrl.compute((-0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(-30.0 - 60.0 * per_sample, rel=1e-12)
     assert ctrl.compute((0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(-30.0 + 40.0 * per_sample, rel=1e-12)
+    fresh = law(Kp=1e4, Ki=0.0, accel_up=100.0, decel_up=20.0, accel_down=60.0, decel_down=40.0)
+    assert fresh.compute((-0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(-60.0 * per_sample, rel=1e-12)  # from 0, down: accel_down
+    # Limits below 1 mA per sample, and a command below 1 mA, are limited as any other.
+    small = law(Kp=0.5 / 0.1, Ki=0.0, accel_up=1.0, decel_up=1.0, accel_down=1.0, decel_down=1.0)
+    assert 1.0 * per_sample < 0.2
+    assert small.compute((0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(1.0 * per_sample, rel=1e-12)  # asks 0.5 mA
+    small.advance((0.1, 0.0, 0.0, 0.0), meas, 0.5, 0.5)  # 0.5 mA applied, a command up
+    assert small.compute((0.0, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(0.5 - 1.0 * per_sample, rel=1e-12)
+    slow = law(Kp=0.5 / 0.1, Ki=0.0, accel_up=1.0, decel_up=50.0, accel_down=1.0, decel_down=1.0)
+    slow.advance((0.1, 0.0, 0.0, 0.0), meas, 0.5, 0.5)
+    assert slow.compute((-10.0, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(0.5 - 50.0 * per_sample, rel=1e-12)  # 0.5 mA up: slowing it is decel_up
 
 
 def test_integral_is_the_sum_of_the_past_errors_without_anti_windup():
