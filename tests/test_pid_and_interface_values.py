@@ -175,6 +175,9 @@ def test_rate_limit_by_hand():
     assert ctrl.compute((0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(-30.0 + 40.0 * per_sample, rel=1e-12)
     fresh = law(Kp=1e4, Ki=0.0, accel_up=100.0, decel_up=20.0, accel_down=60.0, decel_down=40.0)
     assert fresh.compute((-0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(-60.0 * per_sample, rel=1e-12)  # from 0, down: accel_down
+    # A command from 0 up by less than 1 mA is a command up: accel_up limits it, not decel_down.
+    up_small = law(Kp=0.5 / 0.1, Ki=0.0, accel_up=1.0, decel_up=1.0, accel_down=1.0, decel_down=50.0)
+    assert up_small.compute((0.1, 0.0, 0.0, 0.0), meas)[0] == pytest.approx(1.0 * per_sample, rel=1e-12)
     # Limits below 1 mA per sample, and a command below 1 mA, are limited as any other.
     small = law(Kp=0.5 / 0.1, Ki=0.0, accel_up=1.0, decel_up=1.0, accel_down=1.0, decel_down=1.0)
     assert 1.0 * per_sample < 0.2
@@ -273,6 +276,10 @@ def test_tracking_time_below_the_sample_period_names_it_and_the_period():
         pid_law.PIDController(pid(Tt=0.004), TC)
     assert str(info.value) == ("Tt = 0.004: must not be below the sample period Tc = 0.005 s "
                                "(the discrete tracking loop would overshoot)")
+
+
+def test_a_stiffest_oil_equal_to_the_design_oil_is_accepted():
+    assert pid_law.PIDController(pid(beta_e=15e9, beta_e_max=15e9), TC).params["beta_e_max"] == 15e9
 
 
 def test_a_stiffest_oil_below_the_design_oil_names_both():
