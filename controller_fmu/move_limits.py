@@ -10,7 +10,7 @@ opening), for a plant's parameters (the plant's payload M, supply, areas, valve 
   A1 J omega = kq x sqrt(dp1), A2 J omega = kq x sqrt(dp2) and p_L = p1 - r p2 = p_hold);
 - the acceleration: the load pressure the metering can give away from p_hold with every chamber
   at least P_RESERVE above tank pressure and none above the supply
-  (startup_profiles.pressure_limited_accelerations, no derating, the plant's own payload): a move
+  (arm_model.metered_accelerations, no derating, the plant's own payload): a move
   that starts and stops in both directions (a sine, or moves up and down) gets the smallest of the
   four, which for this cylinder is the stop of an extending piston (the head side empties:
   26.5 rad/s2 nominal; 35.1 with no reserve, where the metering would leave the head side at tank
@@ -18,7 +18,6 @@ opening), for a plant's parameters (the plant's payload M, supply, areas, valve 
 """
 import math
 
-from controller_fmu.startup_profiles import pressure_limited_accelerations
 from plant_fmu import arm_model
 
 
@@ -43,7 +42,7 @@ P_RESERVE = 10e5
 def acceleration_limit(params: dict, p_reserve: float = P_RESERVE) -> float:
     """The largest |acceleration| (rad/s2) the metering can both give and take in either direction
     with every chamber at least p_reserve (Pa gauge) and none above the supply (params: the plant's)."""
-    bounds = pressure_limited_accelerations(params, p_reserve, 1.0)
+    bounds = arm_model.metered_accelerations(params, p_reserve, 1.0)
     return min(min(pair) for pair in bounds.values())
 
 

@@ -146,16 +146,17 @@ def test_pid_derivative_on_measurement_has_no_kick():
 
 
 def test_pid_compute_changes_nothing_and_state_roundtrip():
-    law = pid_law.PIDController(pid(Kff=36.0), 0.005)
-    ref, meas = (0.3, 0.2, 0.0, 0.0), (0.25, 0.1, 0.0, 0.0)
+    law = pid_law.PIDController(pid(Kpf=1e-6, tau_hp=0.05, t_lead=0.0075), 0.005)
+    ref, meas = (0.3, 0.2, 0.0, 0.0), (0.25, 0.1, 100e5, 150e5)
     law.advance(ref, meas, 50.0)
     saved = law.state
+    meas = (0.26, 0.1, 105e5, 150e5)
     i1, o1 = law.compute(ref, meas)
     i2, o2 = law.compute(ref, meas)
     assert law.state == saved and i1 == i2 and o1 == o2
-    assert o1["i_ff"] == pytest.approx(36.0 * 0.2)
-    assert i1 == pytest.approx(o1["i_p"] + o1["i_i"] + o1["i_d"] + o1["i_ff"])
-    other = pid_law.PIDController(pid(Kff=36.0), 0.005)
+    assert o1["i_ff"] > 0.0 and o1["i_pf"] != 0.0  # every term is in play (tests/test_pid_and_interface_values.py has their values)
+    assert i1 == pytest.approx(o1["i_p"] + o1["i_i"] + o1["i_d"] + o1["i_ff"] + o1["i_pf"])
+    other = pid_law.PIDController(pid(Kpf=1e-6, tau_hp=0.05, t_lead=0.0075), 0.005)
     other.state = saved
     assert other.compute(ref, meas) == (i1, o1)
     assert all(isinstance(v, float) for v in saved)
@@ -176,13 +177,43 @@ def test_smc_sine_closed_loop():
 
 
 def test_pid_step_closed_loop():
-    """PID defaults (its gain rule at the soft end of oil), the paper's step: no saturation
-    (measured 52.7 mA), settles (measured 0.0075 deg from 2 s on, 0.0016 deg from 2.5 s on)."""
+    """PID defaults (its rule for the soft end of oil: K_v = 5 1/s, Kp 108.7 mA/rad), the paper's
+    step on the nominal plant. The P loop closes the 15 deg as e0 exp(-K_v t): by 1 s the error is
+    inside the integral's window, 0.825 deg (measured 0.105 deg over [1, 1.5] s), and it keeps
+    settling (measured 0.0317 deg over [2.5, 3] s, against 0.105). The current stays below
+    Kp e0 = 108.7 x 0.2618 = 28.5 mA (measured 27.6; the rate limit and braking curve are not
+    reached at this gain), no chamber below 10 bar (measured 20.0 bar), no relief."""
     r = simulate_monolithic(3.0, 0.005, law="pid", trajectory={"shape": "step"})
-    e = np.abs(r["theta"] - r["theta_ref"]) / DEG
-    assert np.max(np.abs(r["i_valve"])) < 60.0
-    assert np.max(e[r["time"] > 2.0]) < 0.01
-    assert np.max(e[r["time"] > 2.5]) < 0.002
+    t, e = r["time"], np.abs(r["theta"] - r["theta_ref"]) / DEG
+    assert np.max(np.abs(r["i_valve"])) < 108.7 * 15.0 * DEG
+    assert np.max(e[t >= 1.0]) < 0.825
+    assert np.max(e[t >= 2.5]) < 0.5 * np.max(e[(t >= 1.0) & (t < 1.5)])
+    assert min(r["p1"].min(), r["p2"].min()) > 10e5
+    assert max(r["p1"].max(), r["p2"].max()) < 346.5e5
+
+
+UNSEEN_POINTS = (0, 2)  # of bench.real_oil_envelope.latin_hypercube(30, 1812): no PID choice was made on them
+
+
+@pytest.mark.parametrize("point", UNSEEN_POINTS)
+@pytest.mark.parametrize("shape", ["sine", "step"])
+def test_pid_defaults_on_real_oil_points_nobody_tuned_on(point, shape):
+    """Issue 26: the PID at its defaults stable, no cavitation, no relief, on two points of the
+    test's own draw (docs/controller.md 7.4 names the points the rule's choices were made on):
+    point 0 (beta_e 9.51e9, M 31.9 kg, b1 3.31, air 0.80 %), point 2 (1.04e9, M 12.0 kg, b1 0.24,
+    air 0.20 %). Stable: max |e| over the last period at most 1.2x the one from 2 s (a period: the
+    sine's 4 s; the step's hold, 1 s); measured ratios sine 0.808 / 0.998, step 0.059 / 0.249.
+    Lowest chamber pressure measured 16.5 / 34.4 bar (sine), 20.7 / 29.9 bar (step); highest 304.7 bar."""
+    from bench.real_oil_envelope import latin_hypercube
+
+    plant = latin_hypercube(30, 1812)[point]
+    stop = 10.0 if shape == "sine" else 5.0
+    r = simulate_monolithic(stop, 0.005, law="pid", plant=plant, trajectory={"shape": shape})
+    t, e = r["time"], np.abs(r["theta"] - r["theta_ref"])
+    period = 4.0 if shape == "sine" else 1.0
+    assert np.max(e[t >= stop - period - 1e-9]) <= 1.2 * np.max(e[(t >= 2.0) & (t <= 2.0 + period)])
+    assert min(r["p1"].min(), r["p2"].min()) > 10e5  # the 10 bar of test_closed_loop_claims' test_no_cavitation_*
+    assert max(r["p1"].max(), r["p2"].max()) < 346.5e5  # below the relief setting
 
 
 # --- timing, one-period prediction, torque estimate (issue 10, docs/controller.md sections 1 and 7)
