@@ -28,8 +28,7 @@ def velocity_limits(params: dict, i_max: float) -> dict:
     r = A2 / A1
     theta = params["theta_mid_stroke"]
     _, J, _ = arm_model.cylinder_geometry(params, theta)
-    _, C2 = arm_model.inertia_and_gravity(params)
-    p_hold = C2 * math.cos(theta) / (A1 * J)
+    p_hold = arm_model.holding_load_pressure(params, theta)
     scale = params["kq"] * params["K_I"] * i_max / J / math.sqrt(A1 * A1 + r * A2 * A2)
     return {1: scale * math.sqrt(max(Ps - r * Pr - p_hold, 0.0)), -1: scale * math.sqrt(max(p_hold - Pr + r * Ps, 0.0))}
 
