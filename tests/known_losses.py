@@ -16,15 +16,32 @@ class KnownLoss(NamedTuple):
     reason: str  # the xfail's reason, as the JUnit report writes it: what is lost, measured
 
 
+# The SMC against the PID's rule told the scenarios' oil (beta_e 15e9): the losses share their floor.
+TOLD_THE_OIL = "against the PID told the oil (its rule for 15e9, docs/controller.md 7.4) the SMC's start loses "
+TOLD_THE_OIL_FLOOR = "tests/test_closed_loop_claims.py::test_smc_against_the_pid_told_the_oil_stays_within_its_floor"
+
 KNOWN_LOSSES = {
-    "tests/test_closed_loop_claims.py::test_smc_beats_pid_on_step_rms": KnownLoss(
-        floor="tests/test_closed_loop_claims.py::test_smc_step_squared_errors_stay_within_their_floor",
-        reason="the start's ramp from its rule (13 periods, docs/controller.md 7.3) costs the step's RMS: 1.976 "
-               "against the PID's 1.949 deg, 1.014x"),
-    "tests/test_closed_loop_claims.py::test_smc_beats_pid_on_step_ise": KnownLoss(
-        floor="tests/test_closed_loop_claims.py::test_smc_step_squared_errors_stay_within_their_floor",
-        reason="the start's ramp from its rule (13 periods, docs/controller.md 7.3) costs the step's ISE: 18.98 "
-               "against the PID's 18.45 deg2.s, 1.029x"),
+    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_iae": KnownLoss(
+        floor=TOLD_THE_OIL_FLOOR,
+        reason=TOLD_THE_OIL + "the sine's IAE: 0.783 against 0.492 deg.s, 1.59x (section 8)"),
+    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_rms": KnownLoss(
+        floor=TOLD_THE_OIL_FLOOR,
+        reason=TOLD_THE_OIL + "the sine's RMS: 0.652 against 0.521 deg, 1.25x (section 8)"),
+    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_ise": KnownLoss(
+        floor=TOLD_THE_OIL_FLOOR,
+        reason=TOLD_THE_OIL + "the sine's ISE: 4.11 against 2.57 deg2.s, 1.60x (section 8)"),
+    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_iae": KnownLoss(
+        floor=TOLD_THE_OIL_FLOOR,
+        reason=TOLD_THE_OIL + "the step's IAE: 1.768 against 1.280 deg.s, 1.38x (section 8)"),
+    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_rms": KnownLoss(
+        floor=TOLD_THE_OIL_FLOOR,
+        reason=TOLD_THE_OIL + "the step's RMS: 1.976 against 1.629 deg, 1.21x (section 8)"),
+    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_ise": KnownLoss(
+        floor=TOLD_THE_OIL_FLOOR,
+        reason=TOLD_THE_OIL + "the step's ISE: 18.98 against 12.72 deg2.s, 1.49x (section 8)"),
+    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_itae": KnownLoss(
+        floor=TOLD_THE_OIL_FLOOR,
+        reason=TOLD_THE_OIL + "the step's ITAE: 0.130 against 0.082 deg.s2, 1.58x (section 8)"),
     "tests/test_move_limits.py::test_a_move_within_70_percent_holds_the_band_on_stiff_aerated_oil": KnownLoss(
         floor="tests/test_move_limits.py::test_a_move_within_70_percent_on_stiff_aerated_oil_stays_within_its_floor",
         reason="a 2 Hz, 5 deg sine (52 % of the valve's limit) on beta_e 2e10 with 0.6 % air misses the band: 0.037 "

@@ -16,10 +16,13 @@ PAPER_BOUND_DEG = 0.02  # the paper's band, also the envelope bound of issue 10
 NOMINAL_BOUND_DEG = 0.01  # issue 10: nominal plant, every master
 SINE_LATE_BOUND_DEG = 0.006  # issue 10: sine after 2 s
 CONTROLLERS = (("smc", "SlidingModeController.fmu"), ("pid", "PIDController.fmu"))
+# The better baseline (docs/controller.md 7.4 and 8): the PID's rule told the scenarios' oil
+# (beta_e 15e9) instead of its default design for the soft end (1e9).
+PID_TOLD_THE_OIL = {"controller": {"beta_e": 15e9}}
 
 
 def _run(fmu_dir, scenarios_dir, scenario, label, algorithm=None, overrides=None):
-    fmu = dict(CONTROLLERS)[label]
+    fmu = dict(CONTROLLERS, pid_told="PIDController.fmu")[label]
     run = simulate(scenarios_dir / f"{scenario}.toml", fmus={"controller": fmu_dir / fmu}, fmu_dir=fmu_dir,
                    algorithm=algorithm, overrides=overrides)
     assert run.complete, run.message
@@ -28,8 +31,11 @@ def _run(fmu_dir, scenarios_dir, scenario, label, algorithm=None, overrides=None
 
 @pytest.fixture(scope="module")
 def runs(fmu_dir, scenarios_dir):
-    return {(scenario, label): _run(fmu_dir, scenarios_dir, scenario, label)
-            for scenario in ("sine", "step") for label, _ in CONTROLLERS}
+    found = {(scenario, label): _run(fmu_dir, scenarios_dir, scenario, label)
+             for scenario in ("sine", "step") for label, _ in CONTROLLERS}
+    found.update({(scenario, "pid_told"): _run(fmu_dir, scenarios_dir, scenario, "pid_told", overrides=PID_TOLD_THE_OIL)
+                  for scenario in ("sine", "step")})
+    return found
 
 
 def _error_after(result, t_from):
@@ -115,58 +121,120 @@ def test_sine_current_smooth_including_initial_transient(runs):
 
 def test_smc_current_variation_within_twice_the_pid(runs):
     """Issue 10: on the nominal sine the SMC's current TV is at most 2x the PID's (measured
-    12.47 against 11.77 mA/s: 1.06x)."""
+    10.95 against 9.76 mA/s: 1.12x; issue 18's PID: 11.77)."""
     assert runs["sine", "smc"][1]["current_total_variation_per_s"] <= 2.0 * runs["sine", "pid"][1]["current_total_variation_per_s"]
 
 
 # Every tracking metric of `hydroarm compare` (docs/controller.md section 8). The squared errors
 # (RMS, ISE) are set by the first 0.3 s: the SMC follows its pressure-limited start from the
-# paper's initial state (section 7.3), the PID closes the error with a kick and then overshoots
-# (6.1 deg on the step). Since the start's ramp comes from its rule (13 periods, section 7.3) and
-# no longer from the 10 chosen on this very ISE, the step's RMS and ISE are known losses (below);
-# every other metric, and all of the sine's, the SMC wins.
+# paper's initial state (section 7.3, ramps from their rule). Against issue 18's PID, which closed
+# the step's error with a kick and a 6.1 deg overshoot, the step's RMS and ISE were known losses;
+# issue 26's PID at its defaults (its rule for 1e9) loses every metric on both scenarios.
 TRACKING_METRICS = ("max_abs_error_after_settle_deg", "iae_deg_s", "rms_error_deg", "ise_deg2_s", "itae_deg_s2", "overshoot_deg")
-STEP_SQUARED = ("rms_error_deg", "ise_deg2_s")
 
 
-@pytest.mark.parametrize("metric, scenario", [(m, s) for m in TRACKING_METRICS for s in ("sine", "step")
-                                              if not (s == "step" and m in STEP_SQUARED)],
+@pytest.mark.parametrize("metric, scenario", [(m, s) for m in TRACKING_METRICS for s in ("sine", "step")],
                          ids=lambda v: v)
 def test_smc_beats_pid_on_tracking(runs, metric, scenario):
-    """Measured (SMC vs PID, both at their defaults: gains from their rules; monolithic loop, which
-    the FMUs match), sine / step: max error after 0.5 s 0.0022 vs 0.626 deg / 0.0002 vs 1.404; IAE
-    0.783 vs 3.218 deg.s / 1.768 vs 2.913; RMS 0.652 vs 0.725 deg (sine); ISE 4.11 vs 5.12 deg2.s
-    (sine); ITAE 0.062 vs 10.38 deg.s2 / 0.130 vs 0.823; overshoot 0.0022 vs 2.70 deg / 0.0016 vs 6.14."""
+    """Measured (SMC vs PID, both at their defaults: gains from their rules; the merge of issue
+    26's PID and start, through the FMUs), sine / step: max error after 0.5 s 0.0022 vs 0.361 deg /
+    0.0002 vs 0.845; IAE 0.783 vs 1.695 deg.s / 1.768 vs 3.007; RMS 0.652 vs 0.792 deg / 1.976 vs
+    2.227; ISE 4.11 vs 6.13 deg2.s / 18.98 vs 24.27; ITAE 0.062 vs 1.338 deg.s2 / 0.130 vs 0.708;
+    overshoot 0.0022 vs 0.125 deg / 0.0016 vs 0.105. (Against issue 18's PID the step's RMS and
+    ISE were known losses, 1.976 vs 1.949 deg and 18.98 vs 18.45 deg2.s; against issue 26's PID at
+    its defaults the SMC wins them, and they left the list.)"""
     assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
 
 
-@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_pid_on_step_rms")
-def test_smc_beats_pid_on_step_rms(runs):
-    """Measured: 1.976 against the PID's 1.949 deg (1.4 % more): docs/controller.md section 8."""
-    assert runs["step", "smc"][1]["rms_error_deg"] < runs["step", "pid"][1]["rms_error_deg"]
+# Against the PID told the oil the SMC loses the integrated and squared errors, which the first
+# 0.3 s set: both close the paper's initial error within the same metered deceleration, but the
+# SMC's start changes its acceleration in half-cosine ramps (65 ms, from the start's rule) planned
+# for 1.5 M at 80 % with 10 bar in reserve (docs/controller.md 7.3), where the PID's braking curve
+# asks for the deceleration at once and its rate limit bounds the acceleration but not the jerk:
+# it gets there sooner and spends pressure margin the SMC keeps (lowest chamber pressure on the
+# step 9.3 bar, SMC 18.4). Each loss is a known loss (tests/known_losses.py) with the floor
+# below, about a tenth above the ratio measured on the merge of issue 26's PID and start (the
+# SMC's metric at most this many times the PID told the oil's); the metrics the SMC still wins
+# are asserted by the parametrized test.
+TOLD_THE_OIL_FLOORS = {
+    ("sine", "iae_deg_s"): 1.75,  # measured 1.590x
+    ("sine", "rms_error_deg"): 1.40,  # measured 1.252x
+    ("sine", "ise_deg2_s"): 1.80,  # measured 1.598x
+    ("step", "iae_deg_s"): 1.55,  # measured 1.382x
+    ("step", "rms_error_deg"): 1.35,  # measured 1.213x
+    ("step", "ise_deg2_s"): 1.65,  # measured 1.492x
+    ("step", "itae_deg_s2"): 1.75,  # measured 1.581x
+}
+TOLD_THE_OIL_LOSSES = set(TOLD_THE_OIL_FLOORS)
 
 
-@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_pid_on_step_ise")
-def test_smc_beats_pid_on_step_ise(runs):
-    """Measured: 18.98 against the PID's 18.45 deg2.s (2.9 % more): docs/controller.md section 8."""
-    assert runs["step", "smc"][1]["ise_deg2_s"] < runs["step", "pid"][1]["ise_deg2_s"]
+@pytest.mark.parametrize("metric, scenario", [(m, s) for m in TRACKING_METRICS for s in ("sine", "step")
+                                              if (s, m) not in TOLD_THE_OIL_LOSSES], ids=lambda v: v)
+def test_smc_against_the_pid_told_the_oil(runs, metric, scenario):
+    """Where the SMC wins against the better baseline (measured, SMC vs PID told the oil, sine /
+    step): max error after 0.5 s 0.0022 vs 0.0069 deg / 0.0002 vs 0.0123; ITAE on the sine 0.062
+    vs 0.077 deg.s2; overshoot 0.0022 vs 0.163 deg / 0.0016 vs 1.41."""
+    assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid_told"][1][metric]
 
 
-STEP_RMS_FLOOR, STEP_ISE_FLOOR = 1.05, 1.10  # the bounds the two losses above must stay within (measured 1.014x, 1.029x)
+def _beats_the_pid_told_the_oil(runs, scenario, metric):
+    assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid_told"][1][metric]
 
 
-def test_smc_step_squared_errors_stay_within_their_floor(runs):
-    """The two known losses above have a floor: on the step the SMC's RMS is at most 1.05x and its
-    ISE at most 1.10x the PID's (measured 1.014x and 1.029x; the ramp of 10 periods chosen on them
-    won by 2 % and 4 %; a start that cavitates or a slow one is at 1.2x and more)."""
-    smc, pid = runs["step", "smc"][1], runs["step", "pid"][1]
-    assert smc["rms_error_deg"] <= STEP_RMS_FLOOR * pid["rms_error_deg"]
-    assert smc["ise_deg2_s"] <= STEP_ISE_FLOOR * pid["ise_deg2_s"]
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_iae")
+def test_smc_beats_the_pid_told_the_oil_on_sine_iae(runs):
+    """Measured: 0.783 against the PID told the oil's 0.492 deg.s (1.590x)."""
+    _beats_the_pid_told_the_oil(runs, "sine", "iae_deg_s")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_rms")
+def test_smc_beats_the_pid_told_the_oil_on_sine_rms(runs):
+    """Measured: 0.652 against the PID told the oil's 0.521 deg (1.252x)."""
+    _beats_the_pid_told_the_oil(runs, "sine", "rms_error_deg")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_ise")
+def test_smc_beats_the_pid_told_the_oil_on_sine_ise(runs):
+    """Measured: 4.11 against the PID told the oil's 2.57 deg2.s (1.598x)."""
+    _beats_the_pid_told_the_oil(runs, "sine", "ise_deg2_s")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_iae")
+def test_smc_beats_the_pid_told_the_oil_on_step_iae(runs):
+    """Measured: 1.768 against the PID told the oil's 1.280 deg.s (1.382x)."""
+    _beats_the_pid_told_the_oil(runs, "step", "iae_deg_s")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_rms")
+def test_smc_beats_the_pid_told_the_oil_on_step_rms(runs):
+    """Measured: 1.976 against the PID told the oil's 1.629 deg (1.213x)."""
+    _beats_the_pid_told_the_oil(runs, "step", "rms_error_deg")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_ise")
+def test_smc_beats_the_pid_told_the_oil_on_step_ise(runs):
+    """Measured: 18.98 against the PID told the oil's 12.72 deg2.s (1.492x)."""
+    _beats_the_pid_told_the_oil(runs, "step", "ise_deg2_s")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_itae")
+def test_smc_beats_the_pid_told_the_oil_on_step_itae(runs):
+    """Measured: 0.130 against the PID told the oil's 0.082 deg.s2 (1.581x)."""
+    _beats_the_pid_told_the_oil(runs, "step", "itae_deg_s2")
+
+
+def test_smc_against_the_pid_told_the_oil_stays_within_its_floor(runs):
+    """The floor of the known losses to the PID told the oil: each lost metric at most
+    TOLD_THE_OIL_FLOORS times the PID's."""
+    for (scenario, metric), floor in TOLD_THE_OIL_FLOORS.items():
+        smc, pid = runs[scenario, "smc"][1][metric], runs[scenario, "pid_told"][1][metric]
+        assert smc <= floor * pid, (scenario, metric, smc, pid)
 
 
 @pytest.mark.parametrize("scenario", ["sine", "step"])
 def test_smc_settles_before_pid(runs, scenario):
-    """Measured: SMC 0.31 s (sine), 0.37 s (step) into +-0.02 deg; PID never (sine), 1.85 s (step)."""
+    """Measured: SMC 0.25 s (sine), 0.285 s (step) into +-0.02 deg; PID never (sine), 2.785 s (step).
+    (Told the oil, the PID settles in 0.325 s on the sine and 0.37 s on the step.)"""
     smc, pid = runs[scenario, "smc"][1]["settling_time_s"], runs[scenario, "pid"][1]["settling_time_s"]
     assert smc is not None and (pid is None or smc < pid)
 

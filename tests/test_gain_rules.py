@@ -13,6 +13,7 @@ from known_losses import known_loss
 
 from controller_fmu import pid_law, sliding_mode_law, smc_gain_rule
 from controller_fmu.bulk_modulus_estimate import MAX_RATIO_PER_SAMPLE, updated_log_bulk_modulus
+from plant_fmu import arm_model
 
 TC = 0.005
 J_MID = 0.98 * 0.85 * math.sin(math.radians(122.5)) / math.sqrt(0.98 ** 2 + 0.85 ** 2 - 2 * 0.98 * 0.85 * math.cos(math.radians(122.5)))
@@ -27,10 +28,10 @@ def test_hand_values_of_the_geometry():
 
 def test_hydraulic_natural_frequency_by_hand_and_its_square_root_law():
     p = sliding_mode_law.default_parameters()
-    assert smc_gain_rule.hydraulic_natural_frequency(p, 15e9) == pytest.approx(OMEGA_H_15E9, rel=1e-9)
-    assert smc_gain_rule.hydraulic_natural_frequency(p, 1.5e9) == pytest.approx(OMEGA_H_15E9 / math.sqrt(10.0), rel=1e-9)
+    assert arm_model.hydraulic_natural_frequency(p, 15e9) == pytest.approx(OMEGA_H_15E9, rel=1e-9)
+    assert arm_model.hydraulic_natural_frequency(p, 1.5e9) == pytest.approx(OMEGA_H_15E9 / math.sqrt(10.0), rel=1e-9)
     heavy = dict(p, M=33.0)
-    assert smc_gain_rule.hydraulic_natural_frequency(heavy, 15e9) == pytest.approx(
+    assert arm_model.hydraulic_natural_frequency(heavy, 15e9) == pytest.approx(
         OMEGA_H_15E9 * math.sqrt(C1 / ((33.0 + 20.0 / 3.0) * 4.0)), rel=1e-9)
 
 
@@ -64,18 +65,50 @@ def test_the_law_and_its_outputs_use_the_rule_at_the_models_beta():
 
 
 def test_pid_gains_by_hand():
-    """Velocity gain G_v = kq sqrt(Ps/2) K_I / (A1 J) = 1.537e-5 3968.6 5e-4 / (0.002 J) rad/s per mA;
-    at beta_e 1e9 omega_h = 303.03 / sqrt(15) = 78.24 rad/s, crossover 0.08 of it = 6.259 rad/s."""
-    G_v = 1.537e-5 * math.sqrt(0.5 * 315e5) * 5e-4 / (0.002 * J_MID)
-    crossover = 0.08 * OMEGA_H_15E9 / math.sqrt(15.0)
-    g = pid_law.pid_gains({"M": 22.0, "beta_e": 1e9}, TC)
+    """docs/controller.md 7.4. Holding pressure at mid-stroke p_hold = (22 + 10) 9.81 2 cos 22.5 deg /
+    (0.002 J) = 662,834 Pa; velocity gain G_v = kq K_I sqrt((Ps - p_hold) / (1 + 0.5^3)) / (A1 J)
+    = 1.537e-5 5e-4 5235.6 / 8.7510e-4 = 0.045978 rad/s per mA. omega_h at 30e9 = 303.03 sqrt 2 =
+    428.55 rad/s: Kpf = 2 0.35 A1 J / (G_v C1 428.55) = 2.7112e-7 mA/Pa. Design oil 1e9: zeta_d =
+    0.35 sqrt(1/30) = 0.0639, omega_h = 303.03 / sqrt 15 = 78.24 rad/s, crossover = zeta_d omega_h =
+    5.000 rad/s (gain margin 2), below the dead-time bound 0.25 / (1.5 0.005 + 0.0025) = 25 rad/s."""
+    p_hold = 32.0 * 9.81 * 2.0 * math.cos(math.radians(22.5)) / (0.002 * J_MID)
+    G_v = 1.537e-5 * 5e-4 * math.sqrt((315e5 - p_hold) / 1.125) / (0.002 * J_MID)
+    assert G_v == pytest.approx(0.045978, rel=1e-4)
+    Kpf = 2.0 * 0.35 * 0.002 * J_MID / (G_v * C1 * OMEGA_H_15E9 * math.sqrt(2.0))
+    assert Kpf == pytest.approx(2.7112e-7, rel=1e-4)
+    crossover = 0.35 * math.sqrt(1.0 / 30.0) * OMEGA_H_15E9 / math.sqrt(15.0)
+    assert crossover == pytest.approx(5.000, rel=1e-3)
+    g = pid_law.pid_gains({"M": 22.0, "beta_e": 1e9, "beta_e_max": 30e9}, TC)
     assert g["Kp"] == pytest.approx(crossover / G_v, rel=1e-9)
-    assert g["Ki"] == pytest.approx(1.5 * crossover * crossover / G_v, rel=1e-9)
-    # On stiff oil the crossover is capped at 0.1 / Tc = 20 rad/s (0.08 omega_h would be 24.2).
-    assert pid_law.pid_gains({"M": 22.0, "beta_e": 15e9}, TC)["Kp"] == pytest.approx(20.0 / G_v, rel=1e-9)
-    # The defaults take the rule; gain_rule = given keeps what is set.
+    assert g["Ki"] == pytest.approx(0.2 * crossover * crossover / G_v, rel=1e-9)
+    # The integral acts within the error the leakage at full supply leaves the P loop with:
+    # Clm Ps / (A1 J K_v) = 2e-12 315e5 / (8.7510e-4 5.000) = 0.014399 rad (0.825 deg).
+    assert g["integral_window"] == pytest.approx(2e-12 * 315e5 / (0.002 * J_MID * crossover), rel=1e-9)
+    assert g["integral_window"] == pytest.approx(0.014399, rel=1e-3)
+    assert g["Kpf"] == pytest.approx(Kpf, rel=1e-9)
+    assert g["tau_hp"] == pytest.approx(2.0 / crossover, rel=1e-9)
+    assert g["t_lead"] == pytest.approx(0.0025 + 0.0025, rel=1e-12)
+    # The braking curve and the rate limit: the metered bounds (tests/test_startup_profiles.py's
+    # load pressures, 10 bar in reserve) for 1.5 M = 33 kg at 80 %: C1 = (33 + 20/3) 4 = 158.67,
+    # hold (33 + 10) 9.81 2 cos 22.5 deg / (0.002 J) = 8.907 bar, 0.8 A1 J / C1 = 0.44121 rad/s2 per
+    # bar; up (270 - 8.907), (8.907 + 28.125); down (8.907 + 146.25), (196.875 - 8.907) bar.
+    per_bar = 0.8 * 0.002 * J_MID / ((33.0 + 20.0 / 3.0) * 4.0) * 1e5
+    hold = 43.0 * 9.81 * 2.0 * math.cos(math.radians(22.5)) / (0.002 * J_MID) / 1e5
+    assert (per_bar, hold) == pytest.approx((0.44121, 8.907), rel=1e-4)
+    assert (g["accel_up"], g["decel_up"], g["accel_down"], g["decel_down"]) == pytest.approx(
+        ((270.0 - hold) * per_bar, (hold + 28.125) * per_bar, (hold + 146.25) * per_bar, (196.875 - hold) * per_bar), rel=1e-6)
+    assert (g["accel_up"], g["decel_up"], g["accel_down"], g["decel_down"]) == pytest.approx((115.20, 16.340, 68.460, 82.937), rel=1e-4)
+    # Told the paper's oil (15e9): zeta_d = 0.35 sqrt(0.5), 2 zeta_d omega_h / 2 = 75 rad/s, so the
+    # dead time sets the crossover, 25 rad/s; Kpf stays the stiff end's.
+    told = pid_law.pid_gains({"M": 22.0, "beta_e": 15e9, "beta_e_max": 30e9}, TC)
+    assert told["Kp"] == pytest.approx(25.0 / G_v, rel=1e-9)
+    assert told["Kpf"] == g["Kpf"]
+    # The defaults take the rule; a gain set wins over it (as the SMC's); given keeps what is set.
     assert pid_law.PIDController({}, TC).params["Kp"] == pytest.approx(crossover / G_v, rel=1e-9)
+    assert pid_law.PIDController({"Kp": 300.0}, TC).params["Kp"] == 300.0
+    assert pid_law.PIDController({"Kp": 300.0}, TC).params["Kpf"] == pytest.approx(Kpf, rel=1e-9)
     assert pid_law.PIDController({"gain_rule": "given", "Kp": 10.0}, TC).params["Kp"] == 10.0
+    assert pid_law.PIDController({"gain_rule": "given", "Kp": 10.0}, TC).params["Kpf"] == 0.0
 
 
 # --- the bulk-modulus estimate -------------------------------------------------------------------
@@ -211,7 +244,7 @@ def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
 def test_the_rule_uses_the_stroke_and_the_areas_of_the_controllers_model():
     """A stroke of 0.8 m and a rod side of 0.0012 m2: V1 = 5e-4 + 0.002 0.4, V2 = 5e-4 + 0.0012 0.4."""
     p = dict(sliding_mode_law.default_parameters(), L0=0.8, A2=0.0012)
-    J, V1, V2 = smc_gain_rule.mid_stroke_lever_and_volumes(p)
+    J, V1, V2 = arm_model.mid_stroke_lever_and_volumes(p)
     assert (V1, V2) == pytest.approx((5e-4 + 0.002 * 0.4, 5e-4 + 0.0012 * 0.4), rel=1e-12)
-    assert smc_gain_rule.hydraulic_natural_frequency(p, 15e9) == pytest.approx(
+    assert arm_model.hydraulic_natural_frequency(p, 15e9) == pytest.approx(
         math.sqrt(15e9 * J * J * (0.002 ** 2 / V1 + 0.0012 ** 2 / V2) / C1), rel=1e-12)

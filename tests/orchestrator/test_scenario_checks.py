@@ -13,6 +13,8 @@ from orchestrator.core.scenario import ScenarioError
 from orchestrator.core.simulation import simulate
 
 E0_RAD = math.radians(22.5 - 15.0)  # the sine's reference at t = 0 (22.5 deg) less the plant's theta0 (15 deg)
+# The PID's model at its defaults (M 22 kg, beta_e 1e9, beta_e_max 30e9): what its rule is designed for.
+RULE_MODEL = {name: pid_law.default_parameters()[name] for name in pid_law.PID_MODEL_NAMES}
 
 
 def _scenario(tmp_path, text: str, name="s.toml"):
@@ -50,12 +52,16 @@ def test_a_model_table_of_an_fmu_outside_the_folder_is_reachable_when_the_comman
 
 def test_a_pid_gain_given_is_used_beside_the_rule_as_the_smcs_are(fmu_dir, tmp_path):
     """docs/scenarios.md's example: Kp given under gain_rule = model. same_instant, Gauss-Seidel:
-    the first row's i_p is Kp e(0) = 300 mA/rad x 0.1309 rad = 39.27 mA (the rule's Kp, 179.6,
-    would give 23.5 mA); Ki is the rule's, so i_i after one period is Ki Tc e(0)."""
-    path = _scenario(tmp_path, '[controller]\ntiming = "same_instant"\n[controller.PIDController]\nKp = 300.0\n')
+    the first row's i_p is Kp e(0) = 300 mA/rad x 0.1309 rad = 39.27 mA (the rule's Kp, 108.7,
+    would give 14.2 mA); Ki is the rule's, so i_i after one period is Ki Tc e(0). The integral's
+    window and the braking curve's decelerations are given too (1 rad, 1e6 rad/s2), so that e(0)
+    is inside the window and on the linear part of the loop (the rule's window, 0.825 deg, and
+    braking from 4.9 deg at Kp 300 would hold the integral and bend the P term)."""
+    path = _scenario(tmp_path, '[controller]\ntiming = "same_instant"\n[controller.PIDController]\nKp = 300.0\n'
+                     'integral_window = 1.0\ndecel_up = 1e6\ndecel_down = 1e6\n')
     run = simulate(path, fmus={"controller": fmu_dir / "PIDController.fmu"}, stop_time=0.01, fmu_dir=fmu_dir)
     assert run.result["controller.i_p"][0] == pytest.approx(300.0 * E0_RAD, rel=1e-9)  # 39.27 mA
-    Ki_rule = pid_law.pid_gains({"M": 22.0, "beta_e": 1e9}, 0.005)["Ki"]
+    Ki_rule = pid_law.pid_gains(RULE_MODEL, 0.005)["Ki"]
     assert run.result["controller.i_i"][1] == pytest.approx(Ki_rule * 0.005 * E0_RAD, rel=1e-9)
     # gain_rule = given keeps a 0 as 0 (a PI without P).
     given = simulate(path, fmus={"controller": fmu_dir / "PIDController.fmu"}, stop_time=0.01, fmu_dir=fmu_dir,
@@ -65,7 +71,7 @@ def test_a_pid_gain_given_is_used_beside_the_rule_as_the_smcs_are(fmu_dir, tmp_p
 
 
 def test_pid_law_takes_a_given_gain_over_its_rule():
-    rule = pid_law.pid_gains({"M": 22.0, "beta_e": 1e9}, 0.005)
+    rule = pid_law.pid_gains(RULE_MODEL, 0.005)
     law = pid_law.PIDController({"Kp": 300.0}, 0.005)
     assert law.params["Kp"] == 300.0 and law.params["Ki"] == rule["Ki"]
     law = pid_law.PIDController({"Ki": 50.0}, 0.005)
