@@ -24,13 +24,23 @@ def _raised_by_the_helper(excinfo) -> bool:
     return False
 
 
+# The facts this hook found for a test, kept where a test cannot write (record_property can add
+# any property to the report: only the hook's own are written under these names).
+FACTS = pytest.StashKey[list]()
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     outcome = yield
     report = outcome.get_result()
-    if not report.skipped:
-        return
-    if hasattr(report, "wasxfail"):
-        item.user_properties.append((XFAIL_RAISED, call.excinfo.typename if call.excinfo else "nothing"))
-    elif call.excinfo is not None and _raised_by_the_helper(call.excinfo):
-        item.user_properties.append((SKIPPED_BY, HELPER))
+    facts = item.stash.setdefault(FACTS, [])
+    if report.skipped and hasattr(report, "wasxfail"):
+        raised = call.excinfo.typename if call.excinfo else "nothing"
+        # pytest xfails a listed test on its mark's exception raised in setup too (a fixture's
+        # assert): only the test's own call is its claim.
+        facts.append((XFAIL_RAISED, raised if call.when == "call" else f"{raised} in {call.when}"))
+    elif report.skipped and call.excinfo is not None and _raised_by_the_helper(call.excinfo):
+        facts.append((SKIPPED_BY, HELPER))
+    if call.when == "teardown":  # the report JUnit writes the test's properties from
+        report.user_properties = [(name, value) for name, value in report.user_properties
+                                  if name not in (XFAIL_RAISED, SKIPPED_BY)] + facts

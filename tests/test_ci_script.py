@@ -108,6 +108,11 @@ SKIPS = {
     def test_copies_the_helpers_words():
         pytest.skip(skip_message("libtbb12", "libtbb.so.12: cannot open shared object file"))
 """,
+    "forged-helper-fact": """
+    def test_forges_the_helpers_fact(record_property):
+        record_property("skipped_by", "system_packages")
+        pytest.skip(skip_message("libtbb12", "libtbb.so.12: cannot open shared object file"))
+""",
     "imperative-xfail": """
     def test_report_in_a_browser():
         pytest.xfail("chromium not found")
@@ -130,6 +135,8 @@ KNOWN_LOSS_BODIES = {
     "listed-non-strict-missing-file": ("@pytest.mark.xfail(reason=KNOWN_LOSSES[{test!r}].reason)", "open('/nonexistent')"),
     "listed-imperative": ("", "pytest.xfail(KNOWN_LOSSES[{test!r}].reason)"),
     "listed-reason-changed": ("@pytest.mark.xfail(strict=True, raises=AssertionError, reason='another reason')", "assert False"),
+    "listed-fixture-assertion": ("@pytest.fixture\ndef broken_setup():\n    assert False, 'unrelated'\n\n\n"
+                                 "@known_loss({test!r})\n@pytest.mark.usefixtures('broken_setup')", "pass"),
 }
 
 
@@ -202,7 +209,10 @@ HELPER = "allowed: a skip by tests/system_packages.py's helper naming one of lib
                           f"(sic)'; {HELPER}"),
     ("helper-words-elsewhere", f"test_copies_the_helpers_words skipped: 'needs the Debian package libtbb12 (apt-get "
                                f"install libtbb12): libtbb.so.12: cannot open shared object file'; {HELPER}"),
-], ids=["plain", "skipif", "package-not-hidden", "package-named-inside-another-message", "helper-words-not-from-the-helper"])
+    ("forged-helper-fact", f"test_forges_the_helpers_fact skipped: 'needs the Debian package libtbb12 (apt-get "
+                           f"install libtbb12): libtbb.so.12: cannot open shared object file'; {HELPER}"),
+], ids=["plain", "skipif", "package-not-hidden", "package-named-inside-another-message", "helper-words-not-from-the-helper",
+        "helper-fact-forged-by-the-test"])
 def test_bare_pass_fails_on_any_other_skip(skip, problem, tmp_path):
     proc = _check(_report(tmp_path, "libtbb12", skip), "--allow", "libtbb12", "--expect", "ecos=libtbb12")
     assert proc.returncode == 1, proc.stdout + proc.stderr
@@ -225,9 +235,10 @@ def test_an_xfail_not_in_the_known_losses_fails_either_pass(xfail, problem, allo
     ("listed-non-strict-missing-file", "passing", "xfailed on FileNotFoundError, not on its claim's AssertionError"),
     ("listed-imperative", "passing", "xfailed on XFailed, not on its claim's AssertionError"),
     ("listed-reason-changed", "passing", "xfailed with 'another reason', not its known loss's reason"),
+    ("listed-fixture-assertion", "passing", "xfailed on AssertionError in setup, not on its claim's AssertionError"),
     ("listed", "missing", "xfailed but its floor test tests.test_"),
     ("listed", "failing", ": failure: "),
-], ids=["non-strict-FileNotFoundError", "imperative", "reason-changed", "floor-missing", "floor-failing"])
+], ids=["non-strict-FileNotFoundError", "imperative", "reason-changed", "fixture-assertion", "floor-missing", "floor-failing"])
 def test_a_known_loss_counts_only_as_listed_with_its_floor_passed(losses, floor, problem, tmp_path):
     proc = _check(_report(tmp_path, losses=losses, floor=floor))
     assert proc.returncode == 1, proc.stdout + proc.stderr
