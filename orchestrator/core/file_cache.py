@@ -198,12 +198,24 @@ def _forget_another_process() -> None:
         _after_fork_in_child()
 
 
+# The descriptors of the extraction locks this process holds (FmuStore.extraction_lock). A flock
+# is released only when every descriptor of its open file is closed: a child forked while one is
+# held closes its copies, or the parent's lock would outlive the parent's release.
+_EXTRACTION_FDS = set()
+
+
 def _after_fork_in_child() -> None:
     """A forked child keeps no reference to the parent's folder, store or locks (a lock held by
     another thread of the parent at the fork would never be released in the child); its store
     has the parent's bound."""
     global _PROCESS_FOLDER, _STORE, _LOCK
     _LOCK = threading.RLock()
+    for fd in list(_EXTRACTION_FDS):
+        try:
+            os.close(fd)  # the child's copy only: the parent's lock stays held
+        except OSError:
+            pass
+    _EXTRACTION_FDS.clear()
     if _PROCESS_FOLDER is not None and _PROCESS_FOLDER.pid != os.getpid():
         _PROCESS_FOLDER.disown()
         _PROCESS_FOLDER = None
@@ -284,10 +296,12 @@ class FmuStore:
         folder = self.entry_folder(sha)
         folder.mkdir(parents=True, exist_ok=True)
         fd = os.open(folder / "extract.lock", os.O_RDWR | os.O_CREAT, 0o600)
+        _EXTRACTION_FDS.add(fd)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
             yield
         finally:
+            _EXTRACTION_FDS.discard(fd)
             os.close(fd)  # releases the flock
 
     def make_room(self, sha: str, more_bytes: int) -> None:

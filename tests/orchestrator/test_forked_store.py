@@ -95,3 +95,47 @@ def test_an_interrupted_extraction_leaves_nothing_taken_for_one(fmu_dir, tmp_pat
     finally:
         file_cache.use_store(previous)
     assert not (tmp_path / "store").exists()
+
+
+def test_a_child_forked_during_an_extraction_does_not_keep_its_lock(tmp_path):
+    """A thread holds an FMU's extraction lock when the process forks; once that thread lets go,
+    the lock is free for every process although the child lives on (before: the child's copy of
+    the descriptor held the flock until the child exited, and the next extraction waited)."""
+    import fcntl
+    import threading
+
+    store = file_cache.FmuStore(tmp_path / "store")
+    entered, release = threading.Event(), threading.Event()
+
+    def extract():
+        with store.extraction_lock("0" * 64):
+            entered.set()
+            release.wait(10)
+
+    holder = threading.Thread(target=extract)
+    holder.start()
+    assert entered.wait(10)
+    child_may_exit_r, child_may_exit_w = os.pipe()
+    child_ready_r, child_ready_w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child (its at-fork hooks have run): alive until the parent has checked the lock
+        os.close(child_may_exit_w)
+        os.write(child_ready_w, b"x")
+        os.read(child_may_exit_r, 1)
+        os._exit(0)
+    os.close(child_may_exit_r)
+    os.close(child_ready_w)
+    try:
+        assert os.read(child_ready_r, 1) == b"x"
+        os.close(child_ready_r)
+        release.set()
+        holder.join(10)
+        fd = os.open(store.entry_folder("0" * 64) / "extract.lock", os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # BlockingIOError while the child holds it
+        finally:
+            os.close(fd)
+    finally:
+        os.write(child_may_exit_w, b"x")
+        os.close(child_may_exit_w)
+        os.waitpid(pid, 0)
