@@ -14,7 +14,6 @@ import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from orchestrator.core.units import UnitError, check_unit_text
 
 COMPONENTS = ("trajectory", "controller", "plant")
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -80,16 +79,13 @@ class Scenario:
 
 
 def parse_value(key: str, value):
-    """A scenario or --set value: number, bool or string; a string '<number><unit>' stays as it
-    is (converted to the variable's declared unit when it is set: core/units.py) once its unit
-    is known to be readable."""
+    """A scenario or --set value: number, bool or string. A string stays as it is: for a Real or
+    Integer variable it is '<number><unit>', converted (or refused, naming the unit) once the
+    variable is known (simulation.value_in_declared_unit, core/units.py); for a String variable
+    it is the text itself, digits and commas included (a Trajectory's ramp_times = "0,1,2")."""
     if isinstance(value, bool) or isinstance(value, (int, float)):
         return value
     if isinstance(value, str):
-        try:
-            check_unit_text(key, value)
-        except UnitError as error:
-            raise ScenarioError(str(error)) from None
         return value
     raise ScenarioError(f"{key}: expected a number, boolean or string, got {type(value).__name__}")
 

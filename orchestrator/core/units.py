@@ -204,12 +204,3 @@ def in_declared_unit(key: str, text: str, variable, model_description) -> float:
     return (number * given.scale - target.offset) / target.scale
 
 
-def check_unit_text(key: str, text: str) -> None:
-    """UnitError if '<number><unit>' text has a unit that cannot be read (before any FMU is
-    loaded: the dimension is checked when the variable is known)."""
-    split = split_number_and_unit(text)
-    if split is not None and split[1]:
-        try:
-            parse_unit(split[1])
-        except UnitError as error:
-            raise UnitError(f"{key} = {text!r}: {error}") from None

@@ -85,11 +85,27 @@ def test_the_command_line_and_scenarios_keep_the_text_until_the_variable_is_know
         {"controller": {"i_max": "0.04A"}, "plant": {"M": 22, "solver": "rk4"}}
     sc = scenario_from_dict({"controller": {"i_max": "40 mA"}, "plant": {"theta0": "15 deg"}})
     assert sc.parameters["controller"]["i_max"] == "40 mA"
-    # A unit that cannot be read is refused at load, naming the key.
-    with pytest.raises(ScenarioError, match=r"plant.theta0 = '15 degs': unknown unit 'degs'"):
-        scenario_from_dict({"plant": {"theta0": "15 degs"}})
-    with pytest.raises(ScenarioError, match="controller.i_max = '40 mA/': 'mA/': a unit is missing at the end"):
-        parse_sets(["controller.i_max=40 mA/"])
+    # A String variable's text is its value, digits and commas included: nothing reads a unit
+    # into it before the variable is known (a ramps trajectory's corner times).
+    assert parse_sets(["trajectory.ramp_times=0,1"]) == {"trajectory": {"ramp_times": "0,1"}}
+    assert scenario_from_dict({"trajectory": {"ramp_times": "0,1,2"}}).parameters["trajectory"]["ramp_times"] == "0,1,2"
+
+
+def test_a_unit_that_cannot_be_read_is_refused_once_the_variable_is_known(fmu_dir, scenarios_dir):
+    with pytest.raises(ScenarioError, match=r"plant.theta0 = '15 degs': .*unknown unit 'degs'"):
+        simulate(scenarios_dir / "sine.toml", overrides={"plant": {"theta0": "15 degs"}}, stop_time=0.01, fmu_dir=fmu_dir)
+    with pytest.raises(ScenarioError, match=r"controller.i_max = '40 mA/': .*a unit is missing at the end"):
+        simulate(scenarios_dir / "sine.toml", overrides=parse_sets(["controller.i_max=40 mA/"]), stop_time=0.01,
+                 fmu_dir=fmu_dir)
+
+
+def test_a_string_parameter_starting_with_digits_reaches_the_fmu(fmu_dir, scenarios_dir):
+    """trajectory.ramp_times = "0,0.1,0.2" (s) through --set, as the Trajectory FMU's own default "0,1" is
+    written: the ramps reference reaches its last angle at 0.2 s."""
+    sets = parse_sets(["trajectory.shape=ramps", "trajectory.ramp_times=0,0.1,0.2", "trajectory.ramp_angles=15,20,25"])
+    run = simulate(scenarios_dir / "sine.toml", overrides=sets, stop_time=0.3, fmu_dir=fmu_dir)
+    assert run.complete, run.message
+    assert run.parameters["trajectory"]["ramp_times"] == "0,0.1,0.2"
 
 
 def test_units_reach_the_fmus_through_one_path(fmu_dir, scenarios_dir):
