@@ -22,7 +22,7 @@ from orchestrator.core.file_cache import owned_folder
 from orchestrator.core.interrupt import interrupts_deferred
 from orchestrator.core.plots import plot_runs
 from orchestrator.core.recorder import result_chunks
-from orchestrator.core.simulation import SimulationRun, package_versions
+from orchestrator.core.simulation import RunError, SimulationRun, package_versions
 
 STREAMED_ROWS = "results.bin"
 PLOT_MAX_ROWS = 20001
@@ -68,6 +68,24 @@ def write_csv(path: Path, result) -> None:
             csv.writelines(",".join(map(repr, row)) + "\n" for row in piece.tolist())
 
 
+def check_replaceable(out_dir) -> None:
+    """RunError unless out_dir may become a run folder: it does not exist, or it is an empty
+    folder or a run folder (its manifest.json) that the new run replaces. A folder of anything
+    else, and the current folder or one above it, are never replaced: their files are not ours."""
+    out_dir = Path(out_dir)
+    if not out_dir.exists() and not out_dir.is_symlink():
+        return
+    here = Path.cwd().resolve()
+    if out_dir.resolve() == here or out_dir.resolve() in here.parents:
+        raise RunError(f"--out {out_dir}: is the current folder or holds it; a run folder replaces what is there: "
+                       "give a folder of its own")
+    if not out_dir.is_dir() or out_dir.is_symlink():
+        raise RunError(f"--out {out_dir}: exists and is not a folder; a run folder would replace it")
+    if any(out_dir.iterdir()) and not (out_dir / "manifest.json").is_file():
+        raise RunError(f"--out {out_dir}: holds files and is not a run folder (no manifest.json); "
+                       "a run folder replaces what is there: give a new or empty folder, or a run folder")
+
+
 @contextmanager
 def staging_folder(out_dir):
     """The hidden temporary folder beside out_dir (.<out name>.<pid>.<random>) where a run
@@ -76,6 +94,7 @@ def staging_folder(out_dir):
     cache's folders are (file_cache.owned_folder): those of a killed run beside the same out_dir
     are removed when the next one starts."""
     out_dir = Path(out_dir)
+    check_replaceable(out_dir)  # before the run: a refused --out costs nothing
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     owned = owned_folder(out_dir.parent, f".{out_dir.name}.")
     try:
@@ -116,6 +135,7 @@ def _write_into(run: SimulationRun, metrics: dict, out_dir: Path, tmp: Path) -> 
             plot_runs({run.scenario.name: shown}, tmp, title=title, settle_time_s=run.scenario.settle_time)
         (tmp / STREAMED_ROWS).unlink(missing_ok=True)  # results.csv has it; run.result still maps it
         if out_dir.exists():
+            check_replaceable(out_dir)
             shutil.rmtree(out_dir)
         os.replace(tmp, out_dir)
     except BaseException:

@@ -54,14 +54,16 @@ def test_simulate_writes_a_run_folder(fmu_dir, scenarios_dir, tmp_path, capsys):
 
 
 def test_simulate_with_pid_controller(fmu_dir, scenarios_dir, tmp_path, capsys):
-    # Issue 10's stiff-oil gains (given, not the rule's): the PID's kick empties the head side
+    # Issue 10's stiff-oil PID (its gains given, no feed-forward: that law exactly, as
+    # tests/orchestrator/test_html_report.py runs it): the PID's kick empties the head side
     # (measured: from 0.04 s on): metrics.json counts the time at the floor from the recorded
     # pressures, sample interval by sample interval; the plant's own count sums its internal
     # steps (docs/model.md), so the two differ by less than one 5 ms step per entry to or exit
     # from the floor that the samples show.
     code, out, _ = run_cli(capsys, "simulate", scenarios_dir / "sine.toml", "--fmu-dir", fmu_dir, "--stop-time", "0.5",
                            "--controller", fmu_dir / "PIDController.fmu", "--out", tmp_path / "pid",
-                           "--set", "controller.gain_rule=given", "--set", "controller.Kp=700", "--set", "controller.Ki=5600")
+                           "--set", "controller.gain_rule=given", "--set", "controller.Kp=700", "--set", "controller.Ki=5600",
+                           "--set", "controller.feed_forward=none")
     assert code == 0
     manifest = json.loads((tmp_path / "pid" / "manifest.json").read_text())
     assert manifest["fmus"]["controller"]["modelIdentifier"] == "PIDController"
@@ -149,3 +151,36 @@ def test_console_script_runs(tmp_path):
     proc = subprocess.run([str(exe), "simulate", "/nonexistent.toml"], capture_output=True, text=True)
     assert proc.returncode == 1
     assert "scenario file not found" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_simulate_never_replaces_a_folder_that_is_not_a_run_folder(fmu_dir, scenarios_dir, tmp_path, capsys, monkeypatch):
+    """--out naming a folder of the user's files, a file, or the current folder is refused in one
+    line before the run, and nothing of it is touched (before: the folder was removed and replaced)."""
+    precious = tmp_path / "precious"
+    (precious / "sub").mkdir(parents=True)
+    (precious / "thesis.tex").write_text("chapter 1")
+    (precious / "sub" / "data.csv").write_text("1,2")
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("keep")
+    (tmp_path / "work").mkdir()
+    for cwd, out, words in ((tmp_path / "work", precious, "holds files and is not a run folder"),
+                            (tmp_path / "work", a_file, "is not a folder"),
+                            (precious, Path("."), "is the current folder"), (precious, tmp_path, "is the current folder or holds it")):
+        monkeypatch.chdir(cwd)
+        code, _, err = run_cli(capsys, "simulate", scenarios_dir / "sine.toml", "--fmu-dir", fmu_dir, "--stop-time", "0.01",
+                                "--out", out)
+        assert code == 1 and words in err and len(err.strip().splitlines()) == 1, err
+    assert (precious / "thesis.tex").read_text() == "chapter 1" and (precious / "sub" / "data.csv").read_text() == "1,2"
+    assert a_file.read_text() == "keep"
+    assert sorted(p.name for p in precious.iterdir()) == ["sub", "thesis.tex"]  # no staging folder left either
+    # A run folder, and an empty folder, are replaced as before.
+    run_folder = tmp_path / "runs" / "sine"
+    for _ in range(2):
+        code, _, err = run_cli(capsys, "simulate", scenarios_dir / "sine.toml", "--fmu-dir", fmu_dir, "--stop-time", "0.01",
+                                "--out", run_folder)
+        assert code == 0 and (run_folder / "manifest.json").is_file(), err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    code, _, err = run_cli(capsys, "simulate", scenarios_dir / "sine.toml", "--fmu-dir", fmu_dir, "--stop-time", "0.01",
+                            "--out", empty)
+    assert code == 0 and (empty / "manifest.json").is_file(), err
