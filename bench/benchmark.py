@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from orchestrator.core.monolithic import simulate_monolithic
+from bench.monolithic import simulate_monolithic
 from orchestrator.core.simulation import simulate
 from orchestrator.core import system
 

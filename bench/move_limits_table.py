@@ -15,7 +15,7 @@ from multiprocessing import Pool
 import numpy as np
 
 from controller_fmu import move_limits
-from orchestrator.core.monolithic import simulate_monolithic
+from bench.monolithic import simulate_monolithic
 from plant_fmu import arm_model
 
 DEG = math.pi / 180.0

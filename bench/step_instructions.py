@@ -31,7 +31,7 @@ if kind == "cosim":
         outcome = simulate("scenarios/sine.toml", stop_time=stop, overrides={{"plant": {CHEAP!r}}})
         assert outcome.complete, outcome.message
 else:
-    from orchestrator.core.monolithic import simulate_monolithic
+    from bench.monolithic import simulate_monolithic
     def run():
         simulate_monolithic(stop, Tc=0.005, **{CHEAP!r})
 run()  # warm-up: FMU extraction, imports, caches

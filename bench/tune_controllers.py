@@ -20,7 +20,7 @@ from multiprocessing import Pool
 
 import numpy as np
 
-from orchestrator.core.monolithic import simulate_monolithic
+from bench.monolithic import simulate_monolithic
 from plant_fmu import arm_model
 from plant_fmu.ode_solvers import rk4
 from controller_fmu import sliding_mode_law, trajectory_shapes

@@ -78,7 +78,7 @@ def test_the_overhead_setting_runs_the_full_headline_stably(fmus_for_subprocesse
     rk4 x1, which the section used before, trips that estimate within 0.1 s (measured: 0.035 s,
     the rod side's orifice near tank) and went non-finite at 1.48 s (at 0.63 s with the relief
     sized for 200 mA)."""
-    from orchestrator.core.monolithic import simulate_monolithic
+    from bench.monolithic import simulate_monolithic
     from plant_fmu.arm_integration import ArmIntegrator
 
     flagged = []

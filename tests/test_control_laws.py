@@ -6,7 +6,7 @@ import pytest
 
 from controller_fmu import pid_law, sliding_mode_law, smc_gain_rule
 from controller_fmu.controller_interface import SampledController
-from orchestrator.core.monolithic import simulate_monolithic
+from bench.monolithic import simulate_monolithic
 
 DEG = math.pi / 180.0
 

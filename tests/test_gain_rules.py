@@ -176,7 +176,7 @@ def test_one_sample_moves_it_by_at_most_the_ratio_cap_and_never_past_the_bounds(
 
 def _soft_oil_estimate():
     """beta_hat / beta_e - 1 over a 2 s sine, plant at 1.5e9 Pa, controller from its default 15e9."""
-    from orchestrator.core.monolithic import simulate_monolithic
+    from bench.monolithic import simulate_monolithic
     r = simulate_monolithic(2.0, TC, law="smc", plant={"beta_e": 1.5e9}, trajectory={"shape": "sine"})
     assert r["beta_e_est"][1] == 15e9  # the first period holds 0 mA and no output (predictive timing)
     return r["time"], r["beta_e_est"] / 1.5e9 - 1.0

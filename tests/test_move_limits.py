@@ -17,7 +17,7 @@ import pytest
 from known_losses import known_loss
 
 from controller_fmu import move_limits
-from orchestrator.core.monolithic import simulate_monolithic
+from bench.monolithic import simulate_monolithic
 from plant_fmu import arm_model
 
 DEG = math.pi / 180.0

@@ -1,6 +1,7 @@
 """The orchestrator's rooms (docs/orchestrator.md, "Where things live"): no import circle anywhere in
-the package, nothing imports the command line, and the run core imports neither the exchange with
-other engines nor the campaigns. Imports inside functions count: a lazy import is still a circle."""
+the package, nothing imports the command line, the run core imports neither the exchange with
+other engines nor the campaigns, and the orchestrator imports no slave's code. Imports inside
+functions count: a lazy import is still a circle."""
 import ast
 from pathlib import Path
 
@@ -81,6 +82,28 @@ def test_the_run_core_does_not_reach_into_the_other_rooms():
     graph = import_graph()
     leaks = sorted((m, t) for m, targets in graph.items() if m.startswith("orchestrator.core")
                    for t in targets if t.startswith(("orchestrator.exchange", "orchestrator.campaigns", "orchestrator.options")))
+    assert leaks == []
+
+
+# The FMUs' own code: the orchestrator knows an FMU only through its modelDescription.xml. It may
+# build FMUs (fmu_build, the command line's `build`), but never run a slave's code in-process.
+SLAVE_PACKAGES = ("plant_fmu", "controller_fmu", "slave_support")
+
+
+def imported_top_levels(path: Path) -> set:
+    """Top-level names of every absolute import in the file (top level or inside functions)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module.split(".")[0])
+    return found
+
+
+def test_the_orchestrator_imports_no_slave_code():
+    leaks = sorted((module_name(path), name) for path in (REPO / "orchestrator").rglob("*.py")
+                   for name in imported_top_levels(path) if name in SLAVE_PACKAGES)
     assert leaks == []
 
 

@@ -13,7 +13,7 @@ import math
 import pytest
 
 from controller_fmu import sliding_mode_law
-from orchestrator.core.monolithic import simulate_monolithic
+from bench.monolithic import simulate_monolithic
 from plant_fmu import arm_model
 from plant_fmu.arm_integration import ArmIntegrator
 from plant_fmu.ode_solvers import rk4

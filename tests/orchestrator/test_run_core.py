@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from orchestrator.core.algorithm import run_fixed_step
-from orchestrator.core.monolithic import simulate_monolithic
+from bench.monolithic import simulate_monolithic
 from orchestrator.core.scenario import ScenarioError, load_scenario, scenario_from_dict
 from orchestrator.core.simulation import RunError, simulate
 from orchestrator.core.system import Component, SystemConfigError, check_connections, default_connections
