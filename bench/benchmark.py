@@ -296,7 +296,8 @@ def scipy_reference_theta(stop_time):
     """theta at every sample: closed loop of the pure SMC law with scipy LSODA (rtol 1e-10) per period."""
     from scipy.integrate import solve_ivp
 
-    from controller_fmu import sliding_mode_law, trajectory_shapes
+    from controller_fmu import sliding_mode_law
+    from trajectory_fmu import trajectory_shapes
     from controller_fmu.controller_interface import SampledController
     from plant_fmu import arm_model
 

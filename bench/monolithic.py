@@ -8,10 +8,11 @@ import math
 
 import numpy as np
 
-from controller_fmu import pid_law, sliding_mode_law, trajectory_shapes
+from controller_fmu import pid_law, sliding_mode_law
 from controller_fmu.controller_interface import SampledController
 from plant_fmu import arm_model
 from plant_fmu.arm_integration import ArmIntegrator
+from trajectory_fmu import trajectory_shapes
 
 LAWS = {"smc": sliding_mode_law.SlidingModeController, "pid": pid_law.PIDController}
 

@@ -35,7 +35,7 @@ from bench.provenance import load_average, source_commit
 REPO = Path(__file__).resolve().parent.parent
 SCRATCH = REPO / "build" / "mutation"
 SURVIVORS = REPO / "bench" / "mutation_survivors.json"
-PACKAGES = ["plant_fmu", "controller_fmu", "orchestrator", "slave_support", "fmu_build", "bench"]
+PACKAGES = ["plant_fmu", "controller_fmu", "trajectory_fmu", "orchestrator", "slave_support", "fmu_build", "bench"]
 
 # target -> (files to mutate, pytest arguments selecting the tests that pin them)
 TARGETS = {

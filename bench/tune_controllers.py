@@ -23,8 +23,9 @@ import numpy as np
 from bench.monolithic import simulate_monolithic
 from plant_fmu import arm_model
 from plant_fmu.ode_solvers import rk4
-from controller_fmu import sliding_mode_law, trajectory_shapes
+from controller_fmu import sliding_mode_law
 from controller_fmu.controller_interface import SampledController
+from trajectory_fmu import trajectory_shapes
 
 DEG = math.pi / 180.0
 TOL = 0.02 * DEG  # the paper's error band, rad

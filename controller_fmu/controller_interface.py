@@ -20,17 +20,14 @@ Timing (docs/controller.md, section 1), with samples u_k = (ref, meas) at t_k = 
 """
 import math
 
+from slave_support.reference_signals import REFERENCE_INPUTS
 from slave_support.specs import VariableSpec
 
 DEG = math.pi / 180.0
 OMEGA_SOURCES = ("measured", "difference")
 TIMINGS = ("predictive", "same_instant")
 
-INPUTS = (
-    VariableSpec("theta_ref", "input", "rad", 0.0, "Reference arm angle", display_unit="deg"),
-    VariableSpec("omega_ref", "input", "rad/s", 0.0, "Reference angular velocity"),
-    VariableSpec("alpha_ref", "input", "rad/s2", 0.0, "Reference angular acceleration"),
-    VariableSpec("jerk_ref", "input", "rad/s3", 0.0, "Reference angular jerk"),
+INPUTS = REFERENCE_INPUTS + (
     VariableSpec("theta", "input", "rad", 15.0 * DEG, "Measured arm angle", display_unit="deg"),
     VariableSpec("omega", "input", "rad/s", 0.0, "Measured angular velocity (unused when omega_source = difference)"),
     VariableSpec("p1", "input", "Pa", 200e5, "Measured head-side chamber pressure"),

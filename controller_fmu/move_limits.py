@@ -65,7 +65,7 @@ def sine_peaks(amplitude: float, frequency: float) -> tuple:
 
 
 def point_to_point_peaks(distance: float, duration: float, order: str) -> tuple:
-    """(rad/s, rad/s2) peaks of trajectory_shapes' rest-to-rest quintic or septic move over
+    """(rad/s, rad/s2) peaks of trajectory_fmu.trajectory_shapes' rest-to-rest quintic or septic move over
     distance (rad) in duration (s): quintic 15/8 and 10/sqrt(3), septic 35/16 and 7.51319 (the
     maximum of 420 u^2 (1 - u)^2 (1 - 2u), at u = (5 - sqrt 5)/10), times distance/duration and
     distance/duration^2."""

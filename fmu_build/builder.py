@@ -30,7 +30,7 @@ from fmu_build.runtime_code import pack_runtime_code
 REPO = Path(__file__).resolve().parent.parent
 # Where the slaves' code comes from (beside the standard library and pythonfmu); each FMU packs
 # the modules of these that its own slave imports (packed_modules).
-PACKAGES = ("slave_support", "plant_fmu", "controller_fmu")
+PACKAGES = ("slave_support", "plant_fmu", "controller_fmu", "trajectory_fmu")
 
 
 # Appended to every modelDescription's description when the FMU carries our native library:
@@ -58,7 +58,7 @@ RECIPES = (
     FmuRecipe("HydraulicArm", REPO / "plant_fmu" / "hydraulic_arm_slave.py"),
     FmuRecipe("SlidingModeController", REPO / "controller_fmu" / "sliding_mode_controller_slave.py"),
     FmuRecipe("PIDController", REPO / "controller_fmu" / "pid_controller_slave.py"),
-    FmuRecipe("Trajectory", REPO / "controller_fmu" / "trajectory_slave.py"),
+    FmuRecipe("Trajectory", REPO / "trajectory_fmu" / "trajectory_slave.py"),
 )
 
 

@@ -76,11 +76,17 @@ def vendored_modules(fmu_path):
 def test_each_fmu_packs_the_modules_its_slave_imports_and_no_other(fmu_dir):
     packed = {recipe.model_identifier: vendored_modules(fmu_dir / f"{recipe.model_identifier}.fmu") for recipe in RECIPES}
     # Worked out by reading the slaves' imports: the plant needs no controller code, the
-    # trajectory no plant code, the PID the plant's model for its gain rule and feed-forward (not the SMC's rule) but not its
+    # trajectory no plant and no controller code (the reference specs it shares with the
+    # controllers are slave_support's), the controllers no trajectory code, the PID the plant's model for its gain rule and feed-forward (not the SMC's rule) but not its
     # integrators; the SMC predicts with the plant's model.
     assert not any(m.startswith("controller_fmu/") for m in packed["HydraulicArm"])
     assert {"plant_fmu/arm_model.py", "plant_fmu/ode_solvers.py", "plant_fmu/arm_integration.py"} <= packed["HydraulicArm"]
     assert not any(m.startswith("plant_fmu/") for m in packed["Trajectory"])
+    assert not any(m.startswith("controller_fmu/") for m in packed["Trajectory"])
+    assert {"trajectory_fmu/trajectory_shapes.py", "slave_support/reference_signals.py"} <= packed["Trajectory"]
+    assert not any(m.startswith("trajectory_fmu/") for name in ("HydraulicArm", "SlidingModeController", "PIDController")
+                   for m in packed[name])
+    assert "slave_support/reference_signals.py" in packed["SlidingModeController"]
     assert "plant_fmu/arm_model.py" in packed["PIDController"]
     assert "controller_fmu/smc_gain_rule.py" not in packed["PIDController"]  # the plant facts are the plant model's
     assert not {"plant_fmu/ode_solvers.py", "plant_fmu/arm_integration.py"} & packed["PIDController"]

@@ -205,7 +205,7 @@ def test_every_controller_runs_its_own_law_in_one_process(fmu_dir):
 
 
 def test_trajectory_outputs_are_analytic(fmu_dir):
-    from controller_fmu import trajectory_shapes
+    from trajectory_fmu import trajectory_shapes
 
     comp = started(fmu_dir, "Trajectory", {"shape": "septic", "duration": 2.0})
     params = trajectory_shapes.default_parameters()

@@ -6,7 +6,7 @@ import ast
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ("orchestrator", "plant_fmu", "controller_fmu", "fmu_build", "slave_support")
+PACKAGES = ("orchestrator", "plant_fmu", "controller_fmu", "trajectory_fmu", "fmu_build", "slave_support")
 
 
 def module_name(path: Path) -> str:
@@ -87,7 +87,7 @@ def test_the_run_core_does_not_reach_into_the_other_rooms():
 
 # The FMUs' own code: the orchestrator knows an FMU only through its modelDescription.xml. It may
 # build FMUs (fmu_build, the command line's `build`), but never run a slave's code in-process.
-SLAVE_PACKAGES = ("plant_fmu", "controller_fmu", "slave_support")
+SLAVE_PACKAGES = ("plant_fmu", "controller_fmu", "trajectory_fmu", "slave_support")
 
 
 def imported_top_levels(path: Path) -> set:

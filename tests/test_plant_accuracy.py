@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controller_fmu import sliding_mode_law, trajectory_shapes
+from controller_fmu import sliding_mode_law
 from controller_fmu.controller_interface import SampledController
 from plant_fmu import arm_model
 from plant_fmu.arm_integration import ArmIntegrator
+from trajectory_fmu import trajectory_shapes
 
 TC = 0.005
 ATOL = np.array([1e-12, 1e-11, 1e-3, 1e-3, 1e-15])

@@ -1,14 +1,14 @@
-"""Trajectory.fmu: analytic reference angle and its derivatives (controller_fmu/trajectory_shapes.py).
+"""Trajectory.fmu: analytic reference angle and its derivatives (trajectory_fmu/trajectory_shapes.py).
 
 Module and class names are unique among our FMUs: pythonfmu shares one sys.modules per process.
 """
-from controller_fmu import trajectory_shapes
-from controller_fmu.controller_interface import INPUTS
 from slave_support.adapter import SpecSlave
+from slave_support.reference_signals import REFERENCE_INPUTS
 from slave_support.specs import VariableSpec
+from trajectory_fmu import trajectory_shapes
 
 # The outputs carry the controller interface's reference inputs, same names and units.
-OUTPUTS = tuple(spec._replace(causality="output") for spec in INPUTS if spec.name.endswith("_ref")) + (
+OUTPUTS = tuple(spec._replace(causality="output") for spec in REFERENCE_INPUTS) + (
     VariableSpec("theta_ref_deg", "output", "deg", 0.0, "Reference arm angle in degrees"),
 )
 

@@ -1,0 +1,1 @@
+"""The reference generator (Trajectory.fmu): analytic trajectory shapes and their slave."""
