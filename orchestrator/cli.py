@@ -135,7 +135,8 @@ def sweep_design_options(p) -> None:
 
     p.add_argument("--vary", action="append", metavar="COMPONENT.NAME=DIST(A,B)",
                    help="random parameter: uniform(lo,hi), normal(mean,std) or loguniform(lo,hi) (lo > 0; "
-                        "uniform in log, e.g. plant.beta_e=loguniform(1e9,3e10)); repeatable")
+                        "uniform in log, e.g. plant.beta_e=loguniform(1e9,3e10)), its numbers plain, in the variable's declared unit "
+                        "(mA for a current: controller.i_max=uniform(30,50)); repeatable")
     p.add_argument("--design", choices=DESIGNS, default="mc",
                    help="how the --samples points are placed: mc (independent draws, default), lhs (Latin hypercube: "
                         "one sample per 1/N stratum of every --vary law) or sobol (scrambled Sobol; --samples a power "
