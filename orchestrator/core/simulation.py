@@ -73,15 +73,21 @@ def package_versions() -> dict:
     return versions
 
 
-def model_identifier(path) -> str | None:
-    """The co-simulation modelIdentifier of an FMU file, None if it is not a readable one."""
+def _co_simulation_description(path):
+    """The model description of a co-simulation FMU file, None if it is not a readable one."""
     from fmpy import read_model_description
 
     try:
         md = read_model_description(str(path), validate=False)
     except Exception:  # fmpy raises plain Exceptions for broken archives/XML
         return None
-    return md.coSimulation.modelIdentifier if md.coSimulation is not None else None
+    return md if md.coSimulation is not None else None
+
+
+def model_identifier(path) -> str | None:
+    """The co-simulation modelIdentifier of an FMU file, None if it is not a readable one."""
+    md = _co_simulation_description(path)
+    return md.coSimulation.modelIdentifier if md is not None else None
 
 
 def check_model_tables(sc: Scenario, fmu_dir: Path, reachable=()) -> None:
@@ -92,13 +98,23 @@ def check_model_tables(sc: Scenario, fmu_dir: Path, reachable=()) -> None:
     if not tables:
         return
     paths = dict.fromkeys([*map(Path, sc.fmus.values()), *map(Path, reachable), *sorted(Path(fmu_dir).glob("*.fmu"))])
-    known = {identifier for identifier in map(model_identifier, (p for p in paths if p.is_file())) if identifier}
+    known = {}  # modelIdentifier -> its settable names (the first FMU found with it)
+    for md in map(_co_simulation_description, (p for p in paths if p.is_file())):
+        if md is not None:
+            known.setdefault(md.coSimulation.modelIdentifier,
+                             {v.name for v in md.modelVariables if v.causality in ("parameter", "input")})
+    where = f"{sc.source}: " if sc.source else ""
     for comp, name in tables:
         if name not in known:
-            where = f"{sc.source}: " if sc.source else ""
             raise ScenarioError(f"{where}[{comp}.{name}]: no FMU this scenario can reach has the modelIdentifier {name!r}, "
                                 f"so its values would never apply; the FMUs it can reach (its slots, the command line's "
                                 f"and {fmu_dir}) are: {', '.join(sorted(known)) or 'none'}")
+        # A table of an FMU not in its slot now would be read only when it is: its names are
+        # checked here, so a misspelt one is not silently carried until then.
+        unknown = sorted(set(sc.model_parameters[comp][name]) - known[name])
+        if unknown:
+            raise ScenarioError(f"{where}[{comp}.{name}]: {name} has no parameter or input named "
+                                f"{', '.join(map(repr, unknown))}")
 
 
 def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,

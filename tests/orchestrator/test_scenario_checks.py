@@ -36,6 +36,14 @@ def test_a_model_table_no_reachable_fmu_has_is_refused_naming_those_it_can(fmu_d
     assert simulate(ok, stop_time=0.01, fmu_dir=fmu_dir).complete
 
 
+def test_a_misspelt_name_in_the_model_table_of_an_fmu_not_in_its_slot_is_refused(fmu_dir, tmp_path):
+    """The SMC runs; the PID's table is checked against the PID's modelDescription all the same
+    (before: carried silently until the PID ran)."""
+    path = _scenario(tmp_path, "[controller.PIDController]\nKpp = 30.0\nKp = 300.0\n")
+    with pytest.raises(ScenarioError, match=r"\[controller.PIDController\]: PIDController has no parameter or input named 'Kpp'"):
+        simulate(path, stop_time=0.01, fmu_dir=fmu_dir)
+
+
 def test_a_model_table_of_an_fmu_outside_the_folder_is_reachable_when_the_command_names_it(fmu_dir, tmp_path):
     """compare and sweep pass every controller they will run: a table for the one outside the
     FMU folder is not refused while another controller runs."""
