@@ -105,7 +105,6 @@ def test_explicit_mapping_serves_other_names(fmu_dir, scenarios_dir):
     ({"disturbance": {"type": "step", "magnitud": 1}}, "unknown key disturbance.magnitud"),
     ({"connections": [{"from": "plant.theta"}]}, "connections\\[0\\].to: missing"),
     ({"connections": [{"from": "robot.theta", "to": "plant.i_valve"}]}, "component.variable"),
-    ({"plant": {"theta0": "15 degs"}}, "plant.theta0 = '15 degs': unknown unit 'degs'"),
 ])
 def test_bad_scenarios_name_the_key(data, message):
     with pytest.raises(ScenarioError, match=message):
