@@ -18,6 +18,14 @@
 
 #include "state_host.h"
 
+/* The heap in use (bytes). mallinfo, not mallinfo2 (glibc 2.33): the host is also built with the
+ * ziglang package against the glibc 2.17 baseline, where only mallinfo exists; its int fields
+ * hold the few MB this host allocates. */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
+static size_t heap_in_use(void) { return (size_t)(unsigned)mallinfo().uordblks; }
+#pragma GCC diagnostic pop
+
 int main(int argc, char **argv)
 {
     StateApi api = load_state_api(argc, argv, 5, "2|3 <library.so> <resources dir> misuse|churn");
@@ -37,9 +45,9 @@ int main(int argc, char **argv)
             if (api.get_state(a, &state) != 0) refused++;
             if (i == 0) first = state;
             if (api.free_state(a, &state) != 0) refused++;
-            if (i == 1999) printf("heap_after_2000=%zu\n", mallinfo2().uordblks);
+            if (i == 1999) printf("heap_after_2000=%zu\n", heap_in_use());
         }
-        printf("heap_after_50000=%zu\n", mallinfo2().uordblks);
+        printf("heap_after_50000=%zu\n", heap_in_use());
         printf("churn_refused=%d\n", refused);
         host_quiet = 0;
         printf("first_freed_set=%d\n", api.set_state(a, first));
