@@ -20,28 +20,21 @@ class KnownLoss(NamedTuple):
 TOLD_THE_OIL = "against the PID told the oil (its rule for 15e9, docs/controller.md 7.4) the SMC's start loses "
 TOLD_THE_OIL_FLOOR = "tests/test_closed_loop_claims.py::test_smc_against_the_pid_told_the_oil_stays_within_its_floor"
 
+# (scenario, metric's short name, measured text of the SMC against the PID) of each such loss.
+TOLD_THE_OIL_LOSSES = (
+    ("sine", "iae", "IAE: 0.783 against 0.492 deg.s, 1.59x"),
+    ("sine", "rms", "RMS: 0.652 against 0.521 deg, 1.25x"),
+    ("sine", "ise", "ISE: 4.11 against 2.57 deg2.s, 1.60x"),
+    ("step", "iae", "IAE: 1.768 against 1.280 deg.s, 1.38x"),
+    ("step", "rms", "RMS: 1.976 against 1.629 deg, 1.21x"),
+    ("step", "ise", "ISE: 18.98 against 12.72 deg2.s, 1.49x"),
+    ("step", "itae", "ITAE: 0.130 against 0.082 deg.s2, 1.58x"),
+)
+
 KNOWN_LOSSES = {
-    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_iae": KnownLoss(
-        floor=TOLD_THE_OIL_FLOOR,
-        reason=TOLD_THE_OIL + "the sine's IAE: 0.783 against 0.492 deg.s, 1.59x (section 8)"),
-    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_rms": KnownLoss(
-        floor=TOLD_THE_OIL_FLOOR,
-        reason=TOLD_THE_OIL + "the sine's RMS: 0.652 against 0.521 deg, 1.25x (section 8)"),
-    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_sine_ise": KnownLoss(
-        floor=TOLD_THE_OIL_FLOOR,
-        reason=TOLD_THE_OIL + "the sine's ISE: 4.11 against 2.57 deg2.s, 1.60x (section 8)"),
-    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_iae": KnownLoss(
-        floor=TOLD_THE_OIL_FLOOR,
-        reason=TOLD_THE_OIL + "the step's IAE: 1.768 against 1.280 deg.s, 1.38x (section 8)"),
-    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_rms": KnownLoss(
-        floor=TOLD_THE_OIL_FLOOR,
-        reason=TOLD_THE_OIL + "the step's RMS: 1.976 against 1.629 deg, 1.21x (section 8)"),
-    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_ise": KnownLoss(
-        floor=TOLD_THE_OIL_FLOOR,
-        reason=TOLD_THE_OIL + "the step's ISE: 18.98 against 12.72 deg2.s, 1.49x (section 8)"),
-    "tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_step_itae": KnownLoss(
-        floor=TOLD_THE_OIL_FLOOR,
-        reason=TOLD_THE_OIL + "the step's ITAE: 0.130 against 0.082 deg.s2, 1.58x (section 8)"),
+    **{f"tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_{scenario}_{metric}": KnownLoss(
+        floor=TOLD_THE_OIL_FLOOR, reason=f"{TOLD_THE_OIL}the {scenario}'s {measured} (section 8)")
+       for scenario, metric, measured in TOLD_THE_OIL_LOSSES},
     "tests/test_move_limits.py::test_a_move_within_70_percent_holds_the_band_on_stiff_aerated_oil": KnownLoss(
         floor="tests/test_move_limits.py::test_a_move_within_70_percent_on_stiff_aerated_oil_stays_within_its_floor",
         reason="a 2 Hz, 5 deg sine (52 % of the valve's limit) on beta_e 2e10 with 0.6 % air misses the band: 0.037 "
