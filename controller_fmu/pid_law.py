@@ -39,6 +39,7 @@ theta(t + Tc) = theta + Tc omega, and keeps the other measurements.
 """
 import math
 
+from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
 from plant_fmu import arm_model
 from slave_support.specs import ParameterError, VariableSpec, validate_values
 
@@ -48,9 +49,12 @@ FEED_FORWARDS = ("flow", "none")
 
 # gain_rule = model (the default): every gain of RULE_GAINS left at 0 comes from the rule over the
 # PID's own model of the plant (pid_gains, docs/controller.md section 7.4): the payload M and the
-# bulk modulus beta_e, whose default is the soft end of real oil (1e9 Pa) since a PID has no
-# estimate of it and must hold on every oil; the geometry, valve and supply are the plant's
-# defaults. A gain set (not 0) wins over the rule, as the SMC's do.
+# bulk modulus beta_e; the geometry, valve and supply are the plant's defaults. A gain set (not 0)
+# wins over the rule, as the SMC's do. The rule is scheduled on an online estimate of the bulk
+# modulus (bulk_modulus_estimate, the SMC's, from the continuity equations over the measured
+# motion): beta_e is its start and its lower bound, the soft end of real oil (1e9 Pa) by default,
+# so that the gains in force before the oil has shown itself hold on every oil; beta_adaptation = 0
+# keeps the gains at beta_e (a fixed-gain PID designed for that oil).
 # gain_rule = given: every gain as set (0 is a gain then: no integral, no pressure feedback).
 PID_MODEL_NAMES = ("M", "beta_e", "beta_e_max")
 RULE_GAINS = ("Kp", "Ki", "integral_window", "Kpf", "tau_hp", "t_lead", "accel_up", "decel_up", "accel_down", "decel_down")
@@ -71,9 +75,16 @@ BRAKING_PAYLOAD_MARGIN = 0.5
 MODEL = (
     VariableSpec("gain_rule", "parameter", "", "model", "model: gains left at 0 from the PID's plant model (M, beta_e, beta_e_max) and Tc, docs/controller.md section 7.4, a gain set used as set; given: every gain as set, 0 included", "choice", GAIN_RULES),
     VariableSpec("M", "parameter", "kg", 22.0, "PID's plant model: payload mass at the arm tip (gain rule and feed-forward)", "nonnegative"),
-    VariableSpec("beta_e", "parameter", "Pa", 1e9, "PID's plant model: bulk modulus of the oil the gains are designed for (gain rule; the soft end of real oil by default)", "positive"),
-    VariableSpec("beta_e_max", "parameter", "Pa", 30e9, "PID's plant model: the stiffest oil the loop must stay stable on (caps the pressure feedback, gain rule)", "positive"),
+    VariableSpec("beta_e", "parameter", "Pa", 1e9, "PID's plant model: bulk modulus the gain rule starts from and never schedules below (the soft end of real oil by default); with beta_adaptation = 0 the oil the gains are designed for", "positive"),
+    VariableSpec("beta_e_max", "parameter", "Pa", 30e9, "PID's plant model: the stiffest oil the loop must stay stable on (caps the pressure feedback and the bulk-modulus estimate, gain rule)", "positive"),
+    VariableSpec("beta_adaptation", "parameter", "", 0.3, "Share of the log-error of the bulk-modulus estimate removed per well-excited sample, on which the gain rule is scheduled (bulk_modulus_estimate); 0 keeps the gains at beta_e", "nonnegative"),
+    VariableSpec("beta_memory", "parameter", "s", 0.1, "Time over which the bulk-modulus estimate remembers how strongly recent periods excited the pressures: a period excited far less than those barely moves it", "positive"),
+    VariableSpec("dp_excitation", "parameter", "Pa", 1e5, "Predicted pressure change over a period below which the period barely moves the bulk-modulus estimate", "positive"),
 )
+ESTIMATE_NAMES = ("beta_adaptation", "beta_memory", "dp_excitation")
+# The gains are built on the estimate rounded to this step in ln(beta): 2 %, far below the factor
+# the rule's gain margin allows, and a rebuild every few samples at most while the estimate moves.
+SCHEDULE_STEP = 0.02
 GAINS = (
     VariableSpec("Kp", "parameter", "mA/rad", 0.0, "Proportional gain on e = theta_ref - theta (0 with gain_rule = model: from the rule)", "nonnegative"),
     VariableSpec("Ki", "parameter", "mA/(rad.s)", 0.0, "Integral gain (0 with gain_rule = model: from the rule)", "nonnegative"),
@@ -163,6 +174,8 @@ def resolve_gains(params: dict, Tc: float) -> dict:
 
 def validate_parameters(params: dict, Tc: float) -> None:
     validate_values(MODEL + GAINS, params)
+    if params["beta_adaptation"] > 1.0:
+        raise ParameterError("beta_adaptation", params["beta_adaptation"], "must lie in [0, 1]")
     if params["beta_e_max"] < params["beta_e"]:
         raise ParameterError("beta_e_max", params["beta_e_max"], f"must not be below the design oil's beta_e = {params['beta_e']!r} Pa (it is the stiffest oil the loop must hold on)")
     if params["anti_windup"] == "back_calculation" and params["Tt"] < Tc:
@@ -170,12 +183,17 @@ def validate_parameters(params: dict, Tc: float) -> None:
 
 
 class PIDController:
-    """Discrete PI(D) with flow feed-forward, dynamic load-pressure feedback and anti-windup.
+    """Discrete PI(D) with flow feed-forward, dynamic load-pressure feedback and anti-windup, its
+    rule's gains scheduled on an online estimate of the bulk modulus.
 
     state = (i_i mA: integral part in force for the next sample, d rad/s: filtered derivative
     at the last sample, y_prev rad: differentiated signal at the last sample, samples taken,
     h Pa: high-passed pressure deviation at the last sample, q_prev Pa: the deviation itself,
-    i_last mA: the current applied over the last period, which the rate limit counts from).
+    i_last mA: the current applied over the last period, which the rate limit counts from,
+    beta_hat Pa: the bulk-modulus estimate the gains are built on, information Pa^2: the estimate's
+    running mean of recent excitation, x_spool m: the spool position estimated at the last sample,
+    theta_prev rad, p1_prev Pa, p2_prev Pa: the last sample's measurements, which the estimate's
+    continuity check over the period starts from).
     """
 
     PARAMETERS = MODEL + GAINS
@@ -186,35 +204,72 @@ class PIDController:
         VariableSpec("i_d", "output", "mA", 0.0, "Derivative part of the current"),
         VariableSpec("i_ff", "output", "mA", 0.0, "Flow feed-forward part of the current (reference velocity and acceleration)"),
         VariableSpec("i_pf", "output", "mA", 0.0, "Dynamic load-pressure feedback part of the current"),
+        VariableSpec("beta_e_est", "output", "Pa", 0.0, "Bulk-modulus estimate the gains in force are built on"),
     )
 
     def __init__(self, params: dict, Tc: float):
         full = default_parameters()
         full.update({k: v for k, v in params.items() if k in full})
         validate_parameters(full, Tc)
-        full = resolve_gains(full, Tc)
-        self.params = full
         self.Tc = Tc
-        self.model = plant_model({name: full[name] for name in PID_MODEL_NAMES})
+        self._asked = full  # the gains as set: 0 for a rule gain means the rule's at the estimate
+        self._schedule(full["beta_e"])
         self.area_ratio = self.model["A2"] / self.model["A1"]
         self.a = full["tau_d"] / (full["tau_d"] + Tc)
-        self.b = full["tau_hp"] / (full["tau_hp"] + Tc)
         self.on_error = full["derivative_on"] == "error"
         self.flow_feed_forward = full["feed_forward"] == "flow"
+        # The estimate: the plant's continuity equations with the PID's model at 1 Pa of bulk
+        # modulus (every term of dp/dt scales with beta_e, no air), times beta_hat.
+        self._pressure_rates_per_beta = arm_model.make_derivatives(dict(self.model, beta_e=1.0, air_fraction=0.0))
+        self._beta_gain = full["beta_adaptation"]
+        self._dp_scale = full["dp_excitation"]
+        self._memory_decay = math.exp(-Tc / full["beta_memory"])
+        self._log_beta_bounds = (math.log(full["beta_e"]), math.log(full["beta_e_max"]))
+        # (omega_h Tc)^2 per Pa of the estimate: where the oil column swings within a period the
+        # pressures' change over it is set by the swing as much as by beta_e (docs/controller.md 7.2).
+        self._swing_per_beta = (arm_model.hydraulic_natural_frequency(self.model, 1.0) * Tc) ** 2
+        self._spool_decay = math.exp(-Tc / self.model["tau_v"])
+        # The period's mean spool position is x_inf + (x_0 - x_inf) * this (first-order lag, held current).
+        self._spool_mean_share = self.model["tau_v"] / Tc * (1.0 - self._spool_decay)
+        self.state = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, full["beta_e"], 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _schedule(self, beta):
+        """The gains in force from the rule at the bulk modulus beta (Pa): resolve_gains with the
+        model's beta_e at beta, and what the law derives from them."""
+        full = resolve_gains(dict(self._asked, beta_e=beta), self.Tc)
+        full["beta_e"] = self._asked["beta_e"]
+        self.params = full
+        self._scheduled_beta = beta
+        self.model = plant_model({name: full[name] for name in PID_MODEL_NAMES})
+        self.b = full["tau_hp"] / (full["tau_hp"] + self.Tc)
         # The position loop's velocity gain K_v = Kp G_v (1/s) and where the braking curve takes over
         # from it: |e| > decel / K_v^2 (rad), for a move up (+1) and down (-1).
-        loop_gain = full["Kp"] * velocity_gain(self.model)
+        g_v = velocity_gain(self.model)
+        self.loop_gain = full["Kp"] * g_v
         self.braking = {1: full["decel_up"], -1: full["decel_down"]}
-        self.loop_gain = loop_gain
         # The rate limit in mA per sample: (speeding up, slowing down) for a command up (+1) and down (-1).
-        per_sample = Tc / velocity_gain(self.model)
+        per_sample = self.Tc / g_v
         self.max_change = {1: (full["accel_up"] * per_sample, full["decel_up"] * per_sample),
                            -1: (full["accel_down"] * per_sample, full["decel_down"] * per_sample)}
-        self.state = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _scheduled_for(self, beta):
+        """The bulk modulus (Pa) the gains are built on for the estimate beta (Pa): beta_e times a
+        whole power of exp(SCHEDULE_STEP), the nearest: a function of the state alone, so that a
+        restored state gets its own gains back, and beta_e itself until the estimate has moved."""
+        steps = round(math.log(beta / self._asked["beta_e"]) / SCHEDULE_STEP)
+        return self._asked["beta_e"] * math.exp(SCHEDULE_STEP * steps) if steps else self._asked["beta_e"]
+
+    @property
+    def bulk_modulus_estimate(self) -> float:
+        """beta_hat (Pa) the gains in force for the next sample are built on."""
+        return self.state[7]
 
     def _evaluate(self, ref, meas):
+        scheduled = self._scheduled_for(self.state[7])
+        if scheduled != self._scheduled_beta:
+            self._schedule(scheduled)
         p = self.params
-        i_int, d_prev, y_prev, samples, h_prev, q_prev, i_last = self.state
+        i_int, d_prev, y_prev, samples, h_prev, q_prev, i_last = self.state[:7]
         theta_ref, omega_ref, alpha_ref, _ = ref
         theta, _, p1, p2 = meas
         e = theta_ref - theta
@@ -237,7 +292,8 @@ class PIDController:
         i_pf = -p["Kpf"] * h
         i = i_p + i_int + i_d + i_ff + i_pf
         i = self._rate_limited(i, i_last)
-        outputs = {"e1": -e, "i_p": i_p, "i_i": i_int, "i_d": i_d, "i_ff": i_ff, "i_pf": i_pf}
+        outputs = {"e1": -e, "i_p": i_p, "i_i": i_int, "i_d": i_d, "i_ff": i_ff, "i_pf": i_pf,
+                   "beta_e_est": self._scheduled_beta}
         return i, e, y, d, h, q, outputs
 
     def _braked_error(self, e):
@@ -273,6 +329,32 @@ class PIDController:
         decel, k_v = self.braking[1 if e >= 0.0 else -1], self.loop_gain
         return decel <= 0.0 or k_v <= 0.0 or abs(e) <= decel / (k_v * k_v)
 
+    def _spool_after(self, x_spool, i_valve):
+        """The spool position (m) one period after x_spool (m) with i_valve (mA) held (first-order lag tau_v)."""
+        return x_spool * self._spool_decay + self.model["K_I"] * i_valve * (1.0 - self._spool_decay)
+
+    def _bulk_modulus_update(self, meas):
+        """(beta_hat Pa, information Pa^2) after this sample: the pressure change measured over the
+        last period against the one the continuity equations give with beta_hat for the motion
+        measured over it (the arm's angle change, not a prediction of it: what the PID does not
+        model, payload and friction, does not enter), the spool's mean opening under the current
+        held and the period's mean pressures (bulk_modulus_estimate.updated_log_bulk_modulus)."""
+        i_int, _, _, samples, _, _, i_held, beta, information, x_spool, theta_prev, p1_prev, p2_prev = self.state
+        if samples == 0.0 or self._beta_gain == 0.0:
+            return beta, information
+        theta, _, p1, p2 = meas
+        Tc = self.Tc
+        x_held = self.model["K_I"] * i_held
+        x_mean = x_held + (x_spool - x_held) * self._spool_mean_share
+        midpoint = (0.5 * (theta + theta_prev), (theta - theta_prev) / Tc, 0.5 * (p1 + p1_prev), 0.5 * (p2 + p2_prev), x_mean)
+        rates = self._pressure_rates_per_beta(midpoint, 0.0, 0.0)
+        dp_predicted = (beta * Tc * rates[2], beta * Tc * rates[3])
+        reliability = 1.0 / max(1.0, self._swing_per_beta * beta)
+        log_beta, information = updated_log_bulk_modulus(math.log(beta), information, (p1 - p1_prev, p2 - p2_prev), dp_predicted,
+                                                         self._beta_gain, reliability, self._dp_scale, self._memory_decay,
+                                                         *self._log_beta_bounds)
+        return math.exp(log_beta), information
+
     def compute(self, ref, meas):
         i, _, _, _, _, _, outputs = self._evaluate(ref, meas)
         return i, outputs
@@ -296,6 +378,8 @@ class PIDController:
                 i_int += step
         else:
             i_int += step
-        self.state = (i_int, d, y, self.state[3] + 1.0, h, q, i_applied)
         theta, omega, p1, p2 = meas
+        beta, information = self._bulk_modulus_update(meas)
+        x_spool = self._spool_after(self.state[9], self.state[6])
+        self.state = (i_int, d, y, self.state[3] + 1.0, h, q, i_applied, beta, information, x_spool, theta, p1, p2)
         return theta + self.Tc * omega, omega, p1, p2
