@@ -7,15 +7,18 @@ optimum: scipy.optimize Nelder-Mead over (Kp, Ki, Kpf, tau_hp) in logarithms (th
 braking curve and rate limit kept), on the monolithic loop, for each of the nominal sine and step
 (scenarios/sine.toml, step.toml: plant beta_e 15e9) on its own, minimising the IAE with the
 constraints no cavitation and no relief as a penalty (a run that breaks one counts 100 deg.s more).
-It starts from the rule told the scenario's oil (controller beta_e 15e9) and prints, beside the
-optimum, the rule at its defaults (designed for 1e9, the soft end) and the rule told the oil.
+It starts from the rule told the scenario's oil (controller beta_e 15e9, the estimate off) and
+prints, beside the optimum, the rule at its defaults (scheduled on its bulk-modulus estimate from
+1e9, the soft end) and the rule told the oil (fixed at 15e9). The search's gains are fixed too
+(beta_adaptation 0): the optimum is the best fixed PID for the one plant of the scenario.
 --no-speed-up-limit: the search's runs (not the rule's) without the rate limit on speeding up
 (accel_up = accel_down = 1e6 rad/s2), so the optimum may also drop that part of the rule.
 
 envelope: bench.real_oil_envelope.latin_hypercube (seed 20261218), the PID at its defaults on both
-scenarios: stable (max |e| over the last second <= 1.2 x the max over [2, 3] s; for the sine also
-over whole periods, the last 4 s against [2, 6] s, since its error is periodic), cavitation and
-relief time (orchestrator.core.metrics), IAE. Nothing of the rule was chosen on these points.
+scenarios: stable (max |e| over the last second <= 1.2 x the max over [2, 3] s; for the sine,
+whose error is periodic, also at the same phase, the last second against the second one period
+(4 s) before it, and over whole periods, the last 4 s against [2, 6] s), cavitation and relief
+time (orchestrator.core.metrics), IAE. Nothing of the rule was chosen on these points.
 """
 import argparse
 import math
@@ -55,6 +58,9 @@ def evaluate(shape, plant=None, controller=None):
     period = SINE_PERIOD if shape == "sine" else 1.0
     m["late_period"] = float(e[t >= t[-1] - period - 1e-9].max())
     m["early_period"] = float(e[(t >= 2.0) & (t <= 2.0 + period)].max())
+    # The same phase: the last second against the second one period before it (the step: the
+    # second before it, the check's own windows moved together).
+    m["same_phase_early"] = float(e[(t >= t[-1] - 1.0 - period - 1e-9) & (t <= t[-1] - period + 1e-9)].max())
     return m
 
 
@@ -65,9 +71,13 @@ def kept_limits(m):
 NO_SPEED_UP_LIMIT = {"accel_up": 1e6, "accel_down": 1e6}
 
 
+# The rule told the scenario's oil, and the search's gains: fixed (no bulk-modulus estimate).
+TOLD = {"beta_e": NOMINAL_PLANT["beta_e"], "beta_adaptation": 0.0}
+
+
 def _objective(x, shape, extra):
     gains = dict(zip(OPTIMISED, np.exp(x)))
-    m = evaluate(shape, NOMINAL_PLANT, dict(gains, beta_e=NOMINAL_PLANT["beta_e"], **extra))
+    m = evaluate(shape, NOMINAL_PLANT, dict(gains, **TOLD, **extra))
     return m["iae_deg_s"] + (0.0 if kept_limits(m) else PENALTY)
 
 
@@ -81,7 +91,7 @@ def optimise(shape, evaluations, extra=None):
     result = minimize(_objective, x0, args=(shape, extra), method="Nelder-Mead",
                       options={"maxfev": evaluations, "xatol": 0.02, "fatol": 1e-3, "initial_simplex": _simplex(x0)})
     gains = dict(zip(OPTIMISED, np.exp(result.x)))
-    return shape, gains, evaluate(shape, NOMINAL_PLANT, dict(gains, beta_e=NOMINAL_PLANT["beta_e"], **extra)), result.nfev
+    return shape, gains, evaluate(shape, NOMINAL_PLANT, dict(gains, **TOLD, **extra)), result.nfev
 
 
 def _simplex(x0):
@@ -102,15 +112,15 @@ def optimum_report(evaluations, no_speed_up_limit=False):
     if no_speed_up_limit:
         print("The search without the rate limit on speeding up (accel_up = accel_down = 1e6 rad/s2); the rule's rows with it")
     defaults = pid_law.PIDController({}, 0.005).params
-    told = pid_law.PIDController({"beta_e": NOMINAL_PLANT["beta_e"]}, 0.005).params
+    told = pid_law.PIDController(TOLD, 0.005).params
     print("Nominal plant (beta_e 15e9), monolithic loop; IAE deg.s, max error after 0.5 s deg, ISE deg2.s, lowest chamber pressure bar")
     print("| scenario, gains | Kp (mA/rad) | Ki (mA/(rad s)) | Kpf (mA/Pa) | tau_hp (s) | IAE | max err after 0.5 s | ISE | min p | cavitation, relief |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for shape, gains, m, nfev in optima:
         rule_default = evaluate(shape, NOMINAL_PLANT, {})
-        rule_told = evaluate(shape, NOMINAL_PLANT, {"beta_e": NOMINAL_PLANT["beta_e"]})
-        print(_row(f"{shape}, rule at its defaults (designed for 1e9)", defaults, rule_default))
-        print(_row(f"{shape}, rule told the oil (beta_e 15e9)", told, rule_told))
+        rule_told = evaluate(shape, NOMINAL_PLANT, TOLD)
+        print(_row(f"{shape}, rule at its defaults (scheduled on its estimate from 1e9; gains at t = 0)", defaults, rule_default))
+        print(_row(f"{shape}, rule told the oil (fixed at beta_e 15e9)", told, rule_told))
         print(_row(f"{shape}, Nelder-Mead optimum ({nfev} runs)", gains, m))
         print("| %s: rule told the oil / optimum IAE = %.3f; rule at its defaults / optimum = %.3f | | | | | | | | | |" % (
             shape, rule_told["iae_deg_s"] / m["iae_deg_s"], rule_default["iae_deg_s"] / m["iae_deg_s"]))
@@ -125,17 +135,19 @@ def envelope_report(n, seed):
     with Pool(2) as pool:
         rows = pool.map(_envelope_job, [(p, s) for p in latin_hypercube(n, seed) for s in ("sine", "step")], chunksize=2)
     print(f"PID at its defaults, Latin hypercube of {n} points (seed {seed}), both scenarios, monolithic loop")
-    print("| scenario | stable: last 1 s <= 1.2 x [2, 3] s | the same over whole periods | no cavitation | no relief | worst ratio (1 s / periods) | max err after 0.5 s: median, best, worst (deg) | median IAE (deg s) | lowest pressure (bar) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| scenario | stable: last 1 s <= 1.2 x [2, 3] s | the same phase: last 1 s <= 1.2 x the 1 s a period before | over whole periods | no cavitation | no relief | worst ratio (1 s / same phase / periods) | max err after 0.5 s: median, best, worst (deg) | median IAE (deg s) | lowest pressure (bar) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for shape in ("sine", "step"):
         ms = [m for _, s, m in rows if s == shape]
         ratios = [m["late"] / m["early"] if m["early"] > 0 else math.inf for m in ms]
         period_ratios = [m["late_period"] / m["early_period"] if m["early_period"] > 0 else math.inf for m in ms]
+        phase_ratios = [m["late"] / m["same_phase_early"] if m["same_phase_early"] > 0 else math.inf for m in ms]
         errors = [m["max_abs_error_after_settle_deg"] for m in ms]
-        print("| %s | %d / %d | %d / %d | %d / %d | %d / %d | %.3f / %.3f | %.4f, %.4f, %.4f | %.3f | %.1f |" % (
-            shape, sum(r <= STABILITY_RATIO for r in ratios), len(ms), sum(r <= STABILITY_RATIO for r in period_ratios), len(ms),
+        print("| %s | %d / %d | %d / %d | %d / %d | %d / %d | %d / %d | %.3f / %.3f / %.3f | %.4f, %.4f, %.4f | %.3f | %.1f |" % (
+            shape, sum(r <= STABILITY_RATIO for r in ratios), len(ms), sum(r <= STABILITY_RATIO for r in phase_ratios), len(ms),
+            sum(r <= STABILITY_RATIO for r in period_ratios), len(ms),
             sum(m["cavitation_time_s"] <= 0 for m in ms), len(ms), sum(m["relief_time_s"] <= 0 for m in ms), len(ms),
-            max(ratios), max(period_ratios), float(np.median(errors)), min(errors), max(errors),
+            max(ratios), max(phase_ratios), max(period_ratios), float(np.median(errors)), min(errors), max(errors),
             float(np.median([m["iae_deg_s"] for m in ms])), min(m["min_pressure_pa"] for m in ms) / 1e5))
     print("\nLargest late/early ratios:")
     for plant, shape, m in sorted(rows, key=lambda row: -row[2]["late"] / max(row[2]["early"], 1e-12))[:5]:

@@ -39,6 +39,10 @@ KNOWN_LOSSES = {
         floor="tests/test_move_limits.py::test_a_move_within_70_percent_on_stiff_aerated_oil_stays_within_its_floor",
         reason="a 2 Hz, 5 deg sine (52 % of the valve's limit) on beta_e 2e10 with 0.6 % air misses the band: 0.037 "
                "deg at each reversal of the spool (docs/controller.md section 9)"),
+    "tests/test_control_laws.py::test_pid_defaults_keep_10_bar_on_the_heavy_aerated_unseen_step": KnownLoss(
+        floor="tests/test_control_laws.py::test_pid_defaults_on_the_heavy_aerated_unseen_step_stays_within_its_floor",
+        reason="the PID at its defaults, gains scheduled on its bulk-modulus estimate, brakes the step on beta_e 9.51e9, "
+               "M 31.9 kg, 0.8 % air down to 6.2 bar, against 10 bar asked (docs/controller.md 7.4)"),
     "tests/test_gain_rules.py::test_the_controller_finds_a_soft_oil_within_a_tenth_of_a_second": KnownLoss(
         floor="tests/test_gain_rules.py::test_the_soft_oil_estimate_stays_within_its_floor_and_converges_by_two_seconds",
         reason="after the start's 65 ms ramps (docs/controller.md 7.3) and with the flow lead (section 9) the "

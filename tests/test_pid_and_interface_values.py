@@ -226,7 +226,7 @@ def test_back_calculation_one_step_by_hand():
 ])
 def test_clamping_integrates_unless_saturated_and_winding_further(applied, requested, e, integrates):
     ctrl = law(Kp=0.0, Ki=1000.0, Kd=0.0, anti_windup="clamping")
-    ctrl.state = (3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    ctrl.state = (3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0) + ctrl.state[7:]
     ctrl.advance((e, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), applied, requested)
     assert ctrl.state[0] == pytest.approx(3.0 + (1000.0 * TC * e if integrates else 0.0), rel=1e-12)
 
@@ -381,13 +381,14 @@ def test_reference_extrapolation_term_by_term():
 def test_state_holds_the_law_the_held_command_and_the_previous_angle():
     ctrl = SampledController(pid_law.PIDController(pid(), TC), 200.0, "difference", "predictive")
     fresh = ctrl.state
-    assert math.isnan(fresh[-1]) and fresh[:-1] == (0.0,) * (7 + 2 + 6)
+    # The law's 13 (the bulk-modulus estimate starts at beta_e, 1e9 Pa), the held command's 2, the 7 outputs.
+    assert math.isnan(fresh[-1]) and fresh[:-1] == (0.0,) * 7 + (1e9,) + (0.0,) * (5 + 2 + 7)
     ref = (0.3, 0.1, 0.0, 0.0)
     ctrl.advance(ref, 0.25, 0.0, 1e7, 2e7)
     ctrl.advance(ref, 0.26, 0.0, 1e7, 2e7)
     saved = ctrl.state
     assert saved[-1] == 0.26
-    assert saved[7:9] == (ctrl.held[0], ctrl.held[1])
+    assert saved[13:15] == (ctrl.held[0], ctrl.held[1])
     copy = SampledController(pid_law.PIDController(pid(), TC), 200.0, "difference", "predictive")
     copy.state = saved
     assert copy.state == saved
