@@ -31,7 +31,29 @@ TOLD_THE_OIL_LOSSES = (
     ("step", "itae", "ITAE: 0.130 against 0.082 deg.s2, 1.58x"),
 )
 
+# The SMC against the PID at its defaults (its rule's gains scheduled on its bulk-modulus estimate):
+# the same metrics, the same physics, within 0.2 % of the PID told the oil.
+AT_ITS_DEFAULTS = ("against the PID at its defaults (its rule scheduled on its bulk-modulus estimate, docs/controller.md 7.4) "
+                   "the SMC's start loses ")
+AT_ITS_DEFAULTS_FLOOR = "tests/test_closed_loop_claims.py::test_smc_against_the_pid_at_its_defaults_stays_within_its_floor"
+AT_ITS_DEFAULTS_LOSSES = (
+    ("sine", "iae", "IAE: 0.783 against 0.492 deg.s, 1.59x"),
+    ("sine", "rms", "RMS: 0.652 against 0.522 deg, 1.25x"),
+    ("sine", "ise", "ISE: 4.11 against 2.59 deg2.s, 1.59x"),
+    ("step", "iae", "IAE: 1.768 against 1.278 deg.s, 1.38x"),
+    ("step", "rms", "RMS: 1.976 against 1.630 deg, 1.21x"),
+    ("step", "ise", "ISE: 18.98 against 12.74 deg2.s, 1.49x"),
+    ("step", "itae", "ITAE: 0.130 against 0.081 deg.s2, 1.59x"),
+)
+
 KNOWN_LOSSES = {
+    **{f"tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_{scenario}_{metric}": KnownLoss(
+        floor=AT_ITS_DEFAULTS_FLOOR, reason=f"{AT_ITS_DEFAULTS}the {scenario}'s {measured} (section 8)")
+       for scenario, metric, measured in AT_ITS_DEFAULTS_LOSSES},
+    "tests/test_closed_loop_claims.py::test_smc_settles_before_pid_on_sine": KnownLoss(
+        floor="tests/test_closed_loop_claims.py::test_smc_settles_on_sine_within_its_floor",
+        reason="the PID at its defaults is in the sine's 0.02 deg band at 0.20 s, the SMC's pressure-limited start at 0.25 s "
+               "(docs/controller.md 7.4)"),
     **{f"tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_{scenario}_{metric}": KnownLoss(
         floor=TOLD_THE_OIL_FLOOR, reason=f"{TOLD_THE_OIL}the {scenario}'s {measured} (section 8)")
        for scenario, metric, measured in TOLD_THE_OIL_LOSSES},

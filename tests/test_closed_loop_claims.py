@@ -16,9 +16,9 @@ PAPER_BOUND_DEG = 0.02  # the paper's band, also the envelope bound of issue 10
 NOMINAL_BOUND_DEG = 0.01  # issue 10: nominal plant, every master
 SINE_LATE_BOUND_DEG = 0.006  # issue 10: sine after 2 s
 CONTROLLERS = (("smc", "SlidingModeController.fmu"), ("pid", "PIDController.fmu"))
-# The better baseline (docs/controller.md 7.4 and 8): the PID's rule told the scenarios' oil
-# (beta_e 15e9) instead of its default design for the soft end (1e9).
-PID_TOLD_THE_OIL = {"controller": {"beta_e": 15e9}}
+# The PID's rule told the scenarios' oil (beta_e 15e9, gains fixed) instead of scheduling its gains
+# on its own bulk-modulus estimate from the soft end (1e9), its default (docs/controller.md 7.4 and 8).
+PID_TOLD_THE_OIL = {"controller": {"beta_e": 15e9, "beta_adaptation": 0.0}}
 
 
 def _run(fmu_dir, scenarios_dir, scenario, label, algorithm=None, overrides=None):
@@ -129,21 +129,85 @@ def test_smc_current_variation_within_twice_the_pid(runs):
 # (RMS, ISE) are set by the first 0.3 s: the SMC follows its pressure-limited start from the
 # paper's initial state (section 7.3, ramps from their rule). Against issue 18's PID, which closed
 # the step's error with a kick and a 6.1 deg overshoot, the step's RMS and ISE were known losses;
-# issue 26's PID at its defaults (its rule for 1e9) loses every metric on both scenarios.
+# issue 26's PID with fixed gains for 1e9 lost every metric on both scenarios. Its gains scheduled
+# on its bulk-modulus estimate (its default since), it is within 0.2 % of the PID told the oil on
+# these metrics, and the SMC loses to it what it loses to that one (below), for the same reason.
 TRACKING_METRICS = ("max_abs_error_after_settle_deg", "iae_deg_s", "rms_error_deg", "ise_deg2_s", "itae_deg_s2", "overshoot_deg")
+# (scenario, metric): the SMC's metric at most this many times the PID's at its defaults, about a
+# tenth above the ratio measured (monolithic loop, bench/pid_optimum.py's metrics).
+AT_ITS_DEFAULTS_FLOORS = {
+    ("sine", "iae_deg_s"): 1.75,  # measured 1.589x
+    ("sine", "rms_error_deg"): 1.40,  # measured 1.248x
+    ("sine", "ise_deg2_s"): 1.80,  # measured 1.588x
+    ("step", "iae_deg_s"): 1.55,  # measured 1.383x
+    ("step", "rms_error_deg"): 1.35,  # measured 1.212x
+    ("step", "ise_deg2_s"): 1.65,  # measured 1.490x
+    ("step", "itae_deg_s2"): 1.75,  # measured 1.594x
+}
 
 
-@pytest.mark.parametrize("metric, scenario", [(m, s) for m in TRACKING_METRICS for s in ("sine", "step")],
-                         ids=lambda v: v)
+@pytest.mark.parametrize("metric, scenario", [(m, s) for m in TRACKING_METRICS for s in ("sine", "step")
+                                              if (s, m) not in AT_ITS_DEFAULTS_FLOORS], ids=lambda v: v)
 def test_smc_beats_pid_on_tracking(runs, metric, scenario):
-    """Measured (SMC vs PID, both at their defaults: gains from their rules; the merge of issue
-    26's PID and start, through the FMUs), sine / step: max error after 0.5 s 0.0022 vs 0.361 deg /
-    0.0002 vs 0.845; IAE 0.783 vs 1.695 deg.s / 1.768 vs 3.007; RMS 0.652 vs 0.792 deg / 1.976 vs
-    2.227; ISE 4.11 vs 6.13 deg2.s / 18.98 vs 24.27; ITAE 0.062 vs 1.338 deg.s2 / 0.130 vs 0.708;
-    overshoot 0.0022 vs 0.125 deg / 0.0016 vs 0.105. (Against issue 18's PID the step's RMS and
-    ISE were known losses, 1.976 vs 1.949 deg and 18.98 vs 18.45 deg2.s; against issue 26's PID at
-    its defaults the SMC wins them, and they left the list.)"""
+    """Measured (SMC vs PID, both at their defaults: gains from their rules, the PID's scheduled on
+    its estimate; monolithic loop), sine / step: max error after 0.5 s 0.0022 vs 0.0069 deg /
+    0.0002 vs 0.0131; ITAE on the sine 0.062 vs 0.076 deg.s2; overshoot 0.0022 vs 0.124 deg /
+    0.0016 vs 1.36."""
     assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
+
+
+def _beats_the_pid_at_its_defaults(runs, scenario, metric):
+    assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_sine_iae")
+def test_smc_beats_the_pid_at_its_defaults_on_sine_iae(runs):
+    """Measured: 0.783 against the PID's 0.492 deg.s (1.589x)."""
+    _beats_the_pid_at_its_defaults(runs, "sine", "iae_deg_s")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_sine_rms")
+def test_smc_beats_the_pid_at_its_defaults_on_sine_rms(runs):
+    """Measured: 0.652 against the PID's 0.522 deg (1.248x)."""
+    _beats_the_pid_at_its_defaults(runs, "sine", "rms_error_deg")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_sine_ise")
+def test_smc_beats_the_pid_at_its_defaults_on_sine_ise(runs):
+    """Measured: 4.11 against the PID's 2.59 deg2.s (1.588x)."""
+    _beats_the_pid_at_its_defaults(runs, "sine", "ise_deg2_s")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_step_iae")
+def test_smc_beats_the_pid_at_its_defaults_on_step_iae(runs):
+    """Measured: 1.768 against the PID's 1.278 deg.s (1.383x)."""
+    _beats_the_pid_at_its_defaults(runs, "step", "iae_deg_s")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_step_rms")
+def test_smc_beats_the_pid_at_its_defaults_on_step_rms(runs):
+    """Measured: 1.976 against the PID's 1.630 deg (1.212x)."""
+    _beats_the_pid_at_its_defaults(runs, "step", "rms_error_deg")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_step_ise")
+def test_smc_beats_the_pid_at_its_defaults_on_step_ise(runs):
+    """Measured: 18.98 against the PID's 12.74 deg2.s (1.490x)."""
+    _beats_the_pid_at_its_defaults(runs, "step", "ise_deg2_s")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_step_itae")
+def test_smc_beats_the_pid_at_its_defaults_on_step_itae(runs):
+    """Measured: 0.130 against the PID's 0.081 deg.s2 (1.594x)."""
+    _beats_the_pid_at_its_defaults(runs, "step", "itae_deg_s2")
+
+
+def test_smc_against_the_pid_at_its_defaults_stays_within_its_floor(runs):
+    """The floor of the known losses to the PID at its defaults: each lost metric at most
+    AT_ITS_DEFAULTS_FLOORS times the PID's."""
+    for (scenario, metric), floor in AT_ITS_DEFAULTS_FLOORS.items():
+        smc, pid = runs[scenario, "smc"][1][metric], runs[scenario, "pid"][1][metric]
+        assert smc <= floor * pid, (scenario, metric, smc, pid)
 
 
 # Against the PID told the oil the SMC loses the integrated and squared errors, which the first
@@ -231,12 +295,27 @@ def test_smc_against_the_pid_told_the_oil_stays_within_its_floor(runs):
         assert smc <= floor * pid, (scenario, metric, smc, pid)
 
 
-@pytest.mark.parametrize("scenario", ["sine", "step"])
-def test_smc_settles_before_pid(runs, scenario):
-    """Measured: SMC 0.25 s (sine), 0.285 s (step) into +-0.02 deg; PID never (sine), 2.785 s (step).
-    (Told the oil, the PID settles in 0.325 s on the sine and 0.37 s on the step.)"""
+def _settles_before_the_pid(runs, scenario):
     smc, pid = runs[scenario, "smc"][1]["settling_time_s"], runs[scenario, "pid"][1]["settling_time_s"]
     assert smc is not None and (pid is None or smc < pid)
+
+
+def test_smc_settles_before_pid_on_step(runs):
+    """Measured: SMC 0.285 s into +-0.02 deg, the PID at its defaults 0.37 s (told the oil: 0.37 s)."""
+    _settles_before_the_pid(runs, "step")
+
+
+@known_loss("tests/test_closed_loop_claims.py::test_smc_settles_before_pid_on_sine")
+def test_smc_settles_before_pid_on_sine(runs):
+    """Measured: SMC 0.25 s into +-0.02 deg, the PID at its defaults 0.20 s (told the oil: 0.325 s)."""
+    _settles_before_the_pid(runs, "sine")
+
+
+def test_smc_settles_on_sine_within_its_floor(runs):
+    """The known loss's floor: the SMC in the band by 0.3 s on the sine (measured 0.25 s) and within
+    0.1 s of the PID at its defaults (measured 0.05 s)."""
+    smc, pid = runs["sine", "smc"][1]["settling_time_s"], runs["sine", "pid"][1]["settling_time_s"]
+    assert smc is not None and pid is not None and smc <= 0.3 and smc <= pid + 0.1
 
 
 # --- the envelope of issue 10: plant M x beta_e (3 x 3) and b1 x3, controllers nominal ----------
