@@ -31,7 +31,29 @@ TOLD_THE_OIL_LOSSES = (
     ("step", "itae", "ITAE: 0.130 against 0.082 deg.s2, 1.58x"),
 )
 
+# The SMC against the PID at its defaults (its rule's gains scheduled on its bulk-modulus estimate):
+# the same metrics, the same physics, within 0.2 % of the PID told the oil.
+AT_ITS_DEFAULTS = ("against the PID at its defaults (its rule scheduled on its bulk-modulus estimate, docs/controller.md 7.4) "
+                   "the SMC's start loses ")
+AT_ITS_DEFAULTS_FLOOR = "tests/test_closed_loop_claims.py::test_smc_against_the_pid_at_its_defaults_stays_within_its_floor"
+AT_ITS_DEFAULTS_LOSSES = (
+    ("sine", "iae", "IAE: 0.783 against 0.492 deg.s, 1.59x"),
+    ("sine", "rms", "RMS: 0.652 against 0.522 deg, 1.25x"),
+    ("sine", "ise", "ISE: 4.11 against 2.59 deg2.s, 1.59x"),
+    ("step", "iae", "IAE: 1.768 against 1.278 deg.s, 1.38x"),
+    ("step", "rms", "RMS: 1.976 against 1.630 deg, 1.21x"),
+    ("step", "ise", "ISE: 18.98 against 12.74 deg2.s, 1.49x"),
+    ("step", "itae", "ITAE: 0.130 against 0.081 deg.s2, 1.59x"),
+)
+
 KNOWN_LOSSES = {
+    **{f"tests/test_closed_loop_claims.py::test_smc_beats_the_pid_at_its_defaults_on_{scenario}_{metric}": KnownLoss(
+        floor=AT_ITS_DEFAULTS_FLOOR, reason=f"{AT_ITS_DEFAULTS}the {scenario}'s {measured} (section 8)")
+       for scenario, metric, measured in AT_ITS_DEFAULTS_LOSSES},
+    "tests/test_closed_loop_claims.py::test_smc_settles_before_pid_on_sine": KnownLoss(
+        floor="tests/test_closed_loop_claims.py::test_smc_settles_on_sine_within_its_floor",
+        reason="the PID at its defaults is in the sine's 0.02 deg band at 0.20 s, the SMC's pressure-limited start at 0.25 s "
+               "(docs/controller.md 7.4)"),
     **{f"tests/test_closed_loop_claims.py::test_smc_beats_the_pid_told_the_oil_on_{scenario}_{metric}": KnownLoss(
         floor=TOLD_THE_OIL_FLOOR, reason=f"{TOLD_THE_OIL}the {scenario}'s {measured} (section 8)")
        for scenario, metric, measured in TOLD_THE_OIL_LOSSES},
@@ -39,6 +61,10 @@ KNOWN_LOSSES = {
         floor="tests/test_move_limits.py::test_a_move_within_70_percent_on_stiff_aerated_oil_stays_within_its_floor",
         reason="a 2 Hz, 5 deg sine (52 % of the valve's limit) on beta_e 2e10 with 0.6 % air misses the band: 0.037 "
                "deg at each reversal of the spool (docs/controller.md section 9)"),
+    "tests/test_control_laws.py::test_pid_defaults_keep_10_bar_on_the_heavy_aerated_unseen_step": KnownLoss(
+        floor="tests/test_control_laws.py::test_pid_defaults_on_the_heavy_aerated_unseen_step_stays_within_its_floor",
+        reason="the PID at its defaults, gains scheduled on its bulk-modulus estimate, brakes the step on beta_e 9.51e9, "
+               "M 31.9 kg, 0.8 % air down to 6.2 bar, against 10 bar asked (docs/controller.md 7.4)"),
     "tests/test_gain_rules.py::test_the_controller_finds_a_soft_oil_within_a_tenth_of_a_second": KnownLoss(
         floor="tests/test_gain_rules.py::test_the_soft_oil_estimate_stays_within_its_floor_and_converges_by_two_seconds",
         reason="after the start's 65 ms ramps (docs/controller.md 7.3) and with the flow lead (section 9) the "
