@@ -5,8 +5,9 @@ The law is a class of the controller interface (controller_fmu/controller_interf
 user's own module or package, found on --path (default: the current folder) or given as a .py
 file. Everything is checked before anything is built, each mistake with one line that says what
 to change:
-- the module's imports, read with ast: inside an FMU only the standard library
-  (sys.stdlib_module_names), the project's packed packages (builder.PACKAGES) and the user's own
+- the module's imports, read with ast: inside an FMU only the standard library (the modules
+  of every CPython 3.10-3.13, fmu_standard_modules.py, whatever the building interpreter), the
+  project's packed packages (builder.PACKAGES) and the user's own
   package (packed with the law) can be imported;
 - the interface: PARAMETERS and OUTPUTS as VariableSpecs with units of UNIT_DEFINITIONS, the
   constructor (params, Tc), compute(ref, meas) -> (i_mA, outputs), advance(ref, meas, i_applied_mA,
@@ -28,6 +29,7 @@ import tempfile
 from pathlib import Path
 
 from fmu_build.builder import PACKAGES, RECIPES, REPO, FmuRecipe, build_fmu
+from fmu_build.fmu_standard_modules import IN_ANY_VERSION, IN_EVERY_VERSION
 
 FMI_VERSIONS = ("2", "3")
 INTERFACE_DOC = "docs/controller-interface.md"
@@ -81,9 +83,9 @@ def locate_law(module: str, search_path=()) -> LawSource:
         if file is None:
             raise ControllerBuildError(f"module {module!r} not found in {root}")
         source = LawSource(module, root, top, file)
-    if source.top in sys.stdlib_module_names:
-        raise ControllerBuildError(f"module {source.top!r} has the name of a standard-library module: rename your "
-                                   "law's module (inside an FMU the standard library's would be imported)")
+    if source.top in IN_ANY_VERSION:
+        raise ControllerBuildError(f"module {source.top!r} has the name of a standard-library module of CPython 3.10-3.13: "
+                                   "rename your law's module (inside an FMU the standard library's would be imported)")
     if source.top in PACKAGES:
         if source.root != REPO:
             raise ControllerBuildError(f"module {source.top!r} has the name of a hydroarm package: rename your "
@@ -150,7 +152,7 @@ def _imported_modules(node, package: str) -> list:
 def check_imports(source: LawSource) -> list:
     """Files of the user's code to pack; ControllerBuildError for an import that an FMU cannot
     satisfy (not the standard library, not packed), or that packing would break."""
-    allowed = set(sys.stdlib_module_names) | set(PACKAGES) | {source.top}
+    allowed = IN_EVERY_VERSION | set(PACKAGES) | {source.top}
     files = _user_module_files(source)
     for file in files:
         for node in ast.walk(_parse(file)):
@@ -162,12 +164,17 @@ def check_imports(source: LawSource) -> list:
                 continue
             for name, asname in names:
                 top = name.split(".")[0]
+                if top in IN_ANY_VERSION and top not in IN_EVERY_VERSION:
+                    raise ControllerBuildError(
+                        f"{file}, line {node.lineno}: imports {name!r}, which is not in the standard library of every "
+                        f"CPython 3.10-3.13 an FMU may run in (fmu_build/fmu_standard_modules.py): the FMU would fail "
+                        f"to start in the others")
                 if top not in allowed:
                     raise ControllerBuildError(
                         f"{file}, line {node.lineno}: imports {name!r}, which is not in the standard library nor packed "
                         f"into the FMU: inside an FMU only the standard library, the hydroarm packages "
                         f"{', '.join(PACKAGES)} and your own package {source.top!r} can be imported")
-                if top != "__future__" and top not in sys.stdlib_module_names and asname is None:
+                if top != "__future__" and top not in IN_EVERY_VERSION and asname is None:
                     raise ControllerBuildError(
                         f"{file}, line {node.lineno}: write 'from {name.rpartition('.')[0] or name} import ...' (or "
                         f"'import {name} as ...'): a plain 'import {name}' binds a name that packing the code changes")

@@ -126,6 +126,11 @@ BAD_LAWS = [
     ('"mA/rad", 180.0', '"mA/radian", 180.0', ["unit 'mA/radian'", "UNIT_DEFINITIONS", "mA/rad"]),
     ("from slave_support.specs import VariableSpec", "import numpy as np\nfrom slave_support.specs import VariableSpec",
      ["line 3: imports 'numpy'", "not in the standard library nor packed"]),
+    # tomllib is in the standard library from 3.11 on, asyncore up to 3.11: an FMU may run in 3.10 or 3.13
+    ("from slave_support.specs import VariableSpec", "from tomllib import loads\nfrom slave_support.specs import VariableSpec",
+     ["line 3: imports 'tomllib'", "not in the standard library of every CPython 3.10-3.13"]),
+    ("from slave_support.specs import VariableSpec", "from asyncore import loop\nfrom slave_support.specs import VariableSpec",
+     ["line 3: imports 'asyncore'", "not in the standard library of every CPython 3.10-3.13"]),
     ("from slave_support.specs import VariableSpec", "import slave_support.specs\nVariableSpec = slave_support.specs.VariableSpec",
      ["line 3", "write 'from slave_support import ...'"]),
     ("        return self.Kp * e1, {\"e1\": e1}", "        return self.Kp * e1",
@@ -199,3 +204,35 @@ def test_a_module_named_like_the_standard_library_or_a_hydroarm_package_is_refus
     assert code == 1
     for word in words:
         assert word in err
+
+
+def _stdlib_module_names(python) -> tuple:
+    """('(3, 12)', frozenset of sys.stdlib_module_names) of the interpreter `python`."""
+    import ast
+    import subprocess
+
+    code = "import sys; print(sys.version_info[:2]); print(sorted(sys.stdlib_module_names))"
+    version, names = subprocess.run([str(python), "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
+    return version, frozenset(ast.literal_eval(names))
+
+
+def test_the_standard_modules_an_fmu_may_import_are_those_of_every_supported_cpython():
+    """fmu_build/fmu_standard_modules.py against sys.stdlib_module_names of every CPython
+    3.10-3.13 found (this one and pyenv's): each lies between the two lists, and with all four
+    found the lists are their intersection and union exactly."""
+    import os
+    import sys
+
+    from fmu_build.fmu_standard_modules import IN_ANY_VERSION, IN_EVERY_VERSION, SUPPORTED_PYTHONS
+
+    pyenv = Path(os.environ.get("PYENV_ROOT", Path.home() / ".pyenv"))
+    found = {}
+    for python in [Path(sys.executable), *sorted(pyenv.glob("versions/3.1[0-3].*/bin/python3"))]:
+        version, names = _stdlib_module_names(python)
+        found.setdefault(version, names)
+    assert str(sys.version_info[:2]) in found
+    for version, names in found.items():
+        assert IN_EVERY_VERSION <= names <= IN_ANY_VERSION, version
+    if set(found) == {str(v) for v in SUPPORTED_PYTHONS}:
+        assert frozenset.intersection(*found.values()) == IN_EVERY_VERSION
+        assert frozenset.union(*found.values()) == IN_ANY_VERSION
