@@ -14,11 +14,17 @@ import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from orchestrator.core.units import UnitError, in_unit
+
 
 COMPONENTS = ("trajectory", "controller", "plant")
 ALGORITHMS = ("gauss-seidel", "jacobi")
 DISTURBANCES = ("none", "step", "pulse", "sine")
 RUN_KEYS = ("name", "description", "stop_time", "step", "algorithm", "settle_time", "output_interval")
+# The unit of each quantity of [run] and [disturbance]: a plain number is in it, a text
+# '<number><unit>' ("10 s", "5ms", "1.5 kN.m") is converted to it (core/units.py).
+RUN_UNITS = {"stop_time": "s", "step": "s", "settle_time": "s", "output_interval": "s"}
+DISTURBANCE_UNITS = {"start": "s", "duration": "s", "magnitude": "N.m", "frequency": "Hz"}
 
 
 class ScenarioError(ValueError):
@@ -125,6 +131,18 @@ def _expect(table: dict, key: str, kinds, where: str):
     return value
 
 
+def _quantity(table: dict, key: str, unit: str, where: str) -> float:
+    """table[key] as a number in `unit`: a number (in that unit) or a text '<number><unit>'."""
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ScenarioError(f"{where}.{key}: expected a number in {unit} or a text with a unit (e.g. \"2.5 {unit}\"), "
+                            f"got {type(value).__name__}")
+    try:
+        return in_unit(f"{where}.{key}", value, unit)
+    except UnitError as error:
+        raise ScenarioError(str(error)) from None
+
+
 def _check_keys(table: dict, allowed, where: str):
     for key in table:
         if key not in allowed:
@@ -142,9 +160,9 @@ def scenario_from_dict(data: dict, base_dir: Path = Path("."), source: str = "")
     for key in ("name", "description", "algorithm"):
         if key in run:
             setattr(sc, key, _expect(run, key, (str,), "run"))
-    for key in ("stop_time", "step", "settle_time", "output_interval"):
+    for key, unit in RUN_UNITS.items():
         if key in run:
-            value = float(_expect(run, key, (int, float), "run"))
+            value = _quantity(run, key, unit, "run")
             if not (math.isfinite(value) and (value > 0 or key == "settle_time" and value >= 0)):
                 raise ScenarioError(f"run.{key}: {value!r} must be a positive finite number")
             setattr(sc, key, value)
@@ -174,9 +192,9 @@ def scenario_from_dict(data: dict, base_dir: Path = Path("."), source: str = "")
         sc.disturbance.kind = _expect(dist, "type", (str,), "disturbance")
         if sc.disturbance.kind not in DISTURBANCES:
             raise ScenarioError(f"disturbance.type: {sc.disturbance.kind!r} is not one of {', '.join(DISTURBANCES)}")
-    for key in ("start", "duration", "magnitude", "frequency"):
+    for key, unit in DISTURBANCE_UNITS.items():
         if key in dist:
-            setattr(sc.disturbance, key, float(_expect(dist, key, (int, float), "disturbance")))
+            setattr(sc.disturbance, key, _quantity(dist, key, unit, "disturbance"))
     conns = data.get("connections", [])
     if not isinstance(conns, list):
         raise ScenarioError("connections: expected an array of tables [[connections]]")

@@ -179,17 +179,11 @@ def variable_unit(variable) -> str:
 def in_declared_unit(key: str, text: str, variable, model_description) -> float:
     """The number of text ('<number><unit>') in the unit `variable` declares; UnitError naming
     key, the value and both units if they cannot be converted."""
-    split = split_number_and_unit(text)
-    if split is None:
-        raise UnitError(f"{key} = {text!r}: not a number, nor a number with a unit")
-    number, unit_text = split
+    number, unit_text = _number_and_unit(key, text)
     declared = variable_unit(variable)
     if unit_text in ("", declared):
         return number
-    try:
-        given = parse_unit(unit_text)
-    except UnitError as error:
-        raise UnitError(f"{key} = {text!r}: {error}") from None
+    given = _given_unit(key, text, unit_text)
     if not declared or declared == "1":
         if given.exponents:
             raise UnitError(f"{key} = {text!r}: {key} is dimensionless, {unit_text} is {given.describe()}")
@@ -198,9 +192,39 @@ def in_declared_unit(key: str, text: str, variable, model_description) -> float:
     if target is None:
         raise UnitError(f"{key} = {text!r}: {key} is in {declared}, which its FMU declares by name only: "
                         f"give the value in {declared} or as a plain number")
+    return _converted(key, text, number, unit_text, given, declared, target)
+
+
+def in_unit(key: str, value, unit: str) -> float:
+    """value as a number in `unit` (a unit text, e.g. 's', 'N.m', 'Hz'): a plain number is in it
+    already, a text '<number><unit>' ('2 min', '5ms') is converted; UnitError naming key, the
+    value and both units if it cannot be (a quantity of the scenario's own, not an FMU's)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if not isinstance(value, str):
+        raise UnitError(f"{key} = {value!r}: expected a number in {unit} or a number with a unit, e.g. '1.5 {unit}'")
+    number, unit_text = _number_and_unit(key, value)
+    if unit_text in ("", unit):
+        return number
+    return _converted(key, value, number, unit_text, _given_unit(key, value, unit_text), unit, parse_unit(unit))
+
+
+def _number_and_unit(key: str, text: str):
+    split = split_number_and_unit(text)
+    if split is None:
+        raise UnitError(f"{key} = {text!r}: not a number, nor a number with a unit")
+    return split
+
+
+def _given_unit(key: str, text: str, unit_text: str) -> Dimension:
+    try:
+        return parse_unit(unit_text)
+    except UnitError as error:
+        raise UnitError(f"{key} = {text!r}: {error}") from None
+
+
+def _converted(key, text, number, unit_text, given: Dimension, declared: str, target: Dimension) -> float:
     if given.exponents != target.exponents:
         raise UnitError(f"{key} = {text!r}: {unit_text} is {given.describe()}, but {key} is declared in "
                         f"{declared}, {target.describe()}: the dimensions differ")
     return (number * given.scale - target.offset) / target.scale
-
-

@@ -144,3 +144,30 @@ def test_a_campaign_refuses_a_unit_that_does_not_fit_before_its_cluster_starts(f
         run_campaign(scenarios_dir / "sine.toml", [fmu_dir / "SlidingModeController.fmu"], definition, tmp_path / "c",
                      fmu_dir=fmu_dir, scheduler="tcp://127.0.0.1:9")  # never reached
     assert not (tmp_path / "c").exists()
+
+
+def test_the_quantities_of_run_and_disturbance_take_a_unit():
+    """issue 28: `stop_time = "10 s"` was refused with a type message. Worked by hand:
+    2 min = 120 s, 5 ms = 0.005 s, 1.5 kN.m = 1500 N.m, 250 ms = 0.25 s."""
+    sc = scenario_from_dict({"run": {"stop_time": "2 min", "step": "5 ms", "settle_time": "500ms", "output_interval": "0.1 s"},
+                             "disturbance": {"type": "pulse", "start": "1.5 s", "duration": "250 ms",
+                                             "magnitude": "1.5 kN.m", "frequency": "2 Hz"}})
+    assert (sc.stop_time, sc.step, sc.settle_time, sc.output_interval) == (120.0, pytest.approx(0.005), 0.5, 0.1)
+    d = sc.disturbance
+    assert (d.start, d.duration, d.magnitude, d.frequency) == (1.5, 0.25, 1500.0, 2.0)
+    assert scenario_from_dict({"run": {"stop_time": 12}}).stop_time == 12.0  # a plain number: in s
+
+
+@pytest.mark.parametrize("data, words", [
+    ({"run": {"stop_time": "10 kg"}}, ["run.stop_time = '10 kg'", "kg is a mass", "s, a time"]),
+    ({"disturbance": {"type": "step", "magnitude": "200 N"}}, ["disturbance.magnitude = '200 N'", "a force", "N.m"]),
+    ({"disturbance": {"type": "sine", "frequency": "2 s"}}, ["disturbance.frequency = '2 s'", "Hz"]),
+    ({"run": {"step": True}}, ["run.step: expected a number in s or a text with a unit", "got bool"]),
+    ({"run": {"stop_time": "ten s"}}, ["run.stop_time = 'ten s': not a number"]),
+    ({"run": {"stop_time": "-3 s"}}, ["run.stop_time: -3.0 must be a positive finite number"]),
+])
+def test_a_run_or_disturbance_quantity_in_the_wrong_unit_is_refused_naming_the_unit(data, words):
+    with pytest.raises(ScenarioError) as error:
+        scenario_from_dict(data)
+    for word in words:
+        assert word in str(error.value)
