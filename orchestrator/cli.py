@@ -29,19 +29,15 @@ def cmd_build(args):
 
 
 def _run_and_write(scenario, args, fmus, out_dir):
-    """The run streams its rows into the run folder's staging folder as it goes (results.py);
-    its metrics are computed from every step on the way (running_metrics.py)."""
+    """The run streams its rows into the run folder's staging folder as it goes, and no Ctrl-C
+    after its last step loses it (results.run_into_folder); its metrics are computed from every
+    step on the way (running_metrics.py)."""
     from orchestrator.core.progress import ProgressBar
-    from orchestrator.core.results import STREAMED_ROWS, staging_folder, write_run_folder
-    from orchestrator.core.simulation import metrics_of, simulate
+    from orchestrator.core.results import run_into_folder
 
-    with staging_folder(out_dir) as staging:
-        run = simulate(scenario, fmus=fmus, overrides=parse_sets(args.set), algorithm=args.algorithm,
-                       stop_time=args.stop_time, fmu_dir=args.fmu_dir, progress=ProgressBar(f"{Path(str(scenario)).stem}"),
-                       output_interval=args.output_interval, results_file=staging / STREAMED_ROWS)
-        metrics = metrics_of(run)
-        folder = write_run_folder(run, metrics, out_dir, staging=staging)
-    return run, metrics, folder
+    return run_into_folder(scenario, out_dir, fmus=fmus, overrides=parse_sets(args.set), algorithm=args.algorithm,
+                           stop_time=args.stop_time, fmu_dir=args.fmu_dir, progress=ProgressBar(f"{Path(str(scenario)).stem}"),
+                           output_interval=args.output_interval)
 
 
 def cmd_simulate(args):

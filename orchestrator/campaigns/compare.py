@@ -12,9 +12,8 @@ from pathlib import Path
 from orchestrator.campaigns.html_report import write_compare_report
 from orchestrator.core.metrics import constraint_breaches, pressure_limits
 from orchestrator.core.plots import plot_runs
-from orchestrator.core.results import write_run_folder
+from orchestrator.core.results import run_into_folder
 from orchestrator.core.scenario import load_scenario
-from orchestrator.core.simulation import metrics_of, simulate
 
 TABLE_METRICS = ("max_abs_error_after_settle_deg", "max_abs_error_deg", "iae_deg_s", "rms_error_deg", "ise_deg2_s",
                  "itae_deg_s2", "overshoot_deg", "settling_time_s", "min_pressure_pa", "max_pressure_pa",
@@ -43,11 +42,12 @@ def compare(scenarios, controllers, out_dir: Path, overrides=None, algorithm=Non
         overlay = {}
         for controller in controllers:
             label = Path(controller).stem
-            run = simulate(scenario_path, fmus={"controller": controller, "plant": plant}, overrides=overrides,
-                           algorithm=algorithm, stop_time=stop_time, fmu_dir=fmu_dir, reachable=controllers)
+            # the rows in memory: the overlay plots of the scenario draw every controller's
+            run, metrics, _ = run_into_folder(scenario_path, out_dir / f"{name}__{label}", stream=False,
+                                              fmus={"controller": controller, "plant": plant}, overrides=overrides,
+                                              algorithm=algorithm, stop_time=stop_time, fmu_dir=fmu_dir,
+                                              reachable=controllers)
             limits = pressure_limits(run.parameters.get("plant", {}))
-            metrics = metrics_of(run)
-            write_run_folder(run, metrics, out_dir / f"{name}__{label}")
             if run.interrupted:  # Ctrl-C: stop the comparison here (the CLI exits 130)
                 raise KeyboardInterrupt(f"{run.message} ({label} on {name}; its run folder is marked INCOMPLETE)")
             overlay[label] = run.result

@@ -67,7 +67,7 @@ def _feeder(recorded, source_index, target):
 def run_fixed_step(components: list, connections, stop_time: float, step: float,
                    algorithm: str = "gauss-seidel", start_time: float = 0.0,
                    input_drivers=(), progress=None, output_every: int = 1, results_file=None,
-                   metrics_settle_time=None, metrics_limits=None) -> RunOutcome:
+                   metrics_settle_time=None, metrics_limits=None, interrupt=None) -> RunOutcome:
     """Step initialized components together; returns every Real output (and driven input) of
     every component at every output_every-th communication point and the last (recorder.py).
 
@@ -78,6 +78,11 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     results_file: stream the kept rows to this file (the result is then a memmap of it).
     metrics_settle_time: if given (s), the outcome's metrics from every step (running_metrics.py);
     metrics_limits: their pressure limits, {'p_vapor_pa', 'p_relief_pa'} (metrics.pressure_limits).
+    interrupt: an InterruptFlag (core/interrupt.py) of the caller's that the loop installs and
+    leaves installed, so that a Ctrl-C after the last step is held for the caller (who restores
+    it once what it does with the result is done) instead of raising where it lands; None: the
+    loop's own flag, restored when the loop ends. A Ctrl-C that stops the loop is consumed
+    (the outcome says interrupted), so the flag then holds only a later one.
     """
     by_name = {c.name: c for c in components}
     # One ctypes array holds a whole recorded row: the time, every component's Real outputs
@@ -143,7 +148,8 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     record, row = recorder.record, np.ctypeslib.as_array(recorded)
     k = 0
     recorded_to = -1  # the last step recorded
-    interrupt = InterruptFlag().install()  # Ctrl-C stops the run between two steps (core/interrupt.py)
+    own_flag = interrupt is None
+    interrupt = (interrupt or InterruptFlag()).install()  # Ctrl-C stops the run between two steps (core/interrupt.py)
     try:
         for k in range(n + 1):
             t = start_time + k * step
@@ -159,6 +165,7 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
             if k == n:
                 break
             if interrupt.requested:
+                interrupt.requested = False
                 return _outcome(recorder, recorded_to, full_rate, False, f"interrupted at t = {t:.6g} s", True)
             stepper.step_all(t)
             if progress is not None and k % 50 == 0:
@@ -168,7 +175,8 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
         detail = f": {culprit.name} says {culprit.last_error}" if culprit else ""
         return _outcome(recorder, recorded_to, full_rate, False, f"run stopped at t = {start_time + k * step:.6g} s, {error}{detail}")
     finally:
-        interrupt.restore()
+        if own_flag:
+            interrupt.restore()
         recorder.finish(recorded_to)  # idempotent; closes the results file whatever happened
     if progress is not None:
         progress(n, n)

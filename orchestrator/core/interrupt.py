@@ -6,8 +6,10 @@ likely as not inside an FMU's own Python code (pythonfmu slaves run in this inte
 KeyboardInterrupt raised there becomes pythonfmu's "Fatal py exception encountered: [doStep]
 PyObject_CallMethod KeyboardInterrupt()" and an fmi2Fatal. A flag raised there harms nothing.
 
-The same flag holds Ctrl-C back while a finished run's folder is written (interrupts_deferred):
-the folder is finished first, then the interrupt goes on, saying what was kept.
+The same flag holds Ctrl-C back from the run's last step until its folder is written
+(interrupts_deferred, given the flag of the stepping loop, which leaves it installed: the FMUs'
+release, the metrics and the write): the folder is finished first, then the interrupt goes on,
+saying what was kept.
 """
 import signal
 import threading
@@ -27,7 +29,8 @@ class InterruptFlag:
         self.requested = True
 
     def install(self) -> "InterruptFlag":
-        if threading.current_thread() is threading.main_thread():
+        """Install the handler (again: nothing changes while it is installed)."""
+        if self._previous is None and threading.current_thread() is threading.main_thread():
             if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # who ignores Ctrl-C keeps ignoring it
                 self._previous = signal.signal(signal.SIGINT, self._handler)
         return self
@@ -39,14 +42,16 @@ class InterruptFlag:
 
 
 @contextmanager
-def interrupts_deferred(kept: str):
+def interrupts_deferred(kept: str, flag: InterruptFlag = None):
     """Inside, Ctrl-C (SIGINT, main thread) is held back; if one came, KeyboardInterrupt is
     raised once the block has ended normally, its message saying the block finished and `kept`
-    (what the block kept, e.g. the run folder's path)."""
-    flag = InterruptFlag().install()
+    (what the block kept, e.g. the run folder's path). flag: one already installed (the
+    stepping loop's, held since the run's last step), taken over with the Ctrl-C it holds and
+    restored at the end; else a new one."""
+    flag = (flag or InterruptFlag()).install()
     try:
         yield flag
     finally:
         flag.restore()
     if flag.requested:
-        raise KeyboardInterrupt(f"interrupted while the results were written: they were finished first, {kept}")
+        raise KeyboardInterrupt(f"interrupted after the run's last step: its results were finished first, {kept}")

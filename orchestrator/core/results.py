@@ -19,10 +19,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from orchestrator.core.file_cache import owned_folder
-from orchestrator.core.interrupt import interrupts_deferred
+from orchestrator.core.interrupt import InterruptFlag, interrupts_deferred
 from orchestrator.core.plots import plot_runs
 from orchestrator.core.recorder import result_chunks
-from orchestrator.core.simulation import RunError, SimulationRun, package_versions
+from orchestrator.core.simulation import RunError, SimulationRun, metrics_of, package_versions, simulate
 
 STREAMED_ROWS = "results.bin"
 PLOT_MAX_ROWS = 20001
@@ -103,16 +103,35 @@ def staging_folder(out_dir):
         owned.remove()
 
 
-def write_run_folder(run: SimulationRun, metrics: dict, out_dir, staging=None) -> Path:
+def run_into_folder(scenario, out_dir, stream: bool = True, **options):
+    """simulate(scenario, **options), then its run folder out_dir: (run, metrics, folder).
+    stream: the rows go to the staging folder as the run steps (else they stay in memory).
+    From the stepping loop's start to the complete folder Ctrl-C is one flag (core/interrupt.py):
+    during the steps it stops the run (its folder then marked INCOMPLETE, run.interrupted);
+    after the last step (the FMUs' release, the metrics, the write) it is held until the folder
+    is in place, then raised as KeyboardInterrupt saying where it is. No Ctrl-C loses a
+    finished run."""
+    held = InterruptFlag()
+    try:
+        with staging_folder(out_dir) as staging:
+            run = simulate(scenario, results_file=staging / STREAMED_ROWS if stream else None, interrupt=held, **options)
+            metrics = metrics_of(run)
+            return run, metrics, write_run_folder(run, metrics, out_dir, staging=staging, interrupt=held)
+    finally:
+        held.restore()
+
+
+def write_run_folder(run: SimulationRun, metrics: dict, out_dir, staging=None, interrupt=None) -> Path:
     """Write the run into out_dir (which must not exist yet, or is replaced); returns it.
     staging: the staging_folder the run streamed its rows into (else a new one). Ctrl-C while
     it writes is held back until the folder is complete, then raised as KeyboardInterrupt
-    saying where the results are (core/interrupt.py)."""
+    saying where the results are (core/interrupt.py); interrupt: the flag that has held it
+    since the run's last step (run_into_folder), whose Ctrl-C counts too."""
     out_dir = Path(out_dir)
     if staging is None:
         with staging_folder(out_dir) as tmp:
-            return write_run_folder(run, metrics, out_dir, staging=tmp)
-    with interrupts_deferred(f"kept in {out_dir}" + ("" if run.complete else ", marked INCOMPLETE")):
+            return write_run_folder(run, metrics, out_dir, staging=tmp, interrupt=interrupt)
+    with interrupts_deferred(f"kept in {out_dir}" + ("" if run.complete else ", marked INCOMPLETE"), interrupt):
         _write_into(run, metrics, out_dir, Path(staging))
     return out_dir
 

@@ -232,7 +232,7 @@ def value_in_declared_unit(component: Component, name: str, value):
 
 
 def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
-             progress=None, output_interval=None, results_file=None, reachable=()) -> SimulationRun:
+             progress=None, output_interval=None, results_file=None, reachable=(), interrupt=None) -> SimulationRun:
     """Run a scenario (a Scenario or a path to its TOML file).
 
     fmus: {component: path} replacing the scenario's FMUs; overrides: {component: {name: value}}
@@ -241,7 +241,10 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
     seconds and the last one; run.metrics are computed from every step whatever it is.
     results_file: stream the rows to this file (float64 rows, the result a read-only memmap of
     it) instead of keeping them in memory. reachable: FMU files the caller may put in a slot in
-    other runs (resolve_scenario). Raises ScenarioError / SystemConfigError / RunError
+    other runs (resolve_scenario). interrupt: an InterruptFlag that the stepping loop installs
+    and leaves installed for the caller to restore (algorithm.run_fixed_step): a Ctrl-C from
+    the loop's start on is then never raised here, and one after the last step waits for the
+    caller (results.run_into_folder holds it until the run folder is complete). Raises ScenarioError / SystemConfigError / RunError
     before the run starts (a RunError too if the rows would not fit in memory or on the disk); a
     run that stops early returns complete=False with the rows recorded so far, and Ctrl-C
     (SIGINT, main thread) during the stepping loop stops it so too, with interrupted=True.
@@ -249,10 +252,10 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
     sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir, output_interval, reachable)
     every = output_every(sc.output_interval, sc.step)
     with hold_fmus():  # a bounded FMU store (a Dask worker's) keeps this run's FMUs until it ends
-        return _simulate(sc, every, progress, results_file)
+        return _simulate(sc, every, progress, results_file, interrupt)
 
 
-def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun:
+def _simulate(sc: Scenario, every: int, progress, results_file, interrupt) -> SimulationRun:
     components, connections = load_system(sc)
     drivers = []
     if "tau_ext" in components["plant"].variables and not any(t == "plant.tau_ext" for _, t in connections):
@@ -289,7 +292,7 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
                                                     for part, taken in defaults.items() if taken))
         outcome = run_fixed_step([components[c] for c in COMPONENTS], connections, sc.stop_time, sc.step,
                                  sc.algorithm, 0.0, drivers, progress, every, results_file, sc.settle_time,
-                                 pressure_limits(parameters["plant"]))
+                                 pressure_limits(parameters["plant"]), interrupt)
     finally:
         for c in started:
             c.free()

@@ -1,5 +1,6 @@
-"""Nothing lost, nothing left (issue 28, item 3): Ctrl-C while a finished run's folder is written
-waits for the folder to be complete and then exits 130 saying where it is; the staging folder
+"""Nothing lost, nothing left (issue 28, item 3): Ctrl-C after a run's last step (the FMUs'
+release, the metrics, the write of its folder) waits for the folder to be complete and then
+exits 130 saying where it is; the staging folder
 of a run killed with SIGKILL (its results.bin) is removed by the next run to the same --out, as
 the FMU cache reclaims a killed process's extractions (core/file_cache.py)."""
 import csv
@@ -17,30 +18,44 @@ from orchestrator.core.results import STREAMED_ROWS, staging_folder
 
 STOP_S = 0.5  # 100 steps of 5 ms: 101 rows
 
-# `hydroarm simulate` whose results.csv writer first sends the process a SIGINT: the Ctrl-C
-# comes, deterministically, as the finished run's folder starts to be written.
-SIGINT_AT_WRITE = """
-import os, signal, sys
-from orchestrator.core import results
-write_csv = results.write_csv
-def write_csv_after_ctrl_c(path, result):
-    os.kill(os.getpid(), signal.SIGINT)
-    write_csv(path, result)
-results.write_csv = write_csv_after_ctrl_c
+# `hydroarm simulate` with one function replaced by one that first sends the process a SIGINT
+# (once): the Ctrl-C comes, deterministically, at that point of the run. argv: the module, the
+# function's dotted name in it, then hydroarm's arguments.
+SIGINT_AT = """
+import importlib, os, signal, sys
+module, name = importlib.import_module(sys.argv[1]), sys.argv[2]
+owner = module
+for part in name.split(".")[:-1]:
+    owner = getattr(owner, part)
+attribute = name.split(".")[-1]
+original, sent = getattr(owner, attribute), []
+def after_ctrl_c(*args, **kwargs):
+    if not sent:
+        sent.append(True)
+        os.kill(os.getpid(), signal.SIGINT)
+    return original(*args, **kwargs)
+setattr(owner, attribute, after_ctrl_c)
 from orchestrator.cli import main
-sys.exit(main(sys.argv[1:]))
+sys.exit(main(sys.argv[3:]))
 """
 
 
-def test_ctrl_c_while_the_results_are_written_keeps_the_finished_run(fmu_dir, scenarios_dir, tmp_path):
+# From the last step to the complete folder, the worst moments: the outcome of the last step
+# (the stepping loop's flag was restored here before), the FMUs' release, the metrics, the
+# staging folder's creation of results.csv.
+AFTER_THE_LAST_STEP = [("orchestrator.core.algorithm", "_outcome"), ("orchestrator.core.system", "Component.free"),
+                       ("orchestrator.core.results", "metrics_of"), ("orchestrator.core.results", "write_csv")]
+
+@pytest.mark.parametrize("module, function", AFTER_THE_LAST_STEP, ids=[f for _, f in AFTER_THE_LAST_STEP])
+def test_ctrl_c_after_the_last_step_keeps_the_finished_run(fmu_dir, scenarios_dir, tmp_path, module, function):
     out = tmp_path / "runs" / "sine"
-    done = subprocess.run([sys.executable, "-c", SIGINT_AT_WRITE, "simulate", str(scenarios_dir / "sine.toml"),
+    done = subprocess.run([sys.executable, "-c", SIGINT_AT, module, function, "simulate", str(scenarios_dir / "sine.toml"),
                            "--stop-time", str(STOP_S), "--fmu-dir", str(fmu_dir), "--out", str(out)],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 130, done.stderr
     last = done.stderr.strip().splitlines()[-1]
-    assert last == f"hydroarm simulate: interrupted while the results were written: they were finished first, kept in {out}"
-    assert "Traceback" not in done.stderr
+    assert last == f"hydroarm simulate: interrupted after the run's last step: its results were finished first, kept in {out}"
+    assert "Traceback" not in done.stderr and "Fatal" not in done.stderr
     with open(out / "results.csv") as handle:
         times = [float(row["time"]) for row in csv.DictReader(handle)]
     assert len(times) == 101 and times[-1] == pytest.approx(STOP_S)
