@@ -60,10 +60,11 @@ def folder_bytes(folder: Path) -> int:
     return total
 
 
-def reclaim_dead_owners(root: Path, prefix: str = "") -> list:
+def reclaim_dead_owners(root: Path, prefix: str = "", owners=None) -> list:
     """Remove the folder and lock of every owner under root that is gone (its lock can be
     taken); returns the folders removed. A live owner's lock cannot be taken: it is skipped.
-    prefix: only the owners whose names start with it (owned_folder's)."""
+    prefix: only the owners whose names start with it; owners: else a compiled regex that
+    their lock files' names match whole (owned_folder's)."""
     removed = []
     try:
         names = os.listdir(root)
@@ -71,6 +72,8 @@ def reclaim_dead_owners(root: Path, prefix: str = "") -> list:
         return removed
     for name in names:
         if not name.endswith(".lock") or not name.startswith(prefix):
+            continue
+        if owners is not None and not owners.fullmatch(name):
             continue
         lock_path = root / name
         try:
@@ -101,7 +104,9 @@ def reclaim_dead_owners(root: Path, prefix: str = "") -> list:
 class ProcessFolder:
     """This process's folder under the cache root, locked while the process lives."""
 
-    def __init__(self, root: Path, prefix: str = "", remove_root: bool = True):
+    def __init__(self, root: Path, prefix: str = "", remove_root: bool = True, owners=None):
+        """prefix: of its name and lock's; owners: the lock files of the dead owners it
+        reclaims (a regex, reclaim_dead_owners), by default those of the same prefix."""
         self.root = Path(root)
         self.pid = os.getpid()
         self._remove_root = remove_root
@@ -124,7 +129,7 @@ class ProcessFolder:
         self.lock_path = Path(lock_path)
         self.path = self.lock_path.with_suffix("")
         self.path.mkdir()
-        reclaim_dead_owners(self.root, prefix)
+        reclaim_dead_owners(self.root, prefix if owners is None else "", owners)
 
     def remove(self) -> None:
         """Remove the folder, then its lock, then the root if no one else uses it (in its owner
@@ -158,11 +163,12 @@ class ProcessFolder:
             self._lock_fd = None
 
 
-def owned_folder(parent: Path, prefix: str) -> ProcessFolder:
+def owned_folder(parent: Path, prefix: str, owners=None) -> ProcessFolder:
     """A new folder parent/<prefix><pid>.<random> owned by this process as the cache's process
-    folder is (its lock held until remove()), after removing those of the same prefix whose owner
-    was killed: a run's staging folder beside its --out (core/results.py). parent stays."""
-    return ProcessFolder(parent, prefix, remove_root=False)
+    folder is (its lock held until remove()), after removing those whose owner was killed: of
+    the same prefix, or whose locks' names match the regex `owners`: a run's staging folder
+    beside its --out (core/results.py). parent stays."""
+    return ProcessFolder(parent, prefix, remove_root=False, owners=owners)
 
 
 _PROCESS_FOLDER = None

@@ -1,7 +1,7 @@
 """The run folder: results.csv, metrics.json, manifest.json and the figures, written into a
 temporary folder that is renamed at the end, so that no half-written run looks complete; a
-Ctrl-C meanwhile waits for the folder to be complete, and a killed run's temporary folder is
-removed by the next run beside the same folder.
+Ctrl-C from the run's last step on waits for the folder to be complete, and a killed run's
+temporary folder is removed by the next run into the same parent folder.
 
 A run of the command line streams its rows into that folder as it goes (STREAMED_ROWS, float64
 rows, recorder.py), and results.csv is written from the file piece by piece, so that the memory
@@ -13,6 +13,7 @@ extremes are in metrics.json."""
 import json
 import math
 import os
+import re
 import shutil
 from contextlib import contextmanager
 from datetime import datetime, timezone
@@ -26,6 +27,7 @@ from orchestrator.core.simulation import RunError, SimulationRun, metrics_of, pa
 
 STREAMED_ROWS = "results.bin"
 PLOT_MAX_ROWS = 20001
+STAGING_MARK = "hydroarm-staging"  # in a staging folder's name: .<out name>.hydroarm-staging.<pid>.<random>
 CSV_PIECE_ROWS = 2048  # rows turned into Python floats at once (about 2 MB of objects for 29 columns)
 
 
@@ -87,16 +89,23 @@ def check_replaceable(out_dir) -> None:
 
 
 @contextmanager
+def _staging_locks(out_name: str):
+    """The names of the staging folders' locks a run into a folder beside out_name reclaims:
+    every run's (any out name, marked STAGING_MARK) and, for out_name itself, those named before
+    the mark was (.<out name>.<pid>.<random>.lock); never a name that is not one of these."""
+    return re.compile(rf"\.(?:.+\.{STAGING_MARK}|{re.escape(out_name)})\.\d+\.[a-z0-9_]+\.lock")
+
+
 def staging_folder(out_dir):
-    """The hidden temporary folder beside out_dir (.<out name>.<pid>.<random>) where a run
-    streams its rows (folder / STREAMED_ROWS) and write_run_folder(..., staging=folder) writes
-    the run folder; removed on the way out unless it became out_dir. It is owned as the FMU
-    cache's folders are (file_cache.owned_folder): those of a killed run beside the same out_dir
-    are removed when the next one starts."""
+    """The hidden temporary folder beside out_dir (.<out name>.hydroarm-staging.<pid>.<random>)
+    where a run streams its rows (folder / STREAMED_ROWS) and write_run_folder(..., staging=folder)
+    writes the run folder; removed on the way out unless it became out_dir. It is owned as the
+    FMU cache's folders are (file_cache.owned_folder): those of killed runs into the same parent
+    folder (whatever their --out) are removed when the next one starts, a live run's never."""
     out_dir = Path(out_dir)
     check_replaceable(out_dir)  # before the run: a refused --out costs nothing
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    owned = owned_folder(out_dir.parent, f".{out_dir.name}.")
+    owned = owned_folder(out_dir.parent, f".{out_dir.name}.{STAGING_MARK}.", _staging_locks(out_dir.name))
     try:
         yield owned.path
     finally:

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -39,12 +40,12 @@ from orchestrator.cli import main
 sys.exit(main(sys.argv[3:]))
 """
 
-
 # From the last step to the complete folder, the worst moments: the outcome of the last step
 # (the stepping loop's flag was restored here before), the FMUs' release, the metrics, the
 # staging folder's creation of results.csv.
 AFTER_THE_LAST_STEP = [("orchestrator.core.algorithm", "_outcome"), ("orchestrator.core.system", "Component.free"),
                        ("orchestrator.core.results", "metrics_of"), ("orchestrator.core.results", "write_csv")]
+
 
 @pytest.mark.parametrize("module, function", AFTER_THE_LAST_STEP, ids=[f for _, f in AFTER_THE_LAST_STEP])
 def test_ctrl_c_after_the_last_step_keeps_the_finished_run(fmu_dir, scenarios_dir, tmp_path, module, function):
@@ -106,3 +107,47 @@ def test_a_live_runs_staging_folder_is_not_reclaimed(tmp_path):
             assert first.is_dir() and (first / STREAMED_ROWS).is_file() and second.is_dir()
         assert not second.exists() and first.is_dir()
     assert list(out.parent.iterdir()) == []
+
+
+# A process that makes a staging folder for argv[1], streams a few bytes into it, says its path
+# and then waits (to be killed, or to live while the test runs).
+HOLD_A_STAGING_FOLDER = """
+import sys, time
+from pathlib import Path
+from orchestrator.core.results import STREAMED_ROWS, staging_folder
+with staging_folder(Path(sys.argv[1])) as folder:
+    (folder / STREAMED_ROWS).write_bytes(bytes(64))
+    print(folder, flush=True)
+    time.sleep(600)
+"""
+
+
+def _holding(out):
+    proc = subprocess.Popen([sys.executable, "-c", HOLD_A_STAGING_FOLDER, str(out)], stdout=subprocess.PIPE, text=True)
+    return proc, Path(proc.stdout.readline().strip())
+
+
+def test_a_killed_runs_staging_folder_is_reclaimed_by_a_run_to_another_out_beside_it_and_a_live_one_is_not(tmp_path):
+    runs = tmp_path / "runs"
+    killed, killed_folder = _holding(runs / "first")
+    live, live_folder = _holding(runs / "second")
+    try:
+        killed.send_signal(signal.SIGKILL)
+        assert killed.wait(timeout=60) == -signal.SIGKILL
+        assert (killed_folder / STREAMED_ROWS).is_file() and killed_folder.name.startswith(".first.hydroarm-staging.")
+        # a user's own hidden files beside the run folders, named as the staging folders once were
+        (runs / ".notes.1234.abcdefgh").mkdir()
+        (runs / ".notes.1234.abcdefgh.lock").write_text("")
+        with staging_folder(runs / "third") as third:  # a later run, to another --out in the same folder
+            assert third.is_dir()
+            assert not killed_folder.exists() and not killed_folder.with_name(killed_folder.name + ".lock").exists()
+            assert (live_folder / STREAMED_ROWS).is_file() and live_folder.with_name(live_folder.name + ".lock").is_file()
+        assert (runs / ".notes.1234.abcdefgh").is_dir() and (runs / ".notes.1234.abcdefgh.lock").is_file()
+    finally:
+        for proc in (killed, live):
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+    with staging_folder(runs / "fourth"):  # the live one killed meanwhile: now it is reclaimed too
+        assert not live_folder.exists()
+    assert sorted(p.name for p in runs.iterdir()) == [".notes.1234.abcdefgh", ".notes.1234.abcdefgh.lock"]
