@@ -7,7 +7,10 @@ Timing (parameter `timing`, controller_interface.py):
 - same_instant: getting i_valve after the inputs of t_k are set returns the law's current for
   those inputs (computed after every fmi2SetReal of inputs), meant to be held over [t_k, t_k+1);
   doStep commits that sample.
-After initialization the parameter `timing` reads the timing in force (a law may fix it).
+After initialization the parameter `timing` reads the timing in force (a law may fix it), and
+the parameters a law resolves itself (its parameters_in_force: a gain left at 0 to its rule's
+value, a preset's structure) read the values the law runs with, so that what a master reads
+back is what runs. A reset makes a new slave (the native layer), with the start values again.
 The outputs are written into self.values whenever they change (start, doStep, a state restore,
 and with same_instant an input change), so fmi2GetReal is the layer's plain read of self.values
 (slave_support/adapter.py fmi2_real_reader): no Python call per read.
@@ -64,6 +67,7 @@ class ControllerSlave(SpecSlave):
         # `timing` reads the timing in force from here on: a law may fix it (the SMC's preset =
         # paper: same_instant), and a master checks it against its algorithm.
         v["timing"] = "predictive" if self.controller.predictive else "same_instant"
+        v.update(getattr(self.controller.law, "parameters_in_force", {}))  # a user's law may resolve none
         note = getattr(self.controller.law, "kernel_note", None)  # a law that integrates the plant's model
         if note is not None:
             self.log(f"kernel = native unavailable, running the Python model: {note}", Fmi2Status.warning)

@@ -212,6 +212,12 @@ class PIDController:
                            -1: (full["accel_down"] * per_sample, full["decel_down"] * per_sample)}
         self.state = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
+    @property
+    def parameters_in_force(self) -> dict:
+        """{gain: value} of RULE_GAINS the law runs with (gain_rule = model: a gain left at 0 is
+        the rule's); the FMU's parameters read these after initialization."""
+        return {name: self.params[name] for name in RULE_GAINS}
+
     def _evaluate(self, ref, meas):
         p = self.params
         i_int, d_prev, y_prev, samples, h_prev, q_prev, i_last = self.state

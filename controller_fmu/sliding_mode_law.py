@@ -435,6 +435,15 @@ class SlidingModeController:
         self._built_beta = beta
 
     @property
+    def parameters_in_force(self) -> dict:
+        """{parameter: value} the law runs with where it is not the value set: the gains left at 0,
+        from the rule at the bulk-modulus estimate of now (at the start: the model's beta_e; they
+        follow the estimate as it adapts), and preset = paper's structure. The FMU's parameters
+        read these after initialization."""
+        structure = {name: self.params[name] for name in PAPER_STRUCTURE} if self.params["preset"] == "paper" else {}
+        return {**structure, **self.gains}
+
+    @property
     def kernel_note(self):
         """Why the prediction runs in Python where kernel = native was asked for, else None."""
         return self.predict.kernel_note

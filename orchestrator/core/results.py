@@ -51,6 +51,7 @@ def manifest_for(run: SimulationRun, metrics: dict) -> dict:
         "fmus": run.fmus,
         "parameters": run.parameters,
         "defaults": run.defaults,  # what the run took because nothing gave it (docs/scenarios.md, "Defaults")
+        "resolved": run.resolved,  # parameters an FMU resolved at initialization: start -> in force
         "connections": run.connections,
         "versions": package_versions(),
         "metrics": metrics,
@@ -88,7 +89,6 @@ def check_replaceable(out_dir) -> None:
                        "a run folder replaces what is there: give a new or empty folder, or a run folder")
 
 
-@contextmanager
 def _staging_locks(out_name: str):
     """The names of the staging folders' locks a run into a folder beside out_name reclaims:
     every run's (any out name, marked STAGING_MARK) and, for out_name itself, those named before
@@ -96,6 +96,7 @@ def _staging_locks(out_name: str):
     return re.compile(rf"\.(?:.+\.{STAGING_MARK}|{re.escape(out_name)})\.\d+\.[a-z0-9_]+\.lock")
 
 
+@contextmanager
 def staging_folder(out_dir):
     """The hidden temporary folder beside out_dir (.<out name>.hydroarm-staging.<pid>.<random>)
     where a run streams its rows (folder / STREAMED_ROWS) and write_run_folder(..., staging=folder)

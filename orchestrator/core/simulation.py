@@ -47,6 +47,10 @@ class SimulationRun:
     # what the run took by default: {"run": {key: value} of [run] keys not given, component:
     # {name: value} of the FMU parameters neither the scenario nor --set gave}
     defaults: dict = field(default_factory=dict)
+    # component -> {name: {"start": value, "in_force": value}}: the parameters whose value after
+    # initialization is not the one the run set (or, not set, the declared start): the FMU
+    # resolved them itself (a gain left at 0 to its rule's, a preset's structure)
+    resolved: dict = field(default_factory=dict)
 
 
 def default_fmu_dir() -> Path:
@@ -190,6 +194,36 @@ def defaults_taken(sc: Scenario, values: dict, parameters: dict) -> dict:
                             for comp in COMPONENTS}}
 
 
+def _declared_start(variable):
+    """A variable's declared start value as a Python value of its type (None if it has none)."""
+    start, kind = variable.start, value_type(variable)
+    if start is None or not isinstance(start, str):
+        return start
+    if kind == "Real":
+        return float(start)
+    if kind == "Integer":
+        return int(start)
+    if kind == "Boolean":
+        return start in ("true", "1")
+    return start
+
+
+def resolved_at_initialization(components: dict, values: dict, parameters: dict) -> dict:
+    """{component: {name: {"start": value, "in_force": value}}} of the parameters that an FMU
+    reports after initialization with another value than it started from (the value the run set,
+    else the declared start): those it resolved itself, e.g. the PID's Kp = 0 under gain_rule =
+    model reads the rule's gain (docs/controller-interface.md), so the manifest says what ran."""
+    resolved = {}
+    for comp in COMPONENTS:
+        variables = components[comp].variables
+        for name, in_force in parameters[comp].items():
+            start = values[comp][name] if name in values[comp] else _declared_start(variables[name])
+            if start is not None and start != in_force and not (isinstance(start, float) and isinstance(in_force, float)
+                                                                 and math.isclose(start, in_force, rel_tol=1e-15)):
+                resolved.setdefault(comp, {})[name] = {"start": start, "in_force": in_force}
+    return resolved
+
+
 def check_timing_fits_algorithm(timing, algorithm: str) -> None:
     """ScenarioError for a controller whose timing (the controller interface's parameter, as the
     FMU reports it after initialization: the timing in force) its master cannot serve:
@@ -301,7 +335,7 @@ def _simulate(sc: Scenario, every: int, progress, results_file, interrupt) -> Si
                 for comp, c in components.items()}
     return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
                          [list(c) for c in connections], outcome.interrupted, outcome.metrics, every * sc.step,
-                         defaults)
+                         defaults, resolved)
 
 
 def metrics_of(run: SimulationRun) -> dict:
@@ -315,5 +349,6 @@ def metrics_of(run: SimulationRun) -> dict:
     return (compute_metrics(run.result, run.scenario.settle_time, **pressure_limits(run.parameters.get("plant", {})))
             if len(run.result) else {})
 
+        resolved = resolved_at_initialization(components, values, parameters)
 
 __all__ = ["simulate", "metrics_of", "SimulationRun", "RunError", "ScenarioError", "SystemConfigError", "resolve_scenario"]

@@ -126,3 +126,45 @@ def test_what_a_scenario_gives_is_not_listed_as_a_default(fmu_dir, scenarios_dir
     assert defaults["run"] == {"output_interval": None}  # sine.toml gives every other [run] key
     assert "M" not in defaults["plant"] and "theta0" not in defaults["plant"] and defaults["plant"]["b1"] == 2.0
     assert "shape" not in defaults["trajectory"] and defaults["trajectory"]["phase"] == 0.0
+
+
+def _manifest_of(fmu_dir, scenarios_dir, out, *options):
+    assert main(["simulate", str(scenarios_dir / "sine.toml"), "--stop-time", "0.05", "--fmu-dir", str(fmu_dir),
+                 "--out", str(out), *options]) == 0
+    return json.loads((out / "manifest.json").read_text())
+
+
+def test_the_manifest_says_the_gains_in_force_not_the_zeros_that_ask_for_the_rule(fmu_dir, scenarios_dir, tmp_path):
+    """issue 28: the manifest listed the PID's Kp = 0 "by default" where the rule's 108.7 mA/rad
+    ran. After initialization a gain left at 0 reads the value it runs with, and "resolved" says
+    which the FMU resolved (start -> in force). The run with every such gain given, as read, under
+    gain_rule = given is the same run, row for row: the values read back are the ones that ran."""
+    pid = ["--controller", str(fmu_dir / "PIDController.fmu")]
+    manifest = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "rule", *pid)
+    rule = pid_law.pid_gains(RULE_MODEL, 0.005)
+    in_force = manifest["parameters"]["controller"]
+    assert in_force["Kp"] == pytest.approx(108.7, abs=0.05) and in_force["Kp"] == rule["Kp"]
+    assert manifest["defaults"]["controller"]["Kp"] == rule["Kp"]
+    resolved = manifest["resolved"]["controller"]
+    assert resolved == {name: {"start": 0.0, "in_force": rule[name]} for name in pid_law.RULE_GAINS}
+    assert set(manifest["resolved"]) == {"controller"}  # the plant and the trajectory resolve nothing
+    given = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "given", *pid, "--set", "controller.Kp=300")
+    assert given["parameters"]["controller"]["Kp"] == 300.0 and "Kp" not in given["resolved"]["controller"]
+    assert given["resolved"]["controller"]["Ki"] == {"start": 0.0, "in_force": rule["Ki"]}
+    sets = [f"--set=controller.{name}={rule[name]!r}" for name in pid_law.RULE_GAINS]
+    as_read = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "as_read", *pid, "--set", "controller.gain_rule=given", *sets)
+    assert as_read["resolved"] == {}
+    assert (tmp_path / "as_read" / "results.csv").read_text() == (tmp_path / "rule" / "results.csv").read_text()
+
+
+def test_the_manifest_says_the_smcs_rule_gains_and_the_paper_presets_structure(fmu_dir, scenarios_dir, tmp_path):
+    from controller_fmu import sliding_mode_law, smc_gain_rule
+
+    model = sliding_mode_law.default_parameters()
+    rule = smc_gain_rule.model_gains(model, model["beta_e"], 0.005)  # at the start: the model's beta_e
+    manifest = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "smc")
+    assert manifest["resolved"]["controller"] == {name: {"start": 0.0, "in_force": rule[name]} for name in smc_gain_rule.GAIN_NAMES}
+    paper = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "paper", "--set", "controller.preset=paper")["resolved"]["controller"]
+    assert paper["switching"] == {"start": "sat", "in_force": "sign"} and paper["tau_obs"]["in_force"] == 0.0
+    assert paper["timing"] == {"start": "predictive", "in_force": "same_instant"}
+    assert paper["w1"] == {"start": 0.0, "in_force": sliding_mode_law.PAPER_GAINS["w1"]}
