@@ -253,6 +253,39 @@ def start_values(sc: Scenario, components: dict) -> dict:
     return values
 
 
+def _initialize(c: Component, values: dict, stop_time: float) -> None:
+    """Set an instantiated component's start values and initialize it; RunError with the FMU's
+    message if it refuses."""
+    c.slave.setupExperiment(startTime=0.0, stopTime=stop_time)
+    try:
+        c.set_start_values(values)
+        c.slave.enterInitializationMode()
+        c.slave.exitInitializationMode()
+    except FMICallException as error:
+        raise RunError(f"{c.name} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
+
+
+def check_controller_timing(sc: Scenario, components: dict, values: dict, algorithm: str) -> None:
+    """check_timing_fits_algorithm for the controller of an export (export-ssp, export-fmu) that
+    a master of `algorithm` will run: the timing in force is what the controller reports after
+    initialization with the scenario's values (a law may fix it: the SMC's preset = paper), so it
+    is initialized here alone, then freed. The export is then refused with simulate's message
+    instead of writing a pairing that simulate refuses."""
+    c = components["controller"]
+    if algorithm != "jacobi" or "timing" not in c.variables:
+        return
+    try:
+        c.instantiate("controller")
+    except Exception as error:
+        raise RunError(f"controller: {c.path} could not be instantiated ({error}); see the FMU log above") from None
+    try:
+        _initialize(c, values["controller"], sc.stop_time)
+        timing = c.start_values().get("timing")
+    finally:
+        c.free()
+    check_timing_fits_algorithm(timing, algorithm)
+
+
 def value_in_declared_unit(component: Component, name: str, value):
     """value, or for a text value ('40mA') of a Real or Integer variable its number in the
     variable's declared unit; ScenarioError if the unit does not fit (core/units.py)."""
@@ -312,16 +345,11 @@ def _simulate(sc: Scenario, every: int, progress, results_file, interrupt) -> Si
             except Exception as error:
                 raise RunError(f"{comp}: {c.path} could not be instantiated ({error}); see the FMU log above") from None
             started.append(c)
-            c.slave.setupExperiment(startTime=0.0, stopTime=sc.stop_time)
-            try:
-                c.set_start_values(values[comp])
-                c.slave.enterInitializationMode()
-                c.slave.exitInitializationMode()
-            except FMICallException as error:
-                raise RunError(f"{comp} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
+            _initialize(c, values[comp], sc.stop_time)
         parameters = {comp: components[comp].start_values() for comp in COMPONENTS}
         check_timing_fits_algorithm(parameters["controller"].get("timing"), sc.algorithm)
         defaults = defaults_taken(sc, values, parameters)
+        resolved = resolved_at_initialization(components, values, parameters)
         _LOG.info("defaults taken: %s", "; ".join(f"{part}: " + ", ".join(f"{k} = {v!r}" for k, v in taken.items())
                                                     for part, taken in defaults.items() if taken))
         outcome = run_fixed_step([components[c] for c in COMPONENTS], connections, sc.stop_time, sc.step,
@@ -349,6 +377,5 @@ def metrics_of(run: SimulationRun) -> dict:
     return (compute_metrics(run.result, run.scenario.settle_time, **pressure_limits(run.parameters.get("plant", {})))
             if len(run.result) else {})
 
-        resolved = resolved_at_initialization(components, values, parameters)
 
 __all__ = ["simulate", "metrics_of", "SimulationRun", "RunError", "ScenarioError", "SystemConfigError", "resolve_scenario"]

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from orchestrator.core.file_cache import process_folder
 from orchestrator.core.scenario import COMPONENTS, Scenario, ScenarioError
+from orchestrator.core.units import BASE_DIMENSIONS, Dimension, in_base_units
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -58,14 +59,34 @@ def extracted_ssp(path) -> Path:
     return _EXTRACTED[digest]
 
 
-def _parse_value(node: ET.Element, where: str):
+def _unit_definitions(holder: ET.Element, units_tag: str) -> dict:
+    """{unit name: Dimension} of the ssc:Unit elements (with an ssc:BaseUnit) under holder's
+    <units_tag> (ssd:Units of the package, ssv:Units of a parameter set)."""
+    units = holder.find(units_tag)
+    definitions = {}
+    for unit in ([] if units is None else units.findall(qualified("ssc", "Unit"))):
+        base = unit.find(qualified("ssc", "BaseUnit"))
+        if unit.get("name") and base is not None:
+            definitions[unit.get("name")] = Dimension.of({k: int(base.get(k, "0")) for k in BASE_DIMENSIONS},
+                                                        float(base.get("factor", "1")), float(base.get("offset", "0")))
+    return definitions
+
+
+def _parse_value(node: ET.Element, where: str, units: dict):
+    """The value of an ssv:Parameter. A Real with a unit attribute becomes the text '<value>
+    <unit>' (in its base units if the package defines the unit, `units`), converted to the
+    variable's declared unit, or refused naming both, once the FMU is known (core/units.py),
+    as a TOML scenario's '22 kg' is."""
     for child in node:
         kind = child.tag.rpartition("}")[2]
         text = child.get("value")
         if text is None:
             continue
         if kind == "Real":
-            return float(text)
+            unit = child.get("unit")
+            if not unit:
+                return float(text)
+            return in_base_units(float(text), units[unit]) if unit in units else f"{float(text)!r} {unit}"
         if kind == "Integer":
             return int(text)
         if kind == "Boolean":
@@ -76,12 +97,13 @@ def _parse_value(node: ET.Element, where: str):
     raise ScenarioError(f"{where}: parameter without a value")
 
 
-def _parameter_set_values(pset: ET.Element, where: str) -> dict:
+def _parameter_set_values(pset: ET.Element, where: str, units: dict) -> dict:
+    units = {**units, **_unit_definitions(pset, qualified("ssv", "Units"))}
     values = {}
     params = pset.find(qualified("ssv", "Parameters"))
     for param in ([] if params is None else params.findall(qualified("ssv", "Parameter"))):
         name = param.get("name")
-        values[name] = _parse_value(param, f"{where}.{name}")
+        values[name] = _parse_value(param, f"{where}.{name}", units)
     return values
 
 
@@ -102,6 +124,7 @@ def load_ssp_scenario(path) -> Scenario:
     if root.tag != qualified("ssd", "SystemStructureDescription"):
         raise ScenarioError(f"{path}: {SSD_NAME} is not an SSP 1.0 SystemStructureDescription")
     sc = Scenario(name=root.get("name") or path.stem, source=str(path))
+    units = _unit_definitions(root, qualified("ssd", "Units"))
     system = root.find(qualified("ssd", "System"))
     if system is None:
         raise ScenarioError(f"{path}: no ssd:System")
@@ -138,7 +161,7 @@ def load_ssp_scenario(path) -> Scenario:
                 sets.append(pset)
         chosen = [s for s in sets if s.get("name") == PARAMETER_SET] or sets[:1]
         for pset in chosen:
-            values.update(_parameter_set_values(pset, f"{path}: {comp}"))
+            values.update(_parameter_set_values(pset, f"{path}: {comp}", units))
         sc.parameters[comp] = values
     conns = system.find(qualified("ssd", "Connections"))
     for conn in ([] if conns is None else conns.findall(qualified("ssd", "Connection"))):

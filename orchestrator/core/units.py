@@ -83,6 +83,14 @@ class Dimension:
         return f"{'an' if text[0] in 'aeiou' else 'a'} {text}"
 
 
+def in_base_units(number: float, unit: Dimension) -> str:
+    """The text '<value> <base units>' ('2.2e4 kg', '3.15e7 kg.m-1.s-2') of number in a unit
+    given by its Dimension (a unit a file defines by its BaseUnit, as an SSP package's
+    ssc:Unit): in_declared_unit reads it like any other value with a unit."""
+    base = ".".join(f"{k}{'' if v == 1 else v}" for k, v in unit.exponents) or "1"
+    return f"{number * unit.scale + unit.offset!r} {base}"
+
+
 def split_number_and_unit(text: str):
     """'40mA' -> (40.0, 'mA'), '1e9' -> (1e9, ''); None for text that is neither a number nor a
     number followed by a unit."""

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from orchestrator.core.scenario import COMPONENTS, Scenario, ScenarioError
 from orchestrator.exchange.ssp import scenario_values, typed_value
-from orchestrator.core.simulation import load_system
+from orchestrator.core.simulation import check_controller_timing, load_system
 from orchestrator.core.system import value_type
 
 # Embedded file names: the toolbox names the local copy of a linked output "<file stem, lowercased>.<port>",
@@ -48,6 +48,8 @@ def export_fmu(sc: Scenario, out, sequential: bool = False) -> Path:
                             "[disturbance] table and drive the exposed input plant.tau_ext from the host instead")
     components, connections = load_system(sc)
     values = scenario_values(sc, components)
+    # the container's default schedule is the orchestrator's jacobi (module docstring)
+    check_controller_timing(sc, components, values, "gauss-seidel" if sequential else "jacobi")
     typed = {comp: {name: typed_value(components[comp], name, v) for name, v in values[comp].items()}
              for comp in COMPONENTS}
     identifier = out.stem

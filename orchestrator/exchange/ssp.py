@@ -26,7 +26,7 @@ import zipfile
 from pathlib import Path
 
 from orchestrator.core.scenario import COMPONENTS, Scenario, ScenarioError
-from orchestrator.core.simulation import load_system, start_values
+from orchestrator.core.simulation import check_controller_timing, load_system, start_values
 from orchestrator.core.ssp_scenario import (HYDROARM_ANNOTATION, OSP_ANNOTATION, PARAMETER_SET, SSD_NAME,
                                             qualified as _q)
 from orchestrator.core.system import Component, SystemConfigError, value_type
@@ -159,6 +159,7 @@ def export_ssp(sc: Scenario, out) -> Path:
         raise ScenarioError(f"disturbance {sc.disturbance.kind!r}: a time-varying plant.tau_ext cannot be carried "
                             "in an SSP package (SSP has no signal sources); remove the [disturbance] table")
     components, connections = load_system(sc)
+    check_controller_timing(sc, components, scenario_values(sc, components), sc.algorithm)  # as simulate X.ssp will
     sources = _resource_names(sc)
     root = build_ssd(sc, components, connections, sources)
     out.parent.mkdir(parents=True, exist_ok=True)

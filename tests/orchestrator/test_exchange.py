@@ -139,6 +139,77 @@ def test_export_ssp_rejects_a_disturbance(scenario, tmp_path):
         export_ssp(sc, tmp_path / "x.ssp")
 
 
+def _ssp_with_units(ssp_file, out, units: dict, defined=None):
+    """A copy of ssp_file whose plant values `units` ({name: (value, unit)}) carry a unit
+    attribute, with the ssd:Units `defined` ({name: BaseUnit attributes}) of the package."""
+    from orchestrator.core.ssp_scenario import SSD_NAME, qualified
+
+    with zipfile.ZipFile(ssp_file) as source:
+        members = {name: source.read(name) for name in source.namelist()}
+    root = ET.fromstring(members[SSD_NAME])
+    if defined:
+        holder = ET.Element(qualified("ssd", "Units"))
+        for name, base in defined.items():
+            unit = ET.SubElement(holder, qualified("ssc", "Unit"), {"name": name})
+            ET.SubElement(unit, qualified("ssc", "BaseUnit"), base)
+        root.insert(1, holder)  # after ssd:System, as SSP 1.0's sequence has it
+    plant = next(c for c in root.iter(qualified("ssd", "Component")) if c.get("name") == "plant")
+    for param in plant.iter(qualified("ssv", "Parameter")):
+        if param.get("name") in units:
+            value, unit = units[param.get("name")]
+            param.find(qualified("ssv", "Real")).attrib.update({"value": value, "unit": unit})
+    members[SSD_NAME] = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    with zipfile.ZipFile(out, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    return out
+
+
+def test_ssp_import_honours_a_reals_unit(ssp_file, tmp_path):
+    """issue 28: ssv:Real's unit attribute was ignored (beta_e value="15" unit="GPa" ran 15 Pa).
+    Now converted to the declared unit, a unit the package defines (ssc:Unit, its BaseUnit) too:
+    15 GPa = 15e9 Pa, 20 MPa_ssp (BaseUnit kg=1 m=-1 s=-2 factor=1e6) = 2e7 Pa, 300 bar = 3e7 Pa."""
+    path = _ssp_with_units(ssp_file, tmp_path / "units.ssp",
+                           {"beta_e": ("15", "GPa"), "p1_0": ("20", "MPa_ssp"), "p2_0": ("300", "bar")},
+                           {"MPa_ssp": {"kg": "1", "m": "-1", "s": "-2", "factor": "1e6"}})
+    run = simulate(path, stop_time=0.01)
+    assert run.complete
+    plant = run.parameters["plant"]
+    assert (plant["beta_e"], plant["p1_0"], plant["p2_0"]) == (15e9, 2e7, pytest.approx(3e7, rel=1e-15))
+    wrong = _ssp_with_units(ssp_file, tmp_path / "wrong.ssp", {"beta_e": ("15", "kg")})
+    with pytest.raises(ScenarioError) as error:
+        simulate(wrong, stop_time=0.01)
+    assert "plant.beta_e = '15.0 kg': kg is a mass (kg), but plant.beta_e is declared in Pa, a pressure" in str(error.value)
+
+
+@pytest.mark.parametrize("overrides", [{"timing": "same_instant"}, {"preset": "paper"}])  # the preset fixes same_instant
+def test_export_refuses_same_instant_under_jacobi_with_simulates_message(scenario, tmp_path, overrides):
+    """issue 28: export-ssp wrote a same_instant/Jacobi pairing that simulate then refused. The
+    export refuses it, in simulate's words, and writes nothing; a container (its schedule is
+    Jacobi's) refuses it whatever the scenario's algorithm; under gauss-seidel the SSP is written."""
+    import copy
+
+    from orchestrator.exchange.ssp import export_ssp
+
+    sc = copy.deepcopy(scenario)  # algorithm = jacobi
+    sc.parameters["controller"].update(overrides)
+    with pytest.raises(ScenarioError) as run_refused:
+        simulate(copy.deepcopy(sc), stop_time=0.01)
+    with pytest.raises(ScenarioError) as export_refused:
+        export_ssp(sc, tmp_path / "x.ssp")
+    assert str(export_refused.value) == str(run_refused.value)
+    assert "same_instant needs algorithm = gauss-seidel" in str(export_refused.value)
+    assert not (tmp_path / "x.ssp").exists() and not (tmp_path / "x.ssp.part").exists()
+    sc.algorithm = "gauss-seidel"
+    assert export_ssp(sc, tmp_path / "gs.ssp").is_file()
+    _import_or_skip("fmu_manipulation_toolbox")
+    from orchestrator.exchange.container import export_fmu
+
+    with pytest.raises(ScenarioError) as container_refused:
+        export_fmu(sc, tmp_path / "ClosedLoop.fmu")
+    assert str(container_refused.value) == str(run_refused.value) and not (tmp_path / "ClosedLoop.fmu").exists()
+
+
 # ------------------------------------------------------------------------------- libcosim
 
 def test_libcosim_runs_the_ssp_like_jacobi(ssp_file, jacobi):
