@@ -131,8 +131,8 @@ def sweep_design_options(p) -> None:
 
     p.add_argument("--vary", action="append", metavar="COMPONENT.NAME=DIST(A,B)",
                    help="random parameter: uniform(lo,hi), normal(mean,std) or loguniform(lo,hi) (lo > 0; "
-                        "uniform in log, e.g. plant.beta_e=loguniform(1e9,3e10)), its numbers plain, in the variable's declared unit "
-                        "(mA for a current: controller.i_max=uniform(30,50)); repeatable")
+                        "uniform in log, e.g. plant.beta_e=loguniform(1e9,3e10)); a plain number is in the variable's declared unit "
+                        "(mA for a current: controller.i_max=uniform(30,50)), or give a unit: loguniform(1GPa,30GPa); repeatable")
     p.add_argument("--design", choices=DESIGNS, default="mc",
                    help="how the --samples points are placed: mc (independent draws, default), lhs (Latin hypercube: "
                         "one sample per 1/N stratum of every --vary law) or sobol (scrambled Sobol; --samples a power "
@@ -183,7 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", action="append", required=True, help="controller FMU; repeatable (every controller sees the same samples)")
     p.add_argument("--samples", type=int, default=0, help="number of Monte Carlo samples (default 0: grid only)")
     sweep_design_options(p)
-    p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="grid parameter values; repeatable (full factorial)")
+    p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...",
+                   help="grid parameter values, plain (in the declared unit) or with a unit (plant.M=22kg,30kg); "
+                        "each value once, also once converted; repeatable (full factorial)")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same samples and metrics)")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, tls://HOST:PORT (or tcp:// on this machine: plain tcp lets anyone in; default: a LocalCluster, one worker process per core)")
     p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")

@@ -38,9 +38,10 @@ from orchestrator.core.file_cache import hold_fmus
 from orchestrator.core.metrics import METRIC_KEYS
 from orchestrator.core.progress import ProgressBar
 from orchestrator.campaigns.sampling import (DISTURBANCE, CampaignDefinition, CampaignError, apply_disturbance,
-                                             check_disturbance_keys, generate_samples, make_definition, parse_grid,
-                                             parse_vary)
-from orchestrator.core.scenario import COMPONENTS, ScenarioError
+                                             check_disturbance_keys, generate_samples, in_declared_units,
+                                             make_definition, parse_grid, parse_vary)
+from orchestrator.core.scenario import COMPONENTS, DISTURBANCE_UNITS, ScenarioError
+from orchestrator.core.units import UnitError, in_unit
 from orchestrator.core.simulation import (RunError, SystemConfigError, metrics_of, package_versions, resolve_scenario,
                                          simulate, value_in_declared_unit)
 
@@ -180,11 +181,14 @@ def _fmu_record(path: Path) -> dict:
 
 
 def _check_names(scenario, fmus, definition, fixed):
-    """Every varied or fixed name must be a parameter/input of its FMU (fails before the cluster starts)."""
+    """Every varied or fixed name must be a parameter/input of its FMU (fails before the cluster
+    starts). Returns convert(key, value): a --vary bound's or --grid value's text with a unit as
+    a number in the unit its parameter declares (the same in every controller FMU, or refused),
+    the disturbance's own unit for disturbance.* (sampling.in_declared_units)."""
     from orchestrator.core.system import Component
 
     check_disturbance_keys(definition.keys, scenario)
-    loaded = {}
+    loaded, components_of = {}, {}
     for key in definition.keys + [f"{c}.{n}" for c, names in (fixed or {}).items() for n in names]:
         comp, _, name = key.partition(".")
         if comp == DISTURBANCE:
@@ -192,13 +196,27 @@ def _check_names(scenario, fmus, definition, fixed):
         paths = fmus["controller"] if comp == "controller" else [fmus[comp]]
         for path in paths:
             c = loaded.setdefault(str(path), Component.load(comp, path))
+            components_of.setdefault(key, []).append(c)
             var = c.variable(name, "parameter or input")
             if var.causality not in ("parameter", "input"):
                 raise SystemConfigError(f"{key} is an {var.causality} of {Path(path).name}, not a parameter: it cannot be varied")
-            given = [fixed[comp][name]] if name in (fixed or {}).get(comp, {}) else \
-                [v for axis in definition.grid if axis.key == key for v in axis.values]
-            for value in given:  # a unit that does not fit fails here, not in every sample
-                value_in_declared_unit(c, name, value)
+            if name in (fixed or {}).get(comp, {}):  # a unit that does not fit fails here, not in every sample
+                value_in_declared_unit(c, name, fixed[comp][name])
+
+    def convert(key, value):
+        comp, _, name = key.partition(".")
+        if comp == DISTURBANCE:
+            try:
+                return in_unit(key, value, DISTURBANCE_UNITS[name])
+            except UnitError as error:
+                raise CampaignError(str(error)) from None
+        converted = {c.path.name: value_in_declared_unit(c, name, value) for c in components_of[key]}
+        if len(set(map(repr, converted.values()))) > 1:
+            raise CampaignError(f"{key} = {value!r} is not one number in the controllers' declared units "
+                                f"({', '.join(f'{v!r} in {f}' for f, v in converted.items())}): give it per controller")
+        return next(iter(converted.values()))
+
+    return convert
 
 
 def start_cluster(scheduler=None, workers=None, security=None):
@@ -275,7 +293,7 @@ def run_campaign(scenario, controllers, definition: CampaignDefinition, out_dir,
             raise SystemConfigError(f"controller FMU not found: {path}")
     labels = _controller_labels(controllers)
     fmus_all = {"trajectory": sc.fmus["trajectory"], "plant": sc.fmus["plant"], "controller": controllers}
-    _check_names(sc, fmus_all, definition, fixed)
+    definition = in_declared_units(definition, _check_names(sc, fmus_all, definition, fixed))
     fmu_records = {label: {comp: _fmu_record(sc.fmus[comp] if comp != "controller" else path) for comp in COMPONENTS}
                    for label, path in zip(labels, controllers)}
     samples = generate_samples(definition)

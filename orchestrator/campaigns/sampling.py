@@ -12,6 +12,7 @@ import numpy as np
 
 
 from orchestrator.core.scenario import Disturbance, parse_assignment, parse_text_value
+from orchestrator.core.units import split_number_and_unit
 
 DISTRIBUTIONS = ("uniform", "normal", "loguniform")
 _DIST_USAGE = "uniform(low,high), normal(mean,std) or loguniform(low,high)"
@@ -25,8 +26,7 @@ _UNIT_OPEN = (2.0 ** -53, 1.0 - 2.0 ** -53)
 # disturbance.<field>: it is not an FMU variable but a field of the scenario's [disturbance].
 DISTURBANCE = "disturbance"
 DISTURBANCE_FIELDS = ("magnitude", "start", "duration", "frequency")
-_NUMBER = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
-_DIST = re.compile(rf"^\s*([a-z_]+)\s*\({_NUMBER},{_NUMBER}\)\s*$")
+_DIST = re.compile(r"^\s*([a-z_]+)\s*\((.*)\)\s*$")
 
 
 class CampaignError(ValueError):
@@ -38,13 +38,16 @@ class CampaignError(ValueError):
 @dataclass
 class Vary:
     """A random parameter: uniform(a = low, b = high), normal(a = mean, b = std), or
-    loguniform(a = low, b = high): log(value) uniform on [log low, log high), low > 0."""
+    loguniform(a = low, b = high): log(value) uniform on [log low, log high), low > 0.
+    units: the units a and b were given in ('' = the parameter's declared unit); a definition
+    is sampled once in_declared_units has converted them."""
 
     component: str
     name: str
     dist: str
     a: float
     b: float
+    units: tuple = ("", "")
 
     @property
     def key(self):
@@ -140,28 +143,90 @@ def _split(option: str, item: str, usage: str):
     return parse_assignment(option, item, usage, CampaignError)
 
 
+def _bounds(item: str, law: str, text: str) -> list:
+    """The two texts of a law's parentheses, split at the comma outside any inner parentheses
+    (a unit may hold some: 'uniform(1mA/(rad.s),2mA/(rad.s))')."""
+    depth, parts, start = 0, [], 0
+    for i, char in enumerate(text):
+        depth += {"(": 1, ")": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    if len(parts) != 2 or not all(part.strip() for part in parts):
+        raise CampaignError(f"--vary {item!r}: {law.strip()!r} is not {_DIST_USAGE} with two numbers")
+    return [part.strip() for part in parts]
+
+
 def parse_vary(items) -> list:
-    """['plant.M=uniform(22,33)', 'plant.beta_e=normal(15e9,1.5e9)'] -> [Vary]."""
+    """['plant.M=uniform(22,33)', 'plant.beta_e=loguniform(1GPa,30GPa)'] -> [Vary]. A bound may
+    carry a unit; it is converted to the parameter's declared unit (in_declared_units) once its
+    FMU is known, and the law's bounds are checked then."""
     out = []
     for item in items or []:
         comp, name, text = _split("--vary", item, f"component.name={_DIST_USAGE}")
         match = _DIST.match(text)
         if not match:
             raise CampaignError(f"--vary {item!r}: {text.strip()!r} is not {_DIST_USAGE} with two numbers")
-        dist, a, b = match.group(1), float(match.group(2)), float(match.group(3))
+        dist, bounds = match.group(1), _bounds(item, text, match.group(2))
         if dist not in DISTRIBUTIONS:
             raise CampaignError(f"--vary {item!r}: unknown distribution {dist!r}; expected {_DIST_USAGE}")
-        if not (math.isfinite(a) and math.isfinite(b)):
-            raise CampaignError(f"--vary {item!r}: bounds must be finite")
-        if dist in ("uniform", "loguniform") and not a < b:
-            raise CampaignError(f"--vary {item!r}: {dist}(low,high) needs low < high, got {a!r} >= {b!r}")
-        if dist == "loguniform" and not a > 0:
-            raise CampaignError(f"--vary {item!r}: loguniform(low,high) needs 0 < low (it is uniform in log(value)), "
-                                f"got low = {a!r}")
-        if dist == "normal" and not b > 0:
-            raise CampaignError(f"--vary {item!r}: normal(mean,std) needs std > 0, got {b!r}")
-        out.append(Vary(comp, name, dist, a, b))
+        split = [split_number_and_unit(bound) for bound in bounds]
+        if None in split:
+            raise CampaignError(f"--vary {item!r}: {bounds[split.index(None)]!r} is not a number, nor a number with a unit")
+        vary = Vary(comp, name, dist, split[0][0], split[1][0], (split[0][1], split[1][1]))
+        if vary.units == ("", ""):
+            check_law(vary, item)
+        out.append(vary)
     return out
+
+
+def check_law(vary: Vary, item: str) -> None:
+    """CampaignError unless the law's bounds (in its parameter's unit) make a distribution."""
+    dist, a, b = vary.dist, vary.a, vary.b
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise CampaignError(f"--vary {item!r}: bounds must be finite")
+    if dist in ("uniform", "loguniform") and not a < b:
+        raise CampaignError(f"--vary {item!r}: {dist}(low,high) needs low < high, got {a!r} >= {b!r}")
+    if dist == "loguniform" and not a > 0:
+        raise CampaignError(f"--vary {item!r}: loguniform(low,high) needs 0 < low (it is uniform in log(value)), "
+                            f"got low = {a!r}")
+    if dist == "normal" and not b > 0:
+        raise CampaignError(f"--vary {item!r}: normal(mean,std) needs std > 0, got {b!r}")
+
+
+def in_declared_units(definition: "CampaignDefinition", convert) -> "CampaignDefinition":
+    """The definition with every --vary bound and --grid value given with a unit ('1GPa',
+    '22000g') as a number in its parameter's declared unit: convert(key, text) -> value (the
+    FMU's unit for an FMU variable, the disturbance's own for disturbance.*; a plain or String
+    value comes back as it is). A normal law's std is converted as a difference (std - 0 in
+    the same unit). Then each law's bounds are checked, and a grid axis whose values coincide
+    once converted (plant.M=22kg,22000g: two runs of one point) is refused."""
+    vary = []
+    for v in definition.vary:
+        if v.units == ("", ""):
+            vary.append(v)
+            continue
+        given = f"{v.key}={v.dist}({v.a!r}{v.units[0]},{v.b!r}{v.units[1]})"
+        a = convert(v.key, f"{v.a!r}{v.units[0]}") if v.units[0] else v.a
+        if v.dist == "normal" and v.units[1]:
+            b = convert(v.key, f"{v.b!r}{v.units[1]}") - convert(v.key, f"0{v.units[1]}")
+        else:
+            b = convert(v.key, f"{v.b!r}{v.units[1]}") if v.units[1] else v.b
+        converted = Vary(v.component, v.name, v.dist, float(a), float(b))
+        check_law(converted, given)
+        vary.append(converted)
+    grid = []
+    for axis in definition.grid:
+        values = [convert(axis.key, value) if isinstance(value, str) else value for value in axis.values]
+        seen = {}
+        for given, value in zip(axis.values, values):
+            if repr(value) in seen:
+                raise CampaignError(f"--grid {axis.key}: {seen[repr(value)]!r} and {given!r} are the same value, "
+                                    f"{value!r} in its declared unit: give each value once")
+            seen[repr(value)] = given
+        grid.append(GridAxis(axis.component, axis.name, values))
+    return CampaignDefinition(definition.samples, vary, grid, definition.seed, definition.design)
 
 
 def _grid_value(item: str, key: str, text: str):
@@ -174,13 +239,15 @@ def _grid_value(item: str, key: str, text: str):
 
 
 def parse_grid(items) -> list:
-    """['plant.b1=0,2,4'] -> [GridAxis('plant', 'b1', [0, 2, 4])] (numbers, true/false, '<x>deg', strings)."""
+    """['plant.b1=0,2,4'] -> [GridAxis('plant', 'b1', [0, 2, 4])] (numbers, true/false, '<x>deg', strings);
+    a value with a unit is converted once its FMU is known (in_declared_units)."""
     out = []
     for item in items or []:
         comp, name, text = _split("--grid", item, "component.name=v1,v2,..., e.g. plant.b1=0,2,4")
         values = [_grid_value(item, f"{comp}.{name}", v) for v in text.split(",")]
-        if comp == DISTURBANCE and not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-            raise CampaignError(f"--grid {item!r}: disturbance.{name} takes numbers")
+        if comp == DISTURBANCE and not all(isinstance(v, (int, float)) and not isinstance(v, bool) or
+                                           isinstance(v, str) and split_number_and_unit(v) for v in values):
+            raise CampaignError(f"--grid {item!r}: disturbance.{name} takes numbers (or numbers with a unit)")
         if len(set(map(repr, values))) != len(values):
             raise CampaignError(f"--grid {item!r}: repeated value")
         out.append(GridAxis(comp, name, values))
@@ -260,6 +327,10 @@ def _vary_columns(definition: CampaignDefinition, n: int) -> list:
     """One array of n values per --vary parameter, in order."""
     if not definition.vary:
         return []
+    unconverted = [v.key for v in definition.vary if v.units != ("", "")]
+    if unconverted:
+        raise CampaignError(f"--vary {', '.join(unconverted)}: bounds with a unit are sampled in the declared unit, "
+                            "once in_declared_units has converted them (run_campaign does)")
     if definition.design == "mc":
         rng = np.random.default_rng(definition.seed)
         return [v.draw(rng, n) for v in definition.vary]

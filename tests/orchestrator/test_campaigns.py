@@ -176,6 +176,11 @@ def test_cli_sweep_on_existing_scheduler(tmp_path, controllers, common, schedule
     (["--vary", "plant.M=uniform(22,33)"], ["--samples"]),
     (["--samples", "2", "--vary", "plant.Mass=uniform(22,33)"], ["no parameter or input named 'Mass'"]),
     (["--grid", "plant.M=22,33", "--set", "plant.M=30"], ["both varied and fixed"]),
+    # issue 28: values with units, converted to the declared unit before anything starts
+    (["--grid", "plant.M=22kg,22000g"], ["--grid plant.M: '22kg' and '22000g' are the same value, 22.0 in its declared unit"]),
+    (["--samples", "2", "--vary", "plant.beta_e=loguniform(1kg,2kg)"], ["plant.beta_e = '1.0kg': kg is a mass", "Pa"]),
+    (["--samples", "2", "--vary", "plant.beta_e=uniform(1GPa,500MPa)"],
+     ["uniform(low,high) needs low < high, got 1000000000.0 >= 500000000.0"]),
 ])
 def test_cli_bad_definitions_exit_1_with_a_clear_message(extra, words, controllers, common, tmp_path, capsys):
     code = main(["sweep", common["scenario"], "--controller", controllers[0], "--plant", common["plant"],
@@ -186,6 +191,27 @@ def test_cli_bad_definitions_exit_1_with_a_clear_message(extra, words, controlle
     for word in words:
         assert word in err
     assert not (tmp_path / "bad").exists()  # nothing started, nothing written
+
+
+def test_vary_bounds_and_grid_values_with_units_are_the_same_campaign_as_plain_numbers(tmp_path, controllers, common,
+                                                                                     scheduler, capsys):
+    """issue 28: --vary bounds took no unit. loguniform(1GPa,30GPa) is loguniform(1e9,3e10) (1 GPa
+    = 1e9 Pa, 30 GPa = 3e10 Pa) and i_max 0.15A,180mA is 150,180 (mA): the same samples, the
+    same runs, the same metrics."""
+    def sweep(out, vary, grid):
+        code = main(["sweep", common["scenario"], "--controller", controllers[1], "--plant", common["plant"],
+                     "--fmu-dir", str(Path(common["trajectory"]).parent), "--samples", "2", "--vary", vary,
+                     "--grid", grid, "--seed", "3", "--stop-time", str(STOP), "--scheduler", scheduler, "--out", str(out)])
+        assert code == 0, capsys.readouterr().err
+        return read_samples(out / "samples.csv")
+
+    with_units = sweep(tmp_path / "units", "plant.beta_e=loguniform(1GPa,30GPa)", "controller.i_max=0.15A,180mA")
+    plain = sweep(tmp_path / "plain", "plant.beta_e=loguniform(1e9,3e10)", "controller.i_max=150,180")
+    assert [r["controller.i_max"] for r in with_units] == [150.0, 180.0, 150.0, 180.0]
+    assert all(1e9 <= r["plant.beta_e"] <= 3e10 for r in with_units)
+    assert with_units == plain
+    assert (json.loads((tmp_path / "units" / "campaign.json").read_text())["sweep"]
+            == json.loads((tmp_path / "plain" / "campaign.json").read_text())["sweep"])
 
 
 def test_the_study_bench_fills_both_generated_blocks_of_the_doc(tmp_path):
