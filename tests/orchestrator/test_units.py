@@ -171,3 +171,21 @@ def test_a_run_or_disturbance_quantity_in_the_wrong_unit_is_refused_naming_the_u
         scenario_from_dict(data)
     for word in words:
         assert word in str(error.value)
+
+
+def test_a_campaigns_laws_and_grid_are_converted_before_sampling():
+    """sampling.in_declared_units with a parameter declared in kg: normal(22kg,500g) is
+    normal(22, 0.5) (the std as a difference), uniform(20000g,30kg) is uniform(20, 30); a grid of
+    22kg and 22000g is one value twice (refused); a law with a unit is not sampled unconverted."""
+    from orchestrator.campaigns.sampling import CampaignError, generate_samples, in_declared_units, make_definition
+    from orchestrator.core.units import in_unit
+
+    definition = make_definition(4, ["plant.M=normal(22kg,500g)", "plant.m=uniform(20000g,30kg)"], ["plant.b1=1kg,2"])
+    with pytest.raises(CampaignError, match="bounds with a unit are sampled in the declared unit"):
+        generate_samples(definition)
+    converted = in_declared_units(definition, lambda key, text: in_unit(key, text, "kg"))
+    assert [(v.a, v.b) for v in converted.vary] == [(22.0, 0.5), (20.0, 30.0)]
+    assert converted.grid[0].values == [1.0, 2]
+    twice = make_definition(grid=["plant.M=22kg,22000g"])
+    with pytest.raises(CampaignError, match="'22kg' and '22000g' are the same value, 22.0 in its declared unit"):
+        in_declared_units(twice, lambda key, text: in_unit(key, text, "kg"))
