@@ -23,22 +23,24 @@ class InterruptFlag:
 
     def __init__(self):
         self.requested = False
-        self._previous = None
+        self._installed = False
+        self._previous = None  # the handler to put back (None too where C set it: SIG_DFL then)
 
     def _handler(self, signum, frame):
         self.requested = True
 
     def install(self) -> "InterruptFlag":
         """Install the handler (again: nothing changes while it is installed)."""
-        if self._previous is None and threading.current_thread() is threading.main_thread():
+        if not self._installed and threading.current_thread() is threading.main_thread():
             if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # who ignores Ctrl-C keeps ignoring it
                 self._previous = signal.signal(signal.SIGINT, self._handler)
+                self._installed = True
         return self
 
     def restore(self) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+        if self._installed:
+            signal.signal(signal.SIGINT, signal.SIG_DFL if self._previous is None else self._previous)
+            self._installed, self._previous = False, None
 
 
 @contextmanager

@@ -102,3 +102,15 @@ def test_the_flag_replaces_the_handler_only_while_installed_and_respects_an_igno
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_a_flag_installed_twice_puts_the_first_handler_back():
+    """The stepping loop installs the caller's flag, then the write's deferral installs it again
+    (results.run_into_folder): one restore puts back the handler from before the first."""
+    before = signal.getsignal(signal.SIGINT)
+    flag = InterruptFlag().install()
+    flag.install()
+    flag.restore()
+    assert signal.getsignal(signal.SIGINT) is before
+    flag.restore()  # a second restore changes nothing
+    assert signal.getsignal(signal.SIGINT) is before
