@@ -99,7 +99,7 @@ def test_explicit_mapping_serves_other_names(fmu_dir, scenarios_dir):
 
 @pytest.mark.parametrize("data,message", [
     ({"run": {"stop_tme": 1.0}}, "unknown key run.stop_tme"),
-    ({"run": {"stop_time": "ten"}}, "run.stop_time: expected"),
+    ({"run": {"stop_time": "ten"}}, "run.stop_time = 'ten': not a number, nor a number with a unit"),
     ({"run": {"algorithm": "newton"}}, "run.algorithm"),
     ({"plants": {}}, "unknown key plants"),
     ({"disturbance": {"type": "step", "magnitud": 1}}, "unknown key disturbance.magnitud"),
