@@ -264,6 +264,12 @@ class PIDController:
         """beta_hat (Pa) the gains in force for the next sample are built on."""
         return self.state[7]
 
+    @property
+    def parameters_in_force(self) -> dict:
+        """{gain: value} of RULE_GAINS the law runs with (gain_rule = model: a gain left at 0 is
+        the rule's); the FMU's parameters read these after initialization."""
+        return {name: self.params[name] for name in RULE_GAINS}
+
     def _evaluate(self, ref, meas):
         scheduled = self._scheduled_for(self.state[7])
         if scheduled != self._scheduled_beta:
