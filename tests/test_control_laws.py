@@ -407,8 +407,8 @@ def test_pid_prediction_extrapolates_the_angle():
 def test_smc_tracks_a_users_point_to_point_move():
     """A move that is not one of the paper's: quintic 15 -> 30 deg in 1 s from t = 0.5 s (monolithic
     loop, defaults). Measured max error 0.0030 deg from 0.5 s on (the PID at its defaults, gains
-    scheduled on its bulk-modulus estimate, 0.0138: 4.5x; with its gains fixed at 1e9, 0.334); the bound 0.015
-    deg catches a predictive controller that does not extrapolate the reference (measured 0.030)
+    scheduled on its bulk-modulus estimate, 0.0138: 4.54x, asserted 4x; with its gains fixed at 1e9,
+    0.334); the bound 0.015 deg catches a predictive controller that does not extrapolate the reference (measured 0.030)
     or extrapolates it without alpha_ref and jerk_ref (0.019). docs/controller.md section 9 has the
     faster moves, which do not hold 0.02 deg."""
     traj = {"shape": "quintic", "theta_start": 15.0 * DEG, "theta_end": 30.0 * DEG, "duration": 1.0, "t_start": 0.5}
@@ -417,4 +417,4 @@ def test_smc_tracks_a_users_point_to_point_move():
         r = simulate_monolithic(3.0, 0.005, law=law, trajectory=traj)
         errors[law] = np.max(np.abs(r["theta"] - r["theta_ref"])[r["time"] > 0.5]) / DEG
     assert errors["smc"] < 0.015
-    assert errors["pid"] > 3.0 * errors["smc"]
+    assert errors["pid"] > 4.0 * errors["smc"]
