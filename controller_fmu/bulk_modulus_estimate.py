@@ -44,3 +44,30 @@ def updated_log_bulk_modulus(log_beta: float, information: float, dp_measured: t
     # they are rescaled with it, so that a large move of the estimate does not leave the memory of
     # changes predicted with the old one (inflated by 1/25 after a fall from 15e9 to 3e9, say).
     return moved, information * math.exp(2.0 * (moved - log_beta))
+
+
+class BulkModulusEstimate:
+    """The estimate as a controller sampling every Tc (s) runs it: its settings, read from the
+    parameters both laws name alike (beta_adaptation, beta_memory s, dp_excitation Pa), the bounds
+    (Pa) it is projected on, and the reliability of a period, from the model's hydraulic natural
+    frequency. updated() is one sample of updated_log_bulk_modulus in beta_hat (Pa)."""
+
+    def __init__(self, params: dict, Tc: float, beta_min: float, beta_max: float, omega_h_at_one_pascal: float):
+        self.gain = params["beta_adaptation"]
+        self._dp_scale = params["dp_excitation"]
+        self._memory_decay = math.exp(-Tc / params["beta_memory"])
+        self._log_beta_bounds = (math.log(beta_min), math.log(beta_max))
+        # (omega_h Tc)^2 per Pa of the estimate (omega_h_at_one_pascal in rad/s, omega_h grows as
+        # sqrt(beta)): where the oil column swings within a period (omega_h Tc > 1) the pressure
+        # change over it is set by the swing more than by beta_e, and the period counts for
+        # 1 / (omega_h Tc)^2 of its excitation (docs/controller.md section 7.2).
+        self._swing_per_beta = (omega_h_at_one_pascal * Tc) ** 2
+
+    def updated(self, beta: float, information: float, dp_measured: tuple, dp_predicted: tuple) -> tuple:
+        """(beta_hat Pa, information Pa^2) after one sample from beta (Pa) and information (Pa^2),
+        dp_measured and dp_predicted (Pa) as updated_log_bulk_modulus takes them."""
+        reliability = 1.0 / max(1.0, self._swing_per_beta * beta)
+        log_beta, information = updated_log_bulk_modulus(math.log(beta), information, dp_measured, dp_predicted,
+                                                         self.gain, reliability, self._dp_scale, self._memory_decay,
+                                                         *self._log_beta_bounds)
+        return math.exp(log_beta), information

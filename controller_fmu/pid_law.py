@@ -39,7 +39,7 @@ theta(t + Tc) = theta + Tc omega, and keeps the other measurements.
 """
 import math
 
-from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
+from controller_fmu.bulk_modulus_estimate import BulkModulusEstimate
 from plant_fmu import arm_model
 from slave_support.specs import ParameterError, VariableSpec, validate_values
 
@@ -81,7 +81,6 @@ MODEL = (
     VariableSpec("beta_memory", "parameter", "s", 0.1, "Time over which the bulk-modulus estimate remembers how strongly recent periods excited the pressures: a period excited far less than those barely moves it", "positive"),
     VariableSpec("dp_excitation", "parameter", "Pa", 1e5, "Predicted pressure change over a period below which the period barely moves the bulk-modulus estimate", "positive"),
 )
-ESTIMATE_NAMES = ("beta_adaptation", "beta_memory", "dp_excitation")
 # The gains are built on the estimate rounded to this step in ln(beta): 2 %, far below the factor
 # the rule's gain margin allows, and a rebuild every few samples at most while the estimate moves.
 SCHEDULE_STEP = 0.02
@@ -221,16 +220,10 @@ class PIDController:
         # The estimate: the plant's continuity equations with the PID's model at 1 Pa of bulk
         # modulus (every term of dp/dt scales with beta_e, no air), times beta_hat.
         self._pressure_rates_per_beta = arm_model.make_derivatives(dict(self.model, beta_e=1.0, air_fraction=0.0))
-        self._beta_gain = full["beta_adaptation"]
-        self._dp_scale = full["dp_excitation"]
-        self._memory_decay = math.exp(-Tc / full["beta_memory"])
-        self._log_beta_bounds = (math.log(full["beta_e"]), math.log(full["beta_e_max"]))
-        # (omega_h Tc)^2 per Pa of the estimate: where the oil column swings within a period the
-        # pressures' change over it is set by the swing as much as by beta_e (docs/controller.md 7.2).
-        self._swing_per_beta = (arm_model.hydraulic_natural_frequency(self.model, 1.0) * Tc) ** 2
-        self._spool_decay = math.exp(-Tc / self.model["tau_v"])
+        self._estimate = BulkModulusEstimate(full, Tc, full["beta_e"], full["beta_e_max"],
+                                             arm_model.hydraulic_natural_frequency(self.model, 1.0))
         # The period's mean spool position is x_inf + (x_0 - x_inf) * this (first-order lag, held current).
-        self._spool_mean_share = self.model["tau_v"] / Tc * (1.0 - self._spool_decay)
+        self._spool_mean_share = self.model["tau_v"] / Tc * (1.0 - math.exp(-Tc / self.model["tau_v"]))
         self.state = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, full["beta_e"], 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def _schedule(self, beta):
@@ -329,18 +322,14 @@ class PIDController:
         decel, k_v = self.braking[1 if e >= 0.0 else -1], self.loop_gain
         return decel <= 0.0 or k_v <= 0.0 or abs(e) <= decel / (k_v * k_v)
 
-    def _spool_after(self, x_spool, i_valve):
-        """The spool position (m) one period after x_spool (m) with i_valve (mA) held (first-order lag tau_v)."""
-        return x_spool * self._spool_decay + self.model["K_I"] * i_valve * (1.0 - self._spool_decay)
-
     def _bulk_modulus_update(self, meas):
         """(beta_hat Pa, information Pa^2) after this sample: the pressure change measured over the
         last period against the one the continuity equations give with beta_hat for the motion
         measured over it (the arm's angle change, not a prediction of it: what the PID does not
         model, payload and friction, does not enter), the spool's mean opening under the current
-        held and the period's mean pressures (bulk_modulus_estimate.updated_log_bulk_modulus)."""
+        held and the period's mean pressures (bulk_modulus_estimate.BulkModulusEstimate)."""
         i_int, _, _, samples, _, _, i_held, beta, information, x_spool, theta_prev, p1_prev, p2_prev = self.state
-        if samples == 0.0 or self._beta_gain == 0.0:
+        if samples == 0.0 or self._estimate.gain == 0.0:
             return beta, information
         theta, _, p1, p2 = meas
         Tc = self.Tc
@@ -349,11 +338,7 @@ class PIDController:
         midpoint = (0.5 * (theta + theta_prev), (theta - theta_prev) / Tc, 0.5 * (p1 + p1_prev), 0.5 * (p2 + p2_prev), x_mean)
         rates = self._pressure_rates_per_beta(midpoint, 0.0, 0.0)
         dp_predicted = (beta * Tc * rates[2], beta * Tc * rates[3])
-        reliability = 1.0 / max(1.0, self._swing_per_beta * beta)
-        log_beta, information = updated_log_bulk_modulus(math.log(beta), information, (p1 - p1_prev, p2 - p2_prev), dp_predicted,
-                                                         self._beta_gain, reliability, self._dp_scale, self._memory_decay,
-                                                         *self._log_beta_bounds)
-        return math.exp(log_beta), information
+        return self._estimate.updated(beta, information, (p1 - p1_prev, p2 - p2_prev), dp_predicted)
 
     def compute(self, ref, meas):
         i, _, _, _, _, _, outputs = self._evaluate(ref, meas)
@@ -380,6 +365,6 @@ class PIDController:
             i_int += step
         theta, omega, p1, p2 = meas
         beta, information = self._bulk_modulus_update(meas)
-        x_spool = self._spool_after(self.state[9], self.state[6])
+        x_spool = arm_model.spool_after_held_current(self.model, self.state[9], self.state[6], self.Tc)
         self.state = (i_int, d, y, self.state[3] + 1.0, h, q, i_applied, beta, information, x_spool, theta, p1, p2)
         return theta + self.Tc * omega, omega, p1, p2

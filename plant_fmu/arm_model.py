@@ -178,6 +178,13 @@ def hydraulic_natural_frequency(params: dict, beta_e: float) -> float:
     return math.sqrt(hydraulic_stiffness(params, beta_e) / C1)
 
 
+def spool_after_held_current(params: dict, x_spool: float, i_valve: float, dt: float) -> float:
+    """The spool position (m) dt (s) after x_spool (m) with i_valve (mA) held: the servo valve's
+    first-order lag, dx/dt = (K_I i_valve - x) / tau_v, solved exactly."""
+    decay = math.exp(-dt / params["tau_v"])
+    return x_spool * decay + params["K_I"] * i_valve * (1.0 - decay)
+
+
 def metering_pressure_drop(params: dict, p_load: float, extending: bool) -> float:
     """dp (Pa) such that the valve's head-side flow at a steady piston speed is kq sqrt(dp / (1 + r^3)) x_v,
     r = A2/A1, with load pressure p_load = p1 - r p2 (Pa), both orifices of eq. (11) open by x_v:
