@@ -79,20 +79,20 @@ def describe(plant):
 def envelope_report(n, seed):
     rows = run_points(latin_hypercube(n, seed))
     print(f"Latin hypercube, {n} points, seed {seed}, both scenarios; SMC and PID at their defaults")
-    print("| scenario | SMC within 0.02 deg | SMC better than PID | SMC at the vapour floor | SMC worst (deg) | SMC median | PID median | SMC lowest pressure (bar) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| scenario | SMC within 0.02 deg | SMC better than PID | smallest PID / SMC | SMC at the vapour floor | SMC worst (deg) | SMC median | PID median, best | SMC lowest pressure (bar) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for shape in ("sine", "step"):
         rs = [r for _, s, r in rows if s == shape]
         smc = np.array([r["smc"] for r in rs])
         pid = np.array([r["pid"] for r in rs])
-        print("| %s | %d / %d | %d / %d | %d | %.4f | %.4f | %.3f | %.1f |" % (
-            shape, np.sum(smc <= BOUND_DEG), len(rs), np.sum(smc < pid), len(rs), sum(r["smc_floor"] for r in rs),
-            smc.max(), np.median(smc), np.median(pid), min(r["smc_min_p"] for r in rs) / 1e5))
+        print("| %s | %d / %d | %d / %d | %.2f | %d | %.4f | %.4f | %.4f, %.4f | %.1f |" % (
+            shape, np.sum(smc <= BOUND_DEG), len(rs), np.sum(smc < pid), len(rs), np.min(pid / smc), sum(r["smc_floor"] for r in rs),
+            smc.max(), np.median(smc), np.median(pid), pid.min(), min(r["smc_min_p"] for r in rs) / 1e5))
     print("\nWorst five points (SMC max error after 0.5 s):")
     print("| scenario | plant | SMC (deg) | PID (deg) | SMC lowest pressure (bar) | beta_e estimate at the end |")
     print("|---|---|---|---|---|---|")
     for plant, shape, r in sorted(rows, key=lambda row: -row[2]["smc"])[:5]:
-        print("| %s | %s | %.4f | %.3f | %.1f | %.3g |" % (shape, describe(plant), r["smc"], r["pid"], r["smc_min_p"] / 1e5, r["beta_est"]))
+        print("| %s | %s | %.4f | %.4f | %.1f | %.3g |" % (shape, describe(plant), r["smc"], r["pid"], r["smc_min_p"] / 1e5, r["beta_est"]))
     print("\nLowest five chamber pressures of the SMC:")
     for plant, shape, r in sorted(rows, key=lambda row: row[2]["smc_min_p"])[:5]:
         print("| %s | %s | %.1f bar | %.4f deg |" % (shape, describe(plant), r["smc_min_p"] / 1e5, r["smc"]))
