@@ -32,7 +32,7 @@ TOLD_THE_OIL_LOSSES = (
 )
 
 # The SMC against the PID at its defaults (its rule's gains scheduled on its bulk-modulus estimate):
-# the same metrics, the same physics, within 0.2 % of the PID told the oil.
+# the same metrics, the same physics, each within 0.8 % of the PID told the oil's (through the FMUs).
 AT_ITS_DEFAULTS = ("against the PID at its defaults (its rule scheduled on its bulk-modulus estimate, docs/controller.md 7.4) "
                    "the SMC's start loses ")
 AT_ITS_DEFAULTS_FLOOR = "tests/test_closed_loop_claims.py::test_smc_against_the_pid_at_its_defaults_stays_within_its_floor"

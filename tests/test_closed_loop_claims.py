@@ -121,7 +121,8 @@ def test_sine_current_smooth_including_initial_transient(runs):
 
 def test_smc_current_variation_within_twice_the_pid(runs):
     """Issue 10: on the nominal sine the SMC's current TV is at most 2x the PID's (measured
-    10.95 against 9.76 mA/s: 1.12x; issue 18's PID: 11.77)."""
+    10.95 against the PID at its defaults' 14.37 mA/s: 0.76x; with its gains fixed at 1e9, 9.76;
+    issue 18's PID: 11.77)."""
     assert runs["sine", "smc"][1]["current_total_variation_per_s"] <= 2.0 * runs["sine", "pid"][1]["current_total_variation_per_s"]
 
 
@@ -130,15 +131,16 @@ def test_smc_current_variation_within_twice_the_pid(runs):
 # paper's initial state (section 7.3, ramps from their rule). Against issue 18's PID, which closed
 # the step's error with a kick and a 6.1 deg overshoot, the step's RMS and ISE were known losses;
 # issue 26's PID with fixed gains for 1e9 lost every metric on both scenarios. Its gains scheduled
-# on its bulk-modulus estimate (its default since), it is within 0.2 % of the PID told the oil on
-# these metrics, and the SMC loses to it what it loses to that one (below), for the same reason.
+# on its bulk-modulus estimate (its default since), it is within 0.8 % of the PID told the oil on
+# these metrics (through the FMUs, docs/controller.md section 8), and the SMC loses to it what it loses to that one (below), for the same reason.
 TRACKING_METRICS = ("max_abs_error_after_settle_deg", "iae_deg_s", "rms_error_deg", "ise_deg2_s", "itae_deg_s2", "overshoot_deg")
 # (scenario, metric): the SMC's metric at most this many times the PID's at its defaults, about a
-# tenth above the ratio measured (monolithic loop, bench/pid_optimum.py's metrics).
+# tenth above the ratio measured (the same to the third digit on the monolithic loop and through
+# the FMUs, `hydroarm compare`, docs/controller.md section 8).
 AT_ITS_DEFAULTS_FLOORS = {
     ("sine", "iae_deg_s"): 1.75,  # measured 1.589x
     ("sine", "rms_error_deg"): 1.40,  # measured 1.248x
-    ("sine", "ise_deg2_s"): 1.80,  # measured 1.588x
+    ("sine", "ise_deg2_s"): 1.75,  # measured 1.588x
     ("step", "iae_deg_s"): 1.55,  # measured 1.383x
     ("step", "rms_error_deg"): 1.35,  # measured 1.212x
     ("step", "ise_deg2_s"): 1.65,  # measured 1.490x
@@ -150,7 +152,7 @@ AT_ITS_DEFAULTS_FLOORS = {
                                               if (s, m) not in AT_ITS_DEFAULTS_FLOORS], ids=lambda v: v)
 def test_smc_beats_pid_on_tracking(runs, metric, scenario):
     """Measured (SMC vs PID, both at their defaults: gains from their rules, the PID's scheduled on
-    its estimate; monolithic loop), sine / step: max error after 0.5 s 0.0022 vs 0.0069 deg /
+    its estimate; through the FMUs, `hydroarm compare`, docs/controller.md section 8), sine / step: max error after 0.5 s 0.0022 vs 0.0069 deg /
     0.0002 vs 0.0131; ITAE on the sine 0.062 vs 0.076 deg.s2; overshoot 0.0022 vs 0.124 deg /
     0.0016 vs 1.36."""
     assert runs[scenario, "smc"][1][metric] < runs[scenario, "pid"][1][metric]
@@ -320,7 +322,8 @@ def test_smc_settles_on_sine_within_its_floor(runs):
 
 # --- the envelope of issue 10: plant M x beta_e (3 x 3) and b1 x3, controllers nominal ----------
 # Measured max error after 0.5 s (deg), SMC / PID: docs/controller.md section 9. Every point
-# holds: SMC at most 0.0034 deg (M 11 kg / 30e9 sine), better than the PID everywhere. Until the
+# holds: SMC at most 0.0042 deg (M 11 kg / 30e9 sine), better than the PID at its defaults
+# everywhere, by 1.59x at the closest (M 33 kg / 30e9 sine: 0.0041 against 0.0065 deg). Until the
 # acceleration model and the start-up blend (section 7) seven cases were strict xfails, among
 # them the M 11 kg / 30e9 corner at 0.56 deg (sine) and 0.081 deg (step).
 
