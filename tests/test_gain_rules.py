@@ -12,7 +12,7 @@ import pytest
 from known_losses import known_loss
 
 from controller_fmu import pid_law, sliding_mode_law, smc_gain_rule
-from controller_fmu.bulk_modulus_estimate import MAX_RATIO_PER_SAMPLE, updated_log_bulk_modulus
+from controller_fmu.bulk_modulus_estimate import MAX_RATIO_PER_SAMPLE, BulkModulusEstimate, updated_log_bulk_modulus
 from plant_fmu import arm_model
 
 TC = 0.005
@@ -172,6 +172,31 @@ def test_one_sample_moves_it_by_at_most_the_ratio_cap_and_never_past_the_bounds(
     assert after - log_beta == pytest.approx(-math.log(MAX_RATIO_PER_SAMPLE), rel=1e-9)
     assert _update(math.log(4.9e10), (1e8, 0.0), (1e6, 0.0), 1.0, 1e-9)[0] == BOUNDS[1]
     assert _update(math.log(2.1e8), (1e4, 0.0), (1e6, 0.0), 1.0, 1e-9)[0] == BOUNDS[0]
+
+
+def test_the_estimate_as_a_controller_runs_it_takes_its_reliability_from_the_swing():
+    """BulkModulusEstimate with beta_memory -Tc / ln 0.95 (decay 0.95 per sample) and omega_h such
+    that (omega_h Tc)^2 = 4 at 5e9 Pa: reliability 1/4, so the sample of the reliability case above
+    moves beta_hat by 2^0.1 and the memory by 2^0.2; with omega_h Tc below 1 the reliability is 1:
+    w = 2e10 against S = 1e10, beta_hat moves by 2^(0.3 x 2/3) = 2^0.2. beta_adaptation 0 keeps it."""
+    settings = {"beta_adaptation": 0.3, "beta_memory": -TC / math.log(0.95), "dp_excitation": 1e5}
+    swinging = BulkModulusEstimate(settings, TC, 2e8, 5e10, 2.0 / (TC * math.sqrt(5e9)))
+    beta, information = swinging.updated(5e9, 0.0, (2e5, 2e5), (1e5, 1e5))
+    assert beta == pytest.approx(5e9 * 2.0 ** 0.1, rel=1e-12)
+    assert information == pytest.approx((0.95 * 1e10 + 0.05 * 5e9) * 2.0 ** 0.2, rel=1e-12)
+    slow = BulkModulusEstimate(settings, TC, 2e8, 5e10, 0.5 / (TC * math.sqrt(5e9)))
+    assert slow.updated(5e9, 0.0, (2e5, 2e5), (1e5, 1e5))[0] == pytest.approx(5e9 * 2.0 ** 0.2, rel=1e-12)
+    bounded = BulkModulusEstimate(dict(settings, beta_adaptation=1.0), TC, 1e9, 6e9, 0.0)
+    assert bounded.updated(5e9, 0.0, (4e5, 4e5), (1e5, 1e5))[0] == pytest.approx(6e9, rel=1e-12)
+    assert BulkModulusEstimate(dict(settings, beta_adaptation=0.0), TC, 2e8, 5e10, 0.0).gain == 0.0
+
+
+def test_the_spool_after_a_held_current_by_hand():
+    """arm_model.spool_after_held_current: x_spool e^(-dt/tau_v) + K_I i (1 - e^(-dt/tau_v)); at
+    dt = tau_v (2.5 ms) from 1 mm with -4 mA held (K_I 5e-4 m/mA: -2 mm asked), 1e-3 / e - 2e-3 (1 - 1/e) m."""
+    plant = arm_model.default_parameters()
+    assert arm_model.spool_after_held_current(plant, 1e-3, -4.0, 0.0025) == pytest.approx(1e-3 / math.e - 2e-3 * (1.0 - 1.0 / math.e), rel=1e-12)
+    assert arm_model.spool_after_held_current(plant, 1e-3, -4.0, 0.0) == 1e-3
 
 
 def _soft_oil_estimate():
