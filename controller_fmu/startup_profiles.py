@@ -14,6 +14,10 @@ sample, a0 rad/s2) and reaches 0 with zero velocity and acceleration. Two shapes
 - startup_ramp_duration: that fixed duration, from the model: long enough that the load-pressure
   transient a change of level leaves to the feedback stays within the reserve the plan keeps
   between its stop and the one that puts the head side at the vapour floor (section 7.3).
+
+StartupMove composes them into the shaping of the reference the sliding-mode law tracks: when a
+move starts (the first sample, a jump of the reference), with which errors, and the reference
+plus the move's offset at each sample.
 """
 import math
 
@@ -186,3 +190,74 @@ def startup_ramp_duration(params: dict, Tc: float, reaching_per_sample: float) -
     lag = feedforward_error_share(params, payload_margin) * pressure_feedback_lag(params, Tc, reaching_per_sample)
     duration = 0.5 * math.pi * lag * planned / (floor - planned)
     return max(1.0, math.ceil(duration / Tc - 1e-9)) * Tc
+
+
+# A reference that leaves its own one-period Taylor extrapolation by more than this has jumped
+# (a step; a ramp's corner too, where the restart only fades the small angle error): the
+# start-up move restarts there. A smooth reference stays far
+# below it (1e-10 rad for the paper's sine, ~1e-9 rad for a quintic 15 deg move in 1 s).
+REFERENCE_JUMP = 1e-6  # rad
+
+
+class StartupMove:
+    """The start-up move of the sliding-mode controller's reference (params["startup"]:
+    pressure_limited, quintic or none), for the controller's model params and sample period Tc (s).
+
+    Its memory between samples is the controller's state (sliding_mode_law.SmcState): samples,
+    theta_ref_next and the move in force, e0, e0_dot, t0 and a0; the plan of that move is kept
+    here, computed once per move."""
+
+    def __init__(self, params: dict, Tc: float, reaching_per_sample: float):
+        self.kind = params["startup"]
+        self.Tc = Tc
+        self._params = params
+        self._inertia_and_gravity = arm_model.inertia_and_gravity(params)
+        self._t_blend = params["t_blend"]
+        self._limits = arm_model.metered_accelerations(params, params["p_margin"], params["startup_derating"],
+                                                       params["payload_margin"])
+        self.plan = (None, None)  # ((e0, e0_dot, a0), pressure_limited_plan) of the move in force
+        # The duration of each change of level of the start's acceleration: from the model, the
+        # reserve its plan keeps to the vapour floor and the loop's lag (docs/controller.md 7.3).
+        self.ramp = startup_ramp_duration(params, Tc, reaching_per_sample)
+
+    def start(self, ref, meas, state):
+        """(e0 rad, e0_dot rad/s, t0 s, a0 rad/s2): the move in force at this sample, for the
+        reference ref = (theta_d, omega_d, alpha_d, jerk_d), the measurements meas = (theta, omega,
+        p1, p2) and the controller's state before it. It starts on the first sample with the
+        angle, velocity and acceleration errors (the arm's acceleration from the measured load
+        pressure through the model), and restarts where the reference jumps (REFERENCE_JUMP) with
+        the angle error only: a jump of the reference's velocity (a ramp's corner) is followed as
+        it is, since blending it would carry the old velocity past the corner (docs/controller.md)."""
+        samples = state.samples
+        if samples == 0.0:
+            return meas[0] - ref[0], meas[1] - ref[1], 0.0, self._model_acceleration(meas) - ref[2]
+        if abs(ref[0] - state.theta_ref_next) > REFERENCE_JUMP:
+            return meas[0] - ref[0], 0.0, samples * self.Tc, 0.0
+        return state.e0, state.e0_dot, state.t0, state.a0
+
+    def _model_acceleration(self, meas):
+        """The arm's angular acceleration (rad/s2) that the measured load pressure gives in the
+        controller's model (payload M, no friction; on the first sample, where it is asked for,
+        there is no torque estimate yet)."""
+        theta, _, p1, p2 = meas
+        _, J, _ = arm_model.cylinder_geometry(self._params, theta)
+        A1, A2 = self._params["A1"], self._params["A2"]
+        C1, C2 = self._inertia_and_gravity
+        return (J * (A1 * p1 - A2 * p2) - C2 * math.cos(theta)) / C1
+
+    def shaped(self, ref, meas, state):
+        """The reference the law tracks (rad, rad/s, rad/s2, rad/s3): ref plus the move's offset."""
+        if self.kind == "none":
+            return ref
+        e0, e0_dot, t0, a0 = self.start(ref, meas, state)
+        t = state.samples * self.Tc - t0
+        plan = None
+        if self.kind == "pressure_limited":
+            if self.plan[0] != (e0, e0_dot, a0):
+                self.plan = (e0, e0_dot, a0), pressure_limited_plan(e0, e0_dot, self._limits, self.ramp, a0)
+            plan = self.plan[1]
+        if plan is None:
+            offset = startup_offset(t, self._t_blend, e0, e0_dot)
+        else:
+            offset = pressure_limited_offset(t, plan)
+        return tuple(r + d for r, d in zip(ref, offset))
