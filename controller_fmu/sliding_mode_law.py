@@ -36,12 +36,12 @@ Added by issue 18 (docs/controller.md section 7), so that the law holds on real 
 - preset = paper: the law as the paper writes it, with one switch.
 """
 import math
+from typing import NamedTuple
 
-from controller_fmu import smc_gain_rule
+from controller_fmu import smc_gain_rule, torque_observer
 from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
 from controller_fmu.controller_interface import extrapolate_reference
-from controller_fmu.startup_profiles import (pressure_limited_offset, pressure_limited_plan, startup_offset,
-                                             startup_ramp_duration)
+from controller_fmu.startup_profiles import StartupMove
 from plant_fmu import arm_model, native_kernel
 from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
@@ -105,11 +105,6 @@ GAINS = (
     VariableSpec("beta_memory", "parameter", "s", 0.1, "Time over which the bulk-modulus estimate remembers how strongly recent periods excited the pressures: a period excited far less than those barely moves it", "positive"),
 )
 
-# A reference that leaves its own one-period Taylor extrapolation by more than this has jumped
-# (a step; a ramp's corner too, where the restart only fades the small angle error): the
-# start-up blend restarts there. A smooth reference stays far
-# below it (1e-10 rad for the paper's sine, ~1e-9 rad for a quintic 15 deg move in 1 s).
-REFERENCE_JUMP = 1e-6  # rad
 # The law and the predictor are built anew when the estimate has moved by more than this (0.5 %).
 _REBUILD_LOG_BETA = 0.005
 # Keeps the orifice square roots real when a measured pressure leaves [Pr, Ps].
@@ -357,25 +352,60 @@ def spool_estimate_after(params: dict, Tc: float, x_spool_est: float, i_valve: f
     return x_spool_est * decay + params["K_I"] * i_valve * (1.0 - decay)
 
 
+class SmcState(NamedTuple):
+    """The sliding-mode controller's state between two samples, as the FMU saves and restores it
+    (getFMUstate, serialization: the fields in this order, as floats).
+
+    int_e1: integral of the angle error e1 (rad.s), a forward-Euler sum of the samples.
+    int_e3: integral of the load-pressure error e3 (Pa.s).
+    x_spool_est: the controller's estimate of the spool position at this sample (m).
+    samples: samples committed so far (1: a count; 0 before the first).
+    tau_est: the lumped-torque estimate in force before this sample (N.m).
+    omega_pred: the one-period prediction of this sample's omega (rad/s).
+    p1_pred, p2_pred: the one-period prediction of this sample's p1 and p2 (Pa).
+    e0: the angle error at the start of the start-up move in force (rad).
+    e0_dot: the velocity error at that start (rad/s).
+    t0: the time of that start (s, from the first sample): the first sample or the last jump of
+        the reference.
+    theta_ref_next: the reference's angle extrapolated to this sample, to see a jump (rad).
+    beta_hat: the bulk-modulus estimate in force for this sample (Pa; starts at beta_e).
+    dp1_pred, dp2_pred: the predicted change of p1 and p2 over the period now running (Pa), which
+        the bulk-modulus estimate compares with the measured one.
+    a0: the acceleration error at the start of the start-up move (rad/s2; 0 after a jump).
+    information: the running mean of the recent periods' excitation of the bulk-modulus estimate
+        (Pa^2, bulk_modulus_estimate).
+    """
+
+    int_e1: float
+    int_e3: float
+    x_spool_est: float
+    samples: float
+    tau_est: float
+    omega_pred: float
+    p1_pred: float
+    p2_pred: float
+    e0: float
+    e0_dot: float
+    t0: float
+    theta_ref_next: float
+    beta_hat: float
+    dp1_pred: float
+    dp2_pred: float
+    a0: float
+    information: float
+
+
 class SlidingModeController:
     """The law with its own state, in the shape every controller module here offers.
 
     compute(ref, meas) -> (i_valve_mA before saturation, analysis outputs) changes nothing;
     advance(ref, meas, i_applied, i_requested) commits one sample (error integrals, spool and torque
-    estimates) and returns the predicted measurements one period later. state is a tuple of
-    floats (int_e1 rad.s, int_e3 Pa.s, spool estimate m, samples taken, tau_est N.m: the torque
-    estimate in force before this sample, omega_pred rad/s, p1_pred and p2_pred Pa: the prediction
-    of this sample's measurements, e0 rad and e0_dot rad/s: the errors at the start of the blend,
-    which it fades out over t_blend, t0 s: that start (the first sample or the last jump of the
-    reference), theta_ref_next rad: the reference's extrapolation to the next sample, to detect a
-    jump), beta_hat Pa: the bulk-modulus estimate (starts at beta_e), dp1_pred and dp2_pred Pa: the
-    predicted change of p1 and p2 over the period now running, which the estimate compares with the
-    measured one).
+    estimates) and returns the predicted measurements one period later. state is a SmcState (a
+    tuple of floats, whose fields say what each is); setting it takes any sequence of as many floats.
 
-    The torque estimate: with the residual r = omega - omega_pred of the one-period prediction,
-    tau_est += g C1 r / Tc with g = 1 - exp(-Tc / tau_obs): a constant torque error dtau
-    makes r = dtau Tc / C1 (less the hydraulic stiffness' share within the period), so the estimate
-    converges to it with a time constant of about tau_obs. Clipped to +-tau_est_max.
+    The pieces it composes: the law (make_law's), the one-period prediction (make_predictor), the
+    torque observer (torque_observer), the start-up move (startup_profiles.StartupMove) and the
+    bulk-modulus estimate (bulk_modulus_estimate), on which the law and the prediction are rebuilt.
     """
 
     PARAMETERS = MODEL_PARAMETERS + GAINS
@@ -396,21 +426,11 @@ class SlidingModeController:
         # controller_interface.SampledController takes the timing from here where a preset fixes it.
         self.required_timing = "same_instant" if params["preset"] == "paper" else None
         self.Tc = Tc
-        self._inertia_and_gravity = arm_model.inertia_and_gravity(self.params)
-        C1 = self._inertia_and_gravity[0]
-        tau_obs = self.params["tau_obs"]
-        gain = 0.0 if tau_obs == 0.0 else 1.0 - math.exp(-Tc / tau_obs)
-        self._residual_to_torque = gain * C1 / Tc  # N.m per rad/s of omega residual
+        C1, _ = arm_model.inertia_and_gravity(self.params)
+        self._residual_to_torque = torque_observer.residual_to_torque(C1, Tc, self.params["tau_obs"])  # N.m per rad/s
         self._tau_max = self.params["tau_est_max"]
         self._pressure_gain = self.params["pressure_gain"]
-        self._t_blend = self.params["t_blend"]
-        self._startup = self.params["startup"]
-        self._startup_limits = arm_model.metered_accelerations(self.params, self.params["p_margin"], self.params["startup_derating"],
-                                                        self.params["payload_margin"])
-        self._plan = (None, None)  # ((e0, e0_dot, a0), pressure_limited_plan) of the blend in force
-        # The duration of each change of level of the start's acceleration: from the model, the
-        # reserve its plan keeps to the vapour floor and the loop's lag (docs/controller.md 7.3).
-        self._ramp = startup_ramp_duration(self.params, Tc, smc_gain_rule.REACHING_PER_SAMPLE)
+        self.startup_move = StartupMove(self.params, Tc, smc_gain_rule.REACHING_PER_SAMPLE)
         self._beta_gain = self.params["beta_adaptation"]
         self._dp_scale = self.params["dp_excitation"]
         self._memory_decay = math.exp(-Tc / self.params["beta_memory"])
@@ -422,7 +442,7 @@ class SlidingModeController:
         self._built_beta = None
         self.gains = None  # the gains in force (given or from the rule at the estimate), by name
         self._build(self.params["beta_e"])
-        self.state = (0.0,) * 12 + (self.params["beta_e"], 0.0, 0.0, 0.0, 0.0)
+        self._state = SmcState(*(0.0,) * 12, self.params["beta_e"], 0.0, 0.0, 0.0, 0.0)
         self._last = (None, None)  # (arguments, result) of the last evaluation: compute then advance
 
     def _build(self, beta):
@@ -440,77 +460,48 @@ class SlidingModeController:
         return self.predict.kernel_note
 
     @property
+    def state(self) -> SmcState:
+        return self._state
+
+    @state.setter
+    def state(self, values):
+        self._state = SmcState._make(values)
+
+    @property
     def bulk_modulus_estimate(self) -> float:
         """beta_hat (Pa) in force for the next sample."""
-        return self.state[12]
+        return self._state.beta_hat
 
     def _torque_estimate(self, omega):
-        samples, tau_est, omega_pred = self.state[3:6]
-        if samples == 0.0:
-            return tau_est
-        tau_est += self._residual_to_torque * (omega - omega_pred)
-        return max(-self._tau_max, min(self._tau_max, tau_est))
+        """The torque estimate (N.m) for this sample (torque_observer); none moves it before the
+        first prediction."""
+        state = self._state
+        if state.samples == 0.0:
+            return state.tau_est
+        return torque_observer.updated_torque_estimate(state.tau_est, omega, state.omega_pred, self._residual_to_torque,
+                                                       self._tau_max)
 
     def _estimated(self, meas):
         """The measurements with the pressures blended with their prediction (pressure_gain)."""
         gain = self._pressure_gain
-        if gain == 1.0 or self.state[3] == 0.0:
+        state = self._state
+        if gain == 1.0 or state.samples == 0.0:
             return meas
         theta, omega, p1, p2 = meas
-        p1_pred, p2_pred = self.state[6], self.state[7]
+        p1_pred, p2_pred = state.p1_pred, state.p2_pred
         return theta, omega, p1_pred + gain * (p1 - p1_pred), p2_pred + gain * (p2 - p2_pred)
 
-    def _blend_start(self, ref, meas):
-        """(e0 rad, e0_dot rad/s, t0 s, a0 rad/s2): the blend in force at this sample. It starts on
-        the first sample with the angle, velocity and acceleration errors (the arm's acceleration
-        from the measured load pressure through the model), and restarts where the reference jumps
-        (REFERENCE_JUMP) with the angle error only: a jump of the reference's velocity (a ramp's
-        corner) is followed as it is, since blending it would carry the old velocity past the
-        corner (docs/controller.md)."""
-        samples = self.state[3]
-        if samples == 0.0:
-            return meas[0] - ref[0], meas[1] - ref[1], 0.0, self._model_acceleration(meas) - ref[2]
-        if abs(ref[0] - self.state[11]) > REFERENCE_JUMP:
-            return meas[0] - ref[0], 0.0, samples * self.Tc, 0.0
-        return self.state[8], self.state[9], self.state[10], self.state[15]
-
-    def _model_acceleration(self, meas):
-        """The arm's angular acceleration (rad/s2) that the measured load pressure gives in the
-        controller's model (payload M, no friction; on the first sample, where it is asked for,
-        there is no torque estimate yet)."""
-        theta, _, p1, p2 = meas
-        _, J, _ = arm_model.cylinder_geometry(self.params, theta)
-        A1, A2 = self.params["A1"], self.params["A2"]
-        C1, C2 = self._inertia_and_gravity
-        return (J * (A1 * p1 - A2 * p2) - C2 * math.cos(theta)) / C1
-
-    def _shaped(self, ref, meas):
-        """The reference the law tracks: the user's plus the start-up move (startup_profiles)."""
-        if self._startup == "none":
-            return ref
-        e0, e0_dot, t0, a0 = self._blend_start(ref, meas)
-        t = self.state[3] * self.Tc - t0
-        plan = None
-        if self._startup == "pressure_limited":
-            if self._plan[0] != (e0, e0_dot, a0):
-                self._plan = (e0, e0_dot, a0), pressure_limited_plan(e0, e0_dot, self._startup_limits, self._ramp, a0)
-            plan = self._plan[1]
-        if plan is None:
-            offset = startup_offset(t, self._t_blend, e0, e0_dot)
-        else:
-            offset = pressure_limited_offset(t, plan)
-        return tuple(r + d for r, d in zip(ref, offset))
-
     def _evaluate(self, ref, meas):
-        key = (ref, meas, self.state)
+        state = self._state
+        key = (ref, meas, state)
         if self._last[0] != key:
-            if self.state[12] != self._built_beta:
-                self._build(self.state[12])
-            int_e1, int_e3, x_spool_est, samples = self.state[:4]
-            ref = self._shaped(ref, meas)
+            if state.beta_hat != self._built_beta:
+                self._build(state.beta_hat)
+            ref = self.startup_move.shaped(ref, meas, state)
             tau_est = self._torque_estimate(meas[1])
             estimated = self._estimated(meas)
-            self._last = key, (estimated, self.law(ref, estimated, (int_e1, int_e3), x_spool_est, samples == 0.0, tau_est))
+            self._last = key, (estimated, self.law(ref, estimated, (state.int_e1, state.int_e3), state.x_spool_est,
+                                                 state.samples == 0.0, tau_est))
         return self._last[1]
 
     def compute(self, ref, meas):
@@ -521,7 +512,8 @@ class SlidingModeController:
         estimated, (_, (int_e1, int_e3), outputs) = self._evaluate(ref, meas)
         Tc = self.Tc
         tau_est = outputs["tau_est"]
-        x_spool_est = self.state[2]
+        state = self._state
+        x_spool_est = state.x_spool_est
         int_e1 += outputs["e1"] * Tc
         int_e3 += outputs["e3"] * Tc
         beta, information = self._bulk_modulus_update(estimated)
@@ -536,24 +528,24 @@ class SlidingModeController:
         else:
             beta = self._built_beta
         predicted = self.predict(estimated, x_spool_est, i_applied, tau_est)
-        e0, e0_dot, t0, a0 = self._blend_start(ref, meas)
-        self.state = (int_e1, int_e3,
-                      spool_estimate_after(self.params, Tc, x_spool_est, i_applied), self.state[3] + 1.0,
-                      tau_est, predicted[1], predicted[2], predicted[3], e0, e0_dot, t0,
-                      extrapolate_reference(ref, Tc)[0], beta,
-                      predicted[2] - estimated[2], predicted[3] - estimated[3], a0, information)
+        e0, e0_dot, t0, a0 = self.startup_move.start(ref, meas, state)
+        self._state = SmcState(int_e1, int_e3, spool_estimate_after(self.params, Tc, x_spool_est, i_applied),
+                               state.samples + 1.0, tau_est, predicted[1], predicted[2], predicted[3], e0, e0_dot, t0,
+                               extrapolate_reference(ref, Tc)[0], beta, predicted[2] - estimated[2],
+                               predicted[3] - estimated[3], a0, information)
         return predicted[:4]
 
     def _bulk_modulus_update(self, estimated):
         """beta_hat (Pa) after this sample: the measured pressure change over the last period
         against the one the model predicted (bulk_modulus_estimate)."""
-        beta = self.state[12]
-        if self.state[3] == 0.0 or self._beta_gain == 0.0:
-            return beta, self.state[16]
-        p1_pred, p2_pred, dp1_pred, dp2_pred = self.state[6], self.state[7], self.state[13], self.state[14]
+        state = self._state
+        beta = state.beta_hat
+        if state.samples == 0.0 or self._beta_gain == 0.0:
+            return beta, state.information
+        p1_pred, p2_pred, dp1_pred, dp2_pred = state.p1_pred, state.p2_pred, state.dp1_pred, state.dp2_pred
         dp_measured = (estimated[2] - (p1_pred - dp1_pred), estimated[3] - (p2_pred - dp2_pred))
         reliability = 1.0 / max(1.0, self._swing_per_beta * beta)
-        log_beta, information = updated_log_bulk_modulus(math.log(beta), self.state[16], dp_measured, (dp1_pred, dp2_pred),
+        log_beta, information = updated_log_bulk_modulus(math.log(beta), state.information, dp_measured, (dp1_pred, dp2_pred),
                                                          self._beta_gain, reliability, self._dp_scale, self._memory_decay,
                                                          *self._log_beta_bounds)
         return math.exp(log_beta), information

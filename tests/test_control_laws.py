@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from controller_fmu import pid_law, sliding_mode_law, smc_gain_rule
+from controller_fmu import pid_law, sliding_mode_law, smc_gain_rule, startup_profiles
 from controller_fmu.controller_interface import SampledController
 from bench.monolithic import simulate_monolithic
 
@@ -54,12 +54,12 @@ def test_switching_function_values():
         ref = (20.0 * DEG, 0.0, 0.0, 0.0)
         ratios = []
         for target in (50.0, 300.0):
-            ctrl.state = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 20.0 * DEG) + ctrl.state[12:]
+            ctrl.state = ctrl.state._replace(int_e1=0.0, samples=1.0, theta_ref_next=20.0 * DEG)
             _, out0 = ctrl.compute(ref, (20.0 * DEG, 0.0, 150e5, 150e5))
             # Shift s by the int_e1 term: s = ... + lam w2 int_e1 (s > 0 side, one flow direction).
             p = ctrl.params
             int_e1 = (target - out0["s"]) / (p["lam"] * p["w2"])
-            ctrl.state = (int_e1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 20.0 * DEG) + ctrl.state[12:]
+            ctrl.state = ctrl.state._replace(int_e1=int_e1, samples=1.0, theta_ref_next=20.0 * DEG)
             _, out = ctrl.compute(ref, (20.0 * DEG, 0.0, 150e5, 150e5))
             assert out["s"] == pytest.approx(target)
             ratios.append(out["i_sw"])
@@ -327,13 +327,13 @@ def test_startup_offset_starts_at_the_initial_errors_and_joins_the_reference():
     """delta(0) = e0, delta'(0) = e0_dot; delta and its first two derivatives vanish at t_blend;
     the derivatives are those of the value (central differences)."""
     e0, e0_dot, t_blend = -0.2, 0.3, 0.3
-    assert sliding_mode_law.startup_offset(0.0, t_blend, e0, e0_dot)[:3] == pytest.approx((e0, e0_dot, 0.0), abs=1e-12)
-    assert sliding_mode_law.startup_offset(t_blend * (1 - 1e-9), t_blend, e0, e0_dot)[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
-    assert sliding_mode_law.startup_offset(t_blend, t_blend, e0, e0_dot) == (0.0, 0.0, 0.0, 0.0)
-    assert sliding_mode_law.startup_offset(0.1, 0.0, e0, e0_dot) == (0.0, 0.0, 0.0, 0.0)
+    assert startup_profiles.startup_offset(0.0, t_blend, e0, e0_dot)[:3] == pytest.approx((e0, e0_dot, 0.0), abs=1e-12)
+    assert startup_profiles.startup_offset(t_blend * (1 - 1e-9), t_blend, e0, e0_dot)[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+    assert startup_profiles.startup_offset(t_blend, t_blend, e0, e0_dot) == (0.0, 0.0, 0.0, 0.0)
+    assert startup_profiles.startup_offset(0.1, 0.0, e0, e0_dot) == (0.0, 0.0, 0.0, 0.0)
     h = 1e-6
     for t in (0.05, 0.15, 0.25):
-        value = [sliding_mode_law.startup_offset(t + d, t_blend, e0, e0_dot) for d in (-h, 0.0, h)]
+        value = [startup_profiles.startup_offset(t + d, t_blend, e0, e0_dot) for d in (-h, 0.0, h)]
         for order in range(3):
             assert (value[2][order] - value[0][order]) / (2 * h) == pytest.approx(value[1][order + 1], rel=1e-5, abs=1e-6)
 

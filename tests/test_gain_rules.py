@@ -216,12 +216,8 @@ def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
     ref, meas = (0.40, 0.1, 0.0, 0.0), (0.39, 0.08, 120e5, 220e5)
     dp_pred = (20e5, -20e5)
     p_before = (meas[2] - 10e5, meas[3] + 10e5)  # measured change: half the predicted one
-    state = list(ctrl.state)
-    state[3] = 5.0
-    state[6], state[7] = p_before[0] + dp_pred[0], p_before[1] + dp_pred[1]
-    state[13], state[14] = dp_pred
-    state[0], state[1] = 2e-3, 3e4
-    ctrl.state = tuple(state)
+    ctrl.state = ctrl.state._replace(samples=5.0, p1_pred=p_before[0] + dp_pred[0], p2_pred=p_before[1] + dp_pred[1],
+                                     dp1_pred=dp_pred[0], dp2_pred=dp_pred[1], int_e1=2e-3, int_e3=3e4)
     before = dict(ctrl.gains)
     _, out = ctrl.compute(ref, meas)
     ctrl.advance(ref, meas, 5.0, 5.0)
@@ -231,10 +227,10 @@ def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
     assert ctrl.bulk_modulus_estimate == pytest.approx(beta, rel=1e-12)
     # the memory of the excitation: the running mean over beta_memory = 0.1 s, rescaled with the estimate
     decay = math.exp(-TC / 0.1)
-    assert ctrl.state[16] == pytest.approx((decay * 1e10 + (1.0 - decay) * w) * (beta / 15e9) ** 2, rel=1e-12)
+    assert ctrl.state.information == pytest.approx((decay * 1e10 + (1.0 - decay) * w) * (beta / 15e9) ** 2, rel=1e-12)
     after = ctrl.gains
     assert after == pytest.approx(smc_gain_rule.model_gains(ctrl.params, beta, TC), rel=1e-12)
-    int_e1, int_e3 = ctrl.state[0], ctrl.state[1]
+    int_e1, int_e3 = ctrl.state.int_e1, ctrl.state.int_e3
     e_c_old = before["w1"] * out["e1"] + before["w2"] * int_e1 + before["w3"] * (3e4 + out["e3"] * TC)
     e_c_new = after["w1"] * out["e1"] + after["w2"] * int_e1 + after["w3"] * int_e3
     assert e_c_new == pytest.approx(e_c_old, rel=1e-12)

@@ -326,9 +326,9 @@ def controller(**overrides):
 
 
 def set_state(ctrl, values):
-    """Set the first eight state entries (int e1, int e3, spool, samples, tau_est, omega_pred,
-    p1_pred, p2_pred), keeping whatever the law keeps after them at their fresh values."""
-    ctrl.state = tuple(values) + tuple(ctrl.state[len(values):])
+    """Set the first eight state fields (int_e1, int_e3, x_spool_est, samples, tau_est, omega_pred,
+    p1_pred, p2_pred), keeping the others at their fresh values."""
+    ctrl.state = ctrl.state._replace(**dict(zip(sliding_mode_law.SmcState._fields, values)))
 
 
 def test_advance_commits_the_integrals_the_spool_and_the_prediction():
@@ -343,7 +343,9 @@ def test_advance_commits_the_integrals_the_spool_and_the_prediction():
     set_state(ctrl, (1e-3, 2e4, x0, 5.0, tau, MEAS[1], MEAS[2], MEAS[3]))  # omega as predicted: tau held
     i_requested, out = ctrl.compute(REF, MEAS)
     predicted = ctrl.advance(REF, MEAS, 7.0, i_requested)
-    int_e1, int_e3, spool, samples, tau_after, omega_pred, p1_pred, p2_pred = ctrl.state[:8]
+    state = ctrl.state
+    int_e1, int_e3, spool, samples, tau_after = state.int_e1, state.int_e3, state.x_spool_est, state.samples, state.tau_est
+    omega_pred, p1_pred, p2_pred = state.omega_pred, state.p1_pred, state.p2_pred
     assert int_e1 == pytest.approx(1e-3 + out["e1"] * TC, rel=1e-12)
     assert int_e3 == pytest.approx(2e4 + out["e3"] * TC, rel=1e-12)
     decay = math.exp(-TC / 0.004)
@@ -510,15 +512,46 @@ def test_prediction_keeps_the_pressures_above_the_cavitation_floor():
 
 
 def test_the_state_keeps_its_size_from_the_first_sample_on():
-    """A fresh controller's state is zeros but for the bulk-modulus estimate (entry 12), which
-    starts at beta_e, as many as after a sample: the FMU saves and restores it (getFMUstate) at
-    any step, the first one included."""
+    """A fresh controller's state is zeros but for the bulk-modulus estimate beta_hat, which
+    starts at beta_e, as many floats as after a sample: the FMU saves and restores it
+    (getFMUstate) at any step, the first one included."""
     ctrl = controller()
     fresh = ctrl.state
-    assert fresh[12] == ctrl.params["beta_e"]
-    assert fresh[:12] + fresh[13:] == (0.0,) * (len(fresh) - 1) and len(fresh) >= 13
+    assert fresh.beta_hat == ctrl.params["beta_e"]
+    assert fresh._replace(beta_hat=0.0) == (0.0,) * len(sliding_mode_law.SmcState._fields)
     ctrl.advance(REF, MEAS, 1.0, 1.0)
-    assert len(ctrl.state) == len(fresh)
+    assert len(ctrl.state) == len(fresh) == 17
+
+
+def test_every_state_field_is_documented_with_its_unit():
+    """SmcState's docstring has an entry "name: what it is (unit)" (or "name, name: ...") for every
+    field, in the order of the fields."""
+    import re
+    entries = re.findall(r"^    (\w+(?:, \w+)*): (.*?)\n(?=    \w|\Z)", sliding_mode_law.SmcState.__doc__ + "\n    x", re.M | re.S)
+    documented = [name for names, _ in entries for name in names.split(", ")]
+    assert documented == list(sliding_mode_law.SmcState._fields)
+    for names, text in entries:
+        assert re.search(r"\((rad|m|N\.m|Pa|s|1)\b[^)]*\)", text), names
+
+
+def test_the_state_restores_as_plain_floats():
+    """What the FMU serializes is a plain list of floats; set back, it is the same named state and
+    the controller goes on bit for bit (a copy restored mid-run against the original)."""
+    ctrl = controller(startup="pressure_limited")
+    for _ in range(3):
+        i, _ = ctrl.compute(REF, MEAS)
+        ctrl.advance(REF, MEAS, i, i)
+    saved = [float(x) for x in ctrl.state]
+    copy = controller(startup="pressure_limited")
+    copy.state = saved
+    assert isinstance(copy.state, sliding_mode_law.SmcState) and copy.state == ctrl.state
+    assert copy.state.samples == 3.0
+    meas = (MEAS[0] + 1e-4,) + MEAS[1:]
+    assert copy.compute(REF, meas) == ctrl.compute(REF, meas)
+    assert copy.advance(REF, meas, 2.0, 2.0) == ctrl.advance(REF, meas, 2.0, 2.0)
+    assert copy.state == ctrl.state
+    with pytest.raises(TypeError):
+        copy.state = saved[:-1]  # one float short: refused, not read shifted
 
 
 # --- parameter checks: each bound, each message ---------------------------------------------------

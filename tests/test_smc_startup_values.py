@@ -12,7 +12,7 @@ import math
 
 import pytest
 
-from controller_fmu import sliding_mode_law
+from controller_fmu import sliding_mode_law, startup_profiles
 from controller_fmu.controller_interface import extrapolate_reference
 from plant_fmu import arm_model
 from test_smc_law_values import MEAS, REF, TC, int_e1_for, plant_without_friction, sliding_rate_on_the_plant, smc, switching
@@ -23,11 +23,11 @@ T_BLEND = 0.3  # s
 def test_startup_offset_midpoint_and_initial_jerk():
     """q(1/2) = 1/2, so delta(t_blend/2) = (e0 + e0_dot t_blend/2) / 2; q'''(0) = -60/t_blend^3."""
     e0, e0_dot = 0.1, -0.4
-    middle = sliding_mode_law.startup_offset(T_BLEND / 2.0, T_BLEND, e0, e0_dot)
+    middle = startup_profiles.startup_offset(T_BLEND / 2.0, T_BLEND, e0, e0_dot)
     assert middle[0] == pytest.approx(0.5 * (e0 + e0_dot * T_BLEND / 2.0), rel=1e-12)
     # delta''' = 3 e0_dot q'' + a q''' with q''(1/2) = 0 and q'''(1/2) = (-60 + 180 - 90) / t_blend^3
     assert middle[3] == pytest.approx((e0 + e0_dot * T_BLEND / 2.0) * 30.0 / T_BLEND ** 3, rel=1e-12)
-    start = sliding_mode_law.startup_offset(0.0, T_BLEND, e0, e0_dot)
+    start = startup_profiles.startup_offset(0.0, T_BLEND, e0, e0_dot)
     assert start[3] == pytest.approx(-60.0 * e0 / T_BLEND ** 3, rel=1e-12)
 
 
@@ -41,16 +41,16 @@ def test_blend_starts_from_the_first_samples_errors_and_holds_them():
     assert out["e1"] == pytest.approx(0.0, abs=1e-15)  # the law starts on the measured angle
     ctrl.advance(REF, MEAS, 0.0, 0.0)
     e0, e0_dot = MEAS[0] - REF[0], MEAS[1] - REF[1]
-    assert ctrl.state[8:11] == pytest.approx((e0, e0_dot, 0.0), rel=1e-12, abs=1e-15)
-    assert ctrl.state[11] == pytest.approx(extrapolate_reference(REF, TC)[0], rel=1e-15)
+    assert (ctrl.state.e0, ctrl.state.e0_dot, ctrl.state.t0) == pytest.approx((e0, e0_dot, 0.0), rel=1e-12, abs=1e-15)
+    assert ctrl.state.theta_ref_next == pytest.approx(extrapolate_reference(REF, TC)[0], rel=1e-15)
     # the next sample on the reference's own course: the blend of the first errors at t = Tc
     ref = extrapolate_reference(REF, TC)
     meas = (MEAS[0] + 0.002, MEAS[1], MEAS[2], MEAS[3])
     _, out = ctrl.compute(ref, meas)
-    offset = sliding_mode_law.startup_offset(TC, T_BLEND, e0, e0_dot)
+    offset = startup_profiles.startup_offset(TC, T_BLEND, e0, e0_dot)
     assert out["e1"] == pytest.approx(meas[0] - (ref[0] + offset[0]), rel=1e-12)
     ctrl.advance(ref, meas, 0.0, 0.0)
-    assert ctrl.state[8:11] == pytest.approx((e0, e0_dot, 0.0), rel=1e-12, abs=1e-15)  # held
+    assert (ctrl.state.e0, ctrl.state.e0_dot, ctrl.state.t0) == pytest.approx((e0, e0_dot, 0.0), rel=1e-12, abs=1e-15)  # held
 
 
 @pytest.mark.parametrize("jump, restarts", [(0.01, True), (-2e-6, True), (0.5e-6, False)])
@@ -65,9 +65,9 @@ def test_blend_restarts_where_the_reference_leaves_its_extrapolation(jump, resta
     ctrl.advance(ref, MEAS, 0.0, 0.0)
     if restarts:
         assert out["e1"] == pytest.approx(0.0, abs=1e-15)  # restarted on the measured angle
-        assert ctrl.state[8:11] == pytest.approx((MEAS[0] - ref[0], 0.0, TC), rel=1e-12, abs=1e-15)
+        assert (ctrl.state.e0, ctrl.state.e0_dot, ctrl.state.t0) == pytest.approx((MEAS[0] - ref[0], 0.0, TC), rel=1e-12, abs=1e-15)
     else:
-        assert ctrl.state[8:11] == pytest.approx((MEAS[0] - REF[0], MEAS[1] - REF[1], 0.0), rel=1e-12, abs=1e-15)
+        assert (ctrl.state.e0, ctrl.state.e0_dot, ctrl.state.t0) == pytest.approx((MEAS[0] - REF[0], MEAS[1] - REF[1], 0.0), rel=1e-12, abs=1e-15)
 
 
 @pytest.mark.parametrize("s_target", [-250.0, -40.0, 30.0, 150.0])
@@ -107,11 +107,11 @@ def test_a_reference_exactly_at_the_jump_threshold_does_not_restart_the_blend():
     previous extrapolation keeps the blend in force."""
     ctrl = blending_controller()
     e0, e0_dot = 0.02, -0.1
-    ctrl.state = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, e0, e0_dot, 0.0, 0.0) + ctrl.state[12:]
-    ref = (sliding_mode_law.REFERENCE_JUMP, 0.0, 0.0, 0.0)
-    assert ref[0] - ctrl.state[11] == sliding_mode_law.REFERENCE_JUMP
+    ctrl.state = ctrl.state._replace(samples=1.0, e0=e0, e0_dot=e0_dot)
+    ref = (startup_profiles.REFERENCE_JUMP, 0.0, 0.0, 0.0)
+    assert ref[0] - ctrl.state.theta_ref_next == startup_profiles.REFERENCE_JUMP
     ctrl.advance(ref, MEAS, 0.0, 0.0)
-    assert ctrl.state[8:11] == (e0, e0_dot, 0.0)
+    assert (ctrl.state.e0, ctrl.state.e0_dot, ctrl.state.t0) == (e0, e0_dot, 0.0)
 
 
 def test_the_pressure_limited_start_takes_up_the_arms_measured_acceleration():
@@ -135,22 +135,22 @@ def test_the_pressure_limited_start_takes_up_the_arms_measured_acceleration():
     ref, meas = (math.radians(30.0), 0.0, 2.0, 5.0), (theta, 0.0, 200e5, 300e5)
     ctrl.compute(ref, meas)
     predicted = ctrl.advance(ref, meas, 0.0, 0.0)
-    assert ctrl.state[15] == pytest.approx(a0, rel=1e-9)
-    plan = ctrl._plan[1]
+    assert ctrl.state.a0 == pytest.approx(a0, rel=1e-9)
+    plan = ctrl.startup_move.plan[1]
     assert plan[0][4] == pytest.approx(a0, rel=1e-9)  # the first segment's acceleration starts at a0
-    assert sliding_mode_law.pressure_limited_offset(0.0, plan)[:3] == pytest.approx((theta - ref[0], 0.0, a0), rel=1e-12)
+    assert startup_profiles.pressure_limited_offset(0.0, plan)[:3] == pytest.approx((theta - ref[0], 0.0, a0), rel=1e-12)
     # The predicted changes of both chambers over the period are kept for the bulk-modulus estimate.
-    assert ctrl.state[13:15] == pytest.approx((predicted[2] - meas[2], predicted[3] - meas[3]), rel=1e-12)
+    assert (ctrl.state.dp1_pred, ctrl.state.dp2_pred) == pytest.approx((predicted[2] - meas[2], predicted[3] - meas[3]), rel=1e-12)
     # The next samples track the reference plus the plan's offset, with the a0 held in the state.
     for k in range(1, 5):
         ref_k = extrapolate_reference(ref, k * TC)
         meas_k = (theta + 0.001 * k, 0.01 * k, 150e5, 200e5)
         _, out = ctrl.compute(ref_k, meas_k)
-        offset = sliding_mode_law.pressure_limited_offset(k * TC, plan)
+        offset = startup_profiles.pressure_limited_offset(k * TC, plan)
         assert out["e1"] == pytest.approx(meas_k[0] - (ref_k[0] + offset[0]), rel=1e-12)
         ctrl.advance(ref_k, meas_k, 0.0, 0.0)
-        assert ctrl.state[15] == pytest.approx(a0, rel=1e-12)
+        assert ctrl.state.a0 == pytest.approx(a0, rel=1e-12)
     jumped = (extrapolate_reference(ref, 5 * TC)[0] + 0.05, 0.0, 0.0, 0.0)
     ctrl.compute(jumped, meas)
     ctrl.advance(jumped, meas, 0.0, 0.0)
-    assert ctrl.state[9] == 0.0 and ctrl.state[15] == 0.0
+    assert ctrl.state.e0_dot == 0.0 and ctrl.state.a0 == 0.0

@@ -226,6 +226,6 @@ def test_the_law_starts_with_the_rule_s_ramp():
     """The controller's plan ramps over the rule's duration (the start chosen on the corners had 10
     periods: 0.05 s), and a model with a stiffer oil bound or a slower valve ramps longer."""
     p = sliding_mode_law.default_parameters()
-    assert sliding_mode_law.SlidingModeController(p, 0.005)._ramp == pytest.approx(0.065, rel=1e-12)
-    slower = sliding_mode_law.SlidingModeController(dict(p, tau_v=0.005), 0.005)._ramp
+    assert sliding_mode_law.SlidingModeController(p, 0.005).startup_move.ramp == pytest.approx(0.065, rel=1e-12)
+    slower = sliding_mode_law.SlidingModeController(dict(p, tau_v=0.005), 0.005).startup_move.ramp
     assert slower == pytest.approx(math.ceil(0.063737 * 0.0275 / 0.025 / 0.005) * 0.005, rel=1e-9)
