@@ -61,9 +61,12 @@ TARGETS = {
               "tests/test_gain_rules.py"]),
 }
 
-# issue 18's modules: the gain rules, the bulk-modulus estimate, the start-up profiles (their hand values)
-TARGETS["rules"] = (["controller_fmu/smc_gain_rule.py", "controller_fmu/bulk_modulus_estimate.py", "controller_fmu/startup_profiles.py"],
+# issue 18's modules: the gain rules, the bulk-modulus estimate, the start-up profiles, and the
+# torque observer (issue 26): their hand values
+TARGETS["rules"] = (["controller_fmu/smc_gain_rule.py", "controller_fmu/bulk_modulus_estimate.py", "controller_fmu/startup_profiles.py",
+                     "controller_fmu/torque_observer.py"],
                     ["tests/test_gain_rules.py", "tests/test_startup_profiles.py", "tests/test_smc_startup_values.py",
+                     "tests/test_torque_observer.py",
                      "tests/test_control_laws.py::test_startup_offset_starts_at_the_initial_errors_and_joins_the_reference"])
 
 STATUS_RE = re.compile(r"^\s+(\S+): (.+)$")
