@@ -395,6 +395,9 @@ class SmcState(NamedTuple):
     information: float
 
 
+_new_state = tuple.__new__
+
+
 class SlidingModeController:
     """The law with its own state, in the shape every controller module here offers.
 
@@ -497,11 +500,12 @@ class SlidingModeController:
         if self._last[0] != key:
             if state.beta_hat != self._built_beta:
                 self._build(state.beta_hat)
-            ref = self.startup_move.shaped(ref, meas, state)
+            start = self.startup_move.start(ref, meas, state)
+            ref = self.startup_move.shaped(ref, start, state.samples)
             tau_est = self._torque_estimate(meas[1])
             estimated = self._estimated(meas)
             self._last = key, (estimated, self.law(ref, estimated, (state.int_e1, state.int_e3), state.x_spool_est,
-                                                 state.samples == 0.0, tau_est))
+                                                 state.samples == 0.0, tau_est), start)
         return self._last[1]
 
     def compute(self, ref, meas):
@@ -509,7 +513,7 @@ class SlidingModeController:
         return i, outputs
 
     def advance(self, ref, meas, i_applied, i_requested=None):
-        estimated, (_, (int_e1, int_e3), outputs) = self._evaluate(ref, meas)
+        estimated, (_, (int_e1, int_e3), outputs), (e0, e0_dot, t0, a0) = self._evaluate(ref, meas)
         Tc = self.Tc
         tau_est = outputs["tau_est"]
         state = self._state
@@ -528,11 +532,12 @@ class SlidingModeController:
         else:
             beta = self._built_beta
         predicted = self.predict(estimated, x_spool_est, i_applied, tau_est)
-        e0, e0_dot, t0, a0 = self.startup_move.start(ref, meas, state)
-        self._state = SmcState(int_e1, int_e3, spool_estimate_after(self.params, Tc, x_spool_est, i_applied),
-                               state.samples + 1.0, tau_est, predicted[1], predicted[2], predicted[3], e0, e0_dot, t0,
-                               extrapolate_reference(ref, Tc)[0], beta, predicted[2] - estimated[2],
-                               predicted[3] - estimated[3], a0, information)
+        # tuple.__new__ rather than SmcState(...): the generated __new__'s binding of 17 arguments
+        # costs about a microsecond, 4 % of this step.
+        self._state = _new_state(SmcState, (int_e1, int_e3, spool_estimate_after(self.params, Tc, x_spool_est, i_applied),
+                                             state.samples + 1.0, tau_est, predicted[1], predicted[2], predicted[3], e0,
+                                             e0_dot, t0, extrapolate_reference(ref, Tc)[0], beta,
+                                             predicted[2] - estimated[2], predicted[3] - estimated[3], a0, information))
         return predicted[:4]
 
     def _bulk_modulus_update(self, estimated):

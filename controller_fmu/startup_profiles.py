@@ -245,12 +245,13 @@ class StartupMove:
         C1, C2 = self._inertia_and_gravity
         return (J * (A1 * p1 - A2 * p2) - C2 * math.cos(theta)) / C1
 
-    def shaped(self, ref, meas, state):
-        """The reference the law tracks (rad, rad/s, rad/s2, rad/s3): ref plus the move's offset."""
+    def shaped(self, ref, start, samples):
+        """The reference the law tracks (rad, rad/s, rad/s2, rad/s3): ref plus the offset, at the
+        sample after `samples` committed ones, of the move start (start(...)'s) in force."""
         if self.kind == "none":
             return ref
-        e0, e0_dot, t0, a0 = self.start(ref, meas, state)
-        t = state.samples * self.Tc - t0
+        e0, e0_dot, t0, a0 = start
+        t = samples * self.Tc - t0
         plan = None
         if self.kind == "pressure_limited":
             if self.plan[0] != (e0, e0_dot, a0):
