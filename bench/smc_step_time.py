@@ -6,7 +6,8 @@ the named state must not make the law slower).
 
 RUN_FOLDER is a `hydroarm simulate` folder of the SMC (its results.csv gives the inputs of every
 sample, replayed open loop into both laws). The two are timed in alternating rounds; each prints
-its best round's mean per sample and the ratio of this tree's to REV's.
+its best round's mean per sample (best of --rounds: the
+fastest is the one least disturbed by the machine's other load) and the ratio of this tree's to REV's.
 """
 import argparse
 import csv
@@ -62,14 +63,16 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_folder", type=Path)
     parser.add_argument("--against", default="main")
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=15)
     args = parser.parse_args(argv)
     native_kernel.use_library(build_kernel())  # the prediction in the C kernel, as in the FMU
     samples = samples_of(args.run_folder)
     laws = {"this tree": sliding_mode_law, args.against: law_module_at(args.against)}
     best = dict.fromkeys(laws, float("inf"))
-    for _ in range(args.rounds):
-        for name, module in laws.items():
+    for round_ in range(args.rounds):
+        # each round in the other order, so that neither always runs second (a warmer cache, or
+        # the other helpers' load at the same phase)
+        for name, module in sorted(laws.items(), reverse=round_ % 2 == 1):
             best[name] = min(best[name], seconds_per_sample(module, samples))
     for name, seconds in best.items():
         print(f"{name}: {seconds * 1e6:.2f} us per doStep (best of {args.rounds} rounds of {len(samples)} samples)")
