@@ -6,7 +6,7 @@ the named state must not make the law slower).
 
 RUN_FOLDER is a `hydroarm simulate` folder of the SMC (its results.csv gives the inputs of every
 sample, replayed open loop into both laws). The two are timed in alternating rounds; each prints
-its best round's mean per sample (best of --rounds: the
+its best round's mean CPU time per sample (best of --rounds: the
 fastest is the one least disturbed by the machine's other load) and the ratio of this tree's to REV's.
 """
 import argparse
@@ -52,11 +52,13 @@ def samples_of(run_folder: Path) -> list:
 def seconds_per_sample(module, samples) -> float:
     params = module.default_parameters()
     controller = SampledController(module.SlidingModeController(params, 0.005), 200.0, "measured")
-    start = time.perf_counter()
+    # CPU time of this process, not wall time: on a machine the other sessions load, the wall
+    # clock counts the time the scheduler gave them.
+    start = time.process_time()
     for ref, theta, omega, p1, p2 in samples:
         controller.advance(ref, theta, omega, p1, p2)
         controller.command(ref, theta, omega, p1, p2)
-    return (time.perf_counter() - start) / len(samples)
+    return (time.process_time() - start) / len(samples)
 
 
 def main(argv=None) -> int:

@@ -38,10 +38,11 @@ Added by issue 18 (docs/controller.md section 7), so that the law holds on real 
 import math
 from typing import NamedTuple
 
-from controller_fmu import smc_gain_rule, torque_observer
+from controller_fmu import smc_gain_rule
 from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
 from controller_fmu.controller_interface import extrapolate_reference
 from controller_fmu.startup_profiles import StartupMove
+from controller_fmu.torque_observer import residual_to_torque, updated_torque_estimate
 from plant_fmu import arm_model, native_kernel
 from plant_fmu.ode_solvers import rk4
 from slave_support.specs import ParameterError, VariableSpec, validate_values
@@ -346,10 +347,16 @@ def make_predictor(params: dict, Tc: float):
     return python_predict
 
 
-def spool_estimate_after(params: dict, Tc: float, x_spool_est: float, i_valve: float) -> float:
-    """The controller's spool-position estimate (m) one period Tc (s) after applying i_valve (mA)."""
-    decay = math.exp(-Tc / params["tau_v"])
-    return x_spool_est * decay + params["K_I"] * i_valve * (1.0 - decay)
+def spool_decay(params: dict, Tc: float) -> float:
+    """The share (1) of the spool's offset from its target left after one period Tc (s): the
+    first-order valve's exp(-Tc / tau_v)."""
+    return math.exp(-Tc / params["tau_v"])
+
+
+def spool_estimate_after(x_spool_est: float, i_valve: float, K_I: float, decay: float) -> float:
+    """The controller's spool-position estimate (m) one period after applying i_valve (mA) from
+    x_spool_est (m), K_I (m/mA) the valve's gain and decay = spool_decay(...)."""
+    return x_spool_est * decay + K_I * i_valve * (1.0 - decay)
 
 
 class SmcState(NamedTuple):
@@ -430,7 +437,8 @@ class SlidingModeController:
         self.required_timing = "same_instant" if params["preset"] == "paper" else None
         self.Tc = Tc
         C1, _ = arm_model.inertia_and_gravity(self.params)
-        self._residual_to_torque = torque_observer.residual_to_torque(C1, Tc, self.params["tau_obs"])  # N.m per rad/s
+        self._spool_decay = spool_decay(self.params, Tc)
+        self._residual_to_torque = residual_to_torque(C1, Tc, self.params["tau_obs"])  # N.m per rad/s
         self._tau_max = self.params["tau_est_max"]
         self._pressure_gain = self.params["pressure_gain"]
         self.startup_move = StartupMove(self.params, Tc, smc_gain_rule.REACHING_PER_SAMPLE)
@@ -481,8 +489,7 @@ class SlidingModeController:
         state = self._state
         if state.samples == 0.0:
             return state.tau_est
-        return torque_observer.updated_torque_estimate(state.tau_est, omega, state.omega_pred, self._residual_to_torque,
-                                                       self._tau_max)
+        return updated_torque_estimate(state.tau_est, omega, state.omega_pred, self._residual_to_torque, self._tau_max)
 
     def _estimated(self, meas):
         """The measurements with the pressures blended with their prediction (pressure_gain)."""
@@ -500,8 +507,9 @@ class SlidingModeController:
         if self._last[0] != key:
             if state.beta_hat != self._built_beta:
                 self._build(state.beta_hat)
-            start = self.startup_move.start(ref, meas, state)
-            ref = self.startup_move.shaped(ref, start, state.samples)
+            move = self.startup_move
+            start = move.start(ref, meas, state)
+            ref = move.shaped(ref, start, state.samples)
             tau_est = self._torque_estimate(meas[1])
             estimated = self._estimated(meas)
             self._last = key, (estimated, self.law(ref, estimated, (state.int_e1, state.int_e3), state.x_spool_est,
@@ -534,7 +542,7 @@ class SlidingModeController:
         predicted = self.predict(estimated, x_spool_est, i_applied, tau_est)
         # tuple.__new__ rather than SmcState(...): the generated __new__'s binding of 17 arguments
         # costs about a microsecond, 4 % of this step.
-        self._state = _new_state(SmcState, (int_e1, int_e3, spool_estimate_after(self.params, Tc, x_spool_est, i_applied),
+        self._state = _new_state(SmcState, (int_e1, int_e3, spool_estimate_after(x_spool_est, i_applied, self.params["K_I"], self._spool_decay),
                                              state.samples + 1.0, tau_est, predicted[1], predicted[2], predicted[3], e0,
                                              e0_dot, t0, extrapolate_reference(ref, Tc)[0], beta,
                                              predicted[2] - estimated[2], predicted[3] - estimated[3], a0, information))

@@ -380,7 +380,7 @@ def test_model_parameters_are_the_controllers_own_without_friction():
 def test_spool_estimate_after_one_period():
     p = smc(tau_v=0.002, K_I=4e-4)
     decay = math.exp(-2.5)
-    assert sliding_mode_law.spool_estimate_after(p, TC, 1e-3, -5.0) == pytest.approx(1e-3 * decay - 2e-3 * (1.0 - decay), rel=1e-12)
+    assert sliding_mode_law.spool_estimate_after(1e-3, -5.0, p["K_I"], sliding_mode_law.spool_decay(p, TC)) == pytest.approx(1e-3 * decay - 2e-3 * (1.0 - decay), rel=1e-12)
 
 
 def test_torque_estimate_update_by_hand():
