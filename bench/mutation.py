@@ -67,6 +67,8 @@ TARGETS["rules"] = (["controller_fmu/smc_gain_rule.py", "controller_fmu/bulk_mod
                      "controller_fmu/torque_observer.py"],
                     ["tests/test_gain_rules.py", "tests/test_startup_profiles.py", "tests/test_smc_startup_values.py",
                      "tests/test_torque_observer.py",
+                     # the controller with startup = none (StartupMove.shaped's first branch)
+                     "tests/test_smc_law_values.py",
                      "tests/test_control_laws.py::test_startup_offset_starts_at_the_initial_errors_and_joins_the_reference"])
 
 STATUS_RE = re.compile(r"^\s+(\S+): (.+)$")
