@@ -64,6 +64,31 @@ def _feeder(recorded, source_index, target):
     return feed
 
 
+def calls_of_a_point(components: list, connections, algorithm: str, fed: set) -> list:
+    """[("get" | "put", component name)]: the fmi2GetReal of a component's Real outputs and the
+    fmi2SetReal of its inputs, in the order run_fixed_step makes them at each communication point
+    (tests/data/fmi2_closed_loop_host.c replays them). fed: the components that have inputs.
+
+    Gauss-Seidel reads a direct-feedthrough component's outputs again once its inputs are set.
+    The read at the top of the step is needed only for outputs that something uses before the
+    reread: an earlier component in the order (or the component itself) fed by them. Skipping
+    the others saves, for the controller, a second evaluation of its law per step."""
+    gauss_seidel = algorithm == "gauss-seidel"
+    order = [(c.name, gauss_seidel and c.direct_feedthrough) for c in components]
+    calls = []
+    for position, (name, reread) in enumerate(order):
+        earlier = {other.name for other in components[: position + 1]}
+        consumers = {target.partition(".")[0] for source, target in connections if source.partition(".")[0] == name}
+        if not reread or consumers & earlier:
+            calls.append(("get", name))
+    for name, reread in order:
+        if name in fed:
+            calls.append(("put", name))
+        if reread:
+            calls.append(("get", name))
+    return calls
+
+
 def run_fixed_step(components: list, connections, stop_time: float, step: float,
                    algorithm: str = "gauss-seidel", start_time: float = 0.0,
                    input_drivers=(), progress=None, output_every: int = 1, results_file=None,
@@ -116,27 +141,16 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
     wanted = metrics_settle_time is not None and set(SIGNALS) <= {"time", *columns}
     full_rate = RunningMetrics(["time"] + columns, metrics_settle_time, n + 1, **(metrics_limits or {})) if wanted else None
     recorder = Recorder(columns, n, output_every, results_file, full_rate, step)
-    gauss_seidel = algorithm == "gauss-seidel"
-    # Gauss-Seidel reads a direct-feedthrough component's outputs again once its inputs are set.
-    order = [(c, out_ports[c.name], gauss_seidel and c.direct_feedthrough) for c in components]
-    # The read at the top of the step is needed only for outputs that something uses before the
-    # reread: an earlier component in the order (or the component itself) fed by them. Skipping
-    # the others saves, for the controller, a second evaluation of its law per step.
     # The calls of one communication point, in order: the bare FMI calls (returning their fmi2
     # status; function_of names them for an error) and the feeders (returning None).
     actions, function_of = [], {}
-    for position, (c, out_port, reread) in enumerate(order):
-        earlier = {other.name for other in components[: position + 1]}
-        consumers = {target.partition(".")[0] for source, target in connections if source.partition(".")[0] == c.name}
-        if not reread or consumers & earlier:
-            actions.append(out_port.get_call)
-    for c, out_port, reread in order:
-        if c.name in in_ports:
-            if c.name in feeders:
-                actions.append(feeders[c.name])
-            actions.append(in_ports[c.name].put_call)
-        if reread:
-            actions.append(out_port.get_call)
+    for kind, name in calls_of_a_point(components, connections, algorithm, set(in_ports)):
+        if kind == "get":
+            actions.append(out_ports[name].get_call)
+        else:
+            if name in feeders:
+                actions.append(feeders[name])
+            actions.append(in_ports[name].put_call)
     for port in list(out_ports.values()) + list(in_ports.values()):
         function_of[port.get_call], function_of[port.put_call] = port.get_function, port.put_function
     stepper = StepCaller(components, step)
