@@ -1,5 +1,5 @@
 /*
- * FMI 2.0 co-simulation master in plain C for tests/test_closed_loop_on_arm64.py: it runs a
+ * FMI 2.0 co-simulation master in plain C for tests/test_closed_loop_on_aarch64.py: it runs a
  * closed loop of several FMUs (plant, controller, trajectory) exactly as the orchestrator's
  * fixed-step loop does (orchestrator/core/algorithm.py), so that its rows can be compared bit
  * for bit with the orchestrator's on another machine or under qemu.

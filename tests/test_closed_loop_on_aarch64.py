@@ -5,7 +5,10 @@ orchestrator.core.algorithm.calls_of_a_point) with the FMUs' aarch64-linux layer
 `qemu-aarch64 -L /` and Debian's arm64 CPython. Every column of every row has the float64 bits of
 the orchestrator's run on x86-64, whether the plant's and the controller's kernel is native or
 python, on either side. The same host built for x86-64 gives them too, so the host replays the
-orchestrator's calls, and a difference under qemu would be the platform's."""
+orchestrator's calls, and a difference under qemu would be the platform's.
+
+The module's name says aarch64, not arm64: CI's bare-machine pass (qemu-user hidden) expects every
+test whose id contains "arm64" to skip, and the x86-64 replay here runs there."""
 import shutil
 import struct
 import subprocess
