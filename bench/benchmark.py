@@ -2,6 +2,7 @@
 
     python -m bench.benchmark            # full run, a few minutes
     python -m bench.benchmark --quick    # smoke version (tiny stop times, 1 repetition), for CI
+    python -m bench.benchmark --only engines,kernel   # some sections only (SECTIONS), in the table's order
 
 Every figure is the median of `--repeat` runs (5 by default); a comparison is the median of the
 ratios of runs made side by side (the variants are interleaved within each repetition), so that
@@ -41,6 +42,8 @@ STEP = 0.005  # s, the scenario's communication step
 OVERHEAD_PLANT = {"solver": "rk4", "rk4_substeps": 2}
 FULL_HEADLINE_STOP = 10.0  # s, the headline and overhead runs without --quick
 CLI = [sys.executable, "-c", "import sys; from orchestrator.cli import main; sys.exit(main())"]  # = `hydroarm`
+# The table's sections, in its order (--only picks some).
+SECTIONS = ("headline", "kernel", "overhead", "engines", "scaling", "accuracy", "memory")
 
 
 # --- timing helpers ----------------------------------------------------------------------------
@@ -534,11 +537,22 @@ def machine() -> str:
     return f"{os.cpu_count()} CPUs ({cpu}), Python {platform.python_version()}, {platform.system()} {platform.release()}"
 
 
+def sections_of(text: str) -> tuple:
+    """--only's sections, in the table's order; argparse's error names an unknown one."""
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in names if name not in SECTIONS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"{', '.join(unknown) or repr(text)}: not a section (sections: {', '.join(SECTIONS)})")
+    return tuple(name for name in SECTIONS if name in names)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke version: tiny stop times, 1 repetition")
     parser.add_argument("--repeat", type=int, help="runs per figure (default 5; 1 with --quick)")
     parser.add_argument("--skip-engines", action="store_true", help="leave out libcosimpy and ecospy")
+    parser.add_argument("--only", type=sections_of, default=SECTIONS, metavar="SECTION[,SECTION...]",
+                        help=f"run only these sections of the table ({', '.join(SECTIONS)}); default all")
     parser.add_argument("--clock", choices=sorted(CLOCKS), default="cpu",
                         help="clock of the in-process figures (default cpu: this process's CPU time)")
     args = parser.parse_args(argv)
@@ -568,100 +582,109 @@ def main(argv=None) -> int:
     mono(0.01)
 
     # 1 + 2: headline and FMI overhead, side by side.
-    times = interleaved({"cosim": lambda: cosim(headline_stop), "mono": lambda: mono(headline_stop)}, repeat)
-    headline = med(times["cosim"])
-    same = float(np.max(np.abs(cosim(headline_stop)["plant.theta"] - mono(headline_stop)["theta"])))
-    table.add(f"sine {headline_stop:g} s via simulate() (3 FMUs, dopri5 rtol 1e-6, 5 ms)", fmt_s(headline))
-    table.add(f"  real-time factor (simulated s per {args.clock} s)", f"{headline_stop / headline:.1f}x", ">= 50x")
-    table.add("monolithic loop, same physics and law", fmt_s(med(times["mono"])))
-    table.add("  co-simulation / monolithic", f"{median_ratio(times, 'cosim', 'mono'):.2f}", "<= 1.3")
-    table.add("  max |theta_cosim - theta_mono|", f"{same:.1e} rad", "~1e-12")
-    section("headline")
+    if "headline" in args.only:
+        times = interleaved({"cosim": lambda: cosim(headline_stop), "mono": lambda: mono(headline_stop)}, repeat)
+        headline = med(times["cosim"])
+        same = float(np.max(np.abs(cosim(headline_stop)["plant.theta"] - mono(headline_stop)["theta"])))
+        table.add(f"sine {headline_stop:g} s via simulate() (3 FMUs, dopri5 rtol 1e-6, 5 ms)", fmt_s(headline))
+        table.add(f"  real-time factor (simulated s per {args.clock} s)", f"{headline_stop / headline:.1f}x", ">= 50x")
+        table.add("monolithic loop, same physics and law", fmt_s(med(times["mono"])))
+        table.add("  co-simulation / monolithic", f"{median_ratio(times, 'cosim', 'mono'):.2f}", "<= 1.3")
+        table.add("  max |theta_cosim - theta_mono|", f"{same:.1e} rad", "~1e-12")
+        section("headline")
 
     # 2b: the native kernel against the Python model (issue 25).
-    kernel_comparison(table, repeat, 0.1 if quick else 2.0)
-    section("kernel")
+    if "kernel" in args.only:
+        kernel_comparison(table, repeat, 0.1 if quick else 2.0)
+        section("kernel")
 
     # 3: master overhead, physics made as cheap as the plant runs stably (OVERHEAD_PLANT).
-    cheap = OVERHEAD_PLANT
-    # A one-step run gives the fixed cost of a run (load, instantiate, initialize, free), which
-    # is taken out so that what remains is the cost of the stepping loop beyond the physics.
-    times = interleaved({"cosim": lambda: cosim(headline_stop, cheap), "mono": lambda: mono(headline_stop, cheap),
-                         "setup": lambda: cosim(STEP, cheap)}, repeat)
-    steps = int(round(headline_stop / STEP))
-    setup = med(times["setup"])
-    per_step = statistics.median((a - b - c) / steps for a, b, c in zip(times["cosim"], times["mono"], times["setup"]))
-    table.add("fixed cost of a run (load, instantiate, init, free: a 1-step run)", fmt_s(setup))
-    calls = fmi_calls_per_step(headline_stop)
-    n_calls = sum(calls.values())
-    table.add(f"overhead per macro step (cosim - mono, plant rk4 x{OVERHEAD_PLANT['rk4_substeps']})", f"{per_step * 1e6:.1f} us", "<= 15 us")
-    table.add(f"  FMI calls per step ({', '.join(f'{v:g} {k[4:]}' for k, v in calls.items())})", f"{n_calls:g}")
-    table.add("  overhead per FMI call (incl. the FMU-side plumbing)", f"{per_step / n_calls * 1e6:.1f} us")
-    for what, cost in single_fmi_calls(repeat, 200 if quick else 5000).items():
-        table.add(f"  {what}", f"{cost * 1e6:.2f} us")
-    section("overhead")
+    if "overhead" in args.only:
+        cheap = OVERHEAD_PLANT
+        # A one-step run gives the fixed cost of a run (load, instantiate, initialize, free), which
+        # is taken out so that what remains is the cost of the stepping loop beyond the physics.
+        times = interleaved({"cosim": lambda: cosim(headline_stop, cheap), "mono": lambda: mono(headline_stop, cheap),
+                             "setup": lambda: cosim(STEP, cheap)}, repeat)
+        steps = int(round(headline_stop / STEP))
+        setup = med(times["setup"])
+        per_step = statistics.median((a - b - c) / steps for a, b, c in zip(times["cosim"], times["mono"], times["setup"]))
+        table.add("fixed cost of a run (load, instantiate, init, free: a 1-step run)", fmt_s(setup))
+        calls = fmi_calls_per_step(headline_stop)
+        n_calls = sum(calls.values())
+        table.add(f"overhead per macro step (cosim - mono, plant rk4 x{OVERHEAD_PLANT['rk4_substeps']})", f"{per_step * 1e6:.1f} us", "<= 15 us")
+        table.add(f"  FMI calls per step ({', '.join(f'{v:g} {k[4:]}' for k, v in calls.items())})", f"{n_calls:g}")
+        table.add("  overhead per FMI call (incl. the FMU-side plumbing)", f"{per_step / n_calls * 1e6:.1f} us")
+        for what, cost in single_fmi_calls(repeat, 200 if quick else 5000).items():
+            table.add(f"  {what}", f"{cost * 1e6:.2f} us")
+        section("overhead")
 
     # 4: other engines on the same SSP (engine_comparison); --quick runs them briefly, so that
     # the smoke test goes through this code too.
-    if args.skip_engines:
-        table.add("libcosimpy / ours, ecospy / ours", "n/a (--skip-engines)")
-    else:
-        engine_stop, long_stop = QUICK_ENGINE_STOPS if quick else (headline_stop, ENGINE_LONG_STOP)
-        try:
-            engine_comparison(table, repeat, engine_stop, long_stop)
-        except (RuntimeError, subprocess.TimeoutExpired) as error:
-            table.add("libcosimpy / ours, ecospy / ours", f"n/a ({error})")
-        section("engines")
+    if "engines" in args.only:
+        if args.skip_engines:
+            table.add("libcosimpy / ours, ecospy / ours", "n/a (--skip-engines)")
+        else:
+            engine_stop, long_stop = QUICK_ENGINE_STOPS if quick else (headline_stop, ENGINE_LONG_STOP)
+            try:
+                engine_comparison(table, repeat, engine_stop, long_stop)
+            except (RuntimeError, subprocess.TimeoutExpired) as error:
+                table.add("libcosimpy / ours, ecospy / ours", f"n/a ({error})")
+            section("engines")
 
     # 5a: scaling with simulated time.
-    times = interleaved({stop: (lambda stop=stop: cosim(stop)) for stop in scaling_stops}, repeat)
-    previous = None
-    for stop in scaling_stops:
-        per_s = med(times[stop]) / stop
-        growth = "" if previous is None else f"x{stop / previous:g} time: cost x{med(times[stop]) / med(times[previous]):.1f}"
-        table.add(f"simulated {stop:g} s", f"{fmt_s(med(times[stop]))} ({per_s * 1e3:.1f} ms per simulated s)",
-                  growth or "linear?")
-        previous = stop
+    if "scaling" in args.only:
+        times = interleaved({stop: (lambda stop=stop: cosim(stop)) for stop in scaling_stops}, repeat)
+        previous = None
+        for stop in scaling_stops:
+            per_s = med(times[stop]) / stop
+            growth = "" if previous is None else f"x{stop / previous:g} time: cost x{med(times[stop]) / med(times[previous]):.1f}"
+            table.add(f"simulated {stop:g} s", f"{fmt_s(med(times[stop]))} ({per_s * 1e3:.1f} ms per simulated s)",
+                      growth or "linear?")
+            previous = stop
 
-    section("scaling")
+        section("scaling")
 
     # 5b: cost against plant accuracy.
-    reference = scipy_reference_theta(accuracy_stop)
-    section("scipy reference")
-    settings = [("dopri5 rtol 1e-6 (default)", {"solver": "dopri5", "rtol": 1e-6}),
-                ("dopri5 rtol 1e-7", {"solver": "dopri5", "rtol": 1e-7}),
-                ("dopri5 rtol 1e-8", {"solver": "dopri5", "rtol": 1e-8}),
-                ("dopri5 rtol 1e-9", {"solver": "dopri5", "rtol": 1e-9}),
-                ("dopri5 rtol 1e-10", {"solver": "dopri5", "rtol": 1e-10}),
-                ("rk4 x1 (the paper's RK4 at 5 ms)", {"solver": "rk4", "rk4_substeps": 1}),
-                ("rk4 x5", {"solver": "rk4", "rk4_substeps": 5}),
-                ("rk4 x20", {"solver": "rk4", "rk4_substeps": 20})]
-    errors, runnable = {}, {}
-    for label, plant in settings:
-        try:
-            with np.errstate(all="ignore"):
-                errors[label] = theta_error(cosim(accuracy_stop, plant), reference)
-            runnable[label] = lambda plant=plant: cosim(accuracy_stop, plant)
-        except RuntimeError as error:  # the plant refused to go on (non-finite state)
-            errors[label] = f"fails: {str(error)[:60]}"
-    times = interleaved(runnable, repeat)
-    for label, _ in settings:
-        error = errors[label]
-        text = f"{error:.1e} rad" if isinstance(error, float) else error
-        cost = f"{fmt_s(med(times[label]))}, {accuracy_stop / med(times[label]):.0f}x RT" if label in times else "-"
-        table.add(f"{label}: theta error vs scipy, {accuracy_stop:g} s", f"{text}; {cost}",
-                  "< 1e-6 rad" if "default" in label else "")
-    section("accuracy")
+    if "accuracy" in args.only:
+        reference = scipy_reference_theta(accuracy_stop)
+        section("scipy reference")
+        settings = [("dopri5 rtol 1e-6 (default)", {"solver": "dopri5", "rtol": 1e-6}),
+                    ("dopri5 rtol 1e-7", {"solver": "dopri5", "rtol": 1e-7}),
+                    ("dopri5 rtol 1e-8", {"solver": "dopri5", "rtol": 1e-8}),
+                    ("dopri5 rtol 1e-9", {"solver": "dopri5", "rtol": 1e-9}),
+                    ("dopri5 rtol 1e-10", {"solver": "dopri5", "rtol": 1e-10}),
+                    ("rk4 x1 (the paper's RK4 at 5 ms)", {"solver": "rk4", "rk4_substeps": 1}),
+                    ("rk4 x5", {"solver": "rk4", "rk4_substeps": 5}),
+                    ("rk4 x20", {"solver": "rk4", "rk4_substeps": 20})]
+        errors, runnable = {}, {}
+        for label, plant in settings:
+            try:
+                with np.errstate(all="ignore"):
+                    errors[label] = theta_error(cosim(accuracy_stop, plant), reference)
+                runnable[label] = lambda plant=plant: cosim(accuracy_stop, plant)
+            except RuntimeError as error:  # the plant refused to go on (non-finite state)
+                errors[label] = f"fails: {str(error)[:60]}"
+        times = interleaved(runnable, repeat)
+        for label, _ in settings:
+            error = errors[label]
+            text = f"{error:.1e} rad" if isinstance(error, float) else error
+            cost = f"{fmt_s(med(times[label]))}, {accuracy_stop / med(times[label]):.0f}x RT" if label in times else "-"
+            table.add(f"{label}: theta error vs scipy, {accuracy_stop:g} s", f"{text}; {cost}",
+                      "< 1e-6 rad" if "default" in label else "")
+        section("accuracy")
 
     # 6: memory of a long run with its results written to disk.
-    with tempfile.TemporaryDirectory(prefix="hydroarm_bench_") as folder:
-        rss = peak_rss_of_cli_runs(memory_stop, folder, repeat, max(1, min(repeat, os.cpu_count() or 1)))
-    table.add(f"peak RSS, hydroarm simulate --stop-time {memory_stop:g} (results written)",
-              f"{med(rss):.0f} MB (max {max(rss):.0f}; whole process)", "< 300 MB")
-    section("memory")
+    if "memory" in args.only:
+        with tempfile.TemporaryDirectory(prefix="hydroarm_bench_") as folder:
+            rss = peak_rss_of_cli_runs(memory_stop, folder, repeat, max(1, min(repeat, os.cpu_count() or 1)))
+        table.add(f"peak RSS, hydroarm simulate --stop-time {memory_stop:g} (results written)",
+                  f"{med(rss):.0f} MB (max {max(rss):.0f}; whole process)", "< 300 MB")
+        section("memory")
 
     print()
     print(f"hydroarm benchmark{' (quick)' if quick else ''} - {machine()} - commit {commit}")
+    if args.only != SECTIONS:
+        print(f"sections: {', '.join(args.only)} (--only; the others not run)")
     print(f"median of {repeat} run(s) per figure, in-process times by the {args.clock} clock; "
           f"total benchmark time {time.perf_counter() - started:.0f} s (wall); "
           f"load average {load_at_start:.1f} at the start, {load_average():.1f} at the end")

@@ -99,3 +99,21 @@ def test_the_overhead_setting_runs_the_full_headline_stably(fmus_for_subprocesse
     assert all(math.isfinite(v) for name in ("theta", "p1", "p2") for v in result[name])
     cosim = benchmark.cosim(benchmark.FULL_HEADLINE_STOP, benchmark.OVERHEAD_PLANT)  # raises unless complete
     assert cosim["time"][-1] == pytest.approx(benchmark.FULL_HEADLINE_STOP) and all(map(math.isfinite, cosim["plant.theta"]))
+
+
+def test_only_runs_the_sections_named(fmus_for_subprocesses):
+    """--only engines: the engines' rows (the ones docs/performance.md re-measures alone), none of
+    another section's, and the output says which sections ran; an unknown section is refused."""
+    proc = subprocess.run([sys.executable, "-m", "bench.benchmark", "--quick", "--only", "engines"], cwd=REPO,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    rows = [line.split("|")[1].strip() for line in proc.stdout.splitlines() if line.startswith("|")][2:]
+    assert any(row.startswith("ours on the SSP") for row in rows) and any("libcosimpy / ours" in row for row in rows), rows
+    for other in ("via simulate()", "plant doStep physics", "overhead per macro step", "simulated", "theta error vs scipy",
+                  "peak RSS"):
+        assert not any(other in row for row in rows), (other, rows)
+    assert "sections: engines (--only; the others not run)" in proc.stdout
+    assert benchmark.sections_of("memory, kernel") == ("kernel", "memory")  # the table's order
+    proc = subprocess.run([sys.executable, "-m", "bench.benchmark", "--only", "engines,speed"], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "speed: not a section (sections: headline, kernel, overhead, engines" in proc.stderr, proc.stderr
