@@ -1,5 +1,5 @@
 """The closed loop on aarch64 bit for bit (issue 25): plant, SMC and trajectory, on both paper
-scenarios in Gauss-Seidel and on the sine in Jacobi, run by our C master
+scenarios in Gauss-Seidel, the sine in Jacobi and on an aerated real-oil point, run by our C master
 (tests/data/fmi2_closed_loop_host.c, which makes the orchestrator's FMI calls in its order:
 orchestrator.core.algorithm.calls_of_a_point) with the FMUs' aarch64-linux layer and kernel under
 `qemu-aarch64 -L /` and Debian's arm64 CPython. Every column of every row has the float64 bits of
@@ -16,6 +16,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from bench.real_oil_envelope import latin_hypercube
 from orchestrator.core.algorithm import calls_of_a_point
 from orchestrator.core.scenario import COMPONENTS
 from orchestrator.core.simulation import load_system, resolve_scenario, simulate, start_values
@@ -112,23 +113,33 @@ def differences(run, columns, rows) -> list:
     return out
 
 
-# (scenario, algorithm): both paper scenarios in Gauss-Seidel, the sine in Jacobi too
-CASES = [("sine", "gauss-seidel"), ("step", "gauss-seidel"), ("sine", "jacobi")]
-KERNELS = {"native": None, "python": PYTHON}
+# (scenario, algorithm, plant values): both paper scenarios in Gauss-Seidel, the sine in Jacobi
+# too, and the sine on the first real-oil point of tests/test_native_kernel_fmus.py (seed 25:
+# beta_e 3.11e9 Pa, 0.93 % air, so the air's branch of the model runs)
+CASES = {"sine": ("sine", "gauss-seidel", {}), "step": ("step", "gauss-seidel", {}), "sine-jacobi": ("sine", "jacobi", {}),
+         "real-oil": ("sine", "gauss-seidel", latin_hypercube(3, 25)[0])}
+KERNELS = {"native": {}, "python": PYTHON}
+
+
+def overrides(kernel, plant):
+    merged = {component: dict(values) for component, values in KERNELS[kernel].items()}
+    merged.setdefault("plant", {}).update(plant)
+    return merged
 
 
 @pytest.fixture(scope="module")
 def orchestrator_runs(fmu_dir, scenarios_dir):
     """The x86-64 reference: the orchestrator's runs of each case, kernels native and python."""
     runs = {}
-    for scenario, algorithm in CASES:
-        for label, overrides in KERNELS.items():
-            run = simulate(scenarios_dir / f"{scenario}.toml", overrides=overrides, algorithm=algorithm, stop_time=STOP_TIME,
-                           fmu_dir=fmu_dir)
+    for case, (scenario, algorithm, plant) in CASES.items():
+        for label in KERNELS:
+            run = simulate(scenarios_dir / f"{scenario}.toml", overrides=overrides(label, plant), algorithm=algorithm,
+                           stop_time=STOP_TIME, fmu_dir=fmu_dir)
             assert run.complete, run.message
             assert run.parameters["plant"]["kernel"] == label and run.parameters["controller"]["kernel"] == label
+            assert all(run.parameters["plant"][name] == value for name, value in plant.items())
             assert np.ptp(run.result["plant.theta"]) > 0.05  # the arm moved (rad)
-            runs[scenario, algorithm, label] = run
+            runs[case, label] = run
     return runs
 
 
@@ -154,15 +165,15 @@ def _unavailable(stdout):
 
 def test_the_host_replays_the_orchestrator_on_x86_64(orchestrator_runs, fmu_dir, scenarios_dir, unzipped, tmp_path):
     host = _compile_for("x86_64-linux", tmp_path / "closed_loop_host", HOST, "-ldl")
-    for scenario, algorithm in CASES:
+    for case, (scenario, algorithm, plant) in CASES.items():
         plan, columns = closed_loop_plan(scenarios_dir / f"{scenario}.toml", fmu_dir, unzipped, FOLDERS["x86_64-linux"],
-                                         algorithm=algorithm)
+                                         overrides("native", plant), algorithm)
         p = _run_host([str(host)], plan, tmp_path)
         assert _unavailable(p.stdout) == []
         rows = host_rows(p.stdout)
-        run = orchestrator_runs[scenario, algorithm, "native"]
+        run = orchestrator_runs[case, "native"]
         assert sorted(columns) == sorted(run.result.dtype.names) and rows.shape == (len(run.result), len(columns))
-        assert differences(run, columns, rows) == [], (scenario, algorithm)
+        assert differences(run, columns, rows) == [], case
 
 
 @pytest.fixture(scope="module")
@@ -172,20 +183,21 @@ def arm64_host(qemu_aarch64, tmp_path_factory):  # noqa: F811
 
 
 @pytest.mark.parametrize("kernel", list(KERNELS))
-@pytest.mark.parametrize("scenario, algorithm", CASES)
-def test_the_closed_loop_on_arm64_is_x86_64s_bit_for_bit(scenario, algorithm, kernel, arm64_host, orchestrator_runs,
-                                                        fmu_dir, scenarios_dir, unzipped, tmp_path):
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_closed_loop_on_arm64_is_x86_64s_bit_for_bit(case, kernel, arm64_host, orchestrator_runs, fmu_dir, scenarios_dir,
+                                                        unzipped, tmp_path):
     """Every column of every row of the aarch64 run (kernel native: the aarch64 kernel; python:
     the Python model in arm64 CPython) has the bits of the x86-64 orchestrator's, with either
     kernel there."""
+    scenario, algorithm, plant = CASES[case]
     plan, columns = closed_loop_plan(scenarios_dir / f"{scenario}.toml", fmu_dir, unzipped, FOLDERS["aarch64-linux"],
-                                     KERNELS[kernel], algorithm)
+                                     overrides(kernel, plant), algorithm)
     p = _run_host(arm64_host, plan, tmp_path, HYDROARM_PYTHON=ARM64_LIBPYTHON)
     assert _unavailable(p.stdout) == []  # kernel native: the aarch64 kernel ran, not the Python
     rows = host_rows(p.stdout)
     assert np.isfinite(rows.view(np.float64)).all()
     for label in KERNELS:
-        run = orchestrator_runs[scenario, algorithm, label]
+        run = orchestrator_runs[case, label]
         assert rows.shape == (len(run.result), len(columns)), label
         assert differences(run, columns, rows) == [], label
 
