@@ -53,7 +53,7 @@ class ArmIntegrator:
         # substep exceeds the stable step estimated from the state it starts from
         # (arm_model.make_rk4_step_bounds); None until then. The step is taken all the same.
         self.rk4_step_exceeded = None
-        self._rk4_bounds = arm_model.make_rk4_step_bounds(self.params) if solver == "rk4" else None
+        self._rk4_bounds = arm_model.make_rk4_mode_bounds(self.params) if solver == "rk4" else None
         self.kernel = kernel
         self.kernel_note = None  # why the native kernel is not used, where it was asked for
         self.redone_steps = 0  # communication steps the native kernel handed back to the Python
@@ -83,9 +83,9 @@ class ArmIntegrator:
 
     def _check_rk4_step(self, substep):
         bounds = self._rk4_bounds(self.state)
-        mode = min(bounds, key=bounds.get)
-        if substep > bounds[mode]:
-            self.rk4_step_exceeded = (substep, bounds[mode], mode)
+        bound = min(bounds)
+        if substep > bound:  # the mode: the first of the smallest, as min over the modes by name gives it
+            self.rk4_step_exceeded = (substep, bound, arm_model.RK4_MODES[bounds.index(bound)])
 
     def advance(self, h: float, i_valve: float, tau_ext: float) -> tuple:
         """Integrate over h seconds with the inputs held constant; returns the new state and sets

@@ -389,10 +389,23 @@ RK4_REAL_LIMIT = 2.785
 RK4_IMAGINARY_LIMIT = 2.0 * math.sqrt(2.0)
 
 
+# The fast modes whose stable RK4 steps make_rk4_mode_bounds gives, in its order.
+RK4_MODES = ("hydraulic", "chamber1", "chamber2", "valve")
+
+
 def make_rk4_step_bounds(params: dict):
     """Return bounds(state) -> {mode: the largest stable RK4 step (s) for that fast mode of the
     model linearised at the state}; the smallest is the bound (docs/model.md, "Integration
-    between communication points"). An estimate: each mode alone, as if the others were frozen.
+    between communication points"). The modes: make_rk4_mode_bounds."""
+    mode_bounds = make_rk4_mode_bounds(params)
+    return lambda state: dict(zip(RK4_MODES, mode_bounds(state)))
+
+
+def make_rk4_mode_bounds(params: dict):
+    """Return bounds(state) -> the largest stable RK4 step (s) of each fast mode of the model
+    linearised at the state, a tuple in RK4_MODES's order; the smallest is the bound. An
+    estimate: each mode alone, as if the others were frozen. (A tuple: the integrator checks
+    every step with it, and a dict and min over its keys cost about as much again.)
 
     hydraulic: the oil springs beta_i A_i^2 / V_i of both chambers (N/m; plus the end stop's
         k_stop past a stop) against the arm's inertia seen at the piston, C1 / lever^2: omega_n^2
@@ -438,12 +451,8 @@ def make_rk4_step_bounds(params: dict):
             dp1, dp2 = Ps - p1, p2 - Pr
         else:
             dp1, dp2 = p1 - Pr, Ps - p2
-        return {
-            "hydraulic": RK4_IMAGINARY_LIMIT / omega_n if omega_n > 0.0 else math.inf,
-            "chamber1": chamber(beta1, V1, p1, dp1, xv),
-            "chamber2": chamber(beta2, V2, p2, dp2, xv),
-            "valve": valve,
-        }
+        return (RK4_IMAGINARY_LIMIT / omega_n if omega_n > 0.0 else math.inf,
+                chamber(beta1, V1, p1, dp1, xv), chamber(beta2, V2, p2, dp2, xv), valve)
 
     return bounds
 

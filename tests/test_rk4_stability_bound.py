@@ -4,6 +4,7 @@ and the one warning the plant logs when its rk4 substep exceeds it."""
 import logging
 import math
 
+import numpy as np
 import pytest
 
 from orchestrator.core.system import Component
@@ -150,3 +151,37 @@ def test_the_plant_fmu_logs_one_warning_and_runs_on(fmu_dir, caplog):
         assert "the substep 0.005 s exceeds the stable step" in warnings[0] and "s (its chamber2 mode" in warnings[0]
     finally:
         comp.free()
+
+
+@pytest.mark.parametrize("plant, substeps", [({}, 1), ({}, 2), ({"beta_e": 30e9}, 2), ({"air_fraction": 0.01}, 1)])
+def test_the_flag_comes_at_the_first_step_whose_substep_exceeds_the_smallest_bound(plant, substeps, monkeypatch):
+    """The integrator's check (the modes as a tuple, ArmIntegrator._check_rk4_step) flags the step
+    that the bounds by name say, with their smallest bound and its mode (the first of the smallest,
+    as min over the dict gives it): on the sine, each advance's start state checked here by the
+    dict of make_rk4_step_bounds."""
+    from bench.monolithic import simulate_monolithic
+
+    seen = []  # (start state, substep, the flag after the step)
+    advance = ArmIntegrator.advance
+
+    def recording(self, h, i_valve, tau_ext):
+        state = self.state
+        result = advance(self, h, i_valve, tau_ext)
+        seen.append((state, h / self.rk4_substeps, self.rk4_step_exceeded, self.params))
+        return result
+
+    monkeypatch.setattr(ArmIntegrator, "advance", recording)
+    with np.errstate(all="ignore"):
+        simulate_monolithic(0.5, solver="rk4", rk4_substeps=substeps, plant=plant, kernel="native")  # rk4 x1 diverges at 0.6 s
+    by_name = arm_model.make_rk4_step_bounds(seen[0][3])
+    flagged_at = next((k for k, (_, _, flag, _) in enumerate(seen) if flag is not None), None)
+    expected_at, expected = None, None
+    for k, (state, substep, _, _) in enumerate(seen):
+        b = by_name(state)
+        mode = min(b, key=b.get)
+        if substep > b[mode]:
+            expected_at, expected = k, (substep, b[mode], mode)
+            break
+    assert flagged_at == expected_at
+    if expected_at is not None:
+        assert seen[flagged_at][2] == expected
