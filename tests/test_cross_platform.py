@@ -4,9 +4,10 @@ ARM64 Linux, end to end: our C host (tests/data/fmi2_host.c) cross-compiled by t
 package for aarch64-linux-gnu runs under `qemu-aarch64 -L /` with each FMU's
 binaries/aarch64-linux library and Debian's arm64 CPython (libpython3.11:arm64); every FMU
 steps and its output matches the x86-64 result (fmpy in this process) to 1e-9 relative, and
-bad input is still fmi2Error. (fmpy steps by (k + 1) dt - k dt, the host by dt, so the plant's
-adaptive steps differ in the last bits there; the closed loop on aarch64 bit for bit, host and
-orchestrator making the same calls: tests/test_closed_loop_on_aarch64.py.) The FMI 3.0 builds (fmus/fmi3/) the same way with an FMI 3.0 C host
+bad input is still fmi2Error. (fmpy's communication points are k dt, its steps their
+differences; the host adds dt up, so the plant's adaptive steps differ in the last bits. The
+closed loop on aarch64 bit for bit, the host making the orchestrator's calls:
+tests/test_closed_loop_on_aarch64.py.) The FMI 3.0 builds (fmus/fmi3/) the same way with an FMI 3.0 C host
 (tests/data/fmi3_host.c: fmi3InstantiateCoSimulation, fmi3DoStep, fmi3GetFloat64) on their
 binaries/aarch64-linux library: they match the FMI 2.0 x86-64 result too, and bad input is fmi3Error.
 
