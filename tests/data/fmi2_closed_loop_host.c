@@ -79,13 +79,10 @@ static size_t n_calls;
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
                    fmi2String message, ...)
 {
-    char text[8192];
     va_list ap;
     va_start(ap, message);
-    vsnprintf(text, sizeof text, message, ap);
+    print_log_line(env ? ((Fmu*)env)->index : -1, instance, status, category, message, ap);
     va_end(ap);
-    printf("LOG fmu%d instance=%s status=%d category=%s msg=%s\n", env ? ((Fmu*)env)->index : -1,
-           instance ? instance : "(null)", (int)status, category ? category : "(null)", text);
 }
 
 static double from_bits(const char* text)

@@ -57,14 +57,10 @@ typedef struct {
 static void host_logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
                         fmi2String category, fmi2String message, ...)
 {
-    char buf[8192];
     va_list ap;
     va_start(ap, message);
-    vsnprintf(buf, sizeof buf, message, ap);
+    print_log_line(env ? ((Fmu*)env)->index : -1, instanceName, status, category, message, ap);
     va_end(ap);
-    printf("LOG fmu%d instance=%s status=%d category=%s msg=%s\n", env ? ((Fmu*)env)->index : -1,
-           instanceName ? instanceName : "(null)", (int)status, category ? category : "(null)", buf);
-    fflush(stdout);
 }
 
 static double parse_double(const char* s)
