@@ -46,6 +46,14 @@ TARGETS = {
                # of that file take seconds each: they run in the suite, not per mutant)
                "tests/test_relief_sizing.py::test_relief_time_is_summed_over_the_internal_steps",
                "tests/test_relief_sizing.py::test_cavitation_time_is_summed_over_the_internal_steps",
+               # the plant facts the controllers' rules use (issue 26 moved them into arm_model.py), by hand
+               "tests/test_plant_facts_values.py",
+               "tests/test_gain_rules.py::test_hydraulic_natural_frequency_by_hand_and_its_square_root_law",
+               "tests/test_gain_rules.py::test_the_rule_uses_the_stroke_and_the_areas_of_the_controllers_model",
+               "tests/test_gain_rules.py::test_the_spool_after_a_held_current_by_hand",
+               "tests/test_startup_profiles.py::test_accelerations_by_hand",
+               "tests/test_startup_profiles.py::test_the_bounds_are_the_valves_steady_metering_on_another_cylinder",
+               "tests/test_pid_and_interface_values.py::test_flow_feed_forward_by_hand",
                "--deselect", "tests/test_rk4_stability_bound.py::test_the_plant_fmu_logs_one_warning_and_runs_on",  # needs the FMUs
                # stiff resting on an end stop (5.8 s in the full pass on f516e76); tests/test_plant_equations.py pins the stop.
                "--deselect", "tests/test_plant_model.py::test_end_stop_keeps_volumes_positive"]),
