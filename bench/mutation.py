@@ -8,7 +8,7 @@ Each target is run by mutmut in its own scratch copy of the tracked files (build
 so the work tree is never touched and each target has its own test selection: the fast tests
 that pin that module, not the whole suite. mutmut records which of those tests reach each
 mutated function and runs only those per mutant. Conftest is off (--noconftest): the selected
-tests need no FMU.
+tests need no FMU; the targets in WITH_CONFTEST keep it for the native kernel its session builds.
 
 The output is the table and the surviving mutants' diffs. The tool also writes them, with the
 commit and the command, into bench/mutation_survivors.json (the targets run replace their
@@ -66,8 +66,18 @@ TARGETS = {
              ["tests/test_smc_law_values.py", "tests/test_pid_and_interface_values.py", "tests/test_smc_startup_values.py",
               "tests/test_control_laws.py",
               # the law's wiring of the bulk-modulus estimate and the gain rebuild (issue 18)
-              "tests/test_gain_rules.py"]),
+              "tests/test_gain_rules.py",
+              # the prediction's paths: its softened relief by hand, the kernel parameter, a step the kernel
+              # hands back, the native kernel bit for bit against the Python, a kernel that cannot load
+              "tests/test_smc_prediction_paths.py",
+              "tests/test_native_kernel.py::test_smc_prediction_bit_for_bit",
+              "tests/test_native_kernel.py::test_a_kernel_that_cannot_load_says_why_and_the_python_runs",
+              "tests/test_relief_sizing.py::test_the_controllers_prediction_stays_stable_above_the_relief_setting"]),
 }
+# The targets whose tests run with tests/conftest.py: its session fixture builds the native kernel from
+# plant_fmu/arm_model.py, which these targets leave unmutated (the translator refuses mutmut's
+# trampolined copy, so the plant target runs without it, and without the kernel).
+WITH_CONFTEST = {"laws"}
 
 # issue 18's modules: the gain rules, the bulk-modulus estimate, the start-up profiles, and the
 # torque observer (issue 26): their hand values
@@ -97,11 +107,12 @@ def scratch_copy(target: str, files, tests) -> Path:
     for name in tests:  # a new test file not yet committed is still wanted
         if name.endswith(".py") and (REPO / name).is_file():
             shutil.copy2(REPO / name, root / name)
+    pytest_args = ([] if target in WITH_CONFTEST else ["--noconftest"]) + ["-p", "no:cacheprovider", "-q"]
     config = "\n".join([
         "", "[tool.mutmut]",
         f"source_paths = {PACKAGES!r}",
         f"only_mutate = {files!r}",
-        f"pytest_add_cli_args = {['--noconftest', '-p', 'no:cacheprovider', '-q']!r}",
+        f"pytest_add_cli_args = {pytest_args!r}",
         f"pytest_add_cli_args_test_selection = {tests!r}",
         "use_git_change_detection = false",
         "",
