@@ -128,22 +128,24 @@ def test_what_a_scenario_gives_is_not_listed_as_a_default(fmu_dir, scenarios_dir
     assert "shape" not in defaults["trajectory"] and defaults["trajectory"]["phase"] == 0.0
 
 
-def _manifest_of(fmu_dir, scenarios_dir, out, *options):
-    assert main(["simulate", str(scenarios_dir / "sine.toml"), "--stop-time", "0.05", "--fmu-dir", str(fmu_dir),
+def _manifest_of(fmu_dir, scenarios_dir, out, *options, scenario="sine.toml"):
+    assert main(["simulate", str(scenarios_dir / scenario), "--stop-time", "0.05", "--fmu-dir", str(fmu_dir),
                  "--out", str(out), *options]) == 0
     return json.loads((out / "manifest.json").read_text())
 
 
-def test_the_manifest_says_the_gains_in_force_not_the_zeros_that_ask_for_the_rule(fmu_dir, scenarios_dir, tmp_path):
+def test_the_manifest_says_the_gains_at_initialization_not_the_zeros_that_ask_for_the_rule(fmu_dir, scenarios_dir, tmp_path):
     """issue 28: the manifest listed the PID's Kp = 0 "by default" where the rule's 108.7 mA/rad
-    ran. After initialization a gain left at 0 reads the value it runs with, and "resolved" says
-    which the FMU resolved (start -> in force). The run with every such gain given, as read, under
-    gain_rule = given is the same run, row for row: the values read back are the ones that ran."""
+    ran. After initialization a gain left at 0 reads the rule's gain at the model's beta_e, and
+    "resolved" says which the FMU resolved (start -> value at initialization). The rule is then
+    scheduled on the bulk-modulus estimate, so only with beta_adaptation = 0 are those the gains
+    of the whole run: there, the run with every such gain given, as read, under gain_rule = given
+    is the same run, row for row; with the estimate adapting it is not."""
     pid = ["--controller", str(fmu_dir / "PIDController.fmu")]
     manifest = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "rule", *pid)
-    rule = pid_law.pid_gains(RULE_MODEL, 0.005)
-    in_force = manifest["parameters"]["controller"]
-    assert in_force["Kp"] == pytest.approx(108.7, abs=0.05) and in_force["Kp"] == rule["Kp"]
+    rule = pid_law.pid_gains(RULE_MODEL, 0.005)  # at the model's beta_e (1e9 Pa)
+    at_initialization = manifest["parameters"]["controller"]
+    assert at_initialization["Kp"] == pytest.approx(108.7, abs=0.05) and at_initialization["Kp"] == rule["Kp"]
     assert manifest["defaults"]["controller"]["Kp"] == rule["Kp"]
     resolved = manifest["resolved"]["controller"]
     assert resolved == {name: {"start": 0.0, "in_force": rule[name]} for name in pid_law.RULE_GAINS}
@@ -151,10 +153,15 @@ def test_the_manifest_says_the_gains_in_force_not_the_zeros_that_ask_for_the_rul
     given = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "given", *pid, "--set", "controller.Kp=300")
     assert given["parameters"]["controller"]["Kp"] == 300.0 and "Kp" not in given["resolved"]["controller"]
     assert given["resolved"]["controller"]["Ki"] == {"start": 0.0, "in_force": rule["Ki"]}
+    fixed = ["--set", "controller.beta_adaptation=0"]
+    fixed_rule = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "fixed_rule", *pid, *fixed)
+    assert fixed_rule["resolved"] == manifest["resolved"]
     sets = [f"--set=controller.{name}={rule[name]!r}" for name in pid_law.RULE_GAINS]
-    as_read = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "as_read", *pid, "--set", "controller.gain_rule=given", *sets)
+    as_read = _manifest_of(fmu_dir, scenarios_dir, tmp_path / "as_read", *pid, *fixed, "--set", "controller.gain_rule=given", *sets)
     assert as_read["resolved"] == {}
-    assert (tmp_path / "as_read" / "results.csv").read_text() == (tmp_path / "rule" / "results.csv").read_text()
+    rows = {name: (tmp_path / name / "results.csv").read_text() for name in ("rule", "fixed_rule", "as_read")}
+    assert rows["as_read"] == rows["fixed_rule"]
+    assert rows["as_read"] != rows["rule"]  # the estimate moved the scheduled gains within 0.05 s
 
 
 def test_the_manifest_says_the_smcs_rule_gains_and_the_paper_presets_structure(fmu_dir, scenarios_dir, tmp_path):
@@ -168,3 +175,24 @@ def test_the_manifest_says_the_smcs_rule_gains_and_the_paper_presets_structure(f
     assert paper["switching"] == {"start": "sat", "in_force": "sign"} and paper["tau_obs"]["in_force"] == 0.0
     assert paper["timing"] == {"start": "predictive", "in_force": "same_instant"}
     assert paper["w1"] == {"start": 0.0, "in_force": sliding_mode_law.PAPER_GAINS["w1"]}
+
+
+def test_the_smcs_gains_at_initialization_replay_its_run_only_with_beta_adaptation_0(fmu_dir, scenarios_dir, tmp_path):
+    """The SMC's gains left at 0 follow its bulk-modulus estimate after initialization: with
+    beta_adaptation = 0 the six gains "resolved" reads, given, make the same run row for row; with
+    the estimate adapting they make another. On a plant whose beta_e (10.5e9 Pa) is not the SMC
+    model's 15e9, so that the estimate moves (on the nominal plant it stays at 15e9)."""
+    from controller_fmu import smc_gain_rule
+
+    def manifest(name, *options):
+        return _manifest_of(fmu_dir, scenarios_dir, tmp_path / name, *options, scenario="sine_beta_minus30.toml")
+
+    fixed = ["--set", "controller.beta_adaptation=0"]
+    rule = manifest("rule")["resolved"]["controller"]
+    fixed_rule = manifest("fixed_rule", *fixed)["resolved"]["controller"]
+    assert fixed_rule == rule and set(rule) == set(smc_gain_rule.GAIN_NAMES)
+    sets = [f"--set=controller.{name}={rule[name]['in_force']!r}" for name in smc_gain_rule.GAIN_NAMES]
+    assert manifest("as_read", *fixed, *sets)["resolved"] == {}
+    rows = {name: (tmp_path / name / "results.csv").read_text() for name in ("rule", "fixed_rule", "as_read")}
+    assert rows["as_read"] == rows["fixed_rule"]
+    assert rows["as_read"] != rows["rule"]  # the estimate moved the gains within 0.05 s
