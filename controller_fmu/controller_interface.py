@@ -82,6 +82,8 @@ class SampledController:
         return theta, omega, p1, p2
 
     def _saturate(self, i):
+        if not math.isfinite(i):  # the clamp would make NaN +i_max and inf +-i_max: a full valve, silently
+            raise ValueError(f"{OUTPUT.name} = {i!r} mA from the law's compute(ref, meas): the valve current must be finite")
         return max(-self.i_max, min(self.i_max, i))
 
     def command(self, ref, theta, omega, p1, p2):

@@ -47,7 +47,11 @@ class ControllerSlave(SpecSlave):
         # change in doStep alone.
         controller = self.controller
         if controller is not None and not controller.predictive:
-            self._refresh_outputs()
+            try:
+                self._refresh_outputs()
+            except ValueError as error:  # a non-finite current: this instance can run no further
+                self.failed = str(error)
+                self.report_error(f"setting the inputs failed: {error}")
 
     def _inputs(self):
         v = self.values

@@ -122,7 +122,56 @@ def test_a_law_in_the_users_own_package_builds_as_fmi3_and_runs(tmp_path, capsys
     assert list(result["i_valve"][:3]) == [0.0, pytest.approx(-90.0 * theta0, rel=1e-12), pytest.approx(-90.0 * theta0, rel=1e-12)]
 
 
+@pytest.mark.parametrize("value, fmi_version, timing", [("nan", "2", "predictive"), ("-inf", "3", "same_instant")])
+def test_a_current_that_is_not_finite_stops_the_run_naming_it(user_folder, capsys, value, fmi_version, timing):
+    """The saturation max(-i_max, min(i_max, nan)) made a NaN +i_max: the valve full open and the
+    run's exit 0. This law asks for `value` once |e| < 0.1 rad, past the build's probe: on the
+    step (e from pi/12 rad down) the first such sample is at 0.12 s. The FMU reports an error
+    naming i_valve and the value, and the run stops there in one line, its rows kept."""
+    law = example_source().replace('        return self.Kp * e1, {"e1": e1}',
+                                   f'        return (self.Kp * e1 if abs(e1) > 0.1 else float("{value}")), {{"e1": e1}}')
+    (user_folder / "bad_law.py").write_text(law)
+    code, _, err = run_cli(capsys, ["build-controller", "bad_law:ProportionalLaw", "--out", "BadP.fmu",
+                                    "--fmi-version", fmi_version])
+    assert code == 0, err
+    code, _, err = run_cli(capsys, ["simulate", "scenarios/step.toml", "--controller", "BadP.fmu", "--out", "run",
+                                    "--set", f"controller.timing={timing}"])
+    assert code == 1
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("hydroarm simulate: error: run stopped at t = 0.12 s"), last
+    assert "controller says" in last and f"i_valve = {value} mA" in last and "marked INCOMPLETE" in last
+    rows = read_rows(user_folder / "run" / "results.csv")
+    # predictive: the doStep from 0.12 s computes the next current; same_instant: setting the inputs of 0.12 s does
+    assert rows[-1]["time"] == pytest.approx(0.12 if timing == "predictive" else 0.115, abs=1e-12)
+    assert all(abs(row["controller.i_valve"]) <= KP * math.pi / 12 for row in rows)  # never the clamp's 200 mA
+    assert (user_folder / "run" / "INCOMPLETE").exists()
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("timing", ["predictive", "same_instant"])
+def test_the_interface_refuses_a_current_that_is_not_finite(value, timing):
+    from controller_fmu.controller_interface import SampledController
+
+    class Law:
+        PARAMETERS = OUTPUTS = ()
+        Tc = 0.005
+        state = ()
+
+        def compute(self, ref, meas):
+            return value, {}
+
+        def advance(self, ref, meas, i_applied, i_requested):
+            return meas
+
+    controller = SampledController(Law(), 200.0, "measured", timing)
+    with pytest.raises(ValueError, match=rf"^i_valve = {value!r} mA from the law's compute\(ref, meas\): the valve current must be finite$"):
+        controller.command((0.0,) * 4, 0.0, 0.0, 0.0, 0.0)
+        controller.advance((0.0,) * 4, 0.0, 0.0, 0.0, 0.0)
+
+
 BAD_LAWS = [
+    ("        return self.Kp * e1, {\"e1\": e1}", "        return float(\"nan\"), {\"e1\": e1}",
+     ["compute/advance (timing = predictive) raised ValueError: i_valve = nan mA", "must be finite"]),
     ('"mA/rad", 180.0', '"mA/radian", 180.0', ["unit 'mA/radian'", "UNIT_DEFINITIONS", "mA/rad"]),
     ("from slave_support.specs import VariableSpec", "import numpy as np\nfrom slave_support.specs import VariableSpec",
      ["line 3: imports 'numpy'", "not in the standard library nor packed"]),

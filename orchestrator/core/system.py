@@ -8,6 +8,7 @@ core/file_cache.py, removed when the process ends) and reused; an instance is cr
 """
 import ctypes
 import hashlib
+import itertools
 import logging
 import os
 import shutil
@@ -29,6 +30,23 @@ from fmpy.logging import addLoggerProxy
 from orchestrator.core.file_cache import fmu_store
 
 _LOG_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING, 3: logging.ERROR, 4: logging.CRITICAL, 5: logging.INFO}
+
+# fmpy's logger proxy (it formats the variadic message) keeps one logger per process, the last one
+# given to addLoggerProxy: every FMI 2.0 instance's messages reach it, so an error of the
+# controller was logged, and blamed, as the plant's. One callback, made once and never freed,
+# hands each message to the instance it came from, told apart by the componentEnvironment each
+# instance is given.
+_FMI2_LOG_HANDLERS = {}  # componentEnvironment (int) -> log_message(status, message bytes) of a live instance
+_FMI2_ENVIRONMENTS = itertools.count(1)
+
+
+def _dispatch_fmi2_message(environment, _instance, status, _category, message):
+    handler = _FMI2_LOG_HANDLERS.get(environment)
+    if handler is not None:
+        handler(status, message)
+
+
+_FMI2_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_fmi2_message)
 
 
 class FMU2PrototypedSlave(FMU2Slave):
@@ -198,6 +216,7 @@ class Component:
     slave: object = None
     last_error: str = ""
     _callbacks: object = None
+    _environment: int = None  # key of this instance's FMI 2.0 log handler
 
     @classmethod
     def load(cls, name: str, path: Path) -> "Component":
@@ -230,7 +249,7 @@ class Component:
     def instantiate(self, instance_name: str):
         logger = logging.getLogger(f"hydroarm.fmu.{instance_name}")
 
-        def log_message(_env, _instance, status, _category, message):
+        def log_message(status, message):
             text = message.decode("utf-8", "replace")
             if status >= 3:
                 self.last_error = text
@@ -240,11 +259,13 @@ class Component:
         if self.fmi_version == "3.0":
             self.slave = FMU3MasterSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
                                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-            self.slave.instantiate(loggingOn=True,
-                                   logMessage=lambda env, status, category, message: log_message(env, None, status, category, message))
+            self.slave.instantiate(loggingOn=True, logMessage=lambda env, status, category, message: log_message(status, message))
             return
+        self._environment = next(_FMI2_ENVIRONMENTS)
+        _FMI2_LOG_HANDLERS[self._environment] = log_message
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(log_message)
+        callbacks.componentEnvironment = self._environment
+        callbacks.logger = _FMI2_LOGGER
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(callbacks))
@@ -306,6 +327,7 @@ class Component:
                 pass
             self.slave.freeInstance()
             self.slave = None
+        _FMI2_LOG_HANDLERS.pop(self._environment, None)
 
 
 def unconverted_function(slave, name: str):
