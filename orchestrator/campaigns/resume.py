@@ -122,6 +122,17 @@ def open_campaign_folder(out_dir: Path, record: dict) -> bool:
     return False
 
 
+def _same_cell(cell: str, value) -> bool:
+    """True if samples.csv's cell holds the definition's value: a number compared as a number,
+    exactly (a grid of 0.15A,180mA wrote 150.0 where 150,180 gives 150: the same value)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        try:
+            return float(cell) == value
+        except ValueError:
+            return False
+    return cell == csv_cell(value)
+
+
 def finished_rows(kept: list, samples: list, labels: list) -> list:
     """The rows of samples.csv (dicts of strings) that count as done, as run_sample's rows: the
     parameters taken from the definition's samples (and checked against the file), the metrics
@@ -138,7 +149,7 @@ def finished_rows(kept: list, samples: list, labels: list) -> list:
                 or raw["error"].startswith(LOST_RUN) or (sample_id, raw["controller"]) in rows:
             continue
         for key, value in params[sample_id].items():
-            if raw[key] != csv_cell(value):
+            if not _same_cell(raw[key], value):
                 raise CampaignError(f"samples.csv, sample {sample_id}: {key} = {raw[key]} in the file, but the campaign's "
                                     f"definition gives {csv_cell(value)}: the file was changed; use another --out folder")
         row = {"sample": sample_id, "controller": raw["controller"], **params[sample_id],

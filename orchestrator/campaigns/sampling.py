@@ -221,12 +221,21 @@ def in_declared_units(definition: "CampaignDefinition", convert) -> "CampaignDef
         values = [convert(axis.key, value) if isinstance(value, str) else value for value in axis.values]
         seen = {}
         for given, value in zip(axis.values, values):
-            if repr(value) in seen:
-                raise CampaignError(f"--grid {axis.key}: {seen[repr(value)]!r} and {given!r} are the same value, "
+            if same_value_key(value) in seen:
+                raise CampaignError(f"--grid {axis.key}: {seen[same_value_key(value)]!r} and {given!r} are the same value, "
                                     f"{value!r} in its declared unit: give each value once")
-            seen[repr(value)] = given
+            seen[same_value_key(value)] = given
         grid.append(GridAxis(axis.component, axis.name, values))
     return CampaignDefinition(definition.samples, vary, grid, definition.seed, definition.design)
+
+
+def same_value_key(value):
+    """What two grid values (or a file's and a definition's) must share to be the same value: a
+    number's float value (22, 22.0 and 22kg converted are one value), else the value itself with
+    its type (the String 'true' is not the Boolean true)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    return type(value).__name__, value
 
 
 def _grid_value(item: str, key: str, text: str):
@@ -248,7 +257,7 @@ def parse_grid(items) -> list:
         if comp == DISTURBANCE and not all(isinstance(v, (int, float)) and not isinstance(v, bool) or
                                            isinstance(v, str) and split_number_and_unit(v) for v in values):
             raise CampaignError(f"--grid {item!r}: disturbance.{name} takes numbers (or numbers with a unit)")
-        if len(set(map(repr, values))) != len(values):
+        if len(set(map(same_value_key, values))) != len(values):
             raise CampaignError(f"--grid {item!r}: repeated value")
         out.append(GridAxis(comp, name, values))
     return out

@@ -178,6 +178,9 @@ def test_cli_sweep_on_existing_scheduler(tmp_path, controllers, common, schedule
     (["--grid", "plant.M=22,33", "--set", "plant.M=30"], ["both varied and fixed"]),
     # issue 28: values with units, converted to the declared unit before anything starts
     (["--grid", "plant.M=22kg,22000g"], ["--grid plant.M: '22kg' and '22000g' are the same value, 22.0 in its declared unit"]),
+    # the same number as an int and as a float: one point (two identical runs were made)
+    (["--grid", "plant.M=22kg,22"], ["--grid plant.M: '22kg' and 22 are the same value, 22 in its declared unit"]),
+    (["--grid", "plant.M=22,22.0"], ["--grid 'plant.M=22,22.0': repeated value"]),
     (["--samples", "2", "--vary", "plant.beta_e=loguniform(1kg,2kg)"], ["plant.beta_e = '1.0kg': kg is a mass", "Pa"]),
     (["--samples", "2", "--vary", "plant.beta_e=uniform(1GPa,500MPa)"],
      ["uniform(low,high) needs low < high, got 1000000000.0 >= 500000000.0"]),
@@ -212,6 +215,9 @@ def test_vary_bounds_and_grid_values_with_units_are_the_same_campaign_as_plain_n
     assert with_units == plain
     assert (json.loads((tmp_path / "units" / "campaign.json").read_text())["sweep"]
             == json.loads((tmp_path / "plain" / "campaign.json").read_text())["sweep"])
+    # and one resumes the other: the file's 150.0 (from 0.15A) is the definition's 150, as numbers
+    assert sweep(tmp_path / "units", "plant.beta_e=loguniform(1e9,3e10)", "controller.i_max=150,180") == with_units
+    assert "4 runs: 4 ok" in capsys.readouterr().out
 
 
 def test_the_study_bench_fills_both_generated_blocks_of_the_doc(tmp_path):
