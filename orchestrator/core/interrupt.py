@@ -9,7 +9,7 @@ PyObject_CallMethod KeyboardInterrupt()" and an fmi2Fatal. A flag raised there h
 The same flag holds Ctrl-C back from the run's last step until its folder is written
 (interrupts_deferred, given the flag of the stepping loop, which leaves it installed: the FMUs'
 release, the metrics and the write): the folder is finished first, then the interrupt goes on,
-saying what was kept.
+saying what was kept (a run stopped by a first Ctrl-C says where it stopped, as a single one does).
 """
 import signal
 import threading
@@ -44,16 +44,15 @@ class InterruptFlag:
 
 
 @contextmanager
-def interrupts_deferred(kept: str, flag: InterruptFlag = None):
-    """Inside, Ctrl-C (SIGINT, main thread) is held back; if one came, KeyboardInterrupt is
-    raised once the block has ended normally, its message saying the block finished and `kept`
-    (what the block kept, e.g. the run folder's path). flag: one already installed (the
-    stepping loop's, held since the run's last step), taken over with the Ctrl-C it holds and
-    restored at the end; else a new one."""
+def interrupts_deferred(said: str, flag: InterruptFlag = None):
+    """Inside, Ctrl-C (SIGINT, main thread) is held back; if one came, KeyboardInterrupt(said) is
+    raised once the block has ended normally: `said` says what the block finished and kept (e.g.
+    the run folder's path). flag: one already installed (the stepping loop's, held since the
+    run's last step), taken over with the Ctrl-C it holds and restored at the end; else a new one."""
     flag = (flag or InterruptFlag()).install()
     try:
         yield flag
     finally:
         flag.restore()
     if flag.requested:
-        raise KeyboardInterrupt(f"interrupted after the run's last step: its results were finished first, {kept}")
+        raise KeyboardInterrupt(said)

@@ -141,7 +141,12 @@ def write_run_folder(run: SimulationRun, metrics: dict, out_dir, staging=None, i
     if staging is None:
         with staging_folder(out_dir) as tmp:
             return write_run_folder(run, metrics, out_dir, staging=tmp, interrupt=interrupt)
-    with interrupts_deferred(f"kept in {out_dir}" + ("" if run.complete else ", marked INCOMPLETE"), interrupt):
+    if run.complete:
+        said = f"interrupted after the run's last step: its results were finished first, kept in {out_dir}"
+    else:  # stopped by a first Ctrl-C (its message: "interrupted at t = ... s", as without this one) or an error
+        said = (run.message if run.interrupted else f"interrupted while its folder was written; {run.message}") \
+            + f" (results up to that point are in {out_dir}, marked INCOMPLETE)"
+    with interrupts_deferred(said, interrupt):
         _write_into(run, metrics, out_dir, Path(staging))
     return out_dir
 

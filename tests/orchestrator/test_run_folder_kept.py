@@ -66,6 +66,49 @@ def test_ctrl_c_after_the_last_step_keeps_the_finished_run(fmu_dir, scenarios_di
     assert sorted(p.name for p in out.parent.iterdir()) == ["sine"]  # no staging folder, no lock
 
 
+# As SIGINT_AT, a SIGINT at each of several calls: argv: a JSON list of [module, dotted function
+# name, which call (1 = the first)], then hydroarm's arguments.
+SIGINTS_AT = """
+import importlib, json, os, signal, sys
+for module, name, nth in json.loads(sys.argv[1]):
+    owner = importlib.import_module(module)
+    for part in name.split(".")[:-1]:
+        owner = getattr(owner, part)
+    attribute = name.split(".")[-1]
+    def after_ctrl_c(*args, _original=getattr(owner, attribute), _calls=[], _nth=nth, **kwargs):
+        _calls.append(True)
+        if len(_calls) == _nth:
+            os.kill(os.getpid(), signal.SIGINT)
+        return _original(*args, **kwargs)
+    setattr(owner, attribute, after_ctrl_c)
+from orchestrator.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def test_a_second_ctrl_c_while_an_interrupted_run_is_written_says_where_it_stopped(fmu_dir, scenarios_dir, tmp_path):
+    """The first Ctrl-C at the progress bar's second call (after the step from 0.25 s: the loop
+    stops at its next check, t = 0.255 s), the second as results.csv is written: the line said
+    "interrupted after the run's last step: its results were finished first" of a run that had
+    not finished. It says where the run stopped, as a single Ctrl-C does, and the folder is there,
+    marked INCOMPLETE."""
+    out = tmp_path / "runs" / "sine"
+    at = [["orchestrator.core.progress", "ProgressBar.__call__", 2], ["orchestrator.core.results", "write_csv", 1]]
+    done = subprocess.run([sys.executable, "-c", SIGINTS_AT, json.dumps(at), "simulate", str(scenarios_dir / "sine.toml"),
+                           "--stop-time", str(STOP_S), "--fmu-dir", str(fmu_dir), "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 130, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last == f"hydroarm simulate: interrupted at t = 0.255 s (results up to that point are in {out}, marked INCOMPLETE)"
+    assert "Traceback" not in done.stderr and "Fatal" not in done.stderr
+    with open(out / "results.csv") as handle:
+        times = [float(row["time"]) for row in csv.DictReader(handle)]
+    assert len(times) == 52 and times[-1] == pytest.approx(0.255)
+    assert (out / "INCOMPLETE").read_text() == "interrupted at t = 0.255 s\n"
+    assert json.loads((out / "manifest.json").read_text())["complete"] is False
+    assert sorted(p.name for p in out.parent.iterdir()) == ["sine"]
+
+
 def _staging_beside(out):
     if not out.parent.is_dir():
         return []
