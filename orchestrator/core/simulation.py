@@ -189,7 +189,7 @@ def defaults_taken(sc: Scenario, values: dict, parameters: dict) -> dict:
     """{"run": {key: value}, component: {name: value}}: the [run] keys the scenario left at their
     defaults (docs/scenarios.md) and each FMU's parameters that nothing set (their values as the
     FMU reports them after initialization)."""
-    run = {key: getattr(sc, key) for key in sc.run_defaults if key not in ("name", "description")}
+    run = {key: getattr(sc, key) for key in sc.run_defaults}
     return {"run": run, **{comp: {name: value for name, value in parameters[comp].items() if name not in values[comp]}
                             for comp in COMPONENTS}}
 

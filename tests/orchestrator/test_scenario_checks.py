@@ -109,7 +109,8 @@ def test_an_empty_scenario_says_which_defaults_it_took(fmu_dir, tmp_path, caplog
     info = " ".join(r.getMessage() for r in caplog.records if r.levelno == logging.INFO)
     assert "defaults taken:" in info and "shape = 'sine'" in info
     defaults = json.loads((out / "manifest.json").read_text())["defaults"]
-    assert defaults["run"] == {"step": 0.005, "algorithm": "gauss-seidel", "settle_time": 0.5, "output_interval": None}
+    assert defaults["run"] == {"name": "empty", "description": "", "step": 0.005, "algorithm": "gauss-seidel",
+                               "settle_time": 0.5, "output_interval": None}  # every [run] key not given (--stop-time is)
     assert defaults["trajectory"]["shape"] == "sine"
     assert defaults["trajectory"]["offset"] == pytest.approx(math.radians(22.5))
     assert defaults["plant"]["M"] == 22.0
