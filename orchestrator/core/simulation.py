@@ -94,25 +94,49 @@ def model_identifier(path) -> str | None:
     return md.coSimulation.modelIdentifier if md is not None else None
 
 
+# The variable that makes an FMU one for a slot, by the controller interface's names
+# (docs/controller-interface.md): a controller outputs i_valve, the plant takes it, the trajectory
+# outputs theta_ref. An FMU with none of them (another tool's names, wired by [[connections]])
+# may fill any slot.
+SLOT_MARKS = {"trajectory": ("output", "theta_ref"), "controller": ("output", "i_valve"), "plant": ("input", "i_valve")}
+
+
+def _slots_for(md, path: Path, sc: Scenario) -> set:
+    """The slots the FMU (model description md, file path) can fill: those it fills now, and
+    those its variables mark it for (SLOT_MARKS; every slot if none does)."""
+    variables = {(v.causality, v.name) for v in md.modelVariables}
+    marked = {comp for comp, mark in SLOT_MARKS.items() if mark in variables} or set(COMPONENTS)
+    return marked | {comp for comp, in_slot in sc.fmus.items() if Path(in_slot) == path}
+
+
 def check_model_tables(sc: Scenario, fmu_dir: Path, reachable=()) -> None:
     """ScenarioError for a [component.<modelIdentifier>] table of the scenario that no FMU it can
-    reach has (its slots' FMUs, `reachable`'s, those of the FMU folder): such a table would
-    never apply. The message names the modelIdentifiers it can reach."""
+    reach has (its slots' FMUs, `reachable`'s, those of the FMU folder), or only FMUs that cannot
+    fill that component's slot ([plant.SlidingModeController]): such a table would never apply.
+    The message names the modelIdentifiers it can reach, or the slot's FMU."""
     tables = [(comp, name) for comp in COMPONENTS for name in sc.model_parameters[comp]]
     if not tables:
         return
     paths = dict.fromkeys([*map(Path, sc.fmus.values()), *map(Path, reachable), *sorted(Path(fmu_dir).glob("*.fmu"))])
     known = {}  # modelIdentifier -> its settable names (the first FMU found with it)
-    for md in map(_co_simulation_description, (p for p in paths if p.is_file())):
+    slots = {}  # modelIdentifier -> the slots an FMU with it can fill
+    for path in (p for p in paths if p.is_file()):
+        md = _co_simulation_description(path)
         if md is not None:
-            known.setdefault(md.coSimulation.modelIdentifier,
-                             {v.name for v in md.modelVariables if v.causality in ("parameter", "input")})
+            name = md.coSimulation.modelIdentifier
+            known.setdefault(name, {v.name for v in md.modelVariables if v.causality in ("parameter", "input")})
+            slots.setdefault(name, set()).update(_slots_for(md, path, sc))
     where = f"{sc.source}: " if sc.source else ""
     for comp, name in tables:
         if name not in known:
             raise ScenarioError(f"{where}[{comp}.{name}]: no FMU this scenario can reach has the modelIdentifier {name!r}, "
                                 f"so its values would never apply; the FMUs it can reach (its slots, the command line's "
                                 f"and {fmu_dir}) are: {', '.join(sorted(known)) or 'none'}")
+        if comp not in slots[name]:
+            in_slot = model_identifier(sc.fmus[comp]) or "no readable FMU"
+            raise ScenarioError(f"{where}[{comp}.{name}]: {name} is an FMU for the {' or '.join(sorted(slots[name]))} slot, "
+                                f"not the {comp}, so its values would never apply; the {comp} slot holds {in_slot} "
+                                f"({sc.fmus[comp]}): values for it go in [{comp}] or [{comp}.{in_slot}]")
         # A table of an FMU not in its slot now would be read only when it is: its names are
         # checked here, so a misspelt one is not silently carried until then.
         unknown = sorted(set(sc.model_parameters[comp][name]) - known[name])

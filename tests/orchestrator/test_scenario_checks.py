@@ -36,6 +36,21 @@ def test_a_model_table_no_reachable_fmu_has_is_refused_naming_those_it_can(fmu_d
     assert simulate(ok, stop_time=0.01, fmu_dir=fmu_dir).complete
 
 
+@pytest.mark.parametrize("comp, model, holder", [("plant", "SlidingModeController", "HydraulicArm"),
+                                                  ("trajectory", "PIDController", "Trajectory"),
+                                                  ("controller", "HydraulicArm", "SlidingModeController")])
+def test_a_model_table_of_an_fmu_that_cannot_fill_its_slot_is_refused_naming_the_slots_fmu(fmu_dir, tmp_path, comp, model, holder):
+    """[plant.SlidingModeController] K = 1.0 ran, exit 0, and K applied to nothing: the SMC is
+    reachable, but it is a controller (it outputs i_valve) and never fills the plant's slot."""
+    path = _scenario(tmp_path, f"[{comp}.{model}]\nK = 1.0\n")
+    with pytest.raises(ScenarioError) as error:
+        simulate(path, stop_time=0.01, fmu_dir=fmu_dir)
+    kind = "plant" if model == "HydraulicArm" else "controller"
+    assert str(error.value) == (f"{path}: [{comp}.{model}]: {model} is an FMU for the {kind} slot, not the {comp}, so its "
+                                f"values would never apply; the {comp} slot holds {holder} ({fmu_dir / (holder + '.fmu')}): "
+                                f"values for it go in [{comp}] or [{comp}.{holder}]")
+
+
 def test_a_misspelt_name_in_the_model_table_of_an_fmu_not_in_its_slot_is_refused(fmu_dir, tmp_path):
     """The SMC runs; the PID's table is checked against the PID's modelDescription all the same
     (before: carried silently until the PID ran)."""
