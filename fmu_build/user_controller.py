@@ -44,8 +44,15 @@ class LawSource:
     """Where the law's code is: its module name, the folder that holds its top-level module or
     package (None for the project's own packages), and that top-level name."""
 
-    def __init__(self, module: str, root: Path | None, top: str, file: Path):
+    def __init__(self, module: str, root: Path | None, top: str, file: Path, package_form: str = ""):
         self.module, self.root, self.top, self.file = module, root, top, file
+        # for a FILE.py inside a package, how to name it as a module of its package (else "")
+        self.package_form = package_form
+
+    @property
+    def top_kind(self) -> str:
+        """'package' if the top-level name packed is a package, else 'module'."""
+        return "package" if self.module != self.top or self.file.name == "__init__.py" else "module"
 
 
 def parse_target(target: str) -> tuple:
@@ -57,7 +64,29 @@ def parse_target(target: str) -> tuple:
     return module, class_name
 
 
-def locate_law(module: str, search_path=()) -> LawSource:
+def _as_package_module(file: Path, class_name: str) -> str:
+    """For a .py file inside a package (its folder has __init__.py), how to name it as a module of
+    that package, e.g. "the package 'mypkg.laws': ... `--path src mypkg.laws.p:Law`", else ''.
+    Given as a file it is packed as a top-level module, without its package's other modules."""
+    parts, folder = [file.stem], file.parent
+    while (folder / "__init__.py").is_file():
+        parts.insert(0, folder.name)
+        folder = folder.parent
+    if len(parts) == 1:
+        return ""
+    try:
+        folder = folder.relative_to(Path.cwd())
+    except ValueError:
+        pass
+    return (f"{file.name} is inside the package {'.'.join(parts[:-1])!r}: name it as a module of its package, "
+            f"`--path {folder} {'.'.join(parts)}:{class_name}`")
+
+
+def _in_package_hint(source: LawSource) -> str:
+    return f"; {source.package_form}" if source.package_form else ""
+
+
+def locate_law(module: str, search_path=(), class_name: str = "CLASS") -> LawSource:
     """Find the law's module without importing it: a .py file, or a dotted name on search_path
     (then sys.path)."""
     if module.endswith(".py") or "/" in module or "\\" in module:
@@ -66,7 +95,7 @@ def locate_law(module: str, search_path=()) -> LawSource:
             raise ControllerBuildError(f"{module}: no such file")
         if not file.stem.isidentifier():
             raise ControllerBuildError(f"{module}: {file.stem!r} is not a Python module name (letters, digits, _)")
-        source = LawSource(file.stem, file.parent, file.stem, file)
+        source = LawSource(file.stem, file.parent, file.stem, file, _as_package_module(file, class_name))
     else:
         if not all(part.isidentifier() for part in module.split(".")):
             raise ControllerBuildError(f"{module!r} is not a module name")
@@ -173,7 +202,8 @@ def check_imports(source: LawSource) -> list:
                     raise ControllerBuildError(
                         f"{file}, line {node.lineno}: imports {name!r}, which is not in the standard library nor packed "
                         f"into the FMU: inside an FMU only the standard library, the hydroarm packages "
-                        f"{', '.join(PACKAGES)} and your own package {source.top!r} can be imported")
+                        f"{', '.join(PACKAGES)} and your own {source.top_kind} {source.top!r} can be imported"
+                        + _in_package_hint(source))
                 if top != "__future__" and top not in IN_EVERY_VERSION and asname is None:
                     raise ControllerBuildError(
                         f"{file}, line {node.lineno}: write 'from {name.rpartition('.')[0] or name} import ...' (or "
@@ -301,7 +331,7 @@ def load_law(source: LawSource, class_name: str, files: list):
             module = importlib.import_module(source.module)
         except Exception as error:  # the user's code
             raise ControllerBuildError(f"importing {source.module} ({source.file}) failed: "
-                                       f"{type(error).__name__}: {error}") from None
+                                       f"{type(error).__name__}: {error}{_in_package_hint(source)}") from None
         law = getattr(module, class_name, None)
         if law is None:
             raise ControllerBuildError(f"{source.module} ({source.file}) has no {class_name!r}")
@@ -364,7 +394,7 @@ def build_controller(target: str, out, fmi_version: str = "2", search_path=()) -
     out = Path(out)
     identifier = model_identifier(out)
     module, class_name = parse_target(target)
-    source = locate_law(module, search_path or [Path.cwd()])
+    source = locate_law(module, search_path or [Path.cwd()], class_name)
     files = check_imports(source)
     law = load_law(source, class_name, files)
     check_law(law)

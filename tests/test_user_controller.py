@@ -169,6 +169,29 @@ def test_the_interface_refuses_a_current_that_is_not_finite(value, timing):
         controller.advance((0.0,) * 4, 0.0, 0.0, 0.0, 0.0)
 
 
+@pytest.mark.parametrize("imports", ["from mypkg.gains import KP", "from ..gains import KP"])
+def test_a_file_inside_a_package_is_refused_pointing_to_its_module_name(tmp_path, capsys, monkeypatch, imports):
+    """src/mypkg/laws/p.py:Class was refused with "your own package 'p'" (absolute import) or
+    Python's "attempted relative import with no known parent package": given as a file, p is
+    packed alone. The refusal names the form that packs its package, and that form builds."""
+    laws = tmp_path / "src" / "mypkg" / "laws"
+    laws.mkdir(parents=True)
+    for init in (laws.parent / "__init__.py", laws / "__init__.py"):
+        init.write_text("")
+    (laws.parent / "gains.py").write_text("KP = 90.0  # mA/rad\n")
+    law = example_source().replace("from slave_support.specs import VariableSpec",
+                                   f"from slave_support.specs import VariableSpec\n{imports}")
+    (laws / "p.py").write_text(law.replace('"mA/rad", 180.0', '"mA/rad", KP'))
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_cli(capsys, ["build-controller", "src/mypkg/laws/p.py:ProportionalLaw", "--out", "P.fmu"])
+    assert code == 1 and len(err.strip().splitlines()) == 1
+    assert err.strip().endswith("; p.py is inside the package 'mypkg.laws': name it as a module of its package, "
+                                "`--path src mypkg.laws.p:ProportionalLaw`"), err
+    assert "your own package 'p'" not in err
+    code, out, err = run_cli(capsys, ["build-controller", "--path", "src", "mypkg.laws.p:ProportionalLaw", "--out", "P.fmu"])
+    assert code == 0 and out.strip() == "built P.fmu", err
+
+
 BAD_LAWS = [
     ("        return self.Kp * e1, {\"e1\": e1}", "        return float(\"nan\"), {\"e1\": e1}",
      ["compute/advance (timing = predictive) raised ValueError: i_valve = nan mA", "must be finite"]),
