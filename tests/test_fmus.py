@@ -38,6 +38,18 @@ def vr(comp, *names):
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)
+def test_a_built_fmu_has_the_mode_of_a_file_the_user_creates(fmu_dir, name):
+    """Built under this process's umask (conftest), each FMU is 0666 less it, 0644 under 022:
+    they were 0600, mkstemp's mode, unreadable to the group that shares them."""
+    import os
+    import stat
+
+    umask = os.umask(0o077)
+    os.umask(umask)
+    assert stat.S_IMODE((fmu_dir / f"{name}.fmu").stat().st_mode) == 0o666 & ~umask
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
 def test_fmpy_validate_finds_no_problem(fmu_dir, name):
     assert validate_fmu(str(fmu_dir / f"{name}.fmu")) == []
 

@@ -192,6 +192,23 @@ def test_a_file_inside_a_package_is_refused_pointing_to_its_module_name(tmp_path
     assert code == 0 and out.strip() == "built P.fmu", err
 
 
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o027, 0o640)])
+def test_the_fmu_built_has_the_mode_of_a_file_the_user_creates(tmp_path, capsys, umask, mode):
+    """0666 less the umask, as any file the user creates (it was mkstemp's 0600)."""
+    import os
+    import stat
+
+    (tmp_path / "my_p_controller.py").write_text(example_source())
+    previous = os.umask(umask)
+    try:
+        code, _, err = run_cli(capsys, ["build-controller", "my_p_controller:ProportionalLaw", "--out", tmp_path / "MyP.fmu",
+                                        "--path", tmp_path])
+    finally:
+        os.umask(previous)
+    assert code == 0, err
+    assert stat.S_IMODE((tmp_path / "MyP.fmu").stat().st_mode) == mode
+
+
 BAD_LAWS = [
     ("        return self.Kp * e1, {\"e1\": e1}", "        return float(\"nan\"), {\"e1\": e1}",
      ["compute/advance (timing = predictive) raised ValueError: i_valve = nan mA", "must be finite"]),
