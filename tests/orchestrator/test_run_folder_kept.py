@@ -19,55 +19,10 @@ from orchestrator.core.results import STREAMED_ROWS, staging_folder
 
 STOP_S = 0.5  # 100 steps of 5 ms: 101 rows
 
-# `hydroarm simulate` with one function replaced by one that first sends the process a SIGINT
-# (once): the Ctrl-C comes, deterministically, at that point of the run. argv: the module, the
-# function's dotted name in it, then hydroarm's arguments.
-SIGINT_AT = """
-import importlib, os, signal, sys
-module, name = importlib.import_module(sys.argv[1]), sys.argv[2]
-owner = module
-for part in name.split(".")[:-1]:
-    owner = getattr(owner, part)
-attribute = name.split(".")[-1]
-original, sent = getattr(owner, attribute), []
-def after_ctrl_c(*args, **kwargs):
-    if not sent:
-        sent.append(True)
-        os.kill(os.getpid(), signal.SIGINT)
-    return original(*args, **kwargs)
-setattr(owner, attribute, after_ctrl_c)
-from orchestrator.cli import main
-sys.exit(main(sys.argv[3:]))
-"""
-
-# From the last step to the complete folder, the worst moments: the outcome of the last step
-# (the stepping loop's flag was restored here before), the FMUs' release, the metrics, the
-# staging folder's creation of results.csv.
-AFTER_THE_LAST_STEP = [("orchestrator.core.algorithm", "_outcome"), ("orchestrator.core.system", "Component.free"),
-                       ("orchestrator.core.results", "metrics_of"), ("orchestrator.core.results", "write_csv")]
-
-
-@pytest.mark.parametrize("module, function", AFTER_THE_LAST_STEP, ids=[f for _, f in AFTER_THE_LAST_STEP])
-def test_ctrl_c_after_the_last_step_keeps_the_finished_run(fmu_dir, scenarios_dir, tmp_path, module, function):
-    out = tmp_path / "runs" / "sine"
-    done = subprocess.run([sys.executable, "-c", SIGINT_AT, module, function, "simulate", str(scenarios_dir / "sine.toml"),
-                           "--stop-time", str(STOP_S), "--fmu-dir", str(fmu_dir), "--out", str(out)],
-                          capture_output=True, text=True, timeout=300)
-    assert done.returncode == 130, done.stderr
-    last = done.stderr.strip().splitlines()[-1]
-    assert last == f"hydroarm simulate: interrupted after the run's last step: its results were finished first, kept in {out}"
-    assert "Traceback" not in done.stderr and "Fatal" not in done.stderr
-    with open(out / "results.csv") as handle:
-        times = [float(row["time"]) for row in csv.DictReader(handle)]
-    assert len(times) == 101 and times[-1] == pytest.approx(STOP_S)
-    manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["complete"] is True and json.loads((out / "metrics.json").read_text())["complete"] is True
-    assert not (out / "INCOMPLETE").exists() and (out / "tracking.png").is_file()
-    assert sorted(p.name for p in out.parent.iterdir()) == ["sine"]  # no staging folder, no lock
-
-
-# As SIGINT_AT, a SIGINT at each of several calls: argv: a JSON list of [module, dotted function
-# name, which call (1 = the first)], then hydroarm's arguments.
+# `hydroarm simulate` with functions replaced by ones that send the process a SIGINT at one of
+# their calls: the Ctrl-C comes, deterministically, at that point of the run. argv: a JSON list
+# of [module, the function's dotted name in it, which call (1 = the first)], then hydroarm's
+# arguments.
 SIGINTS_AT = """
 import importlib, json, os, signal, sys
 for module, name, nth in json.loads(sys.argv[1]):
@@ -85,6 +40,37 @@ from orchestrator.cli import main
 sys.exit(main(sys.argv[2:]))
 """
 
+def _simulate_with_ctrl_c(at, fmu_dir, scenarios_dir, out):
+    """(stderr's last line, the times of results.csv) of `hydroarm simulate` on the sine for
+    STOP_S, with a SIGINT at each call of `at` (SIGINTS_AT); it must exit 130, no traceback."""
+    done = subprocess.run([sys.executable, "-c", SIGINTS_AT, json.dumps(at), "simulate", str(scenarios_dir / "sine.toml"),
+                           "--stop-time", str(STOP_S), "--fmu-dir", str(fmu_dir), "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 130, done.stderr
+    assert "Traceback" not in done.stderr and "Fatal" not in done.stderr
+    with open(out / "results.csv") as handle:
+        times = [float(row["time"]) for row in csv.DictReader(handle)]
+    return done.stderr.strip().splitlines()[-1], times
+
+
+# From the last step to the complete folder, the worst moments: the outcome of the last step
+# (the stepping loop's flag was restored here before), the FMUs' release, the metrics, the
+# staging folder's creation of results.csv.
+AFTER_THE_LAST_STEP = [("orchestrator.core.algorithm", "_outcome"), ("orchestrator.core.system", "Component.free"),
+                       ("orchestrator.core.results", "metrics_of"), ("orchestrator.core.results", "write_csv")]
+
+
+@pytest.mark.parametrize("module, function", AFTER_THE_LAST_STEP, ids=[f for _, f in AFTER_THE_LAST_STEP])
+def test_ctrl_c_after_the_last_step_keeps_the_finished_run(fmu_dir, scenarios_dir, tmp_path, module, function):
+    out = tmp_path / "runs" / "sine"
+    last, times = _simulate_with_ctrl_c([[module, function, 1]], fmu_dir, scenarios_dir, out)
+    assert last == f"hydroarm simulate: interrupted after the run's last step: its results were finished first, kept in {out}"
+    assert len(times) == 101 and times[-1] == pytest.approx(STOP_S)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is True and json.loads((out / "metrics.json").read_text())["complete"] is True
+    assert not (out / "INCOMPLETE").exists() and (out / "tracking.png").is_file()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["sine"]  # no staging folder, no lock
+
 
 def test_a_second_ctrl_c_while_an_interrupted_run_is_written_says_where_it_stopped(fmu_dir, scenarios_dir, tmp_path):
     """The first Ctrl-C at the progress bar's second call (after the step from 0.25 s: the loop
@@ -94,15 +80,8 @@ def test_a_second_ctrl_c_while_an_interrupted_run_is_written_says_where_it_stopp
     marked INCOMPLETE."""
     out = tmp_path / "runs" / "sine"
     at = [["orchestrator.core.progress", "ProgressBar.__call__", 2], ["orchestrator.core.results", "write_csv", 1]]
-    done = subprocess.run([sys.executable, "-c", SIGINTS_AT, json.dumps(at), "simulate", str(scenarios_dir / "sine.toml"),
-                           "--stop-time", str(STOP_S), "--fmu-dir", str(fmu_dir), "--out", str(out)],
-                          capture_output=True, text=True, timeout=300)
-    assert done.returncode == 130, done.stderr
-    last = done.stderr.strip().splitlines()[-1]
+    last, times = _simulate_with_ctrl_c(at, fmu_dir, scenarios_dir, out)
     assert last == f"hydroarm simulate: interrupted at t = 0.255 s (results up to that point are in {out}, marked INCOMPLETE)"
-    assert "Traceback" not in done.stderr and "Fatal" not in done.stderr
-    with open(out / "results.csv") as handle:
-        times = [float(row["time"]) for row in csv.DictReader(handle)]
     assert len(times) == 52 and times[-1] == pytest.approx(0.255)
     assert (out / "INCOMPLETE").read_text() == "interrupted at t = 0.255 s\n"
     assert json.loads((out / "manifest.json").read_text())["complete"] is False
