@@ -56,6 +56,8 @@ class FmuRecipe(NamedTuple):
 
 RECIPES = (
     FmuRecipe("HydraulicArm", REPO / "plant_fmu" / "hydraulic_arm_slave.py"),
+    # The same plant as Model Exchange, a sibling FMU (docs/interop.md, "Model Exchange").
+    FmuRecipe("HydraulicArmME", REPO / "plant_fmu" / "hydraulic_arm_me_slave.py"),
     FmuRecipe("SlidingModeController", REPO / "controller_fmu" / "sliding_mode_controller_slave.py"),
     FmuRecipe("PIDController", REPO / "controller_fmu" / "pid_controller_slave.py"),
     FmuRecipe("Trajectory", REPO / "trajectory_fmu" / "trajectory_slave.py"),
@@ -173,5 +175,5 @@ def build_all(out_dir: Path) -> list:
     """Build every FMU of the project: FMI 2.0 into out_dir, FMI 3.0 into out_dir/fmi3
     (fmu_build/fmi3_build.py); returns their paths, the FMI 2.0 ones first."""
     fmi2 = [build_fmu(recipe, Path(out_dir)) for recipe in RECIPES]
-    fmi3 = [build_fmi3_fmu(path, Path(out_dir) / FMI3_SUBDIR) for path in fmi2]
+    fmi3 = [build_fmi3_fmu(path, Path(out_dir) / FMI3_SUBDIR) for path in fmi2 if path.stem != "HydraulicArmME"]
     return fmi2 + [path for path in fmi3 if path is not None]

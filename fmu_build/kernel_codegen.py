@@ -35,6 +35,8 @@ import math
 from pathlib import Path
 from typing import NamedTuple
 
+from plant_fmu import arm_switches
+
 REPO = Path(__file__).resolve().parent.parent
 MODEL_SOURCE = REPO / "plant_fmu" / "arm_model.py"
 SOLVER_SOURCE = REPO / "plant_fmu" / "ode_solvers.py"
@@ -42,6 +44,10 @@ SOLVER_SOURCE = REPO / "plant_fmu" / "ode_solvers.py"
 # Names of the math module the translated code may call, with the C kernel's function for each
 # (native/arm_kernel.c: the C runtime's, or on Windows the ones the Python side hands over).
 MATH_FUNCTIONS = {"sqrt": "hk_sqrt", "cos": "hk_cos", "sin": "hk_sin", "tanh": "hk_tanh"}
+# The C helpers (native/arm_kernel.c) that evaluate a comparison of the event-indicator variant:
+# each stores left - right in z[slot] and returns the comparison's outcome.
+INDICATOR_OPERATORS = {ast.Lt: "hk_z_lt", ast.Gt: "hk_z_gt", ast.LtE: "hk_z_le", ast.GtE: "hk_z_ge", ast.Eq: "hk_z_eq",
+                       ast.NotEq: "hk_z_ne"}
 # The Dormand-Prince tableau of ode_solvers.py, passed to the C integrators as its exact doubles.
 DOPRI5_CONSTANTS = ("_A21", "_A31", "_A32", "_A41", "_A42", "_A43", "_A51", "_A52", "_A53", "_A54", "_A61", "_A62",
                     "_A63", "_A64", "_A65", "_B1", "_B3", "_B4", "_B5", "_B6", "_E1", "_E3", "_E4", "_E5", "_E6", "_E7")
@@ -65,6 +71,7 @@ class GeneratedKernel(NamedTuple):
     source: str            # the C (a header included by native/arm_kernel.c)
     parameter_names: tuple  # the order of the constants array P
     detail_names: tuple    # the order of the values after the five rates in the details variant
+    indicator_names: tuple  # (label, scale key) of each event indicator of k_indicators, in order
     digest: str            # sha256 of the model's and the solvers' source, in the C as a string
 
 
@@ -99,6 +106,9 @@ class _Function:
                        and isinstance(node.value, ast.Name) and isinstance(node.targets[0], ast.Tuple)}
         self.args = [a.arg for a in args.args if a.arg not in self.switches]
         self.locals = {}  # name -> number of tuple elements (0: a float)
+        # The event-indicator variant (translate(..., indicators=True)): one (label, scale key)
+        # per comparison the body makes, in the order the C evaluates them; None otherwise.
+        self.indicators = None
 
     def fail(self, node, what: str):
         self.t.fail(node, what)
@@ -131,9 +141,12 @@ class _Function:
         return None, None
 
     # --- statements ------------------------------------------------------------------------
-    def translate(self, switches: dict) -> list:
+    def translate(self, switches: dict, indicators: bool = False) -> list:
+        """The C body for these switch values; with indicators, each comparison also writes its
+        event indicator (left - right) to z[k] (INDICATOR_OPERATORS) and self.indicators lists them."""
         self.active = switches
         self.locals = {}
+        self.indicators = [] if indicators else None
         assigned = set(self.args)
         lines = self.block(self.inner.body, assigned, 1)
         return lines
@@ -295,12 +308,22 @@ class _Function:
                 self.fail(node, f"'{node.left.id} is None' on a name that is no factory-made function")
             flag = f"P[{nested.flag_slot}]"
             return f"({flag} == 0.0)" if isinstance(node.ops[0], ast.Is) else f"({flag} != 0.0)"
-        terms = [self.expr(node.left, assigned)] + [self.expr(c, assigned) for c in node.comparators]
+        nodes = [node.left] + list(node.comparators)
+        terms = [self.expr(n, assigned) for n in nodes]
         parts = []
         for k, op in enumerate(node.ops):
             if type(op) not in ops:
                 self.fail(node, f"the comparison {type(op).__name__}")
-            parts.append(f"({terms[k]} {ops[type(op)]} {terms[k + 1]})")
+            if self.indicators is None:
+                parts.append(f"({terms[k]} {ops[type(op)]} {terms[k + 1]})")
+                continue
+            # The switch's event indicator: left - right, whose sign is the test's outcome.
+            if not isinstance(nodes[k], ast.Name):
+                self.fail(node, "a comparison whose left side is not a name (an event indicator is scaled by its name)")
+            label = ast.unparse(ast.Compare(left=nodes[k], ops=[op], comparators=[nodes[k + 1]]))
+            slot = len(self.indicators)
+            self.indicators.append((label, nodes[k].id))
+            parts.append(f"{INDICATOR_OPERATORS[type(op)]}(z, {slot}, {terms[k]}, {terms[k + 1]})")
         return parts[0] if len(parts) == 1 else "(" + " && ".join(parts) + ")"
 
     def expr(self, node, assigned) -> str:
@@ -363,6 +386,11 @@ class _Function:
         if kind == "kernel":
             if len(args) != len(target.args):
                 self.fail(node, f"{name} with {len(args)} arguments")
+            if self.indicators is not None:
+                # Each call site has its own indicators of the called function's comparisons.
+                base = len(self.indicators)
+                self.indicators += [(f"{ast.unparse(node)}: {label}", key) for label, key in target.nested_indicators]
+                return f"{target.c_name}__z(P, st, {', '.join(args)}, z + {base})"
             return f"{target.c_name}(P, st, {', '.join(args)})"
         self.fail(node, f"a call of {name!r} (not a math function of the closure, abs, min, max or a factory-made function)")
 
@@ -411,6 +439,8 @@ class _Translator:
             fn.inner_kind = "scalar"
             fn.flag_slot = self.slot(bound_as + " is not None")
             self.functions[bound_as] = fn
+            fn.z_body = fn.translate({}, indicators=True)
+            fn.nested_indicators = fn.indicators
             fn.body = fn.translate({})
         return self.functions[bound_as]
 
@@ -459,9 +489,20 @@ def generate(model_source: str | None = None, filename: str = "plant_fmu/arm_mod
                                                f"double {u2}, double *out)"))
     if switch is not None and t.details is None:
         t.fail(inner, "a switch without a details dict")
-    nested = [_c_function(fn, fn.body, f"double {fn.c_name}(const double *P, int *st, "
-                                         + ", ".join(f"double {a}" for a in fn.args) + ")")
-              for fn in t.functions.values()]
+    # The event-indicator variant: the rates of k_rates, and every comparison's indicator in z.
+    body = rhs.translate({switch: False} if switch else {}, indicators=True)
+    indicator_names = tuple(rhs.indicators)
+    declared = tuple(tuple(item) for item in arm_switches.switches(source))
+    if indicator_names != declared:
+        raise TranslationError(f"{filename}: the kernel's event indicators {indicator_names} are not the switches "
+                               f"plant_fmu/arm_switches.py reads from the model {declared}: the two walks disagree")
+    variants.append(_c_function(rhs, body, f"void k_indicators(const double *P, int *st, const double *{state}, "
+                                           f"double {u1}, double {u2}, double *out, double *z)"))
+    nested = []
+    for fn in t.functions.values():
+        arguments = ", ".join(f"double {a}" for a in fn.args)
+        nested.append(_c_function(fn, fn.body, f"double {fn.c_name}(const double *P, int *st, {arguments})"))
+        nested.append(_c_function(fn, fn.z_body, f"double {fn.c_name}__z(const double *P, int *st, {arguments}, double *z)"))
     solver = ast.parse(SOLVER_SOURCE.read_text(), "plant_fmu/ode_solvers.py")
     namespace = {}
     for node in solver.body:
@@ -478,9 +519,11 @@ def generate(model_source: str | None = None, filename: str = "plant_fmu/arm_mod
         f"#define HK_PARAMETER_COUNT {len(t.slots)}",
         f'#define HK_DETAIL_NAMES "{",".join(details)}"',
         f"#define HK_DETAIL_COUNT {len(details)}",
+        f'#define HK_INDICATOR_NAMES "{";".join(f"{label}|{key}" for label, key in indicator_names)}"',
+        f"#define HK_INDICATOR_COUNT {len(indicator_names)}",
         tableau,
         *nested,
         *variants,
         "",
     ])
-    return GeneratedKernel(header, tuple(t.slots), tuple(details), digest)
+    return GeneratedKernel(header, tuple(t.slots), tuple(details), indicator_names, digest)

@@ -41,7 +41,7 @@ NATIVE_DIR = Path(__file__).parent / "native"
 # calls into the Python slave, logging, the state machine, values, the state store.
 CORE_SOURCES = tuple(NATIVE_DIR / name for name in (
     "slave_api.c", "slave_logging.c", "slave_calls.c", "slave_instance.c", "slave_lifecycle.c", "slave_values.c",
-    "slave_states.c", "slave_internal.h", "slave_core.h"))
+    "slave_states.c", "slave_model_exchange.c", "slave_internal.h", "slave_core.h"))
 # The entry points of each FMI version over the core (translating calls and statuses only).
 ENTRY_SOURCES = {"2.0": NATIVE_DIR / "fmi2_functions.c", "3.0": NATIVE_DIR / "fmi3_functions.c"}
 LAYER_SOURCE = ENTRY_SOURCES["2.0"]

@@ -103,7 +103,7 @@ class Kernel:
             raise KernelUnavailable(f"native kernel {path} does not load: {exc}") from exc
         if abi != _ABI:
             raise KernelUnavailable(f"native kernel {path} has ABI {abi}, this module speaks {_ABI}")
-        for name in ("hk_parameter_names", "hk_detail_names", "hk_model_digest"):
+        for name in ("hk_parameter_names", "hk_detail_names", "hk_model_digest", "hk_indicator_names"):
             getattr(lib, name).restype = ctypes.c_char_p
         lib.hk_set_math.argtypes = [ctypes.c_void_p] * 5
         if target_name() == "x86_64-windows":
@@ -117,7 +117,23 @@ class Kernel:
         self.digest = lib.hk_model_digest().decode()
         self.parameter_names = tuple(lib.hk_parameter_names().decode().split(","))
         self.detail_names = tuple(lib.hk_detail_names().decode().split(","))
+        # (label, scale key) of each event indicator, as plant_fmu/arm_switches.py lists them
+        self.indicator_names = tuple(tuple(item.split("|")) for item in lib.hk_indicator_names().decode().split(";"))
         self._lib = lib
+
+    def function_address(self, name):
+        """The address of the library's C function ``name`` (hk_rates, hk_indicators), for a C
+        caller that calls it directly (the FMI layer's Model Exchange, slave_model_exchange.c)."""
+        return ctypes.cast(getattr(self._lib, name), ctypes.c_void_p).value
+
+    def indicators(self, P, state, i_valve, tau_ext):
+        """(rates, raw event indicators: left - right of each comparison, NaN where not reached),
+        or None where the kernel sets a status."""
+        rates = (ctypes.c_double * _N)()
+        z = (ctypes.c_double * len(self.indicator_names))()
+        status = self._lib.hk_indicators(P, (ctypes.c_double * _N)(*state), ctypes.c_double(i_valve),
+                                         ctypes.c_double(tau_ext), rates, z)
+        return None if status else (tuple(rates), tuple(z))
 
     def parameters(self, derivatives):
         """The constants array of the right-hand side ``derivatives`` (an arm_model.make_derivatives

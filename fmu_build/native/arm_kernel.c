@@ -102,6 +102,15 @@ static inline double hk_pow(double a, double b, int *st)
 static inline double hk_max2(double a, double b) { return b > a ? b : a; }
 static inline double hk_min2(double a, double b) { return b < a ? b : a; }
 
+/* The comparisons of the event-indicator variant (k_indicators): each stores its indicator,
+ * left - right (whose sign is the outcome, up to the boundary itself), and returns the outcome. */
+static inline int hk_z_lt(double *z, int k, double a, double b) { z[k] = a - b; return a < b; }
+static inline int hk_z_gt(double *z, int k, double a, double b) { z[k] = a - b; return a > b; }
+static inline int hk_z_le(double *z, int k, double a, double b) { z[k] = a - b; return a <= b; }
+static inline int hk_z_ge(double *z, int k, double a, double b) { z[k] = a - b; return a >= b; }
+static inline int hk_z_eq(double *z, int k, double a, double b) { z[k] = a - b; return a == b; }
+static inline int hk_z_ne(double *z, int k, double a, double b) { z[k] = a - b; return a != b; }
+
 #include "arm_rhs.h"
 
 HK_EXPORT int hk_abi(void) { return 1; }
@@ -144,6 +153,23 @@ HK_EXPORT int hk_details(const double *P, const double *state, double i_valve, d
 }
 
 HK_EXPORT int hk_detail_count(void) { return HK_DETAIL_COUNT; }
+
+/* The event indicators of a Model Exchange host: "label|scale key" of each, ';'-separated, in
+ * the order hk_indicators writes them (one per comparison of the right-hand side). */
+HK_EXPORT const char *hk_indicator_names(void) { return HK_INDICATOR_NAMES; }
+HK_EXPORT int hk_indicator_count(void) { return HK_INDICATOR_COUNT; }
+
+/* The rates (out[5], as hk_rates's) and every comparison's indicator, left - right, in
+ * z[HK_INDICATOR_COUNT]; a comparison the state does not reach (a branch not taken, the right
+ * operand of an `and` whose left is false) leaves NaN. */
+HK_EXPORT int hk_indicators(const double *P, const double *state, double i_valve, double tau_ext, double *out, double *z)
+{
+    int st = 0, k;
+    for (k = 0; k < HK_INDICATOR_COUNT; k++)
+        z[k] = NAN;
+    k_indicators(P, &st, state, i_valve, tau_ext, out, z);
+    return st;
+}
 
 /* arm_integration.ArmIntegrator._clamp / arm_model.clamp_to_floor: 1 when it made a new state
  * (the Python's `y is y_new` is then false), the pressures each max(p, floor). */

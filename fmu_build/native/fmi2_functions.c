@@ -1,6 +1,7 @@
 /*
- * fmi2_functions.c -- the FMI 2.0 co-simulation API of our FMUs: every function translates the
- * call and its status onto the shared core (slave_core.h), and does nothing else.
+ * fmi2_functions.c -- the FMI 2.0 API of our FMUs, co-simulation and (for a slave that offers it)
+ * Model Exchange: every function translates the call and its status onto the shared core
+ * (slave_core.h), and does nothing else.
  *
  * Built with the core's slave_*.c and python_runtime.c into binaries/linux64/<modelIdentifier>.so
  * (fmu_build/native_shim.py). The FMI 2.0 types are declared here as the standard's
@@ -78,9 +79,9 @@ LAYER_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmu
         host_log(NULL, instanceName, LAYER_ERROR, "logStatusError", "fmi2Instantiate: no callback functions / logger given");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
         host_log((void *)functions, instanceName, LAYER_ERROR, "logStatusError",
-                 "fmi2Instantiate: this FMU supports co-simulation only (fmuType must be fmi2CoSimulation)");
+                 "fmi2Instantiate: fmuType is neither fmi2ModelExchange nor fmi2CoSimulation");
         return NULL;
     }
     host = malloc(sizeof *host);
@@ -99,6 +100,7 @@ LAYER_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmu
     args.logger = host_log;
     args.host = host;
     args.independent_variable_file = NULL; /* FMI 2.0 declares none */
+    args.model_exchange = fmuType == fmi2ModelExchange; /* the core refuses what the slave does not offer */
     return layer_instantiate(&args);
 }
 
@@ -242,6 +244,87 @@ LAYER_EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
 {
     return status2(layer_unsupported(c, "fmi2CancelStep",
                                      "fmi2DoStep never returns fmi2Pending (canRunAsynchronuously is false)"));
+}
+
+/* ---- Model Exchange (FMI 2.0 3.2) ---------------------------------------------------------- */
+typedef struct {
+    fmi2Boolean newDiscreteStatesNeeded;
+    fmi2Boolean terminateSimulation;
+    fmi2Boolean nominalsOfContinuousStatesChanged;
+    fmi2Boolean valuesOfContinuousStatesChanged;
+    fmi2Boolean nextEventTimeDefined;
+    fmi2Real nextEventTime;
+} fmi2EventInfo;
+
+LAYER_EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
+{
+    return status2(layer_me_set_time(c, "fmi2SetTime", time));
+}
+
+LAYER_EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    return status2(layer_me_set_states(c, "fmi2SetContinuousStates", x, nx));
+}
+
+LAYER_EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    return status2(layer_me_get_states(c, "fmi2GetContinuousStates", x, nx));
+}
+
+LAYER_EXPORT fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
+{
+    return status2(layer_me_get_nominals(c, "fmi2GetNominalsOfContinuousStates", x_nominal, nx));
+}
+
+LAYER_EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
+{
+    return status2(layer_me_get_derivatives(c, "fmi2GetDerivatives", derivatives, nx));
+}
+
+LAYER_EXPORT fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
+{
+    return status2(layer_me_get_event_indicators(c, "fmi2GetEventIndicators", eventIndicators, ni));
+}
+
+LAYER_EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    return status2(layer_me_enter_event_mode(c, "fmi2EnterEventMode"));
+}
+
+LAYER_EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
+{
+    int changed = 0;
+    LayerStatus status;
+    if (eventInfo == NULL) {
+        layer_logf(c, LAYER_ERROR, "fmi2NewDiscreteStates: NULL eventInfo");
+        return fmi2Error;
+    }
+    status = layer_me_update_discrete_states(c, "fmi2NewDiscreteStates", &changed);
+    /* One update settles every mode: no further iteration, no time event (the model is autonomous). */
+    eventInfo->newDiscreteStatesNeeded = 0;
+    eventInfo->terminateSimulation = 0;
+    eventInfo->nominalsOfContinuousStatesChanged = 0;
+    eventInfo->valuesOfContinuousStatesChanged = changed ? 1 : 0;
+    eventInfo->nextEventTimeDefined = 0;
+    eventInfo->nextEventTime = 0.0;
+    return status2(status);
+}
+
+LAYER_EXPORT fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    return status2(layer_me_enter_continuous_time_mode(c, "fmi2EnterContinuousTimeMode"));
+}
+
+LAYER_EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                                    fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
+{
+    int enter = 0, terminate = 0;
+    LayerStatus status;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    status = layer_me_completed_integrator_step(c, "fmi2CompletedIntegratorStep", &enter, &terminate);
+    if (enterEventMode != NULL) *enterEventMode = enter;
+    if (terminateSimulation != NULL) *terminateSimulation = terminate;
+    return status2(status);
 }
 
 /* ---- status queries (FMI 2.0 4.2.3: a status the slave cannot give is fmi2Discard) ---- */

@@ -96,6 +96,7 @@ FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fm
     args.logger = host_log;
     args.host = host;
     args.independent_variable_file = INDEPENDENT_VARIABLE_FILE;
+    args.model_exchange = 0;
     return layer_instantiate(&args);
 }
 

@@ -59,6 +59,7 @@ int slave_resolve_python_api(char *message, size_t size)
     NEED(PyLong_FromLong, "PyLong_FromLong");
     NEED(PyLong_FromUnsignedLong, "PyLong_FromUnsignedLong");
     NEED(PyLong_FromVoidPtr, "PyLong_FromVoidPtr");
+    NEED(PyLong_AsVoidPtr, "PyLong_AsVoidPtr");
     NEED(PyLong_AsLong, "PyLong_AsLong");
     NEED(PyBool_FromLong, "PyBool_FromLong");
     NEED(PyBytes_FromStringAndSize, "PyBytes_FromStringAndSize");

@@ -75,6 +75,9 @@ typedef struct {
      * gives the current time (the start time, then the end of the last successful step, or the
      * time of the FMU state set last), a set of it is an error. NULL (FMI 2.0): none. */
     const char *independent_variable_file;
+    /* 1: the host instantiates for Model Exchange (the slave must offer it: fmi2_me_plan), 0:
+     * for co-simulation (refused for a slave that is model_exchange_only) */
+    int model_exchange;
 } LayerInstantiation;
 
 /* NULL after logging why (through args->logger). */
@@ -122,6 +125,22 @@ LayerStatus layer_serialize_state(void *instance, const char *function, LayerSta
                                   size_t size);
 LayerStatus layer_deserialize_state(void *instance, const char *function, const char buffer[], size_t size,
                                     LayerStateHandle *state);
+
+/* Model Exchange (slave_model_exchange.c), on an instance instantiated for it and initialized:
+ * the time, the continuous states, their nominals and derivatives, the event indicators, and the
+ * modes (event mode, continuous-time mode). Sizes that are not the FMU's are an error. */
+LayerStatus layer_me_set_time(void *instance, const char *function, double time);
+LayerStatus layer_me_set_states(void *instance, const char *function, const double x[], size_t nx);
+LayerStatus layer_me_get_states(void *instance, const char *function, double x[], size_t nx);
+LayerStatus layer_me_get_nominals(void *instance, const char *function, double x[], size_t nx);
+LayerStatus layer_me_get_derivatives(void *instance, const char *function, double dx[], size_t nx);
+LayerStatus layer_me_get_event_indicators(void *instance, const char *function, double z[], size_t nz);
+LayerStatus layer_me_enter_event_mode(void *instance, const char *function);
+LayerStatus layer_me_enter_continuous_time_mode(void *instance, const char *function);
+LayerStatus layer_me_update_discrete_states(void *instance, const char *function, int *states_changed);
+LayerStatus layer_me_completed_integrator_step(void *instance, const char *function, int *enter_event_mode,
+                                               int *terminate);
+LayerStatus layer_me_sizes(void *instance, const char *function, size_t *n_states, size_t *n_indicators);
 
 /* A function the modelDescription says this FMU does not provide: LAYER_ERROR, saying why. */
 LayerStatus layer_unsupported(void *instance, const char *function, const char *why);

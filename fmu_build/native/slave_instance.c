@@ -211,6 +211,7 @@ void *layer_instantiate(const LayerInstantiation *args)
     s->visible = args->visible ? 1 : 0;
     s->logging_on = args->logging_on ? 1 : 0;
     s->last_step_status = LAYER_OK;
+    s->model_exchange = args->model_exchange ? 1 : 0;
     if (s->instance_name == NULL) {
         args->logger(args->host, args->instance_name, LAYER_ERROR, "logStatusError", "out of memory");
         free_instance_memory(s);
@@ -252,6 +253,15 @@ void *layer_instantiate(const LayerInstantiation *args)
     }
     /* a constructor that logged an error has refused the instance */
     if (ok && slave_drain_log_queue(s) >= LAYER_ERROR) ok = 0;
+    if (ok && s->model_exchange && !slave_py.PyObject_HasAttrString(s->slave, "fmi2_me_plan")) {
+        slave_instance_logf(s, LAYER_ERROR, "%s: this FMU does not provide Model Exchange (it is co-simulation only)",
+                            function);
+        ok = 0;
+    }
+    if (ok && !s->model_exchange && slave_py.PyObject_HasAttrString(s->slave, "model_exchange_only")) {
+        slave_instance_logf(s, LAYER_ERROR, "%s: this FMU provides Model Exchange only, not co-simulation", function);
+        ok = 0;
+    }
     if (!ok) {
         slave_clear_methods(s);
         slave_decref(s->slave);
@@ -274,6 +284,7 @@ void layer_free_instance(void *c)
     if (slave_py.Py_IsInitialized()) {
         PyGILState_STATE gil = slave_py.PyGILState_Ensure();
         slave_drain_log_queue(s);
+        slave_me_clear(s);
         slave_clear_methods(s);
         slave_decref(s->slave);
         slave_decref(s->cls);

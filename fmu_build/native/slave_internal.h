@@ -12,7 +12,8 @@
  *   slave_lifecycle.c  the standard's state machine: setup, initialization, doStep, terminate,
  *                      reset, the step's status;
  *   slave_values.c     get and set of every value type, and FMI 3.0's independent variable;
- *   slave_states.c     the FMU states: a table of slots, handles that are numbers, serialization.
+ *   slave_states.c     the FMU states: a table of slots, handles that are numbers, serialization;
+ *   slave_model_exchange.c  Model Exchange: states, derivatives, event indicators, the modes.
  * Every one of them includes this header first (it defines _GNU_SOURCE).
  *
  * Installed as binaries/<platform>/<modelIdentifier>.so in place of pythonfmu 0.7.0's C++
@@ -128,6 +129,7 @@ typedef struct {
     PyObject *(*PyLong_FromLong)(long);
     PyObject *(*PyLong_FromUnsignedLong)(unsigned long);
     PyObject *(*PyLong_FromVoidPtr)(void *);
+    void *(*PyLong_AsVoidPtr)(PyObject *);
     long (*PyLong_AsLong)(PyObject *);
     PyObject *(*PyBool_FromLong)(long);
     PyObject *(*PyBytes_FromStringAndSize)(const char *, Py_ssize_t);
@@ -234,6 +236,10 @@ typedef struct {
     uint32_t next_free;   /* the next free slot, while this one is free */
 } LayerState;
 
+/* Model Exchange (slave_model_exchange.c): the mode of an initialized instance. */
+typedef enum { ME_NOT_INITIALIZED, ME_EVENT_MODE, ME_CONTINUOUS_TIME } MeMode;
+struct MePlan; /* slave_model_exchange.c, and its ctypes twin in slave_support/model_exchange.py */
+
 typedef struct Instance {
     unsigned magic;
     LayerHostLogger logger; /* the entry file's wrapper of the host's logger */
@@ -276,6 +282,16 @@ typedef struct Instance {
     uint32_t serial; /* this instance's number in the process, in its state handles */
     LayerState *slots;
     uint32_t n_slots, slots_capacity, first_free;
+    /* Model Exchange: instantiated for it, the slave's plan from the exit of initialization
+     * (NULL before), the objects it lives in, the mode, and whether the slave's outputs must be
+     * brought up to the states and inputs before a get (slave_me_publish) */
+    int model_exchange;
+    struct MePlan *me_plan;
+    PyObject *me_plan_owner, *me_store, *me_input_names;
+    char **me_state_names;
+    size_t me_n_state_names;
+    int me_mode;
+    int me_outputs_stale;
 } Instance;
 
 /* ------------------------------------------------------------------------------------------ */
@@ -296,6 +312,11 @@ void slave_clear_methods(Instance *s);
 int slave_bind_methods(Instance *s);
 PyObject *slave_real_callable(Instance *s, VrTuple *entry, int writer);
 PyObject *slave_construct_slave(Instance *s);
+
+/* slave_model_exchange.c */
+LayerStatus slave_me_fetch_plan(Instance *s, const char *function);
+LayerStatus slave_me_publish(Instance *s, const char *function);
+void slave_me_clear(Instance *s);
 
 /* slave_values.c */
 void slave_free_strings(Instance *s);

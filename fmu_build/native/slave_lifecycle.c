@@ -68,7 +68,16 @@ LayerStatus layer_enter_initialization(void *c, const char *function)
 
 LayerStatus layer_exit_initialization(void *c, const char *function)
 {
-    return call_no_args(c, M_EXIT_INITIALIZATION, function, PHASE_INITIALIZATION, PHASE_STEPPING);
+    LayerStatus status = call_no_args(c, M_EXIT_INITIALIZATION, function, PHASE_INITIALIZATION, PHASE_STEPPING);
+    Instance *s = slave_as_instance(c);
+    if (s != NULL && s->model_exchange && status <= LAYER_WARNING) {
+        /* Model Exchange: the slave's plan, and the instance in event mode (FMI 2.0 3.2.2, FMI 3.0 3.2) */
+        PyGILState_STATE gil = slave_py.PyGILState_Ensure();
+        LayerStatus fetched = slave_me_fetch_plan(s, function);
+        slave_py.PyGILState_Release(gil);
+        if (fetched > status) status = fetched;
+    }
+    return status;
 }
 
 LayerStatus layer_terminate(void *c, const char *function)
@@ -99,6 +108,7 @@ LayerStatus layer_reset(void *c, const char *function)
         LEAVE();
     }
     slave_drain_log_queue(s);
+    slave_me_clear(s);
     slave_clear_methods(s);
     slave_decref(s->slave);
     s->slave = fresh;
@@ -134,6 +144,11 @@ LayerStatus layer_do_step(void *c, const char *function, double currentCommunica
     PyObject *args[2];
     double end = currentCommunicationPoint + communicationStepSize;
     ENTER(c, function, 0);
+    if (s->model_exchange) {
+        slave_instance_logf(s, LAYER_ERROR, "%s: this instance was instantiated for Model Exchange", function);
+        status = LAYER_ERROR;
+        LEAVE();
+    }
     /* before initialization the slave refuses the step itself, saying why (a failed one) */
     if (s->phase == PHASE_TERMINATED) REQUIRE_PHASE(function, PHASE_STEPPING);
     if (s->stop_time_defined && end > s->stop_time && !is_close(end, s->stop_time)) {

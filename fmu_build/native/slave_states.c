@@ -190,6 +190,7 @@ LayerStatus layer_set_state(void *c, const char *function, LayerStateHandle stat
         s->terminated = 0;
         s->last_successful_time = st->time; /* the time is part of the state (fmi3GetFloat64 of time) */
         s->phase = st->phase;
+        s->me_outputs_stale = 1;
     }
     LEAVE();
 }

@@ -368,6 +368,10 @@ LayerStatus layer_get(void *c, const char *function, LayerValueType type, const 
             LEAVE();
         }
     }
+    if (s->model_exchange && s->me_outputs_stale) {
+        status = slave_me_publish(s, function);
+        if (status > LAYER_WARNING) LEAVE();
+    }
     if (type == LAYER_FLOAT64 && time_index(s, vr, nvr) >= 0) {
         status = get_reals_with_time(s, vr, nvr, (double *)values, function);
         LEAVE();
@@ -391,5 +395,6 @@ LayerStatus layer_set(void *c, const char *function, LayerValueType type, const 
         LEAVE();
     }
     status = set_values(s, VALUE_TYPES[type].set, vr, nvr, values, VALUE_TYPES[type].make, function);
+    if (s->model_exchange) s->me_outputs_stale = 1; /* the derivatives depend on the inputs */
     LEAVE();
 }

@@ -1,0 +1,88 @@
+"""The arm as a Model Exchange model: its continuous states, their nominal values, the two time
+integrals, and the cavitation floor as a mode entered and left at events (docs/model.md,
+"Switches and events"). Pure Python, standard library only (packed into the ME FMU).
+
+In co-simulation the floor is a clamp after each internal step (arm_integration.ArmIntegrator).
+A Model Exchange host integrates with its own solver and must not see a state jump between
+events, so here the floor is a mode per chamber: a chamber whose pressure reaches p_vapor while
+its unclamped rate is negative is set to p_vapor at that event and held (the right-hand side's
+own test, p <= p_vapor and p_dot < 0, then gives it rate 0); it is released at the event where
+that unclamped rate turns positive. While held, the floor's indicator is replaced by -1 (the
+chamber is at the floor) and the unclamped rate's indicator is the live one.
+"""
+import math
+
+from plant_fmu import arm_model, arm_switches
+
+# The kernel's five states, then the two time integrals (s) the co-simulation FMU reports.
+STATE_NAMES = arm_model.STATE_NAMES + ("cavitation_time", "relief_time")
+RHS_STATES = len(arm_model.STATE_NAMES)
+# Nominal values (units of each state): a host's absolute tolerance is nominal * rtol (fmpy),
+# so a pressure's is 1e7 Pa * rtol, an angle's 1 rad * rtol; the spool's 1e-3 m is its travel at 2 mA.
+NOMINALS = (1.0, 1.0, 1e7, 1e7, 1e-3, 1.0, 1.0)
+# The chambers' states and, for each, the labels of its floor switch and of its unclamped rate's.
+CHAMBERS = ((2, "p1 <= p_vapor", "p1_dot < 0.0"), (3, "p2 <= p_vapor", "p2_dot < 0.0"))
+# While a chamber is held, its floor indicator reads this (on the floor's side: no sign change).
+HELD_FLOOR_INDICATOR = -1.0
+
+
+def counter_rules(params: dict) -> tuple:
+    """For each time integral (cavitation_time, relief_time): the terms (state index, threshold
+    Pa, sign) whose sign * (state - threshold) >= 0 makes its rate 1 (else 0): a chamber at or
+    below p_vapor; a chamber at or above the relief setting (as the co-simulation FMU counts)."""
+    floor, setting = params["p_vapor"], arm_model.relief_setting(params)
+    return (((2, floor, -1.0), (3, floor, -1.0)), ((2, setting, 1.0), (3, setting, 1.0)))
+
+
+def counter_rates(rules: tuple, state) -> tuple:
+    """The time integrals' rates (1 or 0) at state by counter_rules."""
+    return tuple(1.0 if any(sign * (state[index] - threshold) >= 0.0 for index, threshold, sign in terms) else 0.0
+                 for terms in rules)
+
+
+def indicator_layout(switches: tuple, params: dict) -> tuple:
+    """(scales, floor slot of each chamber, rate slot of each chamber) for the switches
+    (arm_switches.switches()): the scale of each indicator, and where CHAMBERS's are."""
+    scales = arm_switches.switch_scales(params)
+    missing = sorted({s.key for s in switches} - set(scales))
+    if missing:
+        raise ValueError(f"no scale for the switch quantities {', '.join(missing)} (arm_switches.switch_scales)")
+    labels = [s.label for s in switches]
+    floors = tuple(labels.index(floor) for _, floor, _ in CHAMBERS)
+    rates = tuple(labels.index(rate) for _, _, rate in CHAMBERS)
+    return tuple(scales[s.key] for s in switches), floors, rates
+
+
+def scaled_indicators(raw, scales, modes) -> list:
+    """The indicators a host sees: a mode's value where one is set (not NaN), else raw / scale,
+    and +1 for a comparison the state does not reach (raw NaN: a branch not taken)."""
+    return [mode if mode == mode else (1.0 if value != value else value / scale)
+            for value, scale, mode in zip(raw, scales, modes)]
+
+
+def settle_cavitation(params: dict, state: list, held: list, raw_at) -> bool:
+    """The cavitation floor's event update, in place: each chamber not held whose pressure is at
+    or below p_vapor is set to p_vapor (the co-simulation clamp), and held if its unclamped rate
+    there is negative; each held chamber whose unclamped rate is no longer negative is released.
+    raw_at(state) gives (rates, raw indicators) at a state. Returns whether a state changed."""
+    floor = params["p_vapor"]
+    changed = False
+    for k, (index, _, _) in enumerate(CHAMBERS):
+        if not held[k] and state[index] <= floor and state[index] != floor:
+            state[index] = floor
+            changed = True
+    _, raw = raw_at(state)
+    switches = arm_switches.switches()
+    labels = [s.label for s in switches]
+    for k, (index, _, rate_label) in enumerate(CHAMBERS):
+        unclamped = raw[labels.index(rate_label)]  # p_dot - 0.0, reached while the chamber is at the floor
+        at_floor = state[index] <= floor
+        if not held[k] and at_floor and unclamped < 0.0:
+            held[k] = True
+        elif held[k] and not (unclamped < 0.0):
+            held[k] = False
+    return changed
+
+
+def is_finite_state(state) -> bool:
+    return all(map(math.isfinite, state))
