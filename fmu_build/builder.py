@@ -175,5 +175,5 @@ def build_all(out_dir: Path) -> list:
     """Build every FMU of the project: FMI 2.0 into out_dir, FMI 3.0 into out_dir/fmi3
     (fmu_build/fmi3_build.py); returns their paths, the FMI 2.0 ones first."""
     fmi2 = [build_fmu(recipe, Path(out_dir)) for recipe in RECIPES]
-    fmi3 = [build_fmi3_fmu(path, Path(out_dir) / FMI3_SUBDIR) for path in fmi2 if path.stem != "HydraulicArmME"]
+    fmi3 = [build_fmi3_fmu(path, Path(out_dir) / FMI3_SUBDIR) for path in fmi2]
     return fmi2 + [path for path in fmi3 if path is not None]

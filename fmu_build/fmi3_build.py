@@ -38,6 +38,10 @@ _TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String":
 # error), found through resources/INDEPENDENT_VARIABLE_FILE ("<valueReference> <name>"; the
 # same name in native/fmi3_functions.c).
 TIME_VARIABLE = "time"
+# FMI 3.0 declares each event indicator as a variable (ModelStructure/EventIndicator), FMI 2.0
+# only their number: a Model Exchange slave names the local variable of its indicators so, in
+# the order of its indicators (plant_fmu/hydraulic_arm_me_slave.py, indicator_variable_name).
+EVENT_INDICATOR_PREFIX = "switch."
 INDEPENDENT_VARIABLE_FILE = "fmi3_independent_variable.txt"
 
 
@@ -56,8 +60,9 @@ def fmi3_model_description(fmi2_xml: bytes | str) -> bytes:
     if root2.get("fmiVersion") != "2.0":
         raise ValueError(f"not an FMI 2.0 modelDescription (fmiVersion={root2.get('fmiVersion')!r})")
     cosim2 = root2.find("CoSimulation")
-    if cosim2 is None:
-        raise ValueError("the FMI 2.0 modelDescription has no CoSimulation element")
+    me2 = root2.find("ModelExchange")
+    if cosim2 is None and me2 is None:
+        raise ValueError("the FMI 2.0 modelDescription has neither a CoSimulation nor a ModelExchange element")
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "3.0",
         **_text_attributes(root2, ("modelName", "description", "author", "version", "copyright", "license")),
@@ -65,6 +70,28 @@ def fmi3_model_description(fmi2_xml: bytes | str) -> bytes:
         "generationTool": f"hydroarm fmu_build (FMI 3.0 from the FMI 2.0 description by {root2.get('generationTool')})",
         **_text_attributes(root2, ("generationDateAndTime", "variableNamingConvention")),
     })
+    if me2 is not None:
+        # Model Exchange (HydraulicArmME): event mode always (FMI 3.0 3.1), no completed step needed.
+        ET.SubElement(root, "ModelExchange", {
+            "modelIdentifier": me2.get("modelIdentifier"),
+            "needsExecutionTool": me2.get("needsExecutionTool", "false"),
+            "canBeInstantiatedOnlyOncePerProcess": me2.get("canBeInstantiatedOnlyOncePerProcess", "false"),
+            "canGetAndSetFMUState": me2.get("canGetAndSetFMUstate", "false"),
+            "canSerializeFMUState": me2.get("canSerializeFMUstate", "false"),
+            "providesDirectionalDerivatives": "false",
+            "providesAdjointDerivatives": "false",
+            "providesPerElementDependencies": "false",
+            "needsCompletedIntegratorStep": "false" if me2.get("completedIntegratorStepNotNeeded") == "true" else "true",
+            "providesEvaluateDiscreteStates": "false",
+        })
+    if cosim2 is not None:
+        _co_simulation(root, cosim2)
+    _body(root, root2)
+    ET.indent(root, "\t")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+def _co_simulation(root: ET.Element, cosim2: ET.Element) -> None:
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": cosim2.get("modelIdentifier"),
         "needsExecutionTool": cosim2.get("needsExecutionTool", "false"),
@@ -81,6 +108,10 @@ def fmi3_model_description(fmi2_xml: bytes | str) -> bytes:
         "canHandleVariableCommunicationStepSize": cosim2.get("canHandleVariableCommunicationStepSize", "false"),
         "hasEventMode": "false",
     })
+
+
+def _body(root: ET.Element, root2: ET.Element) -> None:
+    """Units, log categories, experiment, variables and structure of the FMI 2.0 description."""
     units = root2.find("UnitDefinitions")
     units = ET.fromstring(ET.tostring(units)) if units is not None else ET.Element("UnitDefinitions")
     if not any(unit.get("name") == "s" for unit in units):  # the time variable's unit
@@ -98,6 +129,7 @@ def fmi3_model_description(fmi2_xml: bytes | str) -> bytes:
 
     variables = ET.SubElement(root, "ModelVariables")
     value_reference_of_index = {}
+    derivatives_of = {}  # index of a derivative -> index of its state
     used_vrs = set()
     names = set()
     for index, scalar in enumerate(root2.find("ModelVariables"), start=1):
@@ -112,6 +144,8 @@ def fmi3_model_description(fmi2_xml: bytes | str) -> bytes:
         if kind == "Float64":
             attrs.update(_text_attributes(typed, ("declaredType", "quantity", "unit", "displayUnit", "relativeQuantity",
                                                   "min", "max", "nominal", "unbounded")))
+            if typed.get("derivative") is not None:  # FMI 2.0 names the state by index, 3.0 by value reference
+                derivatives_of[index] = int(typed.get("derivative"))
         elif kind == "Int32":
             attrs.update(_text_attributes(typed, ("declaredType", "quantity", "min", "max")))
         start = typed.get("start")
@@ -143,10 +177,20 @@ def fmi3_model_description(fmi2_xml: bytes | str) -> bytes:
                     attrs["dependenciesKind"] = unknown.get("dependenciesKind")
             ET.SubElement(structure, tag, attrs)
 
+    for element in variables:
+        index = next((i for i, vr in value_reference_of_index.items() if vr == element.get("valueReference")), None)
+        if index in derivatives_of:
+            element.set("derivative", value_reference_of_index[derivatives_of[index]])
     unknowns("Outputs", "Output")
+    unknowns("Derivatives", "ContinuousStateDerivative")
     unknowns("InitialUnknowns", "InitialUnknown")
-    ET.indent(root, "\t")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+    indicators = [v for v in variables if v.get("name", "").startswith(EVENT_INDICATOR_PREFIX) and v.get("causality") == "local"]
+    declared = int(root2.get("numberOfEventIndicators", "0"))
+    if len(indicators) != declared:
+        raise ValueError(f"{declared} event indicators declared, {len(indicators)} local variables named "
+                         f"{EVENT_INDICATOR_PREFIX}*: FMI 3.0 needs one variable per indicator")
+    for variable in indicators:
+        ET.SubElement(structure, "EventIndicator", valueReference=variable.get("valueReference"))
 
 
 def independent_variable_resource(fmi3_xml: bytes | str) -> bytes:
@@ -168,7 +212,10 @@ def build_fmi3_fmu(fmi2_fmu: Path, out_dir: Path) -> Path | None:
     fmi2_fmu, out_dir = Path(fmi2_fmu), Path(out_dir)
     with zipfile.ZipFile(fmi2_fmu) as zin:
         fmi2_xml = zin.read("modelDescription.xml")
-    model_identifier = ET.fromstring(fmi2_xml).find("CoSimulation").get("modelIdentifier")
+    interface = ET.fromstring(fmi2_xml).find("CoSimulation")
+    if interface is None:
+        interface = ET.fromstring(fmi2_xml).find("ModelExchange")
+    model_identifier = interface.get("modelIdentifier")
     try:
         libpython = find_libpython()
     except NativeShimError:

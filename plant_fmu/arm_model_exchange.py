@@ -7,8 +7,11 @@ A Model Exchange host integrates with its own solver and must not see a state ju
 events, so here the floor is a mode per chamber: a chamber whose pressure reaches p_vapor while
 its unclamped rate is negative is set to p_vapor at that event and held (the right-hand side's
 own test, p <= p_vapor and p_dot < 0, then gives it rate 0); it is released at the event where
-that unclamped rate turns positive. While held, the floor's indicator is replaced by -1 (the
-chamber is at the floor) and the unclamped rate's indicator is the live one.
+that unclamped rate exceeds RELEASE_FRACTION of its scale (a hysteresis: released where the
+rate only grazes zero, a chamber would be held and released again and again within nanoseconds,
+thousands of events, as measured on +40 mA at 0.889 s). While held, the floor's indicator is
+replaced by -1 (the chamber is at the floor) and the unclamped rate's indicator is offset by
+that release rate.
 """
 import math
 
@@ -24,6 +27,10 @@ NOMINALS = (1.0, 1.0, 1e7, 1e7, 1e-3, 1.0, 1.0)
 CHAMBERS = ((2, "p1 <= p_vapor", "p1_dot < 0.0"), (3, "p2 <= p_vapor", "p2_dot < 0.0"))
 # While a chamber is held, its floor indicator reads this (on the floor's side: no sign change).
 HELD_FLOOR_INDICATOR = -1.0
+# A held chamber is released where its unclamped rate exceeds this fraction of the rate's scale
+# (arm_switches.switch_scales: (Ps - Pr) / tau_v, so 1.26e4 Pa/s with the defaults: held
+# instead of rising, a chamber lags by at most that rate times the time held).
+RELEASE_FRACTION = 1e-6
 
 
 def counter_rules(params: dict) -> tuple:
@@ -42,7 +49,8 @@ def counter_rates(rules: tuple, state) -> tuple:
 
 def indicator_layout(switches: tuple, params: dict) -> tuple:
     """(scales, floor slot of each chamber, rate slot of each chamber) for the switches
-    (arm_switches.switches()): the scale of each indicator, and where CHAMBERS's are."""
+    (arm_switches.switches()): the scale of each indicator, and where CHAMBERS's are. A held
+    chamber's release rate (Pa/s) is RELEASE_FRACTION * scales[its rate slot]."""
     scales = arm_switches.switch_scales(params)
     missing = sorted({s.key for s in switches} - set(scales))
     if missing:
@@ -53,36 +61,32 @@ def indicator_layout(switches: tuple, params: dict) -> tuple:
     return tuple(scales[s.key] for s in switches), floors, rates
 
 
-def scaled_indicators(raw, scales, modes) -> list:
-    """The indicators a host sees: a mode's value where one is set (not NaN), else raw / scale,
-    and +1 for a comparison the state does not reach (raw NaN: a branch not taken)."""
-    return [mode if mode == mode else (1.0 if value != value else value / scale)
-            for value, scale, mode in zip(raw, scales, modes)]
+def scaled_indicators(raw, scales, modes, offsets) -> list:
+    """The indicators a host sees: a mode's value where one is set (not NaN), else
+    (raw - offset) / scale, and +1 for a comparison the state does not reach (raw NaN: a branch
+    not taken)."""
+    return [mode if mode == mode else (1.0 if value != value else (value - offset) / scale)
+            for value, scale, mode, offset in zip(raw, scales, modes, offsets)]
 
 
-def settle_cavitation(params: dict, state: list, held: list, raw_at) -> bool:
+def settle_cavitation(params: dict, state: list, held: list, raw_at, rate_slots: tuple, release_rates: tuple) -> bool:
     """The cavitation floor's event update, in place: each chamber not held whose pressure is at
     or below p_vapor is set to p_vapor (the co-simulation clamp), and held if its unclamped rate
-    there is negative; each held chamber whose unclamped rate is no longer negative is released.
-    raw_at(state) gives (rates, raw indicators) at a state. Returns whether a state changed."""
+    there is negative; each held chamber whose unclamped rate exceeds its release rate (Pa/s,
+    one per chamber) is released. raw_at(state) gives (rates, raw indicators) at a state,
+    rate_slots where each chamber's unclamped rate is among them (indicator_layout). Returns
+    whether a state changed."""
     floor = params["p_vapor"]
     changed = False
     for k, (index, _, _) in enumerate(CHAMBERS):
-        if not held[k] and state[index] <= floor and state[index] != floor:
+        if not held[k] and state[index] < floor:
             state[index] = floor
             changed = True
     _, raw = raw_at(state)
-    switches = arm_switches.switches()
-    labels = [s.label for s in switches]
-    for k, (index, _, rate_label) in enumerate(CHAMBERS):
-        unclamped = raw[labels.index(rate_label)]  # p_dot - 0.0, reached while the chamber is at the floor
-        at_floor = state[index] <= floor
-        if not held[k] and at_floor and unclamped < 0.0:
+    for k, (index, _, _) in enumerate(CHAMBERS):
+        unclamped = raw[rate_slots[k]]  # p_dot - 0.0, reached while the chamber is at the floor
+        if not held[k] and state[index] <= floor and unclamped < 0.0:
             held[k] = True
-        elif held[k] and not (unclamped < 0.0):
+        elif held[k] and unclamped > release_rates[k]:
             held[k] = False
     return changed
-
-
-def is_finite_state(state) -> bool:
-    return all(map(math.isfinite, state))

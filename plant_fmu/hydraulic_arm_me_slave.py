@@ -90,16 +90,18 @@ class HydraulicArmME(SpecSlave):
         if self.kernel.indicator_names != tuple(tuple(s) for s in SWITCHES):
             raise ValueError(f"the native kernel {self.kernel.path} was built from another model (its event indicators "
                              "are not this FMU's)")
-        scales, self._floor_slots, _ = arm_model_exchange.indicator_layout(SWITCHES, params)
+        scales, self._floor_slots, self._rate_slots = arm_model_exchange.indicator_layout(SWITCHES, params)
         self._constants = self.kernel.parameters(self.derivatives)
         self._scales = doubles(scales)
         self._modes = doubles([math.nan] * len(SWITCHES))
+        self._offsets = doubles([0.0] * len(SWITCHES))
+        self._release_rates = tuple(arm_model_exchange.RELEASE_FRACTION * scales[slot] for slot in self._rate_slots)
         self._states = doubles(arm_model.initial_state(params) + (0.0, 0.0))
         self._nominals = doubles(arm_model_exchange.NOMINALS)
         self.held = [False, False]
         use_kernel = self.values["kernel"] == "native"
         self.plan = make_plan(self._states, self._nominals, arm_model_exchange.RHS_STATES, self._constants, self._scales,
-                              self._modes, arm_model_exchange.counter_rules(params),
+                              self._modes, self._offsets, arm_model_exchange.counter_rules(params),
                               rates=self.kernel.function_address("hk_rates") if use_kernel else None,
                               indicators=self.kernel.function_address("hk_indicators"))
         self._settle()
@@ -109,6 +111,10 @@ class HydraulicArmME(SpecSlave):
     def fmi2_me_plan(self):
         """(address of the plan, the value store, the names of the two inputs in it, the state names)."""
         return ctypes.addressof(self.plan), self.values, _INPUT_NAMES, STATE_NAMES
+
+    def fmi2_me_sizes(self):
+        """(number of continuous states, number of event indicators), as the modelDescription declares."""
+        return len(STATE_NAMES), len(INDICATORS)
 
     def _inputs(self):
         return self.values["i_valve"], self.values["tau_ext"]
@@ -133,12 +139,18 @@ class HydraulicArmME(SpecSlave):
 
     def _settle(self):
         state = list(self._states)
-        changed = arm_model_exchange.settle_cavitation(self.params, state, self.held, self._raw_at)
+        changed = arm_model_exchange.settle_cavitation(self.params, state, self.held, self._raw_at, self._rate_slots,
+                                                       self._release_rates)
         if changed:
             self._states[:] = state
-        for k, slot in enumerate(self._floor_slots):
-            self._modes[slot] = arm_model_exchange.HELD_FLOOR_INDICATOR if self.held[k] else math.nan
+        self._set_modes()
         return changed
+
+    def _set_modes(self):
+        """The indicators of the cavitation modes (arm_model_exchange's module docstring)."""
+        for k, (floor, rate) in enumerate(zip(self._floor_slots, self._rate_slots)):
+            self._modes[floor] = arm_model_exchange.HELD_FLOOR_INDICATOR if self.held[k] else math.nan
+            self._offsets[rate] = self._release_rates[k] if self.held[k] else 0.0
 
     def fmi2_me_update(self):
         """The event update (fmi2NewDiscreteStates, fmi3UpdateDiscreteStates): (status, whether
@@ -178,7 +190,7 @@ class HydraulicArmME(SpecSlave):
         counters = arm_model_exchange.counter_rates(arm_model_exchange.counter_rules(self.params), self._states)
         values.update(zip((spec.name for spec in DERIVATIVES), tuple(rates) + counters))
         _, raw = self._raw_at(self._states)
-        indicators = arm_model_exchange.scaled_indicators(raw, self._scales, self._modes)
+        indicators = arm_model_exchange.scaled_indicators(raw, self._scales, self._modes, self._offsets)
         values.update(zip((spec.name for spec in INDICATORS), indicators))
 
     # --- parameters and FMU state -------------------------------------------------------------
@@ -202,8 +214,7 @@ class HydraulicArmME(SpecSlave):
             return
         self._states[:] = state["states"]
         self.held = list(state["held"])
-        for k, slot in enumerate(self._floor_slots):
-            self._modes[slot] = arm_model_exchange.HELD_FLOOR_INDICATOR if self.held[k] else math.nan
+        self._set_modes()
 
     # --- modelDescription --------------------------------------------------------------------
     def to_xml(self, model_options=dict()):

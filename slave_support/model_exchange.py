@@ -14,7 +14,8 @@ addresses, so the layer reads the plan once. The layer:
   sign * (x[state] - threshold) >= 0 holds, else 0;
 - computes the event indicators by ``indicators`` (int indicators(P, x, u0, u1, dx, z_raw)), or
   the slave's fmi2_me_indicators(): each is the mode value where indicator_modes holds one (not
-  NaN), else z_raw / indicator_scales, and +1 where z_raw is NaN (a comparison not reached);
+  NaN), else (z_raw - indicator_offsets) / indicator_scales, and +1 where z_raw is NaN (a
+  comparison not reached);
 - reads the two inputs u0, u1 from the slave's value store by name at each call.
 """
 import ctypes
@@ -37,6 +38,7 @@ class ModelExchangePlan(ctypes.Structure):
         ("constants", ctypes.c_void_p),
         ("indicator_scales", ctypes.c_void_p),
         ("indicator_modes", ctypes.c_void_p),
+        ("indicator_offsets", ctypes.c_void_p),
         ("n_counters", ctypes.c_int32),
         ("counter_terms", ctypes.c_int32 * MAX_COUNTERS),
         ("term_state", ctypes.c_int32 * (MAX_COUNTERS * MAX_TERMS)),
@@ -51,7 +53,7 @@ def doubles(values):
     return (ctypes.c_double * max(len(values), 1))(*values)
 
 
-def make_plan(states, nominals, n_rhs_states, constants, scales, modes, counters, rates=None, indicators=None):
+def make_plan(states, nominals, n_rhs_states, constants, scales, modes, offsets, counters, rates=None, indicators=None):
     """The plan over the slave's arrays (ctypes arrays of doubles it keeps): counters is one
     tuple of (state index, threshold, sign) terms per counter state (after the rhs states);
     rates and indicators are C function addresses or None (the layer calls the slave)."""
@@ -69,6 +71,7 @@ def make_plan(states, nominals, n_rhs_states, constants, scales, modes, counters
     plan.constants = ctypes.addressof(constants) if constants is not None else None
     plan.indicator_scales = ctypes.addressof(scales)
     plan.indicator_modes = ctypes.addressof(modes)
+    plan.indicator_offsets = ctypes.addressof(offsets)
     plan.n_counters = len(counters)
     for c, terms in enumerate(counters):
         plan.counter_terms[c] = len(terms)

@@ -1,13 +1,16 @@
 /*
- * fmi3_functions.c -- the FMI 3.0 co-simulation API of our FMUs: every function translates the
- * call and its status onto the shared core (slave_core.h), and does nothing else.
+ * fmi3_functions.c -- the FMI 3.0 API of our FMUs, co-simulation and (for a slave that offers it)
+ * Model Exchange: every function translates the call and its status onto the shared core
+ * (slave_core.h), and does nothing else.
  *
  * Built with the core's slave_*.c and python_runtime.c into binaries/x86_64-linux/<modelIdentifier>.so
  * (fmu_build/native_shim.py, fmu_build/fmi3_build.py), against the standard's own headers
  * (fmi3Functions.h, as the fmpy package ships them): the compiler checks every signature here
  * against the standard's.
  *
- * What the modelDescription declares, and so what is served: co-simulation only, without event
+ * What the modelDescription declares, and so what is served: co-simulation (or, in
+ * HydraulicArmME.fmu, Model Exchange with its event mode: the calls below whose instance was
+ * instantiated for it go to the core's layer_me_*), co-simulation without event
  * mode (hasEventMode="false": fmi3InstantiateCoSimulation refuses eventModeUsed), early return
  * or intermediate update (DoStep never returns early), scalar variables of the types the slaves
  * use (Float64, Int32, Boolean, String; a call of another type names its value reference),
@@ -105,11 +108,28 @@ FMI3_Export fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, f
                                                       fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
                                                       fmi3LogMessageCallback logMessage)
 {
-    Host host = {instanceEnvironment, logMessage};
-    (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
-    host_log(&host, instanceName, LAYER_ERROR, "logStatusError",
-             "fmi3InstantiateModelExchange: this FMU supports co-simulation only");
-    return NULL;
+    LayerInstantiation args;
+    Host *host = malloc(sizeof *host);
+    (void)instantiationToken; /* pythonfmu's GUIDs are per build; the host checks them against the XML */
+    if (host == NULL) {
+        Host stack_host = {instanceEnvironment, logMessage};
+        host_log(&stack_host, instanceName, LAYER_ERROR, "logStatusError", "fmi3InstantiateModelExchange: out of memory");
+        return NULL;
+    }
+    host->environment = instanceEnvironment;
+    host->log_message = logMessage;
+    args.function = "fmi3InstantiateModelExchange";
+    args.instance_name = instanceName;
+    args.resource_location = resourcePath;
+    args.resource_argument = "resourcePath";
+    args.resource_location_is_path = 1;
+    args.visible = visible;
+    args.logging_on = loggingOn;
+    args.logger = host_log;
+    args.host = host;
+    args.independent_variable_file = INDEPENDENT_VARIABLE_FILE;
+    args.model_exchange = 1; /* the core refuses a slave that does not offer it */
+    return layer_instantiate(&args);
 }
 
 FMI3_Export fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -325,6 +345,7 @@ FMI3_Export fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3
 
 FMI3_Export fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
+    if (layer_is_model_exchange(instance)) return status3(layer_me_enter_event_mode(instance, "fmi3EnterEventMode"));
     UNSUPPORTED("fmi3EnterEventMode", "hasEventMode is false");
 }
 
@@ -460,76 +481,97 @@ FMI3_Export fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boole
                                                 fmi3Boolean *valuesOfContinuousStatesChanged,
                                                 fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
 {
+    if (layer_is_model_exchange(instance)) {
+        int changed = 0;
+        LayerStatus status = layer_me_update_discrete_states(instance, "fmi3UpdateDiscreteStates", &changed);
+        /* One update settles every mode; the model is autonomous (no time events). */
+        if (discreteStatesNeedUpdate != NULL) *discreteStatesNeedUpdate = false;
+        if (terminateSimulation != NULL) *terminateSimulation = false;
+        if (nominalsOfContinuousStatesChanged != NULL) *nominalsOfContinuousStatesChanged = false;
+        if (valuesOfContinuousStatesChanged != NULL) *valuesOfContinuousStatesChanged = changed != 0;
+        if (nextEventTimeDefined != NULL) *nextEventTimeDefined = false;
+        if (nextEventTime != NULL) *nextEventTime = 0.0;
+        return status3(status);
+    }
     (void)discreteStatesNeedUpdate, (void)terminateSimulation, (void)nominalsOfContinuousStatesChanged;
     (void)valuesOfContinuousStatesChanged, (void)nextEventTimeDefined, (void)nextEventTime;
     UNSUPPORTED("fmi3UpdateDiscreteStates", "hasEventMode is false");
 }
 
-/* Model exchange and scheduled execution: not this FMU's interfaces. */
+/* Model Exchange: served for an instance instantiated for it (HydraulicArmME.fmu), else refused
+ * as before. Scheduled execution: not this FMU's interface. */
 #define CO_SIMULATION_ONLY(function) UNSUPPORTED(function, "this FMU supports co-simulation only")
+#define MODEL_EXCHANGE(function, call)                                  \
+    if (!layer_is_model_exchange(instance)) CO_SIMULATION_ONLY(function); \
+    return status3(call)
 
 FMI3_Export fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
-    CO_SIMULATION_ONLY("fmi3EnterContinuousTimeMode");
+    MODEL_EXCHANGE("fmi3EnterContinuousTimeMode", layer_me_enter_continuous_time_mode(instance, "fmi3EnterContinuousTimeMode"));
 }
 
 FMI3_Export fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                                    fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
 {
-    (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
-    CO_SIMULATION_ONLY("fmi3CompletedIntegratorStep");
+    int enter = 0, terminate = 0;
+    LayerStatus status;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!layer_is_model_exchange(instance)) CO_SIMULATION_ONLY("fmi3CompletedIntegratorStep");
+    status = layer_me_completed_integrator_step(instance, "fmi3CompletedIntegratorStep", &enter, &terminate);
+    if (enterEventMode != NULL) *enterEventMode = enter != 0;
+    if (terminateSimulation != NULL) *terminateSimulation = terminate != 0;
+    return status3(status);
 }
 
 FMI3_Export fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
 {
-    (void)time;
-    CO_SIMULATION_ONLY("fmi3SetTime");
+    MODEL_EXCHANGE("fmi3SetTime", layer_me_set_time(instance, "fmi3SetTime", time));
 }
 
 FMI3_Export fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                                size_t nContinuousStates)
 {
-    (void)continuousStates, (void)nContinuousStates;
-    CO_SIMULATION_ONLY("fmi3SetContinuousStates");
+    MODEL_EXCHANGE("fmi3SetContinuousStates",
+                   layer_me_set_states(instance, "fmi3SetContinuousStates", continuousStates, nContinuousStates));
 }
 
 FMI3_Export fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                                          size_t nContinuousStates)
 {
-    (void)derivatives, (void)nContinuousStates;
-    CO_SIMULATION_ONLY("fmi3GetContinuousStateDerivatives");
+    MODEL_EXCHANGE("fmi3GetContinuousStateDerivatives",
+                   layer_me_get_derivatives(instance, "fmi3GetContinuousStateDerivatives", derivatives, nContinuousStates));
 }
 
 FMI3_Export fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)
 {
-    (void)eventIndicators, (void)nEventIndicators;
-    CO_SIMULATION_ONLY("fmi3GetEventIndicators");
+    MODEL_EXCHANGE("fmi3GetEventIndicators",
+                   layer_me_get_event_indicators(instance, "fmi3GetEventIndicators", eventIndicators, nEventIndicators));
 }
 
 FMI3_Export fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                                size_t nContinuousStates)
 {
-    (void)continuousStates, (void)nContinuousStates;
-    CO_SIMULATION_ONLY("fmi3GetContinuousStates");
+    MODEL_EXCHANGE("fmi3GetContinuousStates",
+                   layer_me_get_states(instance, "fmi3GetContinuousStates", continuousStates, nContinuousStates));
 }
 
 FMI3_Export fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                                          size_t nContinuousStates)
 {
-    (void)nominals, (void)nContinuousStates;
-    CO_SIMULATION_ONLY("fmi3GetNominalsOfContinuousStates");
+    MODEL_EXCHANGE("fmi3GetNominalsOfContinuousStates",
+                   layer_me_get_nominals(instance, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates));
 }
 
 FMI3_Export fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
 {
-    (void)nEventIndicators;
-    CO_SIMULATION_ONLY("fmi3GetNumberOfEventIndicators");
+    MODEL_EXCHANGE("fmi3GetNumberOfEventIndicators",
+                   layer_me_sizes(instance, "fmi3GetNumberOfEventIndicators", NULL, nEventIndicators));
 }
 
 FMI3_Export fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
 {
-    (void)nContinuousStates;
-    CO_SIMULATION_ONLY("fmi3GetNumberOfContinuousStates");
+    MODEL_EXCHANGE("fmi3GetNumberOfContinuousStates",
+                   layer_me_sizes(instance, "fmi3GetNumberOfContinuousStates", nContinuousStates, NULL));
 }
 
 FMI3_Export fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,

@@ -85,6 +85,8 @@ void *layer_instantiate(const LayerInstantiation *args);
 void layer_free_instance(void *instance);
 /* 1 if instance is one of ours and alive. */
 int layer_is_instance(void *instance);
+/* 1 if instance is one of ours, instantiated for Model Exchange. */
+int layer_is_model_exchange(void *instance);
 /* A message of the entry file's own (a bad argument it found): errors always reach the host,
  * the rest follow the debug-logging settings. */
 void layer_logf(void *instance, LayerStatus status, const char *format, ...) __attribute__((format(printf, 3, 4)));

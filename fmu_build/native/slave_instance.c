@@ -301,3 +301,9 @@ void layer_free_instance(void *c)
 }
 
 int layer_is_instance(void *c) { return slave_as_instance(c) != NULL; }
+
+int layer_is_model_exchange(void *c)
+{
+    Instance *s = slave_as_instance(c);
+    return s != NULL && s->model_exchange;
+}

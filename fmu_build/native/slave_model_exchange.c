@@ -32,6 +32,7 @@ struct MePlan {
     const double *constants;
     const double *indicator_scales;
     const double *indicator_modes;
+    const double *indicator_offsets;
     int32_t n_counters;
     int32_t counter_terms[ME_MAX_COUNTERS];
     int32_t term_state[ME_MAX_COUNTERS * ME_MAX_TERMS];
@@ -95,7 +96,8 @@ LayerStatus slave_me_fetch_plan(Instance *s, const char *function)
     if (plan->n_states < 1 || plan->n_states > ME_MAX_STATES || plan->n_rhs_states < 0 ||
         plan->n_rhs_states + plan->n_counters != plan->n_states || plan->n_indicators < 0 ||
         plan->n_indicators > ME_MAX_INDICATORS || plan->n_counters < 0 || plan->n_counters > ME_MAX_COUNTERS ||
-        plan->states == NULL || plan->nominals == NULL || plan->indicator_scales == NULL || plan->indicator_modes == NULL)
+        plan->states == NULL || plan->nominals == NULL || plan->indicator_scales == NULL || plan->indicator_modes == NULL ||
+        plan->indicator_offsets == NULL)
         return plan_error(s, function, "has sizes or arrays out of range");
     for (c = 0; c < plan->n_counters; ++c) {
         int32_t j;
@@ -374,10 +376,12 @@ LayerStatus layer_me_get_event_indicators(void *c, const char *function, double 
             LEAVE();
         }
     }
-    /* arm_model_exchange.scaled_indicators: a mode's value, else raw / scale, +1 where not reached */
+    /* arm_model_exchange.scaled_indicators: a mode's value, else (raw - offset) / scale, +1 where not reached */
     for (k = 0; k < nz; ++k) {
         double mode = plan->indicator_modes[k];
-        z[k] = mode == mode ? mode : raw[k] != raw[k] ? 1.0 : raw[k] / plan->indicator_scales[k];
+        z[k] = mode == mode ? mode
+             : raw[k] != raw[k] ? 1.0
+             : (raw[k] - plan->indicator_offsets[k]) / plan->indicator_scales[k];
     }
     LEAVE();
 }
@@ -443,12 +447,25 @@ LayerStatus layer_me_completed_integrator_step(void *c, const char *function, in
     LEAVE();
 }
 
+/* The numbers of states and indicators: the plan's, or before it the slave's fmi2_me_sizes(). */
 LayerStatus layer_me_sizes(void *c, const char *function, size_t *n_states, size_t *n_indicators)
 {
+    double sizes[2];
     ENTER(c, function, 0);
-    ME_REQUIRE(function, BOTH_MODES);
-    if (n_states != NULL) *n_states = (size_t)s->me_plan->n_states;
-    if (n_indicators != NULL) *n_indicators = (size_t)s->me_plan->n_indicators;
+    if (!s->model_exchange) {
+        slave_instance_logf(s, LAYER_ERROR, "%s: this instance was instantiated for co-simulation", function);
+        status = LAYER_ERROR;
+        LEAVE();
+    }
+    if (s->me_plan != NULL) {
+        sizes[0] = s->me_plan->n_states;
+        sizes[1] = s->me_plan->n_indicators;
+    } else if (me_call_for_numbers(s, function, "fmi2_me_sizes", sizes, 2) != 0) {
+        status = LAYER_ERROR;
+        LEAVE();
+    }
+    if (n_states != NULL) *n_states = (size_t)sizes[0];
+    if (n_indicators != NULL) *n_indicators = (size_t)sizes[1];
     LEAVE();
 }
 
