@@ -5,8 +5,9 @@ integrals, and the cavitation floor as a mode entered and left at events (docs/m
 In co-simulation the floor is a clamp after each internal step (arm_integration.ArmIntegrator).
 A Model Exchange host integrates with its own solver and must not see a state jump between
 events, so here the floor is a mode per chamber: a chamber whose pressure reaches p_vapor while
-its unclamped rate is negative is set to p_vapor at that event and held (the right-hand side's
-own test, p <= p_vapor and p_dot < 0, then gives it rate 0); it is released at the event where
+its unclamped rate is negative is set to p_vapor at that event and held: its rate is 0 by the
+mode (not by the right-hand side's own test, p <= p_vapor and p_dot < 0, which would let a
+rate between 0 and the release rate lift it off the floor unseen); it is released at the event where
 that unclamped rate exceeds RELEASE_FRACTION of its scale (a hysteresis: released where the
 rate only grazes zero, a chamber would be held and released again and again within nanoseconds,
 thousands of events, as measured on +40 mA at 0.889 s). While held, the floor's indicator is

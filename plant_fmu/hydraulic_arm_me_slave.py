@@ -95,13 +95,14 @@ class HydraulicArmME(SpecSlave):
         self._scales = doubles(scales)
         self._modes = doubles([math.nan] * len(SWITCHES))
         self._offsets = doubles([0.0] * len(SWITCHES))
+        self._rate_modes = doubles([math.nan] * len(STATE_NAMES))
         self._release_rates = tuple(arm_model_exchange.RELEASE_FRACTION * scales[slot] for slot in self._rate_slots)
         self._states = doubles(arm_model.initial_state(params) + (0.0, 0.0))
         self._nominals = doubles(arm_model_exchange.NOMINALS)
         self.held = [False, False]
         use_kernel = self.values["kernel"] == "native"
         self.plan = make_plan(self._states, self._nominals, arm_model_exchange.RHS_STATES, self._constants, self._scales,
-                              self._modes, self._offsets, arm_model_exchange.counter_rules(params),
+                              self._modes, self._offsets, self._rate_modes, arm_model_exchange.counter_rules(params),
                               rates=self.kernel.function_address("hk_rates") if use_kernel else None,
                               indicators=self.kernel.function_address("hk_indicators"))
         self._settle()
@@ -151,6 +152,7 @@ class HydraulicArmME(SpecSlave):
         for k, (floor, rate) in enumerate(zip(self._floor_slots, self._rate_slots)):
             self._modes[floor] = arm_model_exchange.HELD_FLOOR_INDICATOR if self.held[k] else math.nan
             self._offsets[rate] = self._release_rates[k] if self.held[k] else 0.0
+            self._rate_modes[arm_model_exchange.CHAMBERS[k][0]] = 0.0 if self.held[k] else math.nan
 
     def fmi2_me_update(self):
         """The event update (fmi2NewDiscreteStates, fmi3UpdateDiscreteStates): (status, whether
@@ -188,7 +190,8 @@ class HydraulicArmME(SpecSlave):
         values["theta_deg"] = state[0] / DEG
         values["cavitation_time"], values["relief_time"] = self._states[5], self._states[6]
         counters = arm_model_exchange.counter_rates(arm_model_exchange.counter_rules(self.params), self._states)
-        values.update(zip((spec.name for spec in DERIVATIVES), tuple(rates) + counters))
+        derivatives = [mode if mode == mode else rate for rate, mode in zip(tuple(rates) + counters, self._rate_modes)]
+        values.update(zip((spec.name for spec in DERIVATIVES), derivatives))
         _, raw = self._raw_at(self._states)
         indicators = arm_model_exchange.scaled_indicators(raw, self._scales, self._modes, self._offsets)
         values.update(zip((spec.name for spec in INDICATORS), indicators))

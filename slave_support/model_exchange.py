@@ -11,7 +11,8 @@ addresses, so the layer reads the plan once. The layer:
 - computes the derivatives by ``rates`` (a C function, int rates(P, x, u0, u1, dx) -> status) of
   the first n_rhs_states states, or where it is NULL (or returns a status) by the slave's
   fmi2_me_rates(); the states after them are counters: rate 1 while any of their terms
-  sign * (x[state] - threshold) >= 0 holds, else 0;
+  sign * (x[state] - threshold) >= 0 holds, else 0; a state whose rate_modes entry is not NaN
+  has that rate instead (a mode the slave set at an event: a state held);
 - computes the event indicators by ``indicators`` (int indicators(P, x, u0, u1, dx, z_raw)), or
   the slave's fmi2_me_indicators(): each is the mode value where indicator_modes holds one (not
   NaN), else (z_raw - indicator_offsets) / indicator_scales, and +1 where z_raw is NaN (a
@@ -39,6 +40,7 @@ class ModelExchangePlan(ctypes.Structure):
         ("indicator_scales", ctypes.c_void_p),
         ("indicator_modes", ctypes.c_void_p),
         ("indicator_offsets", ctypes.c_void_p),
+        ("rate_modes", ctypes.c_void_p),
         ("n_counters", ctypes.c_int32),
         ("counter_terms", ctypes.c_int32 * MAX_COUNTERS),
         ("term_state", ctypes.c_int32 * (MAX_COUNTERS * MAX_TERMS)),
@@ -53,7 +55,8 @@ def doubles(values):
     return (ctypes.c_double * max(len(values), 1))(*values)
 
 
-def make_plan(states, nominals, n_rhs_states, constants, scales, modes, offsets, counters, rates=None, indicators=None):
+def make_plan(states, nominals, n_rhs_states, constants, scales, modes, offsets, rate_modes, counters, rates=None,
+              indicators=None):
     """The plan over the slave's arrays (ctypes arrays of doubles it keeps): counters is one
     tuple of (state index, threshold, sign) terms per counter state (after the rhs states);
     rates and indicators are C function addresses or None (the layer calls the slave)."""
@@ -72,6 +75,7 @@ def make_plan(states, nominals, n_rhs_states, constants, scales, modes, offsets,
     plan.indicator_scales = ctypes.addressof(scales)
     plan.indicator_modes = ctypes.addressof(modes)
     plan.indicator_offsets = ctypes.addressof(offsets)
+    plan.rate_modes = ctypes.addressof(rate_modes)
     plan.n_counters = len(counters)
     for c, terms in enumerate(counters):
         plan.counter_terms[c] = len(terms)

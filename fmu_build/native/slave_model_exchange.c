@@ -33,6 +33,7 @@ struct MePlan {
     const double *indicator_scales;
     const double *indicator_modes;
     const double *indicator_offsets;
+    const double *rate_modes;
     int32_t n_counters;
     int32_t counter_terms[ME_MAX_COUNTERS];
     int32_t term_state[ME_MAX_COUNTERS * ME_MAX_TERMS];
@@ -97,7 +98,7 @@ LayerStatus slave_me_fetch_plan(Instance *s, const char *function)
         plan->n_rhs_states + plan->n_counters != plan->n_states || plan->n_indicators < 0 ||
         plan->n_indicators > ME_MAX_INDICATORS || plan->n_counters < 0 || plan->n_counters > ME_MAX_COUNTERS ||
         plan->states == NULL || plan->nominals == NULL || plan->indicator_scales == NULL || plan->indicator_modes == NULL ||
-        plan->indicator_offsets == NULL)
+        plan->indicator_offsets == NULL || plan->rate_modes == NULL)
         return plan_error(s, function, "has sizes or arrays out of range");
     for (c = 0; c < plan->n_counters; ++c) {
         int32_t j;
@@ -339,6 +340,10 @@ LayerStatus layer_me_get_derivatives(void *c, const char *function, double dx[],
         }
     }
     counter_rates(plan, out);
+    for (i = 0; i < nx; ++i) {
+        double mode = plan->rate_modes[i];
+        if (mode == mode) out[i] = mode; /* a state held by a mode (its rate set at the event) */
+    }
     for (i = 0; i < nx; ++i) {
         if (!isfinite(out[i])) {
             slave_instance_logf(s, LAYER_ERROR, "%s: der(%s) = %.17g at t = %.17g s: the model has no finite derivative "
