@@ -9,7 +9,7 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-ORDER = ("HydraulicArm", "SlidingModeController", "PIDController", "Trajectory")
+ORDER = ("HydraulicArm", "HydraulicArmME", "SlidingModeController", "PIDController", "Trajectory")
 CAUSALITY_ORDER = {"input": 0, "output": 1, "parameter": 2}
 
 
