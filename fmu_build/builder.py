@@ -48,6 +48,7 @@ class FmuRecipe(NamedTuple):
     # sys.path that holds it, and its top-level module or package names.
     user_root: Path = None
     user_packages: tuple = ()
+    model_exchange: bool = False  # a Model Exchange FMU (no co-simulation: docs/interop.md)
 
     def roots(self) -> dict:
         """Top-level name -> the folder its sources come from, for every package packed."""
@@ -57,7 +58,7 @@ class FmuRecipe(NamedTuple):
 RECIPES = (
     FmuRecipe("HydraulicArm", REPO / "plant_fmu" / "hydraulic_arm_slave.py"),
     # The same plant as Model Exchange, a sibling FMU (docs/interop.md, "Model Exchange").
-    FmuRecipe("HydraulicArmME", REPO / "plant_fmu" / "hydraulic_arm_me_slave.py"),
+    FmuRecipe("HydraulicArmME", REPO / "plant_fmu" / "hydraulic_arm_me_slave.py", model_exchange=True),
     FmuRecipe("SlidingModeController", REPO / "controller_fmu" / "sliding_mode_controller_slave.py"),
     FmuRecipe("PIDController", REPO / "controller_fmu" / "pid_controller_slave.py"),
     FmuRecipe("Trajectory", REPO / "trajectory_fmu" / "trajectory_slave.py"),

@@ -23,7 +23,8 @@ from orchestrator.core.simulation import resolve_scenario, simulate
 from orchestrator.core.system import Component, value_type
 from system_packages import require_library
 
-FMU_NAMES = [recipe.model_identifier for recipe in RECIPES]
+# The co-simulation FMUs (tests/test_model_exchange.py has the Model Exchange one's FMI 3.0 build).
+FMU_NAMES = [recipe.model_identifier for recipe in RECIPES if not recipe.model_exchange]
 FMI3_ERROR = 3
 DEG = math.pi / 180.0
 

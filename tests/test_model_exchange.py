@@ -232,7 +232,7 @@ def test_each_fmu_refuses_the_interface_it_does_not_declare(fmu_dir, me_fmus, ca
     with pytest.raises(Exception):
         model.instantiate()
     text = "".join(capfd.readouterr())
-    assert "Model Exchange only" in text and "does not provide Model Exchange" in text
+    assert "Model Exchange only" in text and "fmi2Instantiate: this FMU supports co-simulation only" in text
 
 
 # --- ME against CS under the same current ---------------------------------------------------------

@@ -254,8 +254,8 @@ void *layer_instantiate(const LayerInstantiation *args)
     /* a constructor that logged an error has refused the instance */
     if (ok && slave_drain_log_queue(s) >= LAYER_ERROR) ok = 0;
     if (ok && s->model_exchange && !slave_py.PyObject_HasAttrString(s->slave, "fmi2_me_plan")) {
-        slave_instance_logf(s, LAYER_ERROR, "%s: this FMU does not provide Model Exchange (it is co-simulation only)",
-                            function);
+        /* the words of the FMUs without Model Exchange before it existed (tests/test_fmi3.py) */
+        slave_instance_logf(s, LAYER_ERROR, "%s: this FMU supports co-simulation only", function);
         ok = 0;
     }
     if (ok && !s->model_exchange && slave_py.PyObject_HasAttrString(s->slave, "model_exchange_only")) {

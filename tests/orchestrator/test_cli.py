@@ -37,7 +37,7 @@ def test_every_command_has_help(command, capsys):
 def test_build_writes_every_fmu(tmp_path, capsys):
     code, out, _ = run_cli(capsys, "build", "--out", tmp_path)
     assert code == 0
-    assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["HydraulicArm.fmu", "PIDController.fmu",
+    assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["HydraulicArm.fmu", "HydraulicArmME.fmu", "PIDController.fmu",
                                                               "SlidingModeController.fmu", "Trajectory.fmu"]
 
 
