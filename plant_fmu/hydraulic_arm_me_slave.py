@@ -200,10 +200,14 @@ class HydraulicArmME(SpecSlave):
     def set_value(self, name, value):
         super().set_value(name, value)
         if self.tunables_changed and self.plan is not None:
-            self.params = {n: self.values[n] for n in self._model_names}
-            self.derivatives = arm_model.make_derivatives(self.params)
-            self._constants[:] = list(self.kernel.parameters(self.derivatives))  # in place: the plan points here
-            self.tunables_changed = False
+            self._refresh_constants()
+
+    def _refresh_constants(self):
+        """The model at the current parameter values (a tunable one changed, a state restored)."""
+        self.params = {n: self.values[n] for n in self._model_names}
+        self.derivatives = arm_model.make_derivatives(self.params)
+        self._constants[:] = list(self.kernel.parameters(self.derivatives))  # in place: the plan points here
+        self.tunables_changed = False
 
     def step(self, current_time, step_size):
         self.report_error("HydraulicArmME is Model Exchange: it has no doStep (use HydraulicArm.fmu for co-simulation)")
@@ -218,6 +222,7 @@ class HydraulicArmME(SpecSlave):
         self._states[:] = state["states"]
         self.held = list(state["held"])
         self._set_modes()
+        self._refresh_constants()
 
     # --- modelDescription --------------------------------------------------------------------
     def to_xml(self, model_options=dict()):

@@ -187,6 +187,19 @@ def test_derivatives_at_the_start_worked_out_by_hand(me_fmus):
     assert dx[5] == 0.0 and dx[6] == 0.0
     assert model.getReal([vr["der(x_spool)"]])[0] == pytest.approx(0.4, rel=1e-12)
     assert _get(model, "getNominalsOfContinuousStates") == list(arm_model_exchange.NOMINALS)
+    # a tunable parameter changes the derivatives at once; an FMU state brings states and it back
+    saved = model.getFMUstate()
+    model.setReal([vr["M"]], [30.0])
+    C1_30 = (30 + 20 / 3) * 4.0
+    heavier = ((200e5 * 0.002 - 300e5 * 0.001) * lever - (30 + 10) * 9.81 * 2.0 * math.cos(theta)) / C1_30
+    assert _get(model, "getDerivatives")[1] == pytest.approx(heavier, rel=1e-12)
+    x = _get(model, "getContinuousStates")
+    model.setContinuousStates((ctypes.c_double * 7)(x[0] + 0.01, *x[1:]), 7)
+    assert model.getReal([vr["theta"]])[0] == x[0] + 0.01
+    model.setFMUstate(saved)
+    assert _get(model, "getContinuousStates") == x and model.getReal([vr["theta"]])[0] == x[0]
+    assert _get(model, "getDerivatives")[1] == pytest.approx(omega_dot, rel=1e-12)
+    model.freeFMUstate(saved)
     model.terminate()
     model.freeInstance()
 
@@ -306,3 +319,15 @@ def test_me_follows_cs_through_the_switches(fmu_dir, me_fmus, levels, what):
     current = held({0.0: 0.0, **levels}, 200)
     gap = np.max(np.abs(me_theta(me_fmus["2.0"], current) - cs_theta(fmu_dir / "HydraulicArm.fmu", current)))
     assert gap <= 1e-5, what
+
+
+@pytest.mark.parametrize("version, folders", [("2.0", ("linux64", "aarch64-linux", "win64")),
+                                              ("3.0", ("x86_64-linux", "aarch64-linux", "x86_64-windows"))])
+def test_carries_the_binaries_and_kernels_of_every_platform(fmu_dir, me_fmus, version, folders):
+    import zipfile
+    with zipfile.ZipFile(me_fmus[version]) as me, zipfile.ZipFile(
+            fmu_dir / ("fmi3" if version == "3.0" else "") / "HydraulicArm.fmu") as cs:
+        binaries = {n.split("/")[1] for n in me.namelist() if n.startswith("binaries/") and n.count("/") == 2}
+        kernels = {n.split("/")[-2] for n in me.namelist() if "/kernel/" in n}
+        assert binaries == set(folders) == {n.split("/")[1] for n in cs.namelist() if n.startswith("binaries/") and n.count("/") == 2}
+        assert kernels == {"x86_64-linux", "aarch64-linux", "x86_64-windows"}

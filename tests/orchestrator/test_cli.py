@@ -129,7 +129,9 @@ def test_compare_table(fmu_dir, scenarios_dir, tmp_path, capsys):
 
 
 def test_validate_good_and_bad(fmu_dir, tmp_path, capsys):
-    code, out, _ = run_cli(capsys, "validate", *sorted(fmu_dir.glob("*.fmu")))
+    # the co-simulation FMUs: `hydroarm validate` does not take the Model Exchange plant yet
+    # (tests/test_model_exchange.py validates it with fmpy)
+    code, out, _ = run_cli(capsys, "validate", *sorted(p for p in fmu_dir.glob("*.fmu") if p.stem != "HydraulicArmME"))
     assert code == 0 and out.count("no problems found") == 4
     bogus = tmp_path / "bogus.fmu"
     bogus.write_bytes(b"PK\x05\x06" + b"\0" * 18)
