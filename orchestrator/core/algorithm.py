@@ -21,6 +21,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from orchestrator.core.interrupt import InterruptFlag
+from orchestrator.core.model_exchange import IntegrationFailed
 from orchestrator.core.recorder import Recorder
 from orchestrator.core.running_metrics import SIGNALS, RunningMetrics
 from orchestrator.core.system import RealPort, StepCaller, value_type
@@ -163,7 +164,7 @@ def run_fixed_step(components: list, connections, stop_time: float, step: float,
             stepper.step_all(t)
             if progress is not None and k % 50 == 0:
                 progress(k, n)
-    except FMICallException as error:
+    except (FMICallException, IntegrationFailed) as error:
         culprit = next((c for c in components if c.last_error), None)
         detail = f": {culprit.name} says {culprit.last_error}" if culprit else ""
         return _outcome(recorder, recorded_to, full_rate, False, f"run stopped at t = {start_time + k * step:.6g} s, {error}{detail}")

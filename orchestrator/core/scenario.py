@@ -62,6 +62,10 @@ class Scenario:
     connections: list = field(default_factory=list)  # [("controller.i_valve", "plant.i_valve"), ...]
     source: str = ""  # path of the file it was read from
     run_defaults: list = field(default_factory=list)  # the [run] keys the file did not give (RUN_KEYS)
+    # which FMI interface of the plant the master runs (system.INTERFACES); for model-exchange, the
+    # relative tolerance of the master's CVode (None: model_exchange.DEFAULT_RELATIVE_TOLERANCE)
+    plant_interface: str = "co-simulation"
+    plant_tolerance: float = None
 
     def to_dict(self) -> dict:
         """Plain data for the manifest (paths as strings)."""
@@ -75,6 +79,8 @@ class Scenario:
             "disturbance": {f.name: getattr(self.disturbance, f.name) for f in fields(Disturbance)
                             if not math.isinf(getattr(self.disturbance, f.name) if f.name != "kind" else 0.0)},
             "connections": [list(c) for c in self.connections], "source": self.source,
+            **({"plant_interface": self.plant_interface, "plant_tolerance": self.plant_tolerance}
+               if self.plant_interface != "co-simulation" else {}),
         }
 
 

@@ -16,11 +16,12 @@ from fmpy.fmi1 import FMICallException
 from orchestrator.core.algorithm import run_fixed_step
 from orchestrator.core.file_cache import hold_fmus
 from orchestrator.core.metrics import pressure_limits
+from orchestrator.core.model_exchange import DEFAULT_RELATIVE_TOLERANCE, ModelExchangeIntegrator
 from orchestrator.core.recorder import RecordingTooLarge, check_recording_fits
 from orchestrator.core.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario, output_every
 from orchestrator.core.ssp_scenario import load_ssp_scenario
-from orchestrator.core.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
-                                 default_connections, value_type)
+from orchestrator.core.system import (INTERFACES, Component, SystemConfigError, check_all_inputs_fed, check_connections,
+                                      default_connections, value_type)
 from orchestrator.core.units import UnitError, in_declared_unit
 
 DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
@@ -75,13 +76,23 @@ def package_versions() -> dict:
 
 def _co_simulation_description(path):
     """The model description of a co-simulation FMU file, None if it is not a readable one."""
+    md = _fmu_description(path)
+    return md if md is not None and md.coSimulation is not None else None
+
+
+def _fmu_description(path):
+    """The model description of an FMU file, None if it is not a readable one."""
     from fmpy import read_model_description
 
     try:
-        md = read_model_description(str(path), validate=False)
+        return read_model_description(str(path), validate=False)
     except Exception:  # fmpy raises plain Exceptions for broken archives/XML
         return None
-    return md if md.coSimulation is not None else None
+
+
+def _model_identifiers(md) -> list:
+    """The modelIdentifiers of an FMU's interfaces (co-simulation first; one if they agree)."""
+    return list(dict.fromkeys(e.modelIdentifier for e in (md.coSimulation, md.modelExchange) if e is not None))
 
 
 def model_identifier(path) -> str | None:
@@ -99,10 +110,9 @@ def check_model_tables(sc: Scenario, fmu_dir: Path, reachable=()) -> None:
         return
     paths = dict.fromkeys([*map(Path, sc.fmus.values()), *map(Path, reachable), *sorted(Path(fmu_dir).glob("*.fmu"))])
     known = {}  # modelIdentifier -> its settable names (the first FMU found with it)
-    for md in map(_co_simulation_description, (p for p in paths if p.is_file())):
-        if md is not None:
-            known.setdefault(md.coSimulation.modelIdentifier,
-                             {v.name for v in md.modelVariables if v.causality in ("parameter", "input")})
+    for md in map(_fmu_description, (p for p in paths if p.is_file())):
+        for identifier in _model_identifiers(md) if md is not None else ():
+            known.setdefault(identifier, {v.name for v in md.modelVariables if v.causality in ("parameter", "input")})
     where = f"{sc.source}: " if sc.source else ""
     for comp, name in tables:
         if name not in known:
@@ -118,10 +128,11 @@ def check_model_tables(sc: Scenario, fmu_dir: Path, reachable=()) -> None:
 
 
 def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
-                     output_interval=None, reachable=()) -> Scenario:
+                     output_interval=None, reachable=(), plant_interface=None, plant_tolerance=None) -> Scenario:
     """The scenario (object or path) with command-line choices applied and FMU paths resolved.
     A scenario read from a file has its model tables checked (check_model_tables; reachable:
-    more FMU files the command puts in a slot, e.g. compare's controllers)."""
+    more FMU files the command puts in a slot, e.g. compare's controllers). plant_interface,
+    plant_tolerance: see simulate()."""
     if isinstance(scenario, Scenario):
         sc = scenario
     elif str(scenario).endswith(".ssp"):
@@ -154,11 +165,29 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     if output_interval is not None:
         output_every(output_interval, sc.step)  # a ScenarioError naming it if it is not a multiple
         sc.output_interval = float(output_interval)
+    set_plant_interface(sc, plant_interface, plant_tolerance)
     given = {"algorithm": algorithm, "stop_time": stop_time, "output_interval": output_interval}
     sc.run_defaults = [key for key in sc.run_defaults if given.get(key) is None]
     if not isinstance(scenario, Scenario):
         _warn_of_missing_tables(sc)
     return sc
+
+
+def set_plant_interface(sc: Scenario, interface=None, tolerance=None) -> None:
+    """sc.plant_interface and sc.plant_tolerance from the caller's choice (None: leave as is);
+    ScenarioError for an unknown interface, a tolerance that is not a positive number below 1, or
+    a tolerance without model-exchange (co-simulation's plant has its own, plant.rtol)."""
+    if interface is not None:
+        if interface not in INTERFACES:
+            raise ScenarioError(f"plant interface {interface!r} is not one of {', '.join(INTERFACES)}")
+        sc.plant_interface = interface
+    if tolerance is not None:
+        if isinstance(tolerance, bool) or not (0 < tolerance < 1):
+            raise ScenarioError(f"plant tolerance {tolerance!r} must be a relative tolerance, a number in (0, 1)")
+        if sc.plant_interface != "model-exchange":
+            raise ScenarioError("a plant tolerance is the model-exchange master's CVode tolerance: give it with "
+                                "plant interface model-exchange (a co-simulation plant integrates itself: plant.rtol)")
+        sc.plant_tolerance = float(tolerance)
 
 
 def _warn_of_missing_tables(sc: Scenario) -> None:
@@ -175,7 +204,8 @@ def _warn_of_missing_tables(sc: Scenario) -> None:
 
 def load_system(sc: Scenario):
     """(components by name, checked connections) of a resolved scenario; nothing instantiated."""
-    components = {name: Component.load(name, Path(sc.fmus[name])) for name in COMPONENTS}
+    components = {name: Component.load(name, Path(sc.fmus[name]), sc.plant_interface if name == "plant" else "co-simulation")
+                  for name in COMPONENTS}
     connections = default_connections(components, sc.connections)
     check_connections(components, connections)
     return components, connections
@@ -209,7 +239,7 @@ def start_values(sc: Scenario, components: dict) -> dict:
     values = {}
     for comp in COMPONENTS:
         component = components[comp]
-        model = component.model_description.coSimulation.modelIdentifier
+        model = component.model_identifier
         values[comp] = {name: value_in_declared_unit(component, name, value)
                         for name, value in {**sc.parameters[comp], **sc.model_parameters[comp].get(model, {})}.items()}
     if "Tc" in components["controller"].variables:
@@ -232,7 +262,8 @@ def value_in_declared_unit(component: Component, name: str, value):
 
 
 def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
-             progress=None, output_interval=None, results_file=None, reachable=()) -> SimulationRun:
+             progress=None, output_interval=None, results_file=None, reachable=(), plant_interface=None,
+             plant_tolerance=None) -> SimulationRun:
     """Run a scenario (a Scenario or a path to its TOML file).
 
     fmus: {component: path} replacing the scenario's FMUs; overrides: {component: {name: value}}
@@ -241,12 +272,16 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
     seconds and the last one; run.metrics are computed from every step whatever it is.
     results_file: stream the rows to this file (float64 rows, the result a read-only memmap of
     it) instead of keeping them in memory. reachable: FMU files the caller may put in a slot in
-    other runs (resolve_scenario). Raises ScenarioError / SystemConfigError / RunError
+    other runs (resolve_scenario). plant_interface: "co-simulation" (default) or
+    "model-exchange": the plant FMU's Model Exchange interface, integrated by the master's CVode
+    between communication points (core/model_exchange.py) with relative tolerance
+    plant_tolerance (default model_exchange.DEFAULT_RELATIVE_TOLERANCE, 1e-8). Raises ScenarioError / SystemConfigError / RunError
     before the run starts (a RunError too if the rows would not fit in memory or on the disk); a
     run that stops early returns complete=False with the rows recorded so far, and Ctrl-C
     (SIGINT, main thread) during the stepping loop stops it so too, with interrupted=True.
     """
-    sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir, output_interval, reachable)
+    sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir, output_interval, reachable,
+                          plant_interface, plant_tolerance)
     every = output_every(sc.output_interval, sc.step)
     with hold_fmus():  # a bounded FMU store (a Dask worker's) keeps this run's FMUs until it ends
         return _simulate(sc, every, progress, results_file)
@@ -270,18 +305,8 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
     try:
         for comp in COMPONENTS:
             c = components[comp]
-            try:
-                c.instantiate(comp)
-            except Exception as error:
-                raise RunError(f"{comp}: {c.path} could not be instantiated ({error}); see the FMU log above") from None
+            start_component(c, values[comp], sc.stop_time, sc.plant_tolerance)
             started.append(c)
-            c.slave.setupExperiment(startTime=0.0, stopTime=sc.stop_time)
-            try:
-                c.set_start_values(values[comp])
-                c.slave.enterInitializationMode()
-                c.slave.exitInitializationMode()
-            except FMICallException as error:
-                raise RunError(f"{comp} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
         parameters = {comp: components[comp].start_values() for comp in COMPONENTS}
         check_timing_fits_algorithm(parameters["controller"].get("timing"), sc.algorithm)
         defaults = defaults_taken(sc, values, parameters)
@@ -294,11 +319,37 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
         for c in started:
             c.free()
     fmu_info = {comp: {"path": str(c.path.resolve()), "sha256": c.sha256, "guid": c.model_description.guid,
-                       "modelIdentifier": c.model_description.coSimulation.modelIdentifier}
+                       "modelIdentifier": c.model_identifier, **({"interface": c.interface} if c.interface != "co-simulation" else {})}
                 for comp, c in components.items()}
     return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
                          [list(c) for c in connections], outcome.interrupted, outcome.metrics, every * sc.step,
                          defaults)
+
+
+def start_component(c: Component, values: dict, stop_time: float, tolerance=None) -> None:
+    """Instantiate c (instance name: its component name), set its start values and initialise it
+    for a run from 0 to stop_time s; a Model Exchange component gets its integrator
+    (core/model_exchange.py, relative tolerance `tolerance`, None: the default), which the
+    FMU's tolerance is set to as well. RunError naming the component if any of it fails."""
+    try:
+        c.instantiate(c.name)
+    except Exception as error:
+        raise RunError(f"{c.name}: {c.path} could not be instantiated ({error}); see the FMU log above") from None
+    exchange = c.interface == "model-exchange"
+    tolerance = (DEFAULT_RELATIVE_TOLERANCE if tolerance is None else tolerance) if exchange else None
+    try:
+        c.slave.setupExperiment(tolerance=tolerance, startTime=0.0, stopTime=stop_time)
+        c.set_start_values(values)
+        c.slave.enterInitializationMode()
+        c.slave.exitInitializationMode()
+    except FMICallException as error:
+        c.free()
+        raise RunError(f"{c.name} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
+    except BaseException:  # a value of the wrong type (SystemConfigError), Ctrl-C: nothing left instantiated
+        c.free()
+        raise
+    if exchange:
+        c.integrator = ModelExchangeIntegrator(c, 0.0, tolerance)
 
 
 def metrics_of(run: SimulationRun) -> dict:

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, platform, read_model_description, sharedLibraryExtension
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi3 import FMU3Slave, platform_tuple
+from fmpy.fmi3 import FMU3Model, FMU3Slave, _FMU3, platform_tuple
 from fmpy.logging import addLoggerProxy
 
 from orchestrator.core.file_cache import fmu_store
@@ -53,11 +53,12 @@ class FMU2PrototypedSlave(FMU2Slave):
             self._functions[name] = function
 
 
-class FMU3MasterSlave(FMU3Slave):
-    """fmpy's FMU3Slave under the FMI 2.0 method names the master and its tools call, so that one
-    stepping loop drives both versions: FMI 3.0's fmi3EnterInitializationMode takes the experiment
-    that FMI 2.0 gives fmi2SetupExperiment (kept here until then), Real is Float64, Integer Int32,
-    FMUstate FMUState. (fmpy picks a class's FMI functions by its name: not FMU1*/FMU2* is FMI 3.0.)"""
+class _FMI2NamesOfFMI3:
+    """The FMI 2.0 method names the master and its tools call, on fmpy's FMI 3.0 classes, so
+    that one stepping loop drives both versions: FMI 3.0's fmi3EnterInitializationMode takes the
+    experiment that FMI 2.0 gives fmi2SetupExperiment (kept here until then), Real is Float64,
+    Integer Int32, FMUstate FMUState. (fmpy picks a class's FMI functions by its name: not
+    FMU1*/FMU2* is FMI 3.0.)"""
 
     _experiment = (None, 0.0, None)  # tolerance, start time, stop time
 
@@ -69,10 +70,23 @@ class FMU3MasterSlave(FMU3Slave):
             tolerance, startTime, stopTime = self._experiment
         return super().enterInitializationMode(tolerance, startTime, stopTime)
 
-    getReal, setReal = FMU3Slave.getFloat64, FMU3Slave.setFloat64
-    getInteger, setInteger = FMU3Slave.getInt32, FMU3Slave.setInt32
-    getFMUstate, setFMUstate, freeFMUstate = FMU3Slave.getFMUState, FMU3Slave.setFMUState, FMU3Slave.freeFMUState
-    serializeFMUstate, deSerializeFMUstate = FMU3Slave.serializeFMUState, FMU3Slave.deserializeFMUState
+    getReal, setReal = _FMU3.getFloat64, _FMU3.setFloat64
+    getInteger, setInteger = _FMU3.getInt32, _FMU3.setInt32
+    getFMUstate, setFMUstate, freeFMUstate = _FMU3.getFMUState, _FMU3.setFMUState, _FMU3.freeFMUState
+    serializeFMUstate, deSerializeFMUstate = _FMU3.serializeFMUState, _FMU3.deserializeFMUState
+
+
+class FMU3MasterSlave(_FMI2NamesOfFMI3, FMU3Slave):
+    """fmpy's FMU3Slave under the FMI 2.0 method names (_FMI2NamesOfFMI3)."""
+
+
+class FMU3MasterModel(_FMI2NamesOfFMI3, FMU3Model):
+    """fmpy's FMU3Model under the FMI 2.0 method names, Model Exchange's too: FMI 3.0's
+    fmi3UpdateDiscreteStates is fmi2NewDiscreteStates (the same six results),
+    fmi3GetContinuousStateDerivatives fmi2GetDerivatives."""
+
+    newDiscreteStates = FMU3Model.updateDiscreteStates
+    getDerivatives = FMU3Model.getContinuousStateDerivatives
 
 
 # fmpy's type names of FMI 3.0 -> FMI 2.0's, for the checks that hold for both versions.
@@ -156,8 +170,8 @@ def extracted_fmu(path: Path):
                 md = read_model_description(str(path), validate=False)
             except Exception as error:  # fmpy raises plain Exceptions for broken archives/XML
                 raise SystemConfigError(f"{path}: not a readable FMU ({error})") from None
-            if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
-                raise SystemConfigError(f"{path}: not an FMI 2.0 or 3.0 co-simulation FMU")
+            if md.fmiVersion not in ("2.0", "3.0") or (md.coSimulation is None and md.modelExchange is None):
+                raise SystemConfigError(f"{path}: not an FMI 2.0 or 3.0 co-simulation or model-exchange FMU")
             with zipfile.ZipFile(path) as archive:
                 store.make_room(sha, sum(i.file_size for i in archive.infolist() if _needed_to_run(i.filename)))
             unzip_dir = store.entry_folder(sha) / "extracted"
@@ -185,9 +199,19 @@ def forget_extracted():
     fmu_store().clear()
 
 
+INTERFACES = ("co-simulation", "model-exchange")
+
+
+def interface_description(md, interface: str):
+    """The model description's CoSimulation or ModelExchange element (fmpy's), None if absent."""
+    return md.coSimulation if interface == "co-simulation" else md.modelExchange
+
+
 @dataclass
 class Component:
-    """One FMU instance in the system, with its variables by name."""
+    """One FMU instance in the system, with its variables by name. interface: which of its FMI
+    interfaces the master runs; a model-exchange one the master integrates itself
+    (`integrator`, core/model_exchange.py, set once the instance is initialised)."""
 
     name: str
     path: Path
@@ -198,11 +222,24 @@ class Component:
     slave: object = None
     last_error: str = ""
     _callbacks: object = None
+    interface: str = "co-simulation"
+    integrator: object = None
 
     @classmethod
-    def load(cls, name: str, path: Path) -> "Component":
+    def load(cls, name: str, path: Path, interface: str = "co-simulation") -> "Component":
         unzip_dir, md, sha = extracted_fmu(path)
-        return cls(name, Path(path), unzip_dir, md, sha, {v.name: v for v in md.modelVariables})
+        if interface not in INTERFACES:
+            raise SystemConfigError(f"{name}: interface {interface!r} is not one of {', '.join(INTERFACES)}")
+        if interface_description(md, interface) is None:
+            other = "model-exchange" if interface == "co-simulation" else "co-simulation"
+            hint = f" (it declares {other} only: --{name}-interface {other})" if name == "plant" else ""
+            raise SystemConfigError(f"{name}: {Path(path).name} declares no {interface} interface{hint}")
+        return cls(name, Path(path), unzip_dir, md, sha, {v.name: v for v in md.modelVariables}, interface=interface)
+
+    @property
+    def model_identifier(self) -> str:
+        """The modelIdentifier of the interface the master runs (its binary's name)."""
+        return interface_description(self.model_description, self.interface).modelIdentifier
 
     @property
     def direct_feedthrough(self) -> bool:
@@ -237,9 +274,10 @@ class Component:
             logger.log(_LOG_LEVELS.get(status, logging.INFO), "%s", text)
 
         md = self.model_description
+        exchange = self.interface == "model-exchange"
         if self.fmi_version == "3.0":
-            self.slave = FMU3MasterSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
-                                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+            self.slave = (FMU3MasterModel if exchange else FMU3MasterSlave)(
+                guid=md.guid, unzipDirectory=self.unzip_dir, modelIdentifier=self.model_identifier, instanceName=instance_name)
             self.slave.instantiate(loggingOn=True,
                                    logMessage=lambda env, status, category, message: log_message(env, None, status, category, message))
             return
@@ -249,9 +287,9 @@ class Component:
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(callbacks))
         self._callbacks = callbacks  # keep the ctypes callbacks alive as long as the instance
-        self.slave = FMU2PrototypedSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
-                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name,
-                               libraryPath=library_path(self.unzip_dir, md.coSimulation.modelIdentifier))
+        self.slave = (FMU2Model if exchange else FMU2PrototypedSlave)(
+            guid=md.guid, unzipDirectory=self.unzip_dir, modelIdentifier=self.model_identifier, instanceName=instance_name,
+            libraryPath=library_path(self.unzip_dir, self.model_identifier))
         self.slave.instantiate(callbacks=callbacks, loggingOn=True)
 
     def set_start_values(self, values: dict):
@@ -370,11 +408,13 @@ class RealPort:
 
 class StepCaller:
     """fmi2DoStep / fmi3DoStep of several components from one communication point t over one
-    step h, with the arguments built once (see unconverted_function)."""
+    step h, with the arguments built once (see unconverted_function); a Model Exchange
+    component's integrator instead (raising core/model_exchange.py's IntegrationFailed when it
+    cannot go on)."""
 
     def __init__(self, components, step: float):
         self._time = ctypes.c_double()
-        step = ctypes.c_double(step)
+        seconds, step = step, ctypes.c_double(step)
         # fmi3DoStep's results: the master never asks for event mode or early return, and takes a
         # refusal to go on from the status, as in FMI 2.0.
         self._fmi3_results = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()]
@@ -382,8 +422,11 @@ class StepCaller:
         for c in components:
             instance = ctypes.c_void_p(c.slave.component)
             # The bare C calls, arguments bound (the time by reference: set before each step);
-            # noSetFMUStatePriorToCurrentPoint is true: the master never rolls back.
-            if c.fmi_version == "3.0":
+            # noSetFMUStatePriorToCurrentPoint is true: the master never rolls back. A Model
+            # Exchange component is advanced by the master's own integrator (core/model_exchange.py).
+            if c.integrator is not None:
+                calls.append((partial(c.integrator.advance, self._time, seconds), f"{c.name}'s integrator"))
+            elif c.fmi_version == "3.0":
                 calls.append((partial(unconverted_function(c.slave, "fmi3DoStep"), instance, self._time, step,
                                       ctypes.c_bool(True), *map(ctypes.byref, self._fmi3_results)), "fmi3DoStep"))
             else:

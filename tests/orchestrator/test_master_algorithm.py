@@ -81,6 +81,7 @@ class FakeComponent:
     last_error: str = ""
     outputs: list = field(default_factory=list)
     fmi_version: str = "2.0"  # the stand-in library exports fmi2GetReal, fmi2SetReal, fmi2DoStep
+    integrator: object = None  # co-simulation: the master calls fmi2DoStep
 
     def variable(self, name):
         return self.variables[name]
