@@ -38,7 +38,8 @@ def _run_and_write(scenario, args, fmus, out_dir):
     with staging_folder(out_dir) as staging:
         run = simulate(scenario, fmus=fmus, overrides=parse_sets(args.set), algorithm=args.algorithm,
                        stop_time=args.stop_time, fmu_dir=args.fmu_dir, progress=ProgressBar(f"{Path(str(scenario)).stem}"),
-                       output_interval=args.output_interval, results_file=staging / STREAMED_ROWS)
+                       output_interval=args.output_interval, results_file=staging / STREAMED_ROWS,
+                       plant_interface=args.plant_interface, plant_tolerance=args.plant_tolerance)
         metrics = metrics_of(run)
         folder = write_run_folder(run, metrics, out_dir, staging=staging)
     return run, metrics, folder
@@ -143,6 +144,22 @@ def sweep_design_options(p) -> None:
                         "of 2); seeded by --seed")
 
 
+def plant_interface_options(p, exported: bool = False) -> None:
+    """--plant-interface and --plant-tolerance (core/model_exchange.py); an export refuses
+    model-exchange (exchange/ssp.py, exchange/container.py)."""
+    from orchestrator.core.model_exchange import DEFAULT_RELATIVE_TOLERANCE
+    from orchestrator.core.system import INTERFACES
+
+    p.add_argument("--plant-interface", choices=INTERFACES,
+                   help="the plant FMU's FMI interface the master runs (default: co-simulation); model-exchange: the "
+                        "master integrates the plant between communication points with CVode"
+                        + (" (refused here: the export carries co-simulation FMUs only)" if exported else ""))
+    if not exported:
+        p.add_argument("--plant-tolerance", type=float, metavar="RTOL",
+                       help="with --plant-interface model-exchange: CVode's relative tolerance (default "
+                            f"{DEFAULT_RELATIVE_TOLERANCE:g}; each state's absolute tolerance is its nominal times RTOL)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hydroarm", description="Co-simulation of an electro-hydraulic single-arm robot and its controllers (FMI 2.0 and 3.0).")
     parser.add_argument("-v", "--verbose", action="store_true", help="show FMU log messages (info level)")
@@ -172,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output-interval", type=float, metavar="SECONDS",
                    help="keep a row of results.csv every SECONDS, a multiple of the step (default: the scenario's, "
                         "else every step); the metrics are computed from every step")
+    plant_interface_options(p)
     p.add_argument("--out", help="run folder (default: runs/<scenario name>)")
     p.set_defaults(func=cmd_simulate)
 
@@ -213,6 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--controller", help="controller FMU (default: SlidingModeController.fmu)")
         p.add_argument("--trajectory-fmu", help="trajectory FMU (default: Trajectory.fmu)")
         run_options(p)
+        plant_interface_options(p, exported=True)
         p.add_argument("--out", required=True, help=out_help)
         p.set_defaults(func=lambda args, module=module, function=function: _lazy(module, function)(args))
 

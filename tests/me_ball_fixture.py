@@ -29,7 +29,7 @@ def build_me_ball(dest: Path, targets=("x86_64-linux",)) -> Path:
             if cc is None:
                 pytest.skip(f"no C compiler for {name} (the ziglang package, a hydroarm dependency)")
             library = dest / f"MeBall.{name}{target.suffix}"
-            flags = ["-shared", "-O1", "-Wall", "-Wextra", "-Werror"] + ([] if target.is_windows else ["-fPIC"])
+            flags = ["-shared", "-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"] + ([] if target.is_windows else ["-fPIC"])
             p = subprocess.run(cc + flags + [f"-I{fmi3_header_dir()}", "-o", str(library), str(DATA / "me_ball_fmu.c"), "-lm"],
                                capture_output=True, text=True, env=c_compiler_env(cc), timeout=600, cwd=dest)
             assert p.returncode == 0, p.stderr

@@ -100,7 +100,8 @@ def test_synopsis_lists_the_positional_arguments():
 
 def test_the_checks_catch_a_stale_synopsis():
     """The check above on the README of main at 142c6e0: sweep's --samples in no brackets though
-    optional, and simulate without --trajectory-fmu / --fmu-dir."""
+    optional, and simulate without --trajectory-fmu / --fmu-dir (nor the later --plant-interface /
+    --plant-tolerance)."""
     old_sweep = ("hydroarm sweep SCENARIO --controller A.fmu [--controller B.fmu ...] --samples N "
                  "--vary plant.M='uniform(22,33)' [--grid plant.b1=0,2,4] [--seed S] [--scheduler tcp://HOST:PORT]")
     written = options_with_depth(old_sweep)
@@ -108,7 +109,8 @@ def test_the_checks_catch_a_stale_synopsis():
     assert "--workers" not in written
     old_simulate = options_with_depth("hydroarm simulate SCENARIO [--controller FMU] [--plant FMU] [--set component.name=value ...] "
                                       "[--algorithm gauss-seidel|jacobi] [--stop-time T] [--output-interval S] [--out DIR]")
-    assert set(long_options(parsers()["simulate"])) - set(old_simulate) == {"--trajectory-fmu", "--fmu-dir"}
+    assert set(long_options(parsers()["simulate"])) - set(old_simulate) == {"--trajectory-fmu", "--fmu-dir",
+                                                                            "--plant-interface", "--plant-tolerance"}
 
 
 def test_help_names_both_fmi_versions(capsys):

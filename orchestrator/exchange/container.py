@@ -41,6 +41,10 @@ def export_fmu(sc: Scenario, out, sequential: bool = False) -> Path:
         raise ContainerError(f"fmu-manipulation-toolbox is not installed ({error}); "
                              "pip install 'hydroarm[interop]'") from None
     out = Path(out)
+    if sc.plant_interface == "model-exchange":
+        raise ScenarioError("plant interface model-exchange: the container is a co-simulation FMU stepping "
+                            "co-simulation FMUs and cannot integrate a Model Exchange plant; export without it (the "
+                            "plant goes in as co-simulation), or run it with hydroarm simulate --plant-interface model-exchange")
     if out.suffix != ".fmu":
         raise ScenarioError(f"--out {out}: the file name must end in .fmu")
     if sc.disturbance.kind != "none":
@@ -153,7 +157,8 @@ def export_fmu_command(args):
     from orchestrator.core.simulation import resolve_scenario
 
     fmus = {"controller": args.controller, "plant": args.plant, "trajectory": args.trajectory_fmu}
-    sc = resolve_scenario(args.scenario, fmus, parse_sets(args.set), args.algorithm, args.stop_time, args.fmu_dir)
+    sc = resolve_scenario(args.scenario, fmus, parse_sets(args.set), args.algorithm, args.stop_time, args.fmu_dir,
+                          plant_interface=args.plant_interface)
     if sc.algorithm != "jacobi":
         logging.getLogger("hydroarm").warning(
             "the container's timing is the orchestrator's jacobi (one period of delay), not %s", sc.algorithm)

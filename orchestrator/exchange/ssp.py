@@ -153,6 +153,11 @@ def build_ssd(sc: Scenario, components: dict, connections, sources: dict) -> ET.
 def export_ssp(sc: Scenario, out) -> Path:
     """Write the resolved scenario (FMU paths known) as an SSP 1.0 package; returns its path."""
     out = Path(out)
+    if sc.plant_interface == "model-exchange":
+        raise ScenarioError("plant interface model-exchange: an SSP package here names no solver for a Model Exchange "
+                            "plant, and its co-simulation masters (ours, libcosim, Ecos) step co-simulation FMUs; export "
+                            "without it (the plant goes in as co-simulation), or run it with hydroarm simulate "
+                            "--plant-interface model-exchange")
     if out.suffix != ".ssp":
         raise ScenarioError(f"--out {out}: the file name must end in .ssp")
     if sc.disturbance.kind != "none":
@@ -176,7 +181,8 @@ def export_ssp_command(args):
     from orchestrator.core.simulation import resolve_scenario
 
     fmus = {"controller": args.controller, "plant": args.plant, "trajectory": args.trajectory_fmu}
-    sc = resolve_scenario(args.scenario, fmus, parse_sets(args.set), args.algorithm, args.stop_time, args.fmu_dir)
+    sc = resolve_scenario(args.scenario, fmus, parse_sets(args.set), args.algorithm, args.stop_time, args.fmu_dir,
+                          plant_interface=args.plant_interface)
     path = export_ssp(sc, args.out)
     print(f"wrote {path} (step {sc.step} s, stop time {sc.stop_time} s; parameter set {PARAMETER_SET!r})")
 

@@ -1,0 +1,98 @@
+"""Our own C Model Exchange host (tests/data/fmi2_me_host.c: dlopen RTLD_LOCAL, its own fixed-step
+RK4, event indicators, time, step and input events through Event Mode) on x86-64 and, cross-compiled
+by the ziglang package, under `qemu-aarch64 -L /` on aarch64 (the route of tests/test_cross_platform.py).
+
+On the bouncing ball of tests/data/me_ball_fmu.c (an FMU that is neither ours nor Python, built
+here for both machines), the host's answer is checked against the ball's closed form
+(tests/me_ball_fixture.py): the host finds a bounce at the end of the 1 ms step in which the
+indicator changed sign, so its error is that of a late event, measured 6.3e-6 m in h and
+8.8e-6 m/s in v at 1.5 s; the aarch64 run must equal the x86-64 one bit for bit (the same C,
+only + - * / and no libm call on the way, compiled without fused multiply-adds: -ffp-contract=off,
+as the plant's kernel is; with them, the aarch64 build differed in the last bit of v)."""
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmu_build.native_shim import TARGETS, c_compiler_env, find_c_compiler
+from me_ball_fixture import BallMotion, build_me_ball
+from system_packages import require_program
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the host is a Linux program")
+
+DATA = Path(__file__).resolve().parent / "data"
+BALL_GUID = "{8c4e810f-3df3-4a00-8276-176fa3c9f000}"
+# a_in (vr 6) 0, then 5 m/s^2 from 0.3 s (an input event); a time event at t_kick (vr 7) adding
+# dv (vr 8); a step event asked for from t_step_event (vr 10); printed: h, v, bounces, step_events, kicks
+BALL_ARGS = ["set", "7", "0.8127", "set", "8", "1.5", "set", "10", "0.5", "at", "0", "6", "0", "at", "0.3", "6", "5",
+             *[w for vr in (0, 2, 9, 11, 12) for w in ("print", str(vr))]]
+
+
+def compile_host(target_name: str, out: Path) -> Path:
+    cc = find_c_compiler(TARGETS[target_name])
+    if cc is None:
+        pytest.skip(f"no C compiler for {target_name} (the ziglang package, a hydroarm dependency)")
+    p = subprocess.run(cc + ["-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-o", str(out), str(DATA / "fmi2_me_host.c"), "-ldl", "-lm"],
+                       capture_output=True, text=True, env=c_compiler_env(cc), timeout=600, cwd=out.parent)
+    assert p.returncode == 0, p.stderr
+    return out
+
+
+def parse_host(stdout: str) -> dict:
+    return dict(line.split("=", 1) for line in stdout.splitlines() if "=" in line and not line.startswith(("LOG", "ERROR")))
+
+
+def run_host(command: list, unzipped: Path, library: str, guid: str, nx: int, nz: int, stop: float, step: float,
+             args: list, **env) -> dict:
+    p = subprocess.run([*command, str(unzipped / library), str(unzipped / "resources"), guid, str(nx), str(nz), str(stop),
+                        str(step), *args], capture_output=True, text=True, timeout=900,
+                       env={"PATH": "/usr/bin:/bin", **env})
+    assert p.returncode == 0 and p.stdout.rstrip().endswith("done"), f"exit {p.returncode}\n{p.stdout}\n{p.stderr}"
+    return parse_host(p.stdout)
+
+
+@pytest.fixture(scope="module")
+def ball(tmp_path_factory):
+    """The ball's FMU for both machines, unzipped, and the host for each."""
+    work = tmp_path_factory.mktemp("me_host")
+    fmu = build_me_ball(work / "fmu", targets=("x86_64-linux", "aarch64-linux"))
+    unzipped = work / "unzipped"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unzipped)
+    (unzipped / "resources").mkdir(exist_ok=True)
+    hosts = {name: compile_host(name, work / f"me_host_{name}") for name in ("x86_64-linux", "aarch64-linux")}
+    return unzipped, hosts
+
+
+def _check_ball(r: dict) -> None:
+    assert r["instantiate"] == "ok" and r["errors"] == "0" and r["log_errors"] == "0", r
+    assert (r["state_events"], r["time_events"], r["step_events"], r["input_events"]) == ("1", "1", "1", "1"), r
+    assert (r["vr9"], r["vr11"], r["vr12"]) == ("1", "1", "1"), r  # bounces, step_events, kicks: each event handled
+    motion = BallMotion()
+    motion.fly(0.3)
+    motion.fly(0.8127, 5.0)
+    motion.kick(1.5)
+    motion.fly(1.5, 5.0)
+    assert float(r["t"]) == 1.5
+    assert abs(float(r["x[0]"]) - motion.h) < 2e-5 and abs(float(r["x[1]"]) - motion.v) < 2e-5, (r, motion.h, motion.v)
+    assert r["x[0]"] == r["vr0"] and r["x[1]"] == r["vr2"]  # fmi2GetReal of the states is the states
+    assert r["nan_status"] == "3" and r["nan_log_errors"] == "1", r  # NaN input: fmi2Error with its log line
+    assert r["terminate"] == "0"
+
+
+def test_our_me_host_runs_the_ball_on_x86_64(ball):
+    unzipped, hosts = ball
+    _check_ball(run_host([str(hosts["x86_64-linux"])], unzipped, "binaries/linux64/MeBall.so", BALL_GUID, 2, 1, 1.5,
+                         0.001, BALL_ARGS))
+
+
+def test_our_me_host_runs_the_ball_on_aarch64_as_on_x86_64(ball):
+    qemu = require_program("qemu-aarch64", "qemu-user")
+    unzipped, hosts = ball
+    home = run_host([str(hosts["x86_64-linux"])], unzipped, "binaries/linux64/MeBall.so", BALL_GUID, 2, 1, 1.5, 0.001, BALL_ARGS)
+    arm = run_host([qemu, "-L", "/", str(hosts["aarch64-linux"])], unzipped, "binaries/aarch64-linux/MeBall.so", BALL_GUID,
+                   2, 1, 1.5, 0.001, BALL_ARGS)
+    _check_ball(arm)
+    assert {k: arm[k] for k in home if k.startswith(("x[", "vr", "calls"))} == {k: home[k] for k in home if k.startswith(("x[", "vr", "calls"))}
