@@ -152,7 +152,8 @@ def plant_interface_options(p, exported: bool = False) -> None:
 
     p.add_argument("--plant-interface", choices=INTERFACES,
                    help="the plant FMU's FMI interface the master runs (default: co-simulation); model-exchange: the "
-                        "master integrates the plant between communication points with CVode"
+                        "master integrates the plant between communication points with CVode (default plant: "
+                        "HydraulicArmME.fmu in the FMU folder)"
                         + (" (refused here: the export carries co-simulation FMUs only)" if exported else ""))
     if not exported:
         p.add_argument("--plant-tolerance", type=float, metavar="RTOL",

@@ -25,6 +25,8 @@ from orchestrator.core.system import (INTERFACES, Component, SystemConfigError, 
 from orchestrator.core.units import UnitError, in_declared_unit
 
 DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
+# The plant's Model Exchange build is a sibling FMU of the same model (docs/interop.md, "Model Exchange").
+DEFAULT_MODEL_EXCHANGE_PLANT = "HydraulicArmME.fmu"
 REPO_FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
 _LOG = logging.getLogger("hydroarm.run")
 
@@ -140,11 +142,13 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     else:
         sc = load_scenario(scenario)
     fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
+    set_plant_interface(sc, plant_interface, plant_tolerance)
     for comp in COMPONENTS:
         if fmus and fmus.get(comp):
             sc.fmus[comp] = Path(fmus[comp])
         elif comp not in sc.fmus:
-            sc.fmus[comp] = fmu_dir / DEFAULT_FMU_FILES[comp]
+            exchange = comp == "plant" and sc.plant_interface == "model-exchange"
+            sc.fmus[comp] = fmu_dir / (DEFAULT_MODEL_EXCHANGE_PLANT if exchange else DEFAULT_FMU_FILES[comp])
     if not isinstance(scenario, Scenario):
         check_model_tables(sc, fmu_dir, reachable)
     for comp, values in (overrides or {}).items():
@@ -165,7 +169,6 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     if output_interval is not None:
         output_every(output_interval, sc.step)  # a ScenarioError naming it if it is not a multiple
         sc.output_interval = float(output_interval)
-    set_plant_interface(sc, plant_interface, plant_tolerance)
     given = {"algorithm": algorithm, "stop_time": stop_time, "output_interval": output_interval}
     sc.run_defaults = [key for key in sc.run_defaults if given.get(key) is None]
     if not isinstance(scenario, Scenario):

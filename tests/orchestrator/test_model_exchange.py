@@ -118,3 +118,36 @@ def test_a_bad_tolerance_is_refused(ball_fmu):
         ModelExchangeIntegrator(c, 0.0, -1.0)
     with pytest.raises(RunError, match=r"ball \(MeBall.fmu\) rejected its initialization"):
         start_component(c, {"a_in": float("nan")}, 1.0)
+
+
+SINE = Path(__file__).resolve().parents[2] / "scenarios" / "sine.toml"
+
+
+@pytest.mark.parametrize("command, out", [("export-ssp", "loop.ssp"), ("export-fmu", "Loop.fmu")])
+def test_exports_refuse_a_model_exchange_plant_in_one_line(command, out, tmp_path, capsys):
+    from orchestrator.cli import main
+
+    assert main([command, str(SINE), "--out", str(tmp_path / out), "--fmu-dir", str(tmp_path),
+                 "--plant-interface", "model-exchange"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"hydroarm {command}: error: plant interface model-exchange: ") and err.count("\n") == 1, err
+    assert "hydroarm simulate --plant-interface model-exchange" in err and not (tmp_path / out).exists()
+
+
+def test_a_plant_tolerance_needs_model_exchange(tmp_path, capsys):
+    from orchestrator.cli import main
+
+    assert main(["simulate", str(SINE), "--fmu-dir", str(tmp_path), "--plant-tolerance", "1e-9", "--out", str(tmp_path / "run")]) == 1
+    assert "a plant tolerance is the model-exchange master's CVode tolerance" in capsys.readouterr().err
+    assert main(["simulate", str(SINE), "--fmu-dir", str(tmp_path), "--plant-interface", "model-exchange",
+                 "--plant-tolerance", "2", "--out", str(tmp_path / "run")]) == 1
+    assert "plant tolerance 2.0 must be a relative tolerance, a number in (0, 1)" in capsys.readouterr().err
+
+
+def test_the_default_model_exchange_plant_is_the_sibling_fmu(tmp_path):
+    from orchestrator.core.simulation import resolve_scenario
+
+    sc = resolve_scenario(SINE, fmu_dir=tmp_path, plant_interface="model-exchange")
+    assert sc.fmus["plant"] == tmp_path / "HydraulicArmME.fmu" and sc.plant_tolerance is None
+    assert sc.to_dict()["plant_interface"] == "model-exchange"
+    assert "plant_interface" not in resolve_scenario(SINE, fmu_dir=tmp_path).to_dict()  # co-simulation manifests unchanged
