@@ -52,6 +52,8 @@ def manifest_for(run: SimulationRun, metrics: dict) -> dict:
         "connections": run.connections,
         "versions": package_versions(),
         "metrics": metrics,
+        # a Model Exchange plant: what the master's CVode did (core/model_exchange.py's counts)
+        **({"plant_integration": run.plant_integration} if run.plant_integration else {}),
     }
 
 

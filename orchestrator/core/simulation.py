@@ -50,6 +50,9 @@ class SimulationRun:
     # what the run took by default: {"run": {key: value} of [run] keys not given, component:
     # {name: value} of the FMU parameters neither the scenario nor --set gave}
     defaults: dict = field(default_factory=dict)
+    # a Model Exchange plant: its integrator's tolerance and counts (steps, restarts, state, time
+    # and step events, right-hand-side calls); None for a co-simulation plant
+    plant_integration: dict = None
 
 
 def default_fmu_dir() -> Path:
@@ -321,12 +324,15 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
     finally:
         for c in started:
             c.free()
+    integrator = components["plant"].integrator
+    integration = (None if integrator is None else
+                   {"relative_tolerance": integrator.relative_tolerance, **integrator.counts, "rhs_calls": integrator.rhs_calls})
     fmu_info = {comp: {"path": str(c.path.resolve()), "sha256": c.sha256, "guid": c.model_description.guid,
                        "modelIdentifier": c.model_identifier, **({"interface": c.interface} if c.interface != "co-simulation" else {})}
                 for comp, c in components.items()}
     return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
                          [list(c) for c in connections], outcome.interrupted, outcome.metrics, every * sc.step,
-                         defaults)
+                         defaults, integration)
 
 
 def start_component(c: Component, values: dict, stop_time: float, tolerance=None) -> None:
