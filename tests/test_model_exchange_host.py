@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from fmu_build.native_shim import TARGETS, c_compiler_env, find_c_compiler
+from fmu_build.native_shim import TARGETS, c_compiler_env, find_c_compiler, fmi3_header_dir
 from me_ball_fixture import BallMotion, build_me_ball
 from system_packages import require_program
 
@@ -34,7 +34,8 @@ def compile_host(target_name: str, out: Path) -> Path:
     cc = find_c_compiler(TARGETS[target_name])
     if cc is None:
         pytest.skip(f"no C compiler for {target_name} (the ziglang package, a hydroarm dependency)")
-    p = subprocess.run(cc + ["-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-o", str(out), str(DATA / "fmi2_me_host.c"), "-ldl", "-lm"],
+    p = subprocess.run(cc + ["-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", f"-I{fmi3_header_dir()}", "-o", str(out),
+                             str(DATA / "fmi2_me_host.c"), "-ldl", "-lm"],
                        capture_output=True, text=True, env=c_compiler_env(cc), timeout=600, cwd=out.parent)
     assert p.returncode == 0, p.stderr
     return out

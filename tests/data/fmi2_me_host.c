@@ -18,6 +18,7 @@
  * usage: fmi2_me_host BINARY RESOURCES_DIR GUID NX NZ STOP_TIME STEP [set VR VALUE]... [at TIME VR VALUE]...
  *                     [print VR]...
  * NX and NZ: numberOfContinuousStates and numberOfEventIndicators, from the modelDescription.
+ * Compiled against the standard's fmi2FunctionTypes.h as fmpy ships it (fmpy/c-code).
  * Output: key=value lines. errors= counts the calls that returned fmi2Error or worse (the
  * final NaN call apart: nan_status=); exit status 0 means the host ran to the end.
  */
@@ -28,57 +29,30 @@
 #include <stdlib.h>
 #include <string.h>
 
-typedef void* fmi2Component;
-typedef void* fmi2ComponentEnvironment;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Boolean;
-typedef const char* fmi2String;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-
-typedef struct {
-    void (*logger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
-    void* (*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void*);
-    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
-
-typedef struct {
-    fmi2Boolean newDiscreteStatesNeeded, terminateSimulation, nominalsOfContinuousStatesChanged,
-        valuesOfContinuousStatesChanged, nextEventTimeDefined;
-    fmi2Real nextEventTime;
-} fmi2EventInfo;
-
-typedef fmi2Component (*fInstantiate)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions*,
-                                      fmi2Boolean, fmi2Boolean);
-typedef void (*fFreeInstance)(fmi2Component);
-typedef fmi2Status (*fSetupExperiment)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
-typedef fmi2Status (*fComp)(fmi2Component);
-typedef fmi2Status (*fReals)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]);
-typedef fmi2Status (*fSetReals)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Real[]);
-typedef fmi2Status (*fNewDiscreteStates)(fmi2Component, fmi2EventInfo*);
-typedef fmi2Status (*fCompleted)(fmi2Component, fmi2Boolean, fmi2Boolean*, fmi2Boolean*);
-typedef fmi2Status (*fSetTime)(fmi2Component, fmi2Real);
-typedef fmi2Status (*fVector)(fmi2Component, fmi2Real[], size_t);
-typedef fmi2Status (*fSetVector)(fmi2Component, const fmi2Real[], size_t);
+#include "fmi2FunctionTypes.h" /* the standard's, as fmpy ships them (fmpy/c-code) */
 
 #define MAX_ARGS 64
 #define MAX_X 32
 
 static struct {
-    fInstantiate Instantiate;
-    fFreeInstance FreeInstance;
-    fSetupExperiment SetupExperiment;
-    fComp EnterInit, ExitInit, Terminate, EnterEventMode, EnterContinuousTimeMode;
-    fReals GetReal;
-    fSetReals SetReal;
-    fNewDiscreteStates NewDiscreteStates;
-    fCompleted CompletedIntegratorStep;
-    fSetTime SetTime;
-    fSetVector SetContinuousStates;
-    fVector GetContinuousStates, GetDerivatives, GetEventIndicators, GetNominals;
+    fmi2InstantiateTYPE* Instantiate;
+    fmi2FreeInstanceTYPE* FreeInstance;
+    fmi2SetupExperimentTYPE* SetupExperiment;
+    fmi2EnterInitializationModeTYPE* EnterInit;
+    fmi2ExitInitializationModeTYPE* ExitInit;
+    fmi2TerminateTYPE* Terminate;
+    fmi2EnterEventModeTYPE* EnterEventMode;
+    fmi2EnterContinuousTimeModeTYPE* EnterContinuousTimeMode;
+    fmi2GetRealTYPE* GetReal;
+    fmi2SetRealTYPE* SetReal;
+    fmi2NewDiscreteStatesTYPE* NewDiscreteStates;
+    fmi2CompletedIntegratorStepTYPE* CompletedIntegratorStep;
+    fmi2SetTimeTYPE* SetTime;
+    fmi2SetContinuousStatesTYPE* SetContinuousStates;
+    fmi2GetContinuousStatesTYPE* GetContinuousStates;
+    fmi2GetDerivativesTYPE* GetDerivatives;
+    fmi2GetEventIndicatorsTYPE* GetEventIndicators;
+    fmi2GetNominalsOfContinuousStatesTYPE* GetNominals;
 } api;
 
 static int errors, calls, log_errors;
@@ -200,24 +174,24 @@ int main(int argc, char** argv)
         printf("dlopen=%s\n", dlerror());
         return 3;
     }
-    api.Instantiate = (fInstantiate)need(lib, "fmi2Instantiate");
-    api.FreeInstance = (fFreeInstance)need(lib, "fmi2FreeInstance");
-    api.SetupExperiment = (fSetupExperiment)need(lib, "fmi2SetupExperiment");
-    api.EnterInit = (fComp)need(lib, "fmi2EnterInitializationMode");
-    api.ExitInit = (fComp)need(lib, "fmi2ExitInitializationMode");
-    api.Terminate = (fComp)need(lib, "fmi2Terminate");
-    api.EnterEventMode = (fComp)need(lib, "fmi2EnterEventMode");
-    api.EnterContinuousTimeMode = (fComp)need(lib, "fmi2EnterContinuousTimeMode");
-    api.GetReal = (fReals)need(lib, "fmi2GetReal");
-    api.SetReal = (fSetReals)need(lib, "fmi2SetReal");
-    api.NewDiscreteStates = (fNewDiscreteStates)need(lib, "fmi2NewDiscreteStates");
-    api.CompletedIntegratorStep = (fCompleted)need(lib, "fmi2CompletedIntegratorStep");
-    api.SetTime = (fSetTime)need(lib, "fmi2SetTime");
-    api.SetContinuousStates = (fSetVector)need(lib, "fmi2SetContinuousStates");
-    api.GetContinuousStates = (fVector)need(lib, "fmi2GetContinuousStates");
-    api.GetDerivatives = (fVector)need(lib, "fmi2GetDerivatives");
-    api.GetEventIndicators = (fVector)need(lib, "fmi2GetEventIndicators");
-    api.GetNominals = (fVector)need(lib, "fmi2GetNominalsOfContinuousStates");
+    *(void**)&api.Instantiate = need(lib, "fmi2Instantiate");
+    *(void**)&api.FreeInstance = need(lib, "fmi2FreeInstance");
+    *(void**)&api.SetupExperiment = need(lib, "fmi2SetupExperiment");
+    *(void**)&api.EnterInit = need(lib, "fmi2EnterInitializationMode");
+    *(void**)&api.ExitInit = need(lib, "fmi2ExitInitializationMode");
+    *(void**)&api.Terminate = need(lib, "fmi2Terminate");
+    *(void**)&api.EnterEventMode = need(lib, "fmi2EnterEventMode");
+    *(void**)&api.EnterContinuousTimeMode = need(lib, "fmi2EnterContinuousTimeMode");
+    *(void**)&api.GetReal = need(lib, "fmi2GetReal");
+    *(void**)&api.SetReal = need(lib, "fmi2SetReal");
+    *(void**)&api.NewDiscreteStates = need(lib, "fmi2NewDiscreteStates");
+    *(void**)&api.CompletedIntegratorStep = need(lib, "fmi2CompletedIntegratorStep");
+    *(void**)&api.SetTime = need(lib, "fmi2SetTime");
+    *(void**)&api.SetContinuousStates = need(lib, "fmi2SetContinuousStates");
+    *(void**)&api.GetContinuousStates = need(lib, "fmi2GetContinuousStates");
+    *(void**)&api.GetDerivatives = need(lib, "fmi2GetDerivatives");
+    *(void**)&api.GetEventIndicators = need(lib, "fmi2GetEventIndicators");
+    *(void**)&api.GetNominals = need(lib, "fmi2GetNominalsOfContinuousStates");
 
     char uri[4200];
     snprintf(uri, sizeof uri, "file://%s", argv[2]);
