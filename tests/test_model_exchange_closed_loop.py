@@ -1,0 +1,45 @@
+"""The closed loop with the plant's Model Exchange FMU (HydraulicArmME) in our master (issue 27):
+`simulate(..., plant_interface="model-exchange")`, the master's CVode at rtol 1e-8 between the
+5 ms communication points (orchestrator/core/model_exchange.py), the controller and the
+trajectory co-simulation FMUs stepped as usual.
+
+On both paper scenarios, whole: the paper's 0.02 deg after 0.5 s, and theta within 1e-6 rad of
+the co-simulation closed loop (the plant's dopri5 at rtol 1e-6) at every communication point.
+The two integrate the same right-hand side (one source: the generated kernel) under the same
+currents, so what separates them is the integrators' errors and, through the controller, what
+those errors do to the next current. Measured on the first second of the sine (h27a's first ME
+plant): 1.4e-9 rad at rtol 1e-8 and 1.7e-9 at 1e-10 (what is left is the co-simulation plant's
+own dopri5 error), 7.2e-8 at 1e-6, 3.0e-6 at 1e-4: the bound fails if the master's
+tolerance were lost on its way to CVode (fmpy's default is 1e-5), or for any error larger than
+that of a loose integration.
+"""
+import numpy as np
+import pytest
+
+from orchestrator.core.simulation import simulate
+
+THETA_GAP_RAD = 1e-6  # issue 27
+BAND_DEG = 0.02  # the paper's, after 0.5 s
+
+
+@pytest.fixture(scope="module")
+def runs(fmu_dir, scenarios_dir):
+    """scenario -> (co-simulation run, model-exchange run), each the whole scenario."""
+    out = {}
+    for name in ("sine", "step"):
+        path = scenarios_dir / f"{name}.toml"
+        out[name] = (simulate(path, fmu_dir=fmu_dir), simulate(path, fmu_dir=fmu_dir, plant_interface="model-exchange"))
+    return out
+
+
+@pytest.mark.parametrize("name", ["sine", "step"])
+def test_model_exchange_closed_loop_holds_the_band_and_follows_co_simulation(runs, name):
+    cs, me = runs[name]
+    assert cs.complete and me.complete, me.message
+    assert me.fmus["plant"]["modelIdentifier"] == "HydraulicArmME" and me.fmus["plant"]["interface"] == "model-exchange"
+    assert me.plant_integration["relative_tolerance"] == 1e-8 and me.plant_integration["rhs_calls"] > 0
+    assert np.array_equal(me.result["time"], cs.result["time"])
+    assert me.metrics["max_abs_error_after_settle_deg"] <= BAND_DEG, me.metrics
+    gap = np.max(np.abs(me.result["plant.theta"] - cs.result["plant.theta"]))
+    assert gap <= THETA_GAP_RAD, f"{name}: max |theta_ME - theta_CS| = {gap:.3g} rad"
+    assert me.metrics["cavitation_time_s"] == 0.0 and me.metrics["relief_time_s"] == 0.0
