@@ -14,6 +14,7 @@ import sys
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fmu_build.native_shim import TARGETS, c_compiler_env, find_c_compiler, fmi3_header_dir
@@ -97,3 +98,83 @@ def test_our_me_host_runs_the_ball_on_aarch64_as_on_x86_64(ball):
                    2, 1, 1.5, 0.001, BALL_ARGS)
     _check_ball(arm)
     assert {k: arm[k] for k in home if k.startswith(("x[", "vr", "calls"))} == {k: home[k] for k in home if k.startswith(("x[", "vr", "calls"))}
+
+
+# --------------------------------------------------------------------------- the plant
+# From rest at the scenario's start (theta0 15 deg), i_valve 0, +2 mA at 0.02 s, -2 mA at 0.05 s
+# (two input events; the spool's sign change is a state event), 0.1 s in 0.1 ms RK4 steps.
+PLANT_STOP, PLANT_STEP = 0.1, 1e-4
+PLANT_CURRENT = [(0.0, 0.0), (0.02, 2.0), (0.05, -2.0)]  # (s, mA)
+# the host's RK4 (events found at the end of a step) against CVode at 1e-10; measured (h27a's first
+# ME plant) 3.5e-7 for omega (-0.05 rad/s), 6e-10 for theta, 5e-9 for the pressures
+PLANT_STATES_VS_CVODE_REL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def plant(fmu_dir, tmp_path_factory):
+    """The plant's Model Exchange FMU unzipped, its description, our host for both machines, and
+    the host's arguments."""
+    from fmpy import read_model_description
+
+    work = tmp_path_factory.mktemp("me_host_plant")
+    unzipped = work / "HydraulicArmME"
+    with zipfile.ZipFile(fmu_dir / "HydraulicArmME.fmu") as z:
+        z.extractall(unzipped)
+    md = read_model_description(str(unzipped))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    args = [w for t, mA in PLANT_CURRENT for w in ("at", repr(t), str(vr["i_valve"]), repr(mA))]
+    args += [w for name in ("theta", "p1", "p2") for w in ("print", str(vr[name]))]
+    hosts = {name: compile_host(name, work / f"me_host_{name}") for name in ("x86_64-linux", "aarch64-linux")}
+    return unzipped, md, hosts, args
+
+
+def _run_plant(command, plant, folder: str, **env) -> dict:
+    unzipped, md, _hosts, args = plant
+    return run_host(command, unzipped, f"binaries/{folder}/HydraulicArmME.so", md.guid, md.numberOfContinuousStates,
+                    md.numberOfEventIndicators, PLANT_STOP, PLANT_STEP, args, **env)
+
+
+def _check_plant(r: dict, md) -> None:
+    assert r["instantiate"] == "ok" and r["errors"] == "0" and r["log_errors"] == "0", r
+    assert r["input_events"] == "2" and int(r["state_events"]) >= 1, r  # the spool's sign change at least
+    assert r["nan_status"] == "3" and r["nan_log_errors"] == "1", r
+    assert r["terminate"] == "0"
+
+
+def _cvode_states(unzipped: Path, md) -> dict:
+    """The same run in fmpy (CVode at rtol 1e-10, the current held as the host holds it), on the
+    FMU unzipped once for the module (fmpy would extract it to a folder of its own and remove it)."""
+    from fmpy import simulate_fmu
+
+    times = [t for t, _ in PLANT_CURRENT] + [PLANT_STOP]
+    signal = np.array([(t, mA, 0.0) for (t0, mA), t1 in zip(PLANT_CURRENT, times[1:]) for t in (t0, t1)],
+                      dtype=[("time", np.float64), ("i_valve", np.float64), ("tau_ext", np.float64)])
+    states = [v.name for v in md.modelVariables if v.name in ("theta", "omega", "p1", "p2", "x_spool")]
+    result = simulate_fmu(str(unzipped), fmi_type="ModelExchange", stop_time=PLANT_STOP,
+                          relative_tolerance=1e-10, input=signal, output=states, output_interval=PLANT_STOP / 10)
+    return {name: result[name][-1] for name in states}
+
+
+def test_our_me_host_runs_the_plant_on_x86_64(plant):
+    unzipped, md, hosts, _ = plant
+    r = _run_plant([str(hosts["x86_64-linux"])], plant, "linux64")
+    _check_plant(r, md)
+    reference = _cvode_states(unzipped, md)
+    names = [d.variable.derivative.name for d in md.derivatives]  # the states, in the order of the FMU's state vector
+    for i, name in enumerate(names):
+        if name in reference:
+            assert float(r[f"x[{i}]"]) == pytest.approx(reference[name], rel=PLANT_STATES_VS_CVODE_REL, abs=1e-12), name
+
+
+def test_our_me_host_runs_the_plant_on_aarch64_as_on_x86_64(plant):
+    from test_cross_platform import ARM64_LIBPYTHON
+    from system_packages import require_file
+
+    qemu = require_program("qemu-aarch64", "qemu-user")
+    require_file(ARM64_LIBPYTHON, "libpython3.11:arm64")
+    unzipped, md, hosts, _ = plant
+    home = _run_plant([str(hosts["x86_64-linux"])], plant, "linux64")
+    arm = _run_plant([qemu, "-L", "/", str(hosts["aarch64-linux"])], plant, "aarch64-linux", HYDROARM_PYTHON=ARM64_LIBPYTHON)
+    _check_plant(arm, md)
+    same = ("x[", "vr", "calls", "state_events")
+    assert {k: arm[k] for k in home if k.startswith(same)} == {k: home[k] for k in home if k.startswith(same)}
