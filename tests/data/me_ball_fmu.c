@@ -1,56 +1,23 @@
 /*
- * A falling, bouncing ball as an FMI 2.0 Model Exchange FMU: the test fixture of the master's
- * Model Exchange stepping (orchestrator/core/model_exchange.py), independent of our plant and
- * of our native layer, with answers known in closed form (tests/orchestrator/test_model_exchange.py).
- *
- *   der(h) = v,  der(v) = -g + a_in          (h in m, v in m/s, g and a_in in m/s^2)
- *
- * Three kinds of event, each counted in an output so that a test sees it was handled:
- *   - state event: the indicator h/h_nominal crosses zero downwards -> v := -e v (bounces);
- *   - time event at t_kick (s, if > 0), announced through nextEventTime -> v := v + dv (kicks);
- *   - step event: fmi2CompletedIntegratorStep asks for event mode at the first completed step
- *     at or after t_step_event (s, if > 0) -> step_events := step_events + 1.
- * A NaN or infinite a_in is fmi2Error with a log line naming it.
- *
- * Value references: see me_ball_modelDescription.xml (the same numbers as VR_* below).
- * Built by the test session with the system's or the ziglang package's C compiler against the
- * FMI 2.0 headers that fmpy ships (fmpy/c-code).
+ * The bouncing ball of me_ball_model.h as an FMI 2.0 Model Exchange FMU (MeBall): the entry
+ * points, on the FMI 2.0 headers that fmpy ships (fmpy/c-code). Built by the test session
+ * (tests/me_ball_fixture.py).
  */
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
 #include "fmi2Functions.h"
+#include "me_ball_model.h"
 
-enum { VR_H, VR_DER_H, VR_V, VR_DER_V, VR_G, VR_E, VR_A_IN, VR_T_KICK, VR_DV, VR_BOUNCES, VR_T_STEP_EVENT,
-       VR_STEP_EVENTS, VR_KICKS, VR_COUNT };
-
-#define H_NOMINAL 1.0 /* m: scales the event indicator to about one */
-#define TIME_EPS 1e-12 /* s: a time event is due at t >= t_kick - TIME_EPS */
-
-typedef enum { INSTANTIATED, INITIALIZATION, EVENT, CONTINUOUS, TERMINATED } Mode;
+#define GUID "{8c4e810f-3df3-4a00-8276-176fa3c9f000}"
 
 typedef struct {
-    double r[VR_COUNT];
-    double time;
-    Mode mode;
-    int kicked, step_event_done, step_event_pending;
+    Ball ball;
     fmi2CallbackFunctions cb;
-    char name[128];
-} Ball;
+} Instance;
 
-static void say(Ball* b, fmi2Status status, const char* message)
+static fmi2Status refuse(Instance* m)
 {
-    if (b->cb.logger)
-        b->cb.logger(b->cb.componentEnvironment, b->name, status, status == fmi2OK ? "logAll" : "logStatusError", "%s",
-                     message);
-}
-
-static void derivatives(const Ball* b, double* dh, double* dv)
-{
-    *dh = b->r[VR_V];
-    *dv = -b->r[VR_G] + b->r[VR_A_IN];
+    if (m->cb.logger)
+        m->cb.logger(m->cb.componentEnvironment, m->ball.name, fmi2Error, "logStatusError", "%s", m->ball.message);
+    return fmi2Error;
 }
 
 const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -66,19 +33,16 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
                               const fmi2CallbackFunctions* cb, fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     (void)resources; (void)visible; (void)loggingOn;
-    if (type != fmi2ModelExchange || strcmp(guid, "{8c4e810f-3df3-4a00-8276-176fa3c9f000}") != 0)
+    if (type != fmi2ModelExchange || !guid || strcmp(guid, GUID) != 0)
         return NULL;
-    Ball* b = calloc(1, sizeof *b);
-    if (!b)
+    Instance* m = calloc(1, sizeof *m);
+    if (!m)
         return NULL;
     if (cb)
-        b->cb = *cb;
-    snprintf(b->name, sizeof b->name, "%s", name ? name : "ball");
-    b->r[VR_H] = 1.0;
-    b->r[VR_G] = 9.81;
-    b->r[VR_E] = 0.7;
-    b->mode = INSTANTIATED;
-    return b;
+        m->cb = *cb;
+    snprintf(m->ball.name, sizeof m->ball.name, "%s", name ? name : "ball");
+    ball_defaults(&m->ball);
+    return m;
 }
 
 void fmi2FreeInstance(fmi2Component c) { free(c); }
@@ -87,58 +51,28 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
                                fmi2Real stop)
 {
     (void)tolDef; (void)tol; (void)stopDef; (void)stop;
-    ((Ball*)c)->time = start;
+    ((Instance*)c)->ball.time = start;
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) { ((Ball*)c)->mode = INITIALIZATION; return fmi2OK; }
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) { ((Ball*)c)->mode = EVENT; return fmi2OK; }
-fmi2Status fmi2Terminate(fmi2Component c) { ((Ball*)c)->mode = TERMINATED; return fmi2OK; }
-
-fmi2Status fmi2Reset(fmi2Component c)
-{
-    Ball* b = c;
-    fmi2CallbackFunctions cb = b->cb;
-    char name[128];
-    memcpy(name, b->name, sizeof name);
-    memset(b, 0, sizeof *b);
-    b->cb = cb;
-    memcpy(b->name, name, sizeof name);
-    b->r[VR_H] = 1.0;
-    b->r[VR_G] = 9.81;
-    b->r[VR_E] = 0.7;
-    return fmi2OK;
-}
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) { ball_defaults(&((Instance*)c)->ball); return fmi2OK; }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[])
 {
-    Ball* b = c;
-    double dh, dv;
-    derivatives(b, &dh, &dv);
-    b->r[VR_DER_H] = dh;
-    b->r[VR_DER_V] = dv;
-    for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= VR_COUNT)
-            return fmi2Error;
-        value[i] = b->r[vr[i]];
-    }
+    for (size_t i = 0; i < n; i++)
+        if (ball_get(&((Instance*)c)->ball, vr[i], &value[i]))
+            return refuse(c);
     return fmi2OK;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[])
 {
-    Ball* b = c;
-    for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= VR_COUNT)
-            return fmi2Error;
-        if (vr[i] == VR_A_IN && !isfinite(value[i])) {
-            char text[96];
-            snprintf(text, sizeof text, "a_in = %g m/s2 is not a finite number", value[i]);
-            say(b, fmi2Error, text);
-            return fmi2Error;
-        }
-        b->r[vr[i]] = value[i];
-    }
+    for (size_t i = 0; i < n; i++)
+        if (ball_set(&((Instance*)c)->ball, vr[i], value[i]))
+            return refuse(c);
     return fmi2OK;
 }
 
@@ -168,67 +102,44 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dv[], fmi2Real dz[])
 { (void)c; (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz; return fmi2Error; }
 
-fmi2Status fmi2EnterEventMode(fmi2Component c) { ((Ball*)c)->mode = EVENT; return fmi2OK; }
+fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* info)
 {
-    Ball* b = c;
+    int changed, next_defined;
+    double next_time;
+    ball_event_update(&((Instance*)c)->ball, &changed, &next_defined, &next_time);
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = fmi2False;
-    if (b->r[VR_H] <= 0.0 && b->r[VR_V] < 0.0) {
-        b->r[VR_H] = 0.0;
-        b->r[VR_V] = -b->r[VR_E] * b->r[VR_V];
-        b->r[VR_BOUNCES] += 1.0;
-        info->valuesOfContinuousStatesChanged = fmi2True;
-    }
-    if (b->r[VR_T_KICK] > 0.0 && !b->kicked && b->time >= b->r[VR_T_KICK] - TIME_EPS) {
-        b->r[VR_V] += b->r[VR_DV];
-        b->r[VR_KICKS] += 1.0;
-        b->kicked = 1;
-        info->valuesOfContinuousStatesChanged = fmi2True;
-    }
-    if (b->step_event_pending) {
-        b->r[VR_STEP_EVENTS] += 1.0;
-        b->step_event_pending = 0;
-        b->step_event_done = 1;
-    }
-    info->nextEventTimeDefined = b->r[VR_T_KICK] > 0.0 && !b->kicked;
-    info->nextEventTime = info->nextEventTimeDefined ? b->r[VR_T_KICK] : 0.0;
+    info->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
+    info->nextEventTimeDefined = next_defined ? fmi2True : fmi2False;
+    info->nextEventTime = next_time;
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { ((Ball*)c)->mode = CONTINUOUS; return fmi2OK; }
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetPrior, fmi2Boolean* enterEventMode,
                                        fmi2Boolean* terminate)
 {
-    Ball* b = c;
     (void)noSetPrior;
     *terminate = fmi2False;
-    *enterEventMode = fmi2False;
-    if (b->r[VR_T_STEP_EVENT] > 0.0 && !b->step_event_done && !b->step_event_pending
-        && b->time >= b->r[VR_T_STEP_EVENT]) {
-        b->step_event_pending = 1;
-        *enterEventMode = fmi2True;
-    }
+    *enterEventMode = ball_completed_step(&((Instance*)c)->ball) ? fmi2True : fmi2False;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
 {
-    ((Ball*)c)->time = time;
+    ((Instance*)c)->ball.time = time;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
 {
-    Ball* b = c;
     if (nx != 2)
         return fmi2Error;
-    b->r[VR_H] = x[0];
-    b->r[VR_V] = x[1];
+    ball_set_states(&((Instance*)c)->ball, x);
     return fmi2OK;
 }
 
@@ -236,7 +147,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
 {
     if (nx != 2)
         return fmi2Error;
-    derivatives(c, &dx[0], &dx[1]);
+    ball_derivatives(&((Instance*)c)->ball, dx);
     return fmi2OK;
 }
 
@@ -244,17 +155,15 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t nz)
 {
     if (nz != 1)
         return fmi2Error;
-    z[0] = ((Ball*)c)->r[VR_H] / H_NOMINAL;
+    z[0] = ball_indicator(&((Instance*)c)->ball);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
-    Ball* b = c;
     if (nx != 2)
         return fmi2Error;
-    x[0] = b->r[VR_H];
-    x[1] = b->r[VR_V];
+    ball_get_states(&((Instance*)c)->ball, x);
     return fmi2OK;
 }
 

@@ -1,6 +1,6 @@
 """The master's Model Exchange stepping (orchestrator/core/model_exchange.py) on an FMU that is
-neither ours nor Python: the bouncing ball of tests/data/me_ball_fmu.c (tests/me_ball_fixture.py),
-compiled in the session, checked against the ball's motion in closed form (each flight a
+neither ours nor Python: the bouncing ball of tests/data/me_ball_model.h (tests/me_ball_fixture.py),
+compiled in the session as an FMI 2.0 (me_ball_fmu.c) and an FMI 3.0 (me_ball_fmu3.c) FMU, checked against the ball's motion in closed form (each flight a
 parabola, each landing the root of a quadratic: BallMotion), with the ball run by the same
 stepping loop as the closed loop (algorithm.run_fixed_step, 5 ms communication steps).
 
@@ -29,9 +29,10 @@ from orchestrator.core.system import Component, SystemConfigError  # noqa: E402
 STEP = 0.005  # s, the paper's controller period
 
 
-@pytest.fixture(scope="module")
-def ball_fmu(tmp_path_factory):
-    return build_me_ball(tmp_path_factory.mktemp("me_ball"))
+@pytest.fixture(scope="module", params=["2.0", "3.0"])
+def ball_fmu(request, tmp_path_factory):
+    """The ball as an FMI 2.0 and as an FMI 3.0 Model Exchange FMU (the same model, me_ball_model.h)."""
+    return build_me_ball(tmp_path_factory.mktemp("me_ball"), fmi_version=request.param)
 
 
 def _run(ball_fmu, stop_time, values=None, a_in=lambda t: 0.0, tolerance=1e-8):
@@ -101,13 +102,14 @@ def test_the_tolerance_reaches_cvode(ball_fmu):
 def test_a_nan_input_stops_the_run_naming_it(ball_fmu):
     outcome, _, _ = _run(ball_fmu, 0.1, a_in=lambda t: float("nan") if t >= 0.05 - 1e-12 else 0.0)
     assert not outcome.complete
-    assert "run stopped at t = 0.05 s" in outcome.message and "fmi2SetReal" in outcome.message, outcome.message
+    setter = "fmi3SetFloat64" if ball_fmu.stem == "MeBall3" else "fmi2SetReal"
+    assert "run stopped at t = 0.05 s" in outcome.message and setter in outcome.message, outcome.message
     assert "a_in = nan m/s2 is not a finite number" in outcome.message, outcome.message
     assert len(outcome.result) == 10  # the rows before
 
 
 def test_an_fmu_without_the_interface_is_refused_in_one_line(ball_fmu):
-    with pytest.raises(SystemConfigError, match=r"^plant: MeBall.fmu declares no co-simulation interface "
+    with pytest.raises(SystemConfigError, match=rf"^plant: {ball_fmu.name} declares no co-simulation interface "
                                                 r"\(it declares model-exchange only: --plant-interface model-exchange\)$"):
         Component.load("plant", ball_fmu)
 
@@ -116,7 +118,7 @@ def test_a_bad_tolerance_is_refused(ball_fmu):
     c = Component.load("ball", ball_fmu, "model-exchange")
     with pytest.raises(ValueError, match="relative tolerance -1.0 must be a positive finite number"):
         ModelExchangeIntegrator(c, 0.0, -1.0)
-    with pytest.raises(RunError, match=r"ball \(MeBall.fmu\) rejected its initialization"):
+    with pytest.raises(RunError, match=rf"ball \({ball_fmu.name}\) rejected its initialization"):
         start_component(c, {"a_in": float("nan")}, 1.0)
 
 
