@@ -35,6 +35,12 @@ def ball_fmu(request, tmp_path_factory):
     return build_me_ball(tmp_path_factory.mktemp("me_ball"), fmi_version=request.param)
 
 
+def test_the_fixture_is_a_valid_fmu(ball_fmu):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(ball_fmu)) == []
+
+
 def _run(ball_fmu, stop_time, values=None, a_in=lambda t: 0.0, tolerance=1e-8):
     c = Component.load("ball", ball_fmu, "model-exchange")
     start_component(c, values or {}, stop_time, tolerance)
