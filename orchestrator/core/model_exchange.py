@@ -27,6 +27,7 @@ import math
 
 from fmpy.sundials import CVodeSolver
 from fmpy.sundials.cvode import CV_ROOT_RETURN, CVode, sundials_cvode
+from fmpy.sundials.sundials_context import SUNContext_PushErrHandler, sundials_core
 from fmpy.sundials.sundials_types import realtype
 
 DEFAULT_RELATIVE_TOLERANCE = 1e-8  # CVode's rtol; each state's atol is its nominal value times this
@@ -36,6 +37,8 @@ MAX_EVENT_ITERATIONS = 100  # fmi2NewDiscreteStates calls at one instant before 
 _CV_ONE_STEP = 2  # cvode.h's itask: return after each internal step
 _CVodeSetStopTime = sundials_cvode.CVodeSetStopTime
 _CVodeSetStopTime.argtypes, _CVodeSetStopTime.restype = [ctypes.c_void_p, realtype], ctypes.c_int
+_ClearErrHandlers = sundials_core.SUNContext_ClearErrHandlers
+_ClearErrHandlers.argtypes, _ClearErrHandlers.restype = [ctypes.c_void_p], ctypes.c_int
 
 
 class IntegrationFailed(RuntimeError):
@@ -61,6 +64,10 @@ class _CVode(CVodeSolver):
         self.failure = None
         self.rhs_calls = 0
         super().__init__(input=_NoInputs(), **kwargs)
+        # SUNDIALS' own handler prints every failure on stderr; the master reports it once, with
+        # the FMI call's message where there is one: only fmpy's handler (which keeps it) stays.
+        _ClearErrHandlers(self.sunctx)
+        SUNContext_PushErrHandler(self.sunctx, self.ehfun_, None)
 
     def f(self, t, y, ydot, user_data):
         try:

@@ -25,6 +25,7 @@
     <Float64 name="step_events" valueReference="11" causality="output" variability="discrete" initial="exact" start="0"/>
     <Float64 name="kicks" valueReference="12" causality="output" variability="discrete" initial="exact" start="0"/>
     <Float64 name="z" valueReference="13" causality="local" variability="continuous" initial="calculated" description="event indicator h / 1 m"/>
+    <Float64 name="t_fail" valueReference="14" causality="parameter" variability="fixed" start="0" unit="s" description="derivatives refused from this time on (0: never)"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="0"/>

@@ -147,6 +147,8 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
 {
     if (nx != 2)
         return fmi2Error;
+    if (ball_refuses_derivatives(&((Instance*)c)->ball))
+        return refuse(c);
     ball_derivatives(&((Instance*)c)->ball, dx);
     return fmi2OK;
 }

@@ -134,6 +134,8 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], s
 {
     if (nx != 2)
         return fmi3Error;
+    if (ball_refuses_derivatives(&((Instance*)c)->ball))
+        return refuse(c);
     ball_derivatives(&((Instance*)c)->ball, dx);
     return fmi3OK;
 }

@@ -11,7 +11,8 @@
  *   - time event at t_kick (s, if > 0), announced as the next event time -> v := v + dv (kicks);
  *   - step event: the completed-integrator-step call asks for Event Mode at the first completed
  *     step at or after t_step_event (s, if > 0) -> step_events := step_events + 1.
- * A NaN or infinite a_in is refused with a log line naming it.
+ * A NaN or infinite a_in is refused with a log line naming it; from t_fail (s, if > 0) on, the
+ * derivatives are refused (an FMU failing inside the host's solver).
  * Value references: see me_ball_modelDescription.xml (the same numbers as VR_* below).
  */
 #include <math.h>
@@ -20,7 +21,7 @@
 #include <string.h>
 
 enum { VR_H, VR_DER_H, VR_V, VR_DER_V, VR_G, VR_E, VR_A_IN, VR_T_KICK, VR_DV, VR_BOUNCES, VR_T_STEP_EVENT,
-       VR_STEP_EVENTS, VR_KICKS, VR_Z, VR_COUNT };
+       VR_STEP_EVENTS, VR_KICKS, VR_Z, VR_T_FAIL, VR_COUNT };
 
 #define H_NOMINAL 1.0 /* m: scales the event indicator to about one */
 #define TIME_EPS 1e-12 /* s: a time event is due at t >= t_kick - TIME_EPS */
@@ -47,6 +48,16 @@ static void ball_derivatives(const Ball* b, double dx[2])
 {
     dx[0] = b->r[VR_V];
     dx[1] = -b->r[VR_G] + b->r[VR_A_IN];
+}
+
+/* 0, or -1 with b->message set once the derivatives are refused (from t_fail on) */
+static int ball_refuses_derivatives(Ball* b)
+{
+    if (b->r[VR_T_FAIL] > 0.0 && b->time >= b->r[VR_T_FAIL]) {
+        snprintf(b->message, sizeof b->message, "derivatives refused at t = %.9g s (t_fail)", b->time);
+        return -1;
+    }
+    return 0;
 }
 
 static double ball_indicator(const Ball* b) { return b->r[VR_H] / H_NOMINAL; }

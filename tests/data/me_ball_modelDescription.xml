@@ -38,6 +38,8 @@
       <Real start="0" unit="1"/></ScalarVariable>
     <ScalarVariable name="kicks" valueReference="12" causality="output" variability="discrete" initial="exact">
       <Real start="0" unit="1"/></ScalarVariable>
+    <ScalarVariable name="t_fail" valueReference="14" causality="parameter" variability="fixed" initial="exact" description="derivatives refused from this time on (0: never)">
+      <Real start="0" unit="s"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>

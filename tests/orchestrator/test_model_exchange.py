@@ -114,6 +114,17 @@ def test_a_nan_input_stops_the_run_naming_it(ball_fmu):
     assert len(outcome.result) == 10  # the rows before
 
 
+def test_an_fmu_failing_inside_cvode_stops_the_run_with_its_message(ball_fmu, capfd):
+    """fmi2GetDerivatives refused from 0.0512 s on, inside CVode's right-hand side: the run stops
+    in that step with the call and the FMU's words, not with CVode's nor silently."""
+    outcome, _, _ = _run(ball_fmu, 0.1, {"t_fail": 0.0512})
+    derivatives = "fmi3GetContinuousStateDerivatives" if ball_fmu.stem == "MeBall3" else "fmi2GetDerivatives"
+    assert not outcome.complete and outcome.message.startswith("run stopped at t = 0.05 s, "), outcome.message
+    assert derivatives in outcome.message and "ball says derivatives refused at t = 0.05" in outcome.message, outcome.message
+    assert len(outcome.result) == 11  # 0 .. 0.05 s
+    assert "right-hand side routine failed" not in capfd.readouterr().err  # said once, by the master
+
+
 def test_an_fmu_without_the_interface_is_refused_in_one_line(ball_fmu):
     with pytest.raises(SystemConfigError, match=rf"^plant: {ball_fmu.name} declares no co-simulation interface "
                                                 r"\(it declares model-exchange only: --plant-interface model-exchange\)$"):
