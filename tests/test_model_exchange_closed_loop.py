@@ -32,6 +32,7 @@ def runs(fmu_dir, scenarios_dir):
     return out
 
 
+@pytest.mark.slow  # the two scenarios whole, twice each: about a minute
 @pytest.mark.parametrize("name", ["sine", "step"])
 def test_model_exchange_closed_loop_holds_the_band_and_follows_co_simulation(runs, name):
     cs, me = runs[name]
