@@ -21,12 +21,15 @@ REPO = Path(__file__).resolve().parent.parent
 SINE = REPO / "scenarios" / "sine.toml"
 
 
-def held_input(times, values, name: str) -> np.ndarray:
+def held_input(times, values, name: str, zero=("tau_ext",)) -> np.ndarray:
     """fmpy's input signal for a value held over each step [t_k, t_k+1): each time but the first
-    and last twice, the old value then the new (fmpy reads a repeated time as a jump)."""
+    and last twice, the old value then the new (fmpy reads a repeated time as a jump); the inputs
+    named in `zero` held at 0."""
     t = np.repeat(times, 2)[1:-1]
     v = np.repeat(values[:-1], 2)
-    return np.array(list(zip(t, v)), dtype=[("time", np.float64), (name, np.float64)])
+    signal = np.zeros(len(t), dtype=[("time", np.float64), (name, np.float64), *((z, np.float64) for z in zero)])
+    signal["time"], signal[name] = t, v
+    return signal
 
 
 def fmpy_run(plant_fmu: Path, current, start_values: dict, stop_time: float, tolerance: float):
