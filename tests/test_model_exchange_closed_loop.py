@@ -11,7 +11,9 @@ those errors do to the next current. Measured on the first second of the sine (h
 plant): 1.4e-9 rad at rtol 1e-8 and 1.7e-9 at 1e-10 (what is left is the co-simulation plant's
 own dopri5 error), 7.2e-8 at 1e-6, 3.0e-6 at 1e-4: the bound fails if the master's
 tolerance were lost on its way to CVode (fmpy's default is 1e-5), or for any error larger than
-that of a loose integration.
+that of a loose integration. Measured on the whole scenarios (commit 7c8659d): sine 3.6e-9 rad
+and 0.0022 deg after 0.5 s (the co-simulation loop's 0.0022 deg too), step 1.2e-9 rad and
+0.00021 deg.
 """
 import numpy as np
 import pytest
