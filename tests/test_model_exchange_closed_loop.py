@@ -46,3 +46,21 @@ def test_model_exchange_closed_loop_holds_the_band_and_follows_co_simulation(run
     gap = np.max(np.abs(me.result["plant.theta"] - cs.result["plant.theta"]))
     assert gap <= THETA_GAP_RAD, f"{name}: max |theta_ME - theta_CS| = {gap:.3g} rad"
     assert me.metrics["cavitation_time_s"] == 0.0 and me.metrics["relief_time_s"] == 0.0
+
+
+def test_simulate_command_runs_the_model_exchange_plant(fmu_dir, scenarios_dir, tmp_path, capsys):
+    """`hydroarm simulate --plant-interface model-exchange --plant-tolerance 1e-9`: the run folder's
+    manifest says which plant interface ran and what the master's CVode did."""
+    import json
+
+    from orchestrator.cli import main
+
+    out = tmp_path / "run"
+    assert main(["simulate", str(scenarios_dir / "sine.toml"), "--fmu-dir", str(fmu_dir), "--stop-time", "0.2",
+                 "--plant-interface", "model-exchange", "--plant-tolerance", "1e-9", "--out", str(out)]) == 0, capsys.readouterr().err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["scenario"]["plant_interface"] == "model-exchange" and manifest["scenario"]["plant_tolerance"] == 1e-9
+    assert manifest["fmus"]["plant"]["modelIdentifier"] == "HydraulicArmME"
+    integration = manifest["plant_integration"]
+    assert integration["relative_tolerance"] == 1e-9 and integration["restarts"] >= 40 and integration["rhs_calls"] > 0
+    assert manifest["complete"]

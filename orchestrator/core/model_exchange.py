@@ -160,8 +160,7 @@ class ModelExchangeIntegrator:
         CVode or the event iteration cannot go on."""
         start = time_ref.value
         end = start + step
-        self.time = start
-        self.fmu.setTime(start)
+        self.time = start  # the FMU's time already: the start time, or the end of the last advance
         self._iterate_event()
         self._restart()
         steps = 0

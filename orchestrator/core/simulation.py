@@ -352,8 +352,9 @@ def start_component(c: Component, values: dict, stop_time: float, tolerance=None
         c.slave.enterInitializationMode()
         c.slave.exitInitializationMode()
     except FMICallException as error:
-        c.free()
-        raise RunError(f"{c.name} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
+        message = f"{c.name} ({c.path.name}) rejected its initialization: {c.last_error or error}"
+        c.free()  # after the message: freeing may log (fmi2Terminate in Initialization Mode)
+        raise RunError(message) from None
     except BaseException:  # a value of the wrong type (SystemConfigError), Ctrl-C: nothing left instantiated
         c.free()
         raise

@@ -135,7 +135,8 @@ def test_a_bad_tolerance_is_refused(ball_fmu):
     c = Component.load("ball", ball_fmu, "model-exchange")
     with pytest.raises(ValueError, match="relative tolerance -1.0 must be a positive finite number"):
         ModelExchangeIntegrator(c, 0.0, -1.0)
-    with pytest.raises(RunError, match=rf"ball \({ball_fmu.name}\) rejected its initialization"):
+    with pytest.raises(RunError, match=rf"ball \({ball_fmu.name}\) rejected its initialization: "
+                                       r"a_in = nan m/s2 is not a finite number$"):
         start_component(c, {"a_in": float("nan")}, 1.0)
 
 
