@@ -1,9 +1,10 @@
-"""Our own C Model Exchange host (tests/data/fmi2_me_host.c: dlopen RTLD_LOCAL, its own fixed-step
-RK4, event indicators, time, step and input events through Event Mode) on x86-64 and, cross-compiled
-by the ziglang package, under `qemu-aarch64 -L /` on aarch64 (the route of tests/test_cross_platform.py).
+"""Our own C Model Exchange host (tests/data/me_host.c, FMI 2.0, or FMI 3.0 compiled with
+-DME_HOST_FMI3: dlopen RTLD_LOCAL, its own fixed-step RK4, event indicators, time, step and input
+events through Event Mode) on x86-64 and, cross-compiled by the ziglang package, under
+`qemu-aarch64 -L /` on aarch64 (the route of tests/test_cross_platform.py).
 
-On the bouncing ball of tests/data/me_ball_fmu.c (an FMU that is neither ours nor Python, built
-here for both machines), the host's answer is checked against the ball's closed form
+On the bouncing ball of tests/data/me_ball_model.h (FMUs that are neither ours nor Python, built
+here for both machines and both versions), the host's answer is checked against the ball's closed form
 (tests/me_ball_fixture.py): the host finds a bounce at the end of the 1 ms step in which the
 indicator changed sign, so its error is that of a late event, measured 6.3e-6 m in h and
 8.8e-6 m/s in v at 1.5 s; the aarch64 run must equal the x86-64 one bit for bit (the same C,
@@ -31,12 +32,13 @@ BALL_ARGS = ["set", "7", "0.8127", "set", "8", "1.5", "set", "10", "0.5", "at", 
              *[w for vr in (0, 2, 9, 11, 12) for w in ("print", str(vr))]]
 
 
-def compile_host(target_name: str, out: Path) -> Path:
+def compile_host(target_name: str, out: Path, fmi_version: str = "2.0") -> Path:
     cc = find_c_compiler(TARGETS[target_name])
     if cc is None:
         pytest.skip(f"no C compiler for {target_name} (the ziglang package, a hydroarm dependency)")
-    p = subprocess.run(cc + ["-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", f"-I{fmi3_header_dir()}", "-o", str(out),
-                             str(DATA / "fmi2_me_host.c"), "-ldl", "-lm"],
+    version = ["-DME_HOST_FMI3"] if fmi_version == "3.0" else []
+    p = subprocess.run(cc + ["-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", *version, f"-I{fmi3_header_dir()}",
+                             "-o", str(out), str(DATA / "me_host.c"), "-ldl", "-lm"],
                        capture_output=True, text=True, env=c_compiler_env(cc), timeout=600, cwd=out.parent)
     assert p.returncode == 0, p.stderr
     return out
@@ -55,17 +57,22 @@ def run_host(command: list, unzipped: Path, library: str, guid: str, nx: int, nz
     return parse_host(p.stdout)
 
 
-@pytest.fixture(scope="module")
-def ball(tmp_path_factory):
-    """The ball's FMU for both machines, unzipped, and the host for each."""
+BALLS = {"2.0": ("MeBall", BALL_GUID, {"x86_64-linux": "linux64", "aarch64-linux": "aarch64-linux"}),
+         "3.0": ("MeBall3", "{8c4e810f-3df3-4a00-8276-176fa3c9f003}", {"x86_64-linux": "x86_64-linux", "aarch64-linux": "aarch64-linux"})}
+
+
+@pytest.fixture(scope="module", params=["2.0", "3.0"])
+def ball(request, tmp_path_factory):
+    """The ball's FMU of one FMI version for both machines, unzipped; the host of that version for
+    each machine; (identifier, token, binary folders)."""
     work = tmp_path_factory.mktemp("me_host")
-    fmu = build_me_ball(work / "fmu", targets=("x86_64-linux", "aarch64-linux"))
+    fmu = build_me_ball(work / "fmu", targets=("x86_64-linux", "aarch64-linux"), fmi_version=request.param)
     unzipped = work / "unzipped"
     with zipfile.ZipFile(fmu) as z:
         z.extractall(unzipped)
     (unzipped / "resources").mkdir(exist_ok=True)
-    hosts = {name: compile_host(name, work / f"me_host_{name}") for name in ("x86_64-linux", "aarch64-linux")}
-    return unzipped, hosts
+    hosts = {name: compile_host(name, work / f"me_host_{name}", request.param) for name in ("x86_64-linux", "aarch64-linux")}
+    return unzipped, hosts, BALLS[request.param]
 
 
 def _check_ball(r: dict) -> None:
@@ -84,18 +91,19 @@ def _check_ball(r: dict) -> None:
     assert r["terminate"] == "0"
 
 
+def _run_ball(command, ball, target_name: str) -> dict:
+    unzipped, _hosts, (identifier, token, folders) = ball
+    return run_host(command, unzipped, f"binaries/{folders[target_name]}/{identifier}.so", token, 2, 1, 1.5, 0.001, BALL_ARGS)
+
+
 def test_our_me_host_runs_the_ball_on_x86_64(ball):
-    unzipped, hosts = ball
-    _check_ball(run_host([str(hosts["x86_64-linux"])], unzipped, "binaries/linux64/MeBall.so", BALL_GUID, 2, 1, 1.5,
-                         0.001, BALL_ARGS))
+    _check_ball(_run_ball([str(ball[1]["x86_64-linux"])], ball, "x86_64-linux"))
 
 
 def test_our_me_host_runs_the_ball_on_aarch64_as_on_x86_64(ball):
     qemu = require_program("qemu-aarch64", "qemu-user")
-    unzipped, hosts = ball
-    home = run_host([str(hosts["x86_64-linux"])], unzipped, "binaries/linux64/MeBall.so", BALL_GUID, 2, 1, 1.5, 0.001, BALL_ARGS)
-    arm = run_host([qemu, "-L", "/", str(hosts["aarch64-linux"])], unzipped, "binaries/aarch64-linux/MeBall.so", BALL_GUID,
-                   2, 1, 1.5, 0.001, BALL_ARGS)
+    home = _run_ball([str(ball[1]["x86_64-linux"])], ball, "x86_64-linux")
+    arm = _run_ball([qemu, "-L", "/", str(ball[1]["aarch64-linux"])], ball, "aarch64-linux")
     _check_ball(arm)
     assert {k: arm[k] for k in home if k.startswith(("x[", "vr", "calls"))} == {k: home[k] for k in home if k.startswith(("x[", "vr", "calls"))}
 
