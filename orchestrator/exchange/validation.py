@@ -1,9 +1,14 @@
-"""FMU validation: fmpy's checks plus ours (units, ModelStructure, descriptions, one short step)."""
+"""FMU validation: fmpy's checks plus ours (units, ModelStructure, descriptions, one short step
+through each interface the FMU declares: a co-simulation step, a Model Exchange step integrated
+by the master's CVode)."""
+import ctypes
 from pathlib import Path
 
 from fmpy.validation import validate_fmu as fmpy_validate_fmu
 
-from orchestrator.core.system import Component, SystemConfigError, value_type
+from orchestrator.core.model_exchange import ModelExchangeIntegrator
+from orchestrator.core.system import (INTERFACES, Component, SystemConfigError, extracted_fmu, interface_description,
+                                      value_type)
 
 
 def model_description_problems(md) -> list:
@@ -24,10 +29,11 @@ def model_description_problems(md) -> list:
     return problems
 
 
-def smoke_test_problems(path: Path) -> list:
-    """Instantiate, initialize with the start values and take one default step."""
+def smoke_test_problems(path: Path, interface: str = "co-simulation") -> list:
+    """Instantiate, initialize with the start values and take one default step (a Model Exchange
+    one integrated by the master's CVode, core/model_exchange.py)."""
     try:
-        comp = Component.load("validate", path)
+        comp = Component.load("validate", path, interface)
     except SystemConfigError as error:
         return [str(error)]
     md = comp.model_description
@@ -37,9 +43,12 @@ def smoke_test_problems(path: Path) -> list:
         comp.slave.setupExperiment(startTime=0.0)
         comp.slave.enterInitializationMode()
         comp.slave.exitInitializationMode()
-        comp.slave.doStep(0.0, float(step))
-    except Exception as error:  # any failure of the FMU is a validation finding, not a crash
-        return [f"simulation smoke test failed: {error} {comp.last_error}".strip()]
+        if interface == "model-exchange":
+            ModelExchangeIntegrator(comp, 0.0).advance(ctypes.c_double(0.0), float(step))
+        else:
+            comp.slave.doStep(0.0, float(step))
+    except Exception as error:  # any failure of the FMU (IntegrationFailed too) is a validation finding, not a crash
+        return [f"simulation smoke test failed ({interface}): {error} {comp.last_error}".strip()]
     finally:
         if comp.slave is not None:
             comp.free()
@@ -57,5 +66,6 @@ def validate_fmu(path) -> list:
         return [f"not a readable FMU: {error}"]
     if problems:
         return problems
-    comp = Component.load("validate", path)
-    return model_description_problems(comp.model_description) + smoke_test_problems(path)
+    _, md, _ = extracted_fmu(path)
+    return model_description_problems(md) + [problem for interface in INTERFACES if interface_description(md, interface)
+                                             for problem in smoke_test_problems(path, interface)]

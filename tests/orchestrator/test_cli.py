@@ -37,7 +37,7 @@ def test_every_command_has_help(command, capsys):
 def test_build_writes_every_fmu(tmp_path, capsys):
     code, out, _ = run_cli(capsys, "build", "--out", tmp_path)
     assert code == 0
-    assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["HydraulicArm.fmu", "PIDController.fmu",
+    assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["HydraulicArm.fmu", "HydraulicArmME.fmu", "PIDController.fmu",
                                                               "SlidingModeController.fmu", "Trajectory.fmu"]
 
 
@@ -129,8 +129,9 @@ def test_compare_table(fmu_dir, scenarios_dir, tmp_path, capsys):
 
 
 def test_validate_good_and_bad(fmu_dir, tmp_path, capsys):
-    code, out, _ = run_cli(capsys, "validate", *sorted(fmu_dir.glob("*.fmu")))
-    assert code == 0 and out.count("no problems found") == 4
+    fmus = sorted(fmu_dir.glob("*.fmu"))  # the Model Exchange plant too: its smoke test integrates a step
+    code, out, _ = run_cli(capsys, "validate", *fmus)
+    assert code == 0 and out.count("no problems found") == len(fmus) == 5, out
     bogus = tmp_path / "bogus.fmu"
     bogus.write_bytes(b"PK\x05\x06" + b"\0" * 18)
     code, out, err = run_cli(capsys, "validate", bogus)
