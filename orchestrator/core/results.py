@@ -1,7 +1,7 @@
 """The run folder: results.csv, metrics.json, manifest.json and the figures, written into a
 temporary folder that is renamed at the end, so that no half-written run looks complete; a
-Ctrl-C meanwhile waits for the folder to be complete, and a killed run's temporary folder is
-removed by the next run beside the same folder.
+Ctrl-C from the run's last step on waits for the folder to be complete, and a killed run's
+temporary folder is removed by the next run into the same parent folder.
 
 A run of the command line streams its rows into that folder as it goes (STREAMED_ROWS, float64
 rows, recorder.py), and results.csv is written from the file piece by piece, so that the memory
@@ -13,19 +13,21 @@ extremes are in metrics.json."""
 import json
 import math
 import os
+import re
 import shutil
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
 from orchestrator.core.file_cache import owned_folder
-from orchestrator.core.interrupt import interrupts_deferred
+from orchestrator.core.interrupt import InterruptFlag, interrupts_deferred
 from orchestrator.core.plots import plot_runs
 from orchestrator.core.recorder import result_chunks
-from orchestrator.core.simulation import RunError, SimulationRun, package_versions
+from orchestrator.core.simulation import RunError, SimulationRun, metrics_of, package_versions, simulate
 
 STREAMED_ROWS = "results.bin"
 PLOT_MAX_ROWS = 20001
+STAGING_MARK = "hydroarm-staging"  # in a staging folder's name: .<out name>.hydroarm-staging.<pid>.<random>
 CSV_PIECE_ROWS = 2048  # rows turned into Python floats at once (about 2 MB of objects for 29 columns)
 
 
@@ -49,6 +51,7 @@ def manifest_for(run: SimulationRun, metrics: dict) -> dict:
         "fmus": run.fmus,
         "parameters": run.parameters,
         "defaults": run.defaults,  # what the run took because nothing gave it (docs/scenarios.md, "Defaults")
+        "resolved": run.resolved,  # parameters an FMU resolved at initialization: start -> in force
         "connections": run.connections,
         "versions": package_versions(),
         "metrics": metrics,
@@ -88,33 +91,59 @@ def check_replaceable(out_dir) -> None:
                        "a run folder replaces what is there: give a new or empty folder, or a run folder")
 
 
+def _staging_locks(out_name: str):
+    """The names of the staging folders' locks a run into a folder beside out_name reclaims:
+    every run's (any out name, marked STAGING_MARK) and, for out_name itself, those named before
+    the mark was (.<out name>.<pid>.<random>.lock); never a name that is not one of these."""
+    return re.compile(rf"\.(?:.+\.{STAGING_MARK}|{re.escape(out_name)})\.\d+\.[a-z0-9_]+\.lock")
+
+
 @contextmanager
 def staging_folder(out_dir):
-    """The hidden temporary folder beside out_dir (.<out name>.<pid>.<random>) where a run
-    streams its rows (folder / STREAMED_ROWS) and write_run_folder(..., staging=folder) writes
-    the run folder; removed on the way out unless it became out_dir. It is owned as the FMU
-    cache's folders are (file_cache.owned_folder): those of a killed run beside the same out_dir
-    are removed when the next one starts."""
+    """The hidden temporary folder beside out_dir (.<out name>.hydroarm-staging.<pid>.<random>)
+    where a run streams its rows (folder / STREAMED_ROWS) and write_run_folder(..., staging=folder)
+    writes the run folder; removed on the way out unless it became out_dir. It is owned as the
+    FMU cache's folders are (file_cache.owned_folder): those of killed runs into the same parent
+    folder (whatever their --out) are removed when the next one starts, a live run's never."""
     out_dir = Path(out_dir)
     check_replaceable(out_dir)  # before the run: a refused --out costs nothing
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    owned = owned_folder(out_dir.parent, f".{out_dir.name}.")
+    owned = owned_folder(out_dir.parent, f".{out_dir.name}.{STAGING_MARK}.", _staging_locks(out_dir.name))
     try:
         yield owned.path
     finally:
         owned.remove()
 
 
-def write_run_folder(run: SimulationRun, metrics: dict, out_dir, staging=None) -> Path:
+def run_into_folder(scenario, out_dir, stream: bool = True, **options):
+    """simulate(scenario, **options), then its run folder out_dir: (run, metrics, folder).
+    stream: the rows go to the staging folder as the run steps (else they stay in memory).
+    From the stepping loop's start to the complete folder Ctrl-C is one flag (core/interrupt.py):
+    during the steps it stops the run (its folder then marked INCOMPLETE, run.interrupted);
+    after the last step (the FMUs' release, the metrics, the write) it is held until the folder
+    is in place, then raised as KeyboardInterrupt saying where it is. No Ctrl-C loses a
+    finished run."""
+    held = InterruptFlag()
+    try:
+        with staging_folder(out_dir) as staging:
+            run = simulate(scenario, results_file=staging / STREAMED_ROWS if stream else None, interrupt=held, **options)
+            metrics = metrics_of(run)
+            return run, metrics, write_run_folder(run, metrics, out_dir, staging=staging, interrupt=held)
+    finally:
+        held.restore()
+
+
+def write_run_folder(run: SimulationRun, metrics: dict, out_dir, staging=None, interrupt=None) -> Path:
     """Write the run into out_dir (which must not exist yet, or is replaced); returns it.
     staging: the staging_folder the run streamed its rows into (else a new one). Ctrl-C while
     it writes is held back until the folder is complete, then raised as KeyboardInterrupt
-    saying where the results are (core/interrupt.py)."""
+    saying where the results are (core/interrupt.py); interrupt: the flag that has held it
+    since the run's last step (run_into_folder), whose Ctrl-C counts too."""
     out_dir = Path(out_dir)
     if staging is None:
         with staging_folder(out_dir) as tmp:
-            return write_run_folder(run, metrics, out_dir, staging=tmp)
-    with interrupts_deferred(f"kept in {out_dir}" + ("" if run.complete else ", marked INCOMPLETE")):
+            return write_run_folder(run, metrics, out_dir, staging=tmp, interrupt=interrupt)
+    with interrupts_deferred(f"kept in {out_dir}" + ("" if run.complete else ", marked INCOMPLETE"), interrupt):
         _write_into(run, metrics, out_dir, Path(staging))
     return out_dir
 

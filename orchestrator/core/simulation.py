@@ -50,6 +50,10 @@ class SimulationRun:
     # what the run took by default: {"run": {key: value} of [run] keys not given, component:
     # {name: value} of the FMU parameters neither the scenario nor --set gave}
     defaults: dict = field(default_factory=dict)
+    # component -> {name: {"start": value, "in_force": value}}: the parameters whose value after
+    # initialization is not the one the run set (or, not set, the declared start): the FMU
+    # resolved them itself (a gain left at 0 to its rule's, a preset's structure)
+    resolved: dict = field(default_factory=dict)
     # a Model Exchange plant: its integrator's tolerance and counts (steps, restarts, state, time
     # and step events, right-hand-side calls); None for a co-simulation plant
     plant_integration: dict = None
@@ -226,6 +230,36 @@ def defaults_taken(sc: Scenario, values: dict, parameters: dict) -> dict:
                             for comp in COMPONENTS}}
 
 
+def _declared_start(variable):
+    """A variable's declared start value as a Python value of its type (None if it has none)."""
+    start, kind = variable.start, value_type(variable)
+    if start is None or not isinstance(start, str):
+        return start
+    if kind == "Real":
+        return float(start)
+    if kind == "Integer":
+        return int(start)
+    if kind == "Boolean":
+        return start in ("true", "1")
+    return start
+
+
+def resolved_at_initialization(components: dict, values: dict, parameters: dict) -> dict:
+    """{component: {name: {"start": value, "in_force": value}}} of the parameters that an FMU
+    reports after initialization with another value than it started from (the value the run set,
+    else the declared start): those it resolved itself, e.g. the PID's Kp = 0 under gain_rule =
+    model reads the rule's gain (docs/controller-interface.md), so the manifest says what ran."""
+    resolved = {}
+    for comp in COMPONENTS:
+        variables = components[comp].variables
+        for name, in_force in parameters[comp].items():
+            start = values[comp][name] if name in values[comp] else _declared_start(variables[name])
+            if start is not None and start != in_force and not (isinstance(start, float) and isinstance(in_force, float)
+                                                                 and math.isclose(start, in_force, rel_tol=1e-15)):
+                resolved.setdefault(comp, {})[name] = {"start": start, "in_force": in_force}
+    return resolved
+
+
 def check_timing_fits_algorithm(timing, algorithm: str) -> None:
     """ScenarioError for a controller whose timing (the controller interface's parameter, as the
     FMU reports it after initialization: the timing in force) its master cannot serve:
@@ -255,6 +289,45 @@ def start_values(sc: Scenario, components: dict) -> dict:
     return values
 
 
+def _initialize(c: Component, values: dict, stop_time: float, tolerance=None) -> None:
+    """Set an instantiated component's start values and initialize it for a run from 0 to
+    stop_time s; RunError with the FMU's message if it refuses. A Model Exchange component gets
+    its integrator (core/model_exchange.py) at relative tolerance `tolerance` (None: the
+    default), which the FMU is told in fmi2SetupExperiment too."""
+    exchange = c.interface == "model-exchange"
+    tolerance = (DEFAULT_RELATIVE_TOLERANCE if tolerance is None else tolerance) if exchange else None
+    c.slave.setupExperiment(tolerance=tolerance, startTime=0.0, stopTime=stop_time)
+    try:
+        c.set_start_values(values)
+        c.slave.enterInitializationMode()
+        c.slave.exitInitializationMode()
+    except FMICallException as error:
+        raise RunError(f"{c.name} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
+    if exchange:
+        c.integrator = ModelExchangeIntegrator(c, 0.0, tolerance)
+
+
+def check_controller_timing(sc: Scenario, components: dict, values: dict, algorithm: str) -> None:
+    """check_timing_fits_algorithm for the controller of an export (export-ssp, export-fmu) that
+    a master of `algorithm` will run: the timing in force is what the controller reports after
+    initialization with the scenario's values (a law may fix it: the SMC's preset = paper), so it
+    is initialized here alone, then freed. The export is then refused with simulate's message
+    instead of writing a pairing that simulate refuses."""
+    c = components["controller"]
+    if algorithm != "jacobi" or "timing" not in c.variables:
+        return
+    try:
+        c.instantiate("controller")
+    except Exception as error:
+        raise RunError(f"controller: {c.path} could not be instantiated ({error}); see the FMU log above") from None
+    try:
+        _initialize(c, values["controller"], sc.stop_time)
+        timing = c.start_values().get("timing")
+    finally:
+        c.free()
+    check_timing_fits_algorithm(timing, algorithm)
+
+
 def value_in_declared_unit(component: Component, name: str, value):
     """value, or for a text value ('40mA') of a Real or Integer variable its number in the
     variable's declared unit; ScenarioError if the unit does not fit (core/units.py)."""
@@ -268,7 +341,7 @@ def value_in_declared_unit(component: Component, name: str, value):
 
 
 def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
-             progress=None, output_interval=None, results_file=None, reachable=(), plant_interface=None,
+             progress=None, output_interval=None, results_file=None, reachable=(), interrupt=None, plant_interface=None,
              plant_tolerance=None) -> SimulationRun:
     """Run a scenario (a Scenario or a path to its TOML file).
 
@@ -278,10 +351,14 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
     seconds and the last one; run.metrics are computed from every step whatever it is.
     results_file: stream the rows to this file (float64 rows, the result a read-only memmap of
     it) instead of keeping them in memory. reachable: FMU files the caller may put in a slot in
-    other runs (resolve_scenario). plant_interface: "co-simulation" (default) or
-    "model-exchange": the plant FMU's Model Exchange interface, integrated by the master's CVode
-    between communication points (core/model_exchange.py) with relative tolerance
-    plant_tolerance (default model_exchange.DEFAULT_RELATIVE_TOLERANCE, 1e-8). Raises ScenarioError / SystemConfigError / RunError
+    other runs (resolve_scenario). interrupt: an InterruptFlag that the stepping loop installs
+    and leaves installed for the caller to restore (algorithm.run_fixed_step): a Ctrl-C from
+    the loop's start on is then never raised here, and one after the last step waits for the
+    caller (results.run_into_folder holds it until the run folder is complete). plant_interface:
+    "co-simulation" (default) or "model-exchange": the plant FMU's Model Exchange interface,
+    integrated by the master's CVode between communication points (core/model_exchange.py) with
+    relative tolerance plant_tolerance (default model_exchange.DEFAULT_RELATIVE_TOLERANCE, 1e-8).
+    Raises ScenarioError / SystemConfigError / RunError
     before the run starts (a RunError too if the rows would not fit in memory or on the disk); a
     run that stops early returns complete=False with the rows recorded so far, and Ctrl-C
     (SIGINT, main thread) during the stepping loop stops it so too, with interrupted=True.
@@ -290,10 +367,10 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
                           plant_interface, plant_tolerance)
     every = output_every(sc.output_interval, sc.step)
     with hold_fmus():  # a bounded FMU store (a Dask worker's) keeps this run's FMUs until it ends
-        return _simulate(sc, every, progress, results_file)
+        return _simulate(sc, every, progress, results_file, interrupt)
 
 
-def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun:
+def _simulate(sc: Scenario, every: int, progress, results_file, interrupt) -> SimulationRun:
     components, connections = load_system(sc)
     drivers = []
     if "tau_ext" in components["plant"].variables and not any(t == "plant.tau_ext" for _, t in connections):
@@ -311,16 +388,21 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
     try:
         for comp in COMPONENTS:
             c = components[comp]
-            start_component(c, values[comp], sc.stop_time, sc.plant_tolerance)
+            try:
+                c.instantiate(comp)
+            except Exception as error:
+                raise RunError(f"{comp}: {c.path} could not be instantiated ({error}); see the FMU log above") from None
             started.append(c)
+            _initialize(c, values[comp], sc.stop_time, sc.plant_tolerance)
         parameters = {comp: components[comp].start_values() for comp in COMPONENTS}
         check_timing_fits_algorithm(parameters["controller"].get("timing"), sc.algorithm)
         defaults = defaults_taken(sc, values, parameters)
+        resolved = resolved_at_initialization(components, values, parameters)
         _LOG.info("defaults taken: %s", "; ".join(f"{part}: " + ", ".join(f"{k} = {v!r}" for k, v in taken.items())
                                                     for part, taken in defaults.items() if taken))
         outcome = run_fixed_step([components[c] for c in COMPONENTS], connections, sc.stop_time, sc.step,
                                  sc.algorithm, 0.0, drivers, progress, every, results_file, sc.settle_time,
-                                 pressure_limits(parameters["plant"]))
+                                 pressure_limits(parameters["plant"]), interrupt)
     finally:
         for c in started:
             c.free()
@@ -332,34 +414,21 @@ def _simulate(sc: Scenario, every: int, progress, results_file) -> SimulationRun
                 for comp, c in components.items()}
     return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
                          [list(c) for c in connections], outcome.interrupted, outcome.metrics, every * sc.step,
-                         defaults, integration)
+                         defaults, resolved, integration)
 
 
 def start_component(c: Component, values: dict, stop_time: float, tolerance=None) -> None:
-    """Instantiate c (instance name: its component name), set its start values and initialise it
-    for a run from 0 to stop_time s; a Model Exchange component gets its integrator
-    (core/model_exchange.py, relative tolerance `tolerance`, None: the default), which the
-    FMU's tolerance is set to as well. RunError naming the component if any of it fails."""
+    """Instantiate c alone (instance name: its component name) and initialise it (_initialize);
+    freed again if that fails. RunError naming the component."""
     try:
         c.instantiate(c.name)
     except Exception as error:
         raise RunError(f"{c.name}: {c.path} could not be instantiated ({error}); see the FMU log above") from None
-    exchange = c.interface == "model-exchange"
-    tolerance = (DEFAULT_RELATIVE_TOLERANCE if tolerance is None else tolerance) if exchange else None
     try:
-        c.slave.setupExperiment(tolerance=tolerance, startTime=0.0, stopTime=stop_time)
-        c.set_start_values(values)
-        c.slave.enterInitializationMode()
-        c.slave.exitInitializationMode()
-    except FMICallException as error:
-        message = f"{c.name} ({c.path.name}) rejected its initialization: {c.last_error or error}"
-        c.free()  # after the message: freeing may log (fmi2Terminate in Initialization Mode)
-        raise RunError(message) from None
-    except BaseException:  # a value of the wrong type (SystemConfigError), Ctrl-C: nothing left instantiated
+        _initialize(c, values, stop_time, tolerance)
+    except BaseException:  # the FMU's refusal, a value of the wrong type, Ctrl-C: nothing left instantiated
         c.free()
         raise
-    if exchange:
-        c.integrator = ModelExchangeIntegrator(c, 0.0, tolerance)
 
 
 def metrics_of(run: SimulationRun) -> dict:
