@@ -15,7 +15,6 @@ import sys
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from fmu_build.native_shim import TARGETS, c_compiler_env, find_c_compiler, fmi3_header_dir
@@ -113,8 +112,9 @@ def test_our_me_host_runs_the_ball_on_aarch64_as_on_x86_64(ball):
 # (two input events; the spool's sign change is a state event), 0.1 s in 0.1 ms RK4 steps.
 PLANT_STOP, PLANT_STEP = 0.1, 1e-4
 PLANT_CURRENT = [(0.0, 0.0), (0.02, 2.0), (0.05, -2.0)]  # (s, mA)
-# the host's RK4 (events found at the end of a step) against CVode at 1e-10; measured (h27a's first
-# ME plant) 3.5e-7 for omega (-0.05 rad/s), 6e-10 for theta, 5e-9 for the pressures
+# the host's RK4 (events found at the end of a step) against our master's CVode at 1e-10; measured
+# (h27a's first ME plant) 3.4e-7 for omega (-0.05 rad/s), 6e-10 for theta, 4e-9 for the pressures
+# (against fmpy's CVode at 1e-10 the same to two digits)
 PLANT_STATES_VS_CVODE_REL = 1e-6
 
 
@@ -149,25 +149,32 @@ def _check_plant(r: dict, md) -> None:
     assert r["terminate"] == "0"
 
 
-def _cvode_states(unzipped: Path, md) -> dict:
-    """The same run in fmpy (CVode at rtol 1e-10, the current held as the host holds it), on the
-    FMU unzipped once for the module (fmpy would extract it to a folder of its own and remove it)."""
-    from fmpy import simulate_fmu
+def _cvode_states(fmu: Path) -> dict:
+    """The same run in our master (CVode at rtol 1e-10 between 10 ms points, the current held as
+    the host holds it: it changes on those points), the plant alone: its states at the end."""
+    from orchestrator.core.algorithm import run_fixed_step
+    from orchestrator.core.simulation import start_component
+    from orchestrator.core.system import Component
 
-    times = [t for t, _ in PLANT_CURRENT] + [PLANT_STOP]
-    signal = np.array([(t, mA, 0.0) for (t0, mA), t1 in zip(PLANT_CURRENT, times[1:]) for t in (t0, t1)],
-                      dtype=[("time", np.float64), ("i_valve", np.float64), ("tau_ext", np.float64)])
-    states = [v.name for v in md.modelVariables if v.name in ("theta", "omega", "p1", "p2", "x_spool")]
-    result = simulate_fmu(str(unzipped), fmi_type="ModelExchange", stop_time=PLANT_STOP,
-                          relative_tolerance=1e-10, input=signal, output=states, output_interval=PLANT_STOP / 10)
-    return {name: result[name][-1] for name in states}
+    def current(t):
+        return next(mA for start, mA in reversed(PLANT_CURRENT) if t >= start - 1e-12)
+
+    c = Component.load("plant", fmu, "model-exchange")
+    start_component(c, {}, PLANT_STOP, 1e-10)
+    try:
+        outcome = run_fixed_step([c], [], PLANT_STOP, 0.01, input_drivers=[("plant", "i_valve", current),
+                                                                             ("plant", "tau_ext", lambda t: 0.0)])
+    finally:
+        c.free()
+    assert outcome.complete, outcome.message
+    return {name: outcome.result[f"plant.{name}"][-1] for name in ("theta", "omega", "p1", "p2", "x_spool")}
 
 
-def test_our_me_host_runs_the_plant_on_x86_64(plant):
+def test_our_me_host_runs_the_plant_on_x86_64(plant, fmu_dir):
     unzipped, md, hosts, _ = plant
     r = _run_plant([str(hosts["x86_64-linux"])], plant, "linux64")
     _check_plant(r, md)
-    reference = _cvode_states(unzipped, md)
+    reference = _cvode_states(fmu_dir / "HydraulicArmME.fmu")
     names = [d.variable.derivative.name for d in md.derivatives]  # the states, in the order of the FMU's state vector
     for i, name in enumerate(names):
         if name in reference:

@@ -165,19 +165,8 @@ static int completed_step(int* enter_event, int* terminate)
     return status;
 }
 
-#define FMI_exit_initialization() ((int)api.ExitInit(c))
-#define FMI_enter_event_mode() ((int)api.EnterEventMode(c))
-#define FMI_enter_continuous() ((int)api.EnterContinuousTimeMode(c))
-#define FMI_terminate() ((int)api.Terminate(c))
-#define FMI_free() api.FreeInstance(c)
 #define FMI_get_real(vr, v) ((int)api.GetReal(c, vr, 1, v))
 #define FMI_set_real(vr, v) ((int)api.SetReal(c, vr, 1, v))
-#define FMI_set_time(t) ((int)api.SetTime(c, t))
-#define FMI_set_states(x, n) ((int)api.SetContinuousStates(c, x, n))
-#define FMI_get_states(x, n) ((int)api.GetContinuousStates(c, x, n))
-#define FMI_get_derivatives(x, n) ((int)api.GetDerivatives(c, x, n))
-#define FMI_get_indicators(z, n) ((int)api.GetEventIndicators(c, z, n))
-#define FMI_get_nominals(x, n) ((int)api.GetNominals(c, x, n))
 #define SET_NAME "fmi2SetReal"
 #define DERIVATIVES_NAME "fmi2GetDerivatives"
 #define UPDATE_NAME "fmi2NewDiscreteStates"
@@ -262,23 +251,24 @@ static int completed_step(int* enter_event, int* terminate)
     return status;
 }
 
+#define FMI_get_real(vr, v) ((int)api.GetReal(c, vr, 1, v, 1))
+#define FMI_set_real(vr, v) ((int)api.SetReal(c, vr, 1, v, 1))
+#define SET_NAME "fmi3SetFloat64"
+#define DERIVATIVES_NAME "fmi3GetContinuousStateDerivatives"
+#define UPDATE_NAME "fmi3UpdateDiscreteStates"
+#endif
+/* the calls whose arguments are the same in both versions (the api tables share their names) */
 #define FMI_exit_initialization() ((int)api.ExitInit(c))
 #define FMI_enter_event_mode() ((int)api.EnterEventMode(c))
 #define FMI_enter_continuous() ((int)api.EnterContinuousTimeMode(c))
 #define FMI_terminate() ((int)api.Terminate(c))
 #define FMI_free() api.FreeInstance(c)
-#define FMI_get_real(vr, v) ((int)api.GetReal(c, vr, 1, v, 1))
-#define FMI_set_real(vr, v) ((int)api.SetReal(c, vr, 1, v, 1))
 #define FMI_set_time(t) ((int)api.SetTime(c, t))
 #define FMI_set_states(x, n) ((int)api.SetContinuousStates(c, x, n))
 #define FMI_get_states(x, n) ((int)api.GetContinuousStates(c, x, n))
 #define FMI_get_derivatives(x, n) ((int)api.GetDerivatives(c, x, n))
 #define FMI_get_indicators(z, n) ((int)api.GetEventIndicators(c, z, n))
 #define FMI_get_nominals(x, n) ((int)api.GetNominals(c, x, n))
-#define SET_NAME "fmi3SetFloat64"
-#define DERIVATIVES_NAME "fmi3GetContinuousStateDerivatives"
-#define UPDATE_NAME "fmi3UpdateDiscreteStates"
-#endif
 
 #define MAX_ARGS 64
 #define MAX_X 32
