@@ -111,7 +111,6 @@ class ModelExchangeIntegrator:
         md = component.model_description
         self.name = component.name
         self.fmu = component.slave
-        self.fmi3 = md.fmiVersion == "3.0"
         self.nx = md.numberOfContinuousStates
         self.nz = md.numberOfEventIndicators
         self.needs_completed_step = bool(md.modelExchange.needsCompletedIntegratorStep)
