@@ -26,18 +26,21 @@ BAND_DEG = 0.02  # the paper's, after 0.5 s
 
 @pytest.fixture(scope="module")
 def runs(fmu_dir, scenarios_dir):
-    """scenario -> (co-simulation run, model-exchange run), each the whole scenario."""
+    """scenario -> (co-simulation run, model-exchange run, the FMI 3.0 ME plant's run), each the
+    whole scenario."""
     out = {}
     for name in ("sine", "step"):
         path = scenarios_dir / f"{name}.toml"
-        out[name] = (simulate(path, fmu_dir=fmu_dir), simulate(path, fmu_dir=fmu_dir, plant_interface="model-exchange"))
+        out[name] = (simulate(path, fmu_dir=fmu_dir), simulate(path, fmu_dir=fmu_dir, plant_interface="model-exchange"),
+                     simulate(path, fmu_dir=fmu_dir, plant_interface="model-exchange",
+                              fmus={"plant": fmu_dir / "fmi3" / "HydraulicArmME.fmu"}))
     return out
 
 
 @pytest.mark.slow  # the two scenarios whole, twice each: about a minute
 @pytest.mark.parametrize("name", ["sine", "step"])
 def test_model_exchange_closed_loop_holds_the_band_and_follows_co_simulation(runs, name):
-    cs, me = runs[name]
+    cs, me, _ = runs[name]
     assert cs.complete and me.complete, me.message
     assert me.fmus["plant"]["modelIdentifier"] == "HydraulicArmME" and me.fmus["plant"]["interface"] == "model-exchange"
     assert me.plant_integration["relative_tolerance"] == 1e-8 and me.plant_integration["rhs_calls"] > 0
@@ -46,6 +49,20 @@ def test_model_exchange_closed_loop_holds_the_band_and_follows_co_simulation(run
     gap = np.max(np.abs(me.result["plant.theta"] - cs.result["plant.theta"]))
     assert gap <= THETA_GAP_RAD, f"{name}: max |theta_ME - theta_CS| = {gap:.3g} rad"
     assert me.metrics["cavitation_time_s"] == 0.0 and me.metrics["relief_time_s"] == 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["sine", "step"])
+def test_the_fmi3_model_exchange_plant_runs_as_the_fmi2_one(runs, name):
+    """fmus/fmi3/HydraulicArmME.fmu in the same closed loop (FMI 3.0's calls: fmi3UpdateDiscreteStates,
+    fmi3GetContinuousStateDerivatives) with the FMI 2.0 controller and trajectory: every column
+    equal to the FMI 2.0 plant's, bit for bit (one model, one kernel)."""
+    _, me2, me3 = runs[name]
+    assert me3.complete and me3.fmus["plant"]["interface"] == "model-exchange", me3.message
+    assert me3.result.dtype.names == me2.result.dtype.names
+    for column in me2.result.dtype.names:
+        assert np.array_equal(me3.result[column], me2.result[column]), column
+    assert me3.plant_integration == me2.plant_integration
 
 
 def test_simulate_command_runs_the_model_exchange_plant(fmu_dir, scenarios_dir, tmp_path, capsys):

@@ -118,28 +118,34 @@ PLANT_CURRENT = [(0.0, 0.0), (0.02, 2.0), (0.05, -2.0)]  # (s, mA)
 PLANT_STATES_VS_CVODE_REL = 1e-6
 
 
-@pytest.fixture(scope="module")
-def plant(fmu_dir, tmp_path_factory):
-    """The plant's Model Exchange FMU unzipped, its description, our host for both machines, and
-    the host's arguments."""
+PLANT_FOLDERS = {"2.0": ("", {"x86_64-linux": "linux64", "aarch64-linux": "aarch64-linux"}),
+                 "3.0": ("fmi3", {"x86_64-linux": "x86_64-linux", "aarch64-linux": "aarch64-linux"})}
+
+
+@pytest.fixture(scope="module", params=["2.0", "3.0"])
+def plant(request, fmu_dir, tmp_path_factory):
+    """The plant's Model Exchange FMU of one FMI version (its path, unzipped), its description,
+    our host of that version for both machines, the host's arguments and the binary folders."""
     from fmpy import read_model_description
 
+    subfolder, folders = PLANT_FOLDERS[request.param]
+    fmu = fmu_dir / subfolder / "HydraulicArmME.fmu"
     work = tmp_path_factory.mktemp("me_host_plant")
     unzipped = work / "HydraulicArmME"
-    with zipfile.ZipFile(fmu_dir / "HydraulicArmME.fmu") as z:
+    with zipfile.ZipFile(fmu) as z:
         z.extractall(unzipped)
     md = read_model_description(str(unzipped))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     args = [w for t, mA in PLANT_CURRENT for w in ("at", repr(t), str(vr["i_valve"]), repr(mA))]
     args += [w for name in ("theta", "p1", "p2") for w in ("print", str(vr[name]))]
-    hosts = {name: compile_host(name, work / f"me_host_{name}") for name in ("x86_64-linux", "aarch64-linux")}
-    return unzipped, md, hosts, args
+    hosts = {name: compile_host(name, work / f"me_host_{name}", request.param) for name in ("x86_64-linux", "aarch64-linux")}
+    return fmu, unzipped, md, hosts, args, folders
 
 
-def _run_plant(command, plant, folder: str, **env) -> dict:
-    unzipped, md, _hosts, args = plant
-    return run_host(command, unzipped, f"binaries/{folder}/HydraulicArmME.so", md.guid, md.numberOfContinuousStates,
-                    md.numberOfEventIndicators, PLANT_STOP, PLANT_STEP, args, **env)
+def _run_plant(command, plant, target_name: str, **env) -> dict:
+    _fmu, unzipped, md, _hosts, args, folders = plant
+    return run_host(command, unzipped, f"binaries/{folders[target_name]}/HydraulicArmME.so", md.guid,
+                    md.numberOfContinuousStates, md.numberOfEventIndicators, PLANT_STOP, PLANT_STEP, args, **env)
 
 
 def _check_plant(r: dict, md) -> None:
@@ -170,11 +176,11 @@ def _cvode_states(fmu: Path) -> dict:
     return {name: outcome.result[f"plant.{name}"][-1] for name in ("theta", "omega", "p1", "p2", "x_spool")}
 
 
-def test_our_me_host_runs_the_plant_on_x86_64(plant, fmu_dir):
-    unzipped, md, hosts, _ = plant
-    r = _run_plant([str(hosts["x86_64-linux"])], plant, "linux64")
+def test_our_me_host_runs_the_plant_on_x86_64(plant):
+    fmu, _unzipped, md, hosts, _args, _folders = plant
+    r = _run_plant([str(hosts["x86_64-linux"])], plant, "x86_64-linux")
     _check_plant(r, md)
-    reference = _cvode_states(fmu_dir / "HydraulicArmME.fmu")
+    reference = _cvode_states(fmu)
     names = [d.variable.derivative.name for d in md.derivatives]  # the states, in the order of the FMU's state vector
     for i, name in enumerate(names):
         if name in reference:
@@ -187,8 +193,8 @@ def test_our_me_host_runs_the_plant_on_aarch64_as_on_x86_64(plant):
 
     qemu = require_program("qemu-aarch64", "qemu-user")
     require_file(ARM64_LIBPYTHON, "libpython3.11:arm64")
-    unzipped, md, hosts, _ = plant
-    home = _run_plant([str(hosts["x86_64-linux"])], plant, "linux64")
+    _fmu, _unzipped, md, hosts, _args, _folders = plant
+    home = _run_plant([str(hosts["x86_64-linux"])], plant, "x86_64-linux")
     arm = _run_plant([qemu, "-L", "/", str(hosts["aarch64-linux"])], plant, "aarch64-linux", HYDROARM_PYTHON=ARM64_LIBPYTHON)
     _check_plant(arm, md)
     same = ("x[", "vr", "calls", "state_events")
