@@ -36,7 +36,8 @@ def build_me_ball(dest: Path, targets=("x86_64-linux",), fmi_version: str = "2.0
             target = TARGETS[target_name]
             cc = find_c_compiler(target)
             if cc is None:
-                pytest.skip(f"no C compiler for {target_name} (the ziglang package, a hydroarm dependency)")
+                pytest.fail(f"no C compiler for {target_name}: the ziglang package, a hydroarm dependency, is missing "
+                        "(a skip is allowed only for a system package: tests/system_packages.py)")
             library = dest / f"{name}.{target_name}{target.suffix}"
             flags = ["-shared", "-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"] + ([] if target.is_windows else ["-fPIC"])
             p = subprocess.run(cc + flags + [f"-I{fmi3_header_dir()}", f"-I{DATA}", "-o", str(library), *map(str, sources), "-lm"],

@@ -34,7 +34,8 @@ BALL_ARGS = ["set", "7", "0.8127", "set", "8", "1.5", "set", "10", "0.5", "at", 
 def compile_host(target_name: str, out: Path, fmi_version: str = "2.0") -> Path:
     cc = find_c_compiler(TARGETS[target_name])
     if cc is None:
-        pytest.skip(f"no C compiler for {target_name} (the ziglang package, a hydroarm dependency)")
+        pytest.fail(f"no C compiler for {target_name}: the ziglang package, a hydroarm dependency, is missing "
+                    "(a skip is allowed only for a system package: tests/system_packages.py)")
     version = ["-DME_HOST_FMI3"] if fmi_version == "3.0" else []
     p = subprocess.run(cc + ["-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", *version, f"-I{fmi3_header_dir()}",
                              "-o", str(out), str(DATA / "me_host.c"), "-ldl", "-lm"],
