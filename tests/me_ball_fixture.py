@@ -1,6 +1,6 @@
 """The bouncing ball of tests/data/me_ball_fmu.c as an FMI 2.0 Model Exchange FMU, built in the
 test session: the master's Model Exchange stepping is checked on it against closed-form answers
-(tests/orchestrator/test_model_exchange.py), and our C Model Exchange host runs it
+(tests/orchestrator/test_master_model_exchange.py), and our C Model Exchange host runs it
 (tests/test_model_exchange_host.py), independently of the plant and of our native layer."""
 import re
 import subprocess
