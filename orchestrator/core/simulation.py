@@ -16,14 +16,17 @@ from fmpy.fmi1 import FMICallException
 from orchestrator.core.algorithm import run_fixed_step
 from orchestrator.core.file_cache import hold_fmus
 from orchestrator.core.metrics import pressure_limits
+from orchestrator.core.model_exchange import DEFAULT_RELATIVE_TOLERANCE, ModelExchangeIntegrator
 from orchestrator.core.recorder import RecordingTooLarge, check_recording_fits
 from orchestrator.core.scenario import ALGORITHMS, COMPONENTS, Scenario, ScenarioError, load_scenario, output_every
 from orchestrator.core.ssp_scenario import load_ssp_scenario
-from orchestrator.core.system import (Component, SystemConfigError, check_all_inputs_fed, check_connections,
-                                 default_connections, value_type)
+from orchestrator.core.system import (INTERFACES, Component, SystemConfigError, check_all_inputs_fed, check_connections,
+                                      default_connections, value_type)
 from orchestrator.core.units import UnitError, in_declared_unit
 
 DEFAULT_FMU_FILES = {"trajectory": "Trajectory.fmu", "controller": "SlidingModeController.fmu", "plant": "HydraulicArm.fmu"}
+# The plant's Model Exchange build is a sibling FMU of the same model (docs/interop.md, "Model Exchange").
+DEFAULT_MODEL_EXCHANGE_PLANT = "HydraulicArmME.fmu"
 REPO_FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
 _LOG = logging.getLogger("hydroarm.run")
 
@@ -51,6 +54,9 @@ class SimulationRun:
     # initialization is not the one the run set (or, not set, the declared start): the FMU
     # resolved them itself (a gain left at 0 to its rule's, a preset's structure)
     resolved: dict = field(default_factory=dict)
+    # a Model Exchange plant: its integrator's tolerance and counts (steps, restarts, state, time
+    # and step events, right-hand-side calls); None for a co-simulation plant
+    plant_integration: dict = None
 
 
 def default_fmu_dir() -> Path:
@@ -79,13 +85,23 @@ def package_versions() -> dict:
 
 def _co_simulation_description(path):
     """The model description of a co-simulation FMU file, None if it is not a readable one."""
+    md = _fmu_description(path)
+    return md if md is not None and md.coSimulation is not None else None
+
+
+def _fmu_description(path):
+    """The model description of an FMU file, None if it is not a readable one."""
     from fmpy import read_model_description
 
     try:
-        md = read_model_description(str(path), validate=False)
+        return read_model_description(str(path), validate=False)
     except Exception:  # fmpy raises plain Exceptions for broken archives/XML
         return None
-    return md if md.coSimulation is not None else None
+
+
+def _model_identifiers(md) -> list:
+    """The modelIdentifiers of an FMU's interfaces (co-simulation first; one if they agree)."""
+    return list(dict.fromkeys(e.modelIdentifier for e in (md.coSimulation, md.modelExchange) if e is not None))
 
 
 def model_identifier(path) -> str | None:
@@ -121,11 +137,10 @@ def check_model_tables(sc: Scenario, fmu_dir: Path, reachable=()) -> None:
     known = {}  # modelIdentifier -> its settable names (the first FMU found with it)
     slots = {}  # modelIdentifier -> the slots an FMU with it can fill
     for path in (p for p in paths if p.is_file()):
-        md = _co_simulation_description(path)
-        if md is not None:
-            name = md.coSimulation.modelIdentifier
-            known.setdefault(name, {v.name for v in md.modelVariables if v.causality in ("parameter", "input")})
-            slots.setdefault(name, set()).update(_slots_for(md, path, sc))
+        md = _fmu_description(path)
+        for identifier in _model_identifiers(md) if md is not None else ():
+            known.setdefault(identifier, {v.name for v in md.modelVariables if v.causality in ("parameter", "input")})
+            slots.setdefault(identifier, set()).update(_slots_for(md, path, sc))
     where = f"{sc.source}: " if sc.source else ""
     for comp, name in tables:
         if name not in known:
@@ -146,10 +161,11 @@ def check_model_tables(sc: Scenario, fmu_dir: Path, reachable=()) -> None:
 
 
 def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
-                     output_interval=None, reachable=()) -> Scenario:
+                     output_interval=None, reachable=(), plant_interface=None, plant_tolerance=None) -> Scenario:
     """The scenario (object or path) with command-line choices applied and FMU paths resolved.
     A scenario read from a file has its model tables checked (check_model_tables; reachable:
-    more FMU files the command puts in a slot, e.g. compare's controllers)."""
+    more FMU files the command puts in a slot, e.g. compare's controllers). plant_interface,
+    plant_tolerance: see simulate()."""
     if isinstance(scenario, Scenario):
         sc = scenario
     elif str(scenario).endswith(".ssp"):
@@ -157,11 +173,13 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     else:
         sc = load_scenario(scenario)
     fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
+    set_plant_interface(sc, plant_interface, plant_tolerance)
     for comp in COMPONENTS:
         if fmus and fmus.get(comp):
             sc.fmus[comp] = Path(fmus[comp])
         elif comp not in sc.fmus:
-            sc.fmus[comp] = fmu_dir / DEFAULT_FMU_FILES[comp]
+            exchange = comp == "plant" and sc.plant_interface == "model-exchange"
+            sc.fmus[comp] = fmu_dir / (DEFAULT_MODEL_EXCHANGE_PLANT if exchange else DEFAULT_FMU_FILES[comp])
     if not isinstance(scenario, Scenario):
         check_model_tables(sc, fmu_dir, reachable)
     for comp, values in (overrides or {}).items():
@@ -189,6 +207,23 @@ def resolve_scenario(scenario, fmus=None, overrides=None, algorithm=None, stop_t
     return sc
 
 
+def set_plant_interface(sc: Scenario, interface=None, tolerance=None) -> None:
+    """sc.plant_interface and sc.plant_tolerance from the caller's choice (None: leave as is);
+    ScenarioError for an unknown interface, a tolerance that is not a positive number below 1, or
+    a tolerance without model-exchange (co-simulation's plant has its own, plant.rtol)."""
+    if interface is not None:
+        if interface not in INTERFACES:
+            raise ScenarioError(f"plant interface {interface!r} is not one of {', '.join(INTERFACES)}")
+        sc.plant_interface = interface
+    if tolerance is not None:
+        if isinstance(tolerance, bool) or not (0 < tolerance < 1):
+            raise ScenarioError(f"plant tolerance {tolerance!r} must be a relative tolerance, a number in (0, 1)")
+        if sc.plant_interface != "model-exchange":
+            raise ScenarioError("a plant tolerance is the model-exchange master's CVode tolerance: give it with "
+                                "plant interface model-exchange (a co-simulation plant integrates itself: plant.rtol)")
+        sc.plant_tolerance = float(tolerance)
+
+
 def _warn_of_missing_tables(sc: Scenario) -> None:
     """A warning if the scenario (and --set) gives the trajectory no value at all: the run then
     follows the reference its FMU makes by default, which a reader of the file cannot see (the
@@ -203,7 +238,8 @@ def _warn_of_missing_tables(sc: Scenario) -> None:
 
 def load_system(sc: Scenario):
     """(components by name, checked connections) of a resolved scenario; nothing instantiated."""
-    components = {name: Component.load(name, Path(sc.fmus[name])) for name in COMPONENTS}
+    components = {name: Component.load(name, Path(sc.fmus[name]), sc.plant_interface if name == "plant" else "co-simulation")
+                  for name in COMPONENTS}
     connections = default_connections(components, sc.connections)
     check_connections(components, connections)
     return components, connections
@@ -267,7 +303,7 @@ def start_values(sc: Scenario, components: dict) -> dict:
     values = {}
     for comp in COMPONENTS:
         component = components[comp]
-        model = component.model_description.coSimulation.modelIdentifier
+        model = component.model_identifier
         values[comp] = {name: value_in_declared_unit(component, name, value)
                         for name, value in {**sc.parameters[comp], **sc.model_parameters[comp].get(model, {})}.items()}
     if "Tc" in components["controller"].variables:
@@ -277,16 +313,22 @@ def start_values(sc: Scenario, components: dict) -> dict:
     return values
 
 
-def _initialize(c: Component, values: dict, stop_time: float) -> None:
-    """Set an instantiated component's start values and initialize it; RunError with the FMU's
-    message if it refuses."""
-    c.slave.setupExperiment(startTime=0.0, stopTime=stop_time)
+def _initialize(c: Component, values: dict, stop_time: float, tolerance=None) -> None:
+    """Set an instantiated component's start values and initialize it for a run from 0 to
+    stop_time s; RunError with the FMU's message if it refuses. A Model Exchange component gets
+    its integrator (core/model_exchange.py) at relative tolerance `tolerance` (None: the
+    default), which the FMU is told in fmi2SetupExperiment too."""
+    exchange = c.interface == "model-exchange"
+    tolerance = (DEFAULT_RELATIVE_TOLERANCE if tolerance is None else tolerance) if exchange else None
+    c.slave.setupExperiment(tolerance=tolerance, startTime=0.0, stopTime=stop_time)
     try:
         c.set_start_values(values)
         c.slave.enterInitializationMode()
         c.slave.exitInitializationMode()
     except FMICallException as error:
         raise RunError(f"{c.name} ({c.path.name}) rejected its initialization: {c.last_error or error}") from None
+    if exchange:
+        c.integrator = ModelExchangeIntegrator(c, 0.0, tolerance)
 
 
 def check_controller_timing(sc: Scenario, components: dict, values: dict, algorithm: str) -> None:
@@ -323,7 +365,8 @@ def value_in_declared_unit(component: Component, name: str, value):
 
 
 def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None, fmu_dir=None,
-             progress=None, output_interval=None, results_file=None, reachable=(), interrupt=None) -> SimulationRun:
+             progress=None, output_interval=None, results_file=None, reachable=(), interrupt=None, plant_interface=None,
+             plant_tolerance=None) -> SimulationRun:
     """Run a scenario (a Scenario or a path to its TOML file).
 
     fmus: {component: path} replacing the scenario's FMUs; overrides: {component: {name: value}}
@@ -335,12 +378,17 @@ def simulate(scenario, fmus=None, overrides=None, algorithm=None, stop_time=None
     other runs (resolve_scenario). interrupt: an InterruptFlag that the stepping loop installs
     and leaves installed for the caller to restore (algorithm.run_fixed_step): a Ctrl-C from
     the loop's start on is then never raised here, and one after the last step waits for the
-    caller (results.run_into_folder holds it until the run folder is complete). Raises ScenarioError / SystemConfigError / RunError
+    caller (results.run_into_folder holds it until the run folder is complete). plant_interface:
+    "co-simulation" (default) or "model-exchange": the plant FMU's Model Exchange interface,
+    integrated by the master's CVode between communication points (core/model_exchange.py) with
+    relative tolerance plant_tolerance (default model_exchange.DEFAULT_RELATIVE_TOLERANCE, 1e-8).
+    Raises ScenarioError / SystemConfigError / RunError
     before the run starts (a RunError too if the rows would not fit in memory or on the disk); a
     run that stops early returns complete=False with the rows recorded so far, and Ctrl-C
     (SIGINT, main thread) during the stepping loop stops it so too, with interrupted=True.
     """
-    sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir, output_interval, reachable)
+    sc = resolve_scenario(scenario, fmus, overrides, algorithm, stop_time, fmu_dir, output_interval, reachable,
+                          plant_interface, plant_tolerance)
     every = output_every(sc.output_interval, sc.step)
     with hold_fmus():  # a bounded FMU store (a Dask worker's) keeps this run's FMUs until it ends
         return _simulate(sc, every, progress, results_file, interrupt)
@@ -369,7 +417,7 @@ def _simulate(sc: Scenario, every: int, progress, results_file, interrupt) -> Si
             except Exception as error:
                 raise RunError(f"{comp}: {c.path} could not be instantiated ({error}); see the FMU log above") from None
             started.append(c)
-            _initialize(c, values[comp], sc.stop_time)
+            _initialize(c, values[comp], sc.stop_time, sc.plant_tolerance)
         parameters = {comp: components[comp].start_values() for comp in COMPONENTS}
         check_timing_fits_algorithm(parameters["controller"].get("timing"), sc.algorithm)
         defaults = defaults_taken(sc, values, parameters)
@@ -382,12 +430,29 @@ def _simulate(sc: Scenario, every: int, progress, results_file, interrupt) -> Si
     finally:
         for c in started:
             c.free()
+    integrator = components["plant"].integrator
+    integration = (None if integrator is None else
+                   {"relative_tolerance": integrator.relative_tolerance, **integrator.counts, "rhs_calls": integrator.rhs_calls})
     fmu_info = {comp: {"path": str(c.path.resolve()), "sha256": c.sha256, "guid": c.model_description.guid,
-                       "modelIdentifier": c.model_description.coSimulation.modelIdentifier}
+                       "modelIdentifier": c.model_identifier, **({"interface": c.interface} if c.interface != "co-simulation" else {})}
                 for comp, c in components.items()}
     return SimulationRun(sc, outcome.result, outcome.complete, outcome.message, fmu_info, parameters,
                          [list(c) for c in connections], outcome.interrupted, outcome.metrics, every * sc.step,
-                         defaults, resolved)
+                         defaults, resolved, integration)
+
+
+def start_component(c: Component, values: dict, stop_time: float, tolerance=None) -> None:
+    """Instantiate c alone (instance name: its component name) and initialise it (_initialize);
+    freed again if that fails. RunError naming the component."""
+    try:
+        c.instantiate(c.name)
+    except Exception as error:
+        raise RunError(f"{c.name}: {c.path} could not be instantiated ({error}); see the FMU log above") from None
+    try:
+        _initialize(c, values, stop_time, tolerance)
+    except BaseException:  # the FMU's refusal, a value of the wrong type, Ctrl-C: nothing left instantiated
+        c.free()
+        raise
 
 
 def metrics_of(run: SimulationRun) -> dict:
