@@ -130,20 +130,33 @@ def test_published_quantities_from_the_kernel_are_the_pythons():
         assert bits(native.published()[5:]) == bits(published(native.state))
 
 
-@pytest.mark.parametrize("solver,substeps", [("dopri5", 1), ("rk4", 1), ("rk4", 4)])
-def test_random_macro_steps_bit_for_bit(solver, substeps):
-    rng = random.Random(hash((solver, substeps)) & 0xFFFF)
-    for air in (0.0, 0.01):
+@pytest.mark.parametrize("solver,substeps,seed", [("dopri5", 1, 20261224), ("rk4", 1, 20261225), ("rk4", 4, 20261226)])
+def test_random_macro_steps_bit_for_bit(solver, substeps, seed):
+    """Macro steps from random_state's states (past both stops on the 0.3 m stroke, deep enough for
+    the volume floor, at the floor, past the relief, near the laminar band), air on and off:
+    the native stepper's state, next step size and counts are the Python's, and the native one
+    really ran every step (none handed back to Python)."""
+    rng = random.Random(seed)  # fixed: hash() of a tuple of str changes with PYTHONHASHSEED
+    reached = dict.fromkeys(("stop_low", "stop_high", "volume_floor", "air_on"), 0)
+    steps = 0
+    for air, stroke in ((0.0, 1.0), (0.02, 1.0), (0.0, 0.3), (0.02, 0.3)):
         p = arm_model.default_parameters()
-        p["air_fraction"] = air
+        p.update(air_fraction=air, air_polytropic_index=1.4 if air else 1.0, L0=stroke)
+        f = arm_model.make_derivatives(p)
         native = ArmIntegrator(p, solver=solver, rk4_substeps=substeps)
         python = ArmIntegrator(p, solver=solver, rk4_substeps=substeps, kernel="python")
-        for _ in range(150):
-            state = (rng.uniform(-0.3, 0.9), rng.uniform(-1.5, 1.5), rng.uniform(-1e5, 3.6e7), rng.uniform(-1e5, 3.6e7),
-                     rng.uniform(-0.01, 0.01))
+        assert native._native is not None and python._native is None, native.kernel_note
+        before = dict(native_kernel.STEP_COUNTS)
+        for _ in range(100):
+            state = random_state(rng, p)
             h_next = 10 ** rng.uniform(-6.0, -2.0)
             h = rng.choice((0.005, 0.001, 0.0123))
             i_valve, tau = rng.uniform(-80.0, 80.0), rng.uniform(-200.0, 200.0)
+            details = f(state, i_valve, tau, details=True)[1]
+            reached["stop_low"] += details["x_cyl"] < 0.0
+            reached["stop_high"] += details["x_cyl"] > stroke
+            reached["volume_floor"] += min(details["V1"], details["V2"]) == arm_model.MIN_VOLUME_FRACTION * p["V0"]
+            reached["air_on"] += air > 0.0
             results = []
             for arm in (native, python):
                 arm.state, arm.h_next = state, h_next
@@ -153,8 +166,13 @@ def test_random_macro_steps_bit_for_bit(solver, substeps):
                 except StepFailure as failure:
                     results.append(str(failure))
             assert results[0] == results[1], (state, h_next, h, i_valve, tau)
-        assert native.redone_steps <= 2, native.redone_steps  # only non-finite ends (stiff rk4 x1) go back
-    assert native.internal_steps > 0
+            steps += 1
+        ran = native_kernel.STEP_COUNTS["steps"] - before["steps"]
+        handed_back = native_kernel.STEP_COUNTS["handed_back"] - before["handed_back"]
+        assert ran == 100 and handed_back == native.redone_steps
+        assert native.redone_steps == 0, (air, stroke, native.redone_steps)  # measured: none of these 400 goes back
+    assert steps == 400
+    assert all(count >= 40 for count in reached.values()), reached  # measured: 51 to 200 with these seeds
 
 
 def test_a_failed_or_non_finite_step_is_the_pythons():
@@ -183,8 +201,9 @@ def test_a_failed_or_non_finite_step_is_the_pythons():
 
 def test_cavitation_and_relief_seconds_over_accepted_steps():
     """The kernel's sums of the accepted internal steps that end at the floor / past the relief
-    setting (for the plant's cavitation_time and relief_time), against the same sums taken in
-    Python step by step (rk4: every substep is h / substeps = 1.25 ms long)."""
+    setting (for the plant's cavitation_time and relief_time), bit for bit the same sums taken in
+    Python step by step (rk4: every substep is h / substeps = 1.25 ms long, added in order), and
+    the Python integrator's own (dopri5 too)."""
     # A relief at a hundredth of its capacity: the full one takes p2 back under its setting
     # within microseconds, before the first substep ends.
     p = dict(arm_model.default_parameters(), relief_capacity=0.01)
@@ -194,10 +213,23 @@ def test_cavitation_and_relief_seconds_over_accepted_steps():
     from plant_fmu.ode_solvers import rk4
     ends = []
     rk4(f, state, 0.005, 4, post_step=lambda y: ends.append(arm_model.clamp_to_floor(p, y)) or ends[-1], args=(0.0, 0.0))
-    expected_cavitation = sum(0.00125 for y in ends if y[2] <= p["p_vapor"] or y[3] <= p["p_vapor"])
-    expected_relief = sum(0.00125 for y in ends if y[2] >= arm_model.relief_setting(p) or y[3] >= arm_model.relief_setting(p))
-    assert 0.0 < cavitation == pytest.approx(expected_cavitation, rel=1e-12)
-    assert 0.0 < relief == pytest.approx(expected_relief, rel=1e-12)
+    expected_cavitation = expected_relief = 0.0
+    for y in ends:
+        if y[2] <= p["p_vapor"] or y[3] <= p["p_vapor"]:
+            expected_cavitation += 0.005 / 4
+        if y[2] >= arm_model.relief_setting(p) or y[3] >= arm_model.relief_setting(p):
+            expected_relief += 0.005 / 4
+    assert 0.0 < expected_cavitation and 0.0 < expected_relief
+    assert (cavitation.hex(), relief.hex()) == (expected_cavitation.hex(), expected_relief.hex())
+    for solver in ("rk4", "dopri5"):
+        native, python = ArmIntegrator(p, solver=solver, rk4_substeps=4), ArmIntegrator(p, solver=solver, rk4_substeps=4, kernel="python")
+        for arm in (native, python):
+            arm.state = state
+            arm.advance(0.005, 0.0, 0.0)
+        assert native._native is not None and native.redone_steps == 0
+        assert 0.0 < native.last_cavitation_time and 0.0 < native.last_relief_time, solver
+        assert (native.last_cavitation_time.hex(), native.last_relief_time.hex()) == \
+            (python.last_cavitation_time.hex(), python.last_relief_time.hex()), solver
 
 
 @pytest.mark.parametrize("substeps", [1, 4])
