@@ -35,6 +35,8 @@ import math
 from pathlib import Path
 from typing import NamedTuple
 
+from plant_fmu import native_kernel
+
 REPO = Path(__file__).resolve().parent.parent
 MODEL_SOURCE = REPO / "plant_fmu" / "arm_model.py"
 SOLVER_SOURCE = REPO / "plant_fmu" / "ode_solvers.py"
@@ -65,7 +67,7 @@ class GeneratedKernel(NamedTuple):
     source: str            # the C (a header included by native/arm_kernel.c)
     parameter_names: tuple  # the order of the constants array P
     detail_names: tuple    # the order of the values after the five rates in the details variant
-    digest: str            # sha256 of the model's and the solvers' source, in the C as a string
+    digest: str            # native_kernel.source_digest of the model and the solvers, in the C as a string
 
 
 def _literal(value: float) -> str:
@@ -433,8 +435,8 @@ def _c_function(fn: _Function, body: list, signature: str) -> str:
 
 
 def model_digest() -> str:
-    digest = hashlib.sha256(MODEL_SOURCE.read_bytes() + b"\0" + SOLVER_SOURCE.read_bytes())
-    return digest.hexdigest()[:16]
+    """The digest the loader checks the library against (native_kernel.source_digest)."""
+    return native_kernel.source_digest(MODEL_SOURCE.read_bytes(), SOLVER_SOURCE.read_bytes())
 
 
 def generate(model_source: str | None = None, filename: str = "plant_fmu/arm_model.py") -> GeneratedKernel:

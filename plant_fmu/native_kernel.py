@@ -12,9 +12,11 @@ Python's. In an FMU the libraries sit beside this module (KERNEL_DIR/<target>/);
 own runs (tests, benchmark) name the one they built (use_library).
 """
 import ctypes
+import hashlib
 import operator
 import os
 import platform
+import re
 import struct
 import sys
 
@@ -30,6 +32,34 @@ _IO_DETAILS = 10
 
 class KernelUnavailable(RuntimeError):
     """The native kernel cannot be used here (the message says why); the Python model runs."""
+
+
+# Import lines are left out of the digest: an FMU build points them at its vendor package
+# (fmu_build/builder.py rewrite_imports), and they hold no arithmetic the kernel translates.
+_IMPORT_LINE = re.compile(rb"^[ \t]*(?:from|import)[ \t].*$", re.MULTILINE)
+
+
+def source_digest(model_source: bytes, solver_source: bytes) -> str:
+    """The kernel's model digest (HK_MODEL_DIGEST): sha256 of arm_model.py's and ode_solvers.py's
+    text without their import lines, 16 hex digits. The build writes it into the library and the
+    loader compares it with the model it is handed, so a stale library is never run."""
+    digest = hashlib.sha256(_IMPORT_LINE.sub(b"", model_source) + b"\0" + _IMPORT_LINE.sub(b"", solver_source))
+    return digest.hexdigest()[:16]
+
+
+_model_digests = {}  # arm_model.py's path -> source_digest of it and the ode_solvers.py beside it
+
+
+def _model_digest(derivatives):
+    """source_digest of the arm_model.py that made ``derivatives`` and the ode_solvers.py beside it."""
+    model_path = derivatives.__globals__.get("__file__")
+    if model_path not in _model_digests:
+        try:
+            with open(model_path, "rb") as model, open(os.path.join(os.path.dirname(model_path), "ode_solvers.py"), "rb") as solvers:
+                _model_digests[model_path] = source_digest(model.read(), solvers.read())
+        except (OSError, TypeError) as exc:
+            raise KernelUnavailable(f"the model's source is not to be read to check the kernel against it: {exc}") from exc
+    return _model_digests[model_path]
 
 
 def target_name():
@@ -121,7 +151,12 @@ class Kernel:
 
     def parameters(self, derivatives):
         """The constants array of the right-hand side ``derivatives`` (an arm_model.make_derivatives
-        function): each name the kernel lists, from its closure or its module's globals."""
+        function): each name the kernel lists, from its closure or its module's globals. A library
+        built from another model than the one that made ``derivatives`` raises KernelUnavailable."""
+        model_digest = _model_digest(derivatives)
+        if model_digest != self.digest:
+            raise KernelUnavailable(f"native kernel {self.path} is stale: built from the model with digest {self.digest}, "
+                                    f"this one's is {model_digest}")
         values = []
         for name in self.parameter_names:
             if name.endswith(" is not None"):

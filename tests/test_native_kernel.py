@@ -259,6 +259,40 @@ def test_a_kernel_that_cannot_load_says_why_and_the_python_runs(tmp_path):
     assert arm.advance(0.005, 1.0, 0.0) == ArmIntegrator(arm_model.default_parameters(), kernel="python").advance(0.005, 1.0, 0.0)
 
 
+def test_a_stale_kernel_is_refused_in_one_line_and_the_python_runs(tmp_path):
+    """A library whose model digest is not the model's (here: the built one with its digest
+    bytes changed, as a library left from an older arm_model.py would be) is not run."""
+    from fmu_build.kernel_build import build_kernel
+    built = build_kernel()
+    digest = kernel().digest
+    assert digest == kernel_codegen.model_digest()
+    data = built.read_bytes()
+    assert data.count(digest.encode()) == 1
+    stale = tmp_path / "stale.so"
+    stale.write_bytes(data.replace(digest.encode(), b"0" * len(digest)))
+    native_kernel.use_library(stale)
+    try:
+        arm = ArmIntegrator(arm_model.default_parameters())
+        predict = sliding_mode_law.make_predictor(sliding_mode_law.default_parameters(), 0.005)
+    finally:
+        native_kernel.use_library(built)
+    reason = f"native kernel {stale} is stale: built from the model with digest {'0' * 16}, this one's is {digest}"
+    assert arm._native is None and arm.kernel_note == reason
+    assert predict.kernel_note == reason and "\n" not in reason
+    assert arm.advance(0.005, 1.0, 0.0) == ArmIntegrator(arm_model.default_parameters(), kernel="python").advance(0.005, 1.0, 0.0)
+
+
+def test_the_digest_leaves_out_import_lines_only():
+    """An FMU build rewrites the imports (fmu_build/builder.py): its model is still the kernel's;
+    any other change is another model."""
+    model, solvers = kernel_codegen.MODEL_SOURCE.read_bytes(), kernel_codegen.SOLVER_SOURCE.read_bytes()
+    vendored = model.replace(b"from slave_support.specs import", b"from _hydroarm_X_0123456789.slave_support.specs import")
+    assert vendored != model
+    assert native_kernel.source_digest(vendored, solvers) == native_kernel.source_digest(model, solvers) == kernel().digest
+    assert native_kernel.source_digest(model.replace(b"MIN_VOLUME_FRACTION = 0.1", b"MIN_VOLUME_FRACTION = 0.2"), solvers) != kernel().digest
+    assert native_kernel.source_digest(model, solvers + b"#") != kernel().digest
+
+
 def _model_with(line_after: str, inserted: str) -> tuple:
     source = kernel_codegen.MODEL_SOURCE.read_text()
     anchor = source.index(line_after)
