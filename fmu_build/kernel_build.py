@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import shutil
 import tempfile
-import warnings
 import zipfile
 from pathlib import Path
 
@@ -92,18 +91,21 @@ def uses_kernel(packed: list) -> bool:
 
 
 def pack_kernel(fmu_path: Path, vendor: str) -> list[str]:
-    """Put the kernel of every target that can be built into the FMU's resources, beside the packed
-    native_kernel.py of the vendor package; returns the targets packed. A target that cannot be
-    built (no compiler) gets a warning and is left out: the FMU then runs the Python model there
-    and logs it once. A model outside the translator's subset stops the build (TranslationError)."""
+    """Put the kernel of every target into the FMU's resources, beside the packed native_kernel.py
+    of the vendor package; returns the targets packed (all of TARGETS). A target that cannot be
+    built (no compiler, a failed compile) stops the build with NativeShimError naming it, the FMU
+    left as it was: an FMU that silently lacked a platform's kernel would run the Python model
+    there at a fraction of the speed, which nobody would see before a campaign took hours. A
+    model outside the translator's subset stops the build too (TranslationError)."""
     fmu_path = Path(fmu_path)
     libraries = {}
     for name, target in TARGETS.items():
         try:
             libraries[name] = build_kernel(target)
         except NativeShimError as exc:
-            warnings.warn(f"{fmu_path.name}: no native kernel for {name} ({exc}); the FMU runs the Python model there",
-                          RuntimeWarning, stacklevel=2)
+            raise NativeShimError(f"{fmu_path.name}: the native kernel for {name} cannot be built ({exc}); the FMU would "
+                                  "run the Python model there, so the build stops (the ziglang package builds every "
+                                  "target: pip install -e .)") from exc
     folder = f"resources/{vendor}/plant_fmu/{KERNEL_DIR}"
     paths = {f"{folder}/{name}/{kernel_file_name(TARGETS[name])}": path for name, path in libraries.items()}
 

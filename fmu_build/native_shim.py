@@ -75,8 +75,11 @@ class Target(NamedTuple):
 
 
 TARGETS = {t.name: t for t in (
-    # zig's glibc targets default to the oldest glibc they support (2.17 for both): the layer
-    # runs on any glibc Linux of the last ten years.
+    # No glibc version in these triples: zig then links each symbol at the newest version its
+    # glibc stubs have, not the oldest (measured with ziglang 0.17.1: pow@GLIBC_2.29, where
+    # -target x86_64-linux-gnu.2.17 gives pow@GLIBC_2.2.5). The layer calls no function glibc has
+    # versioned anew since 2.17, so its zig builds need GLIBC_2.17 at most (the aarch64 one
+    # measured: GLIBC_2.17 only); the kernel calls pow and names 2.17 (kernel_build._ZIG_TARGETS).
     Target("x86_64-linux", "x86_64-linux-gnu", ".so", PYTHON_RUNTIME_SOURCES, tuple(_CFLAGS), ("-ldl",)),
     # -s for the cross-compiled ones: zig keeps the symbol table and debug information otherwise
     # (measured: aarch64 222 -> 58 kB, win64 323 -> 170 kB).

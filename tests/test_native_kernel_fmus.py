@@ -75,3 +75,53 @@ def test_a_kernel_that_cannot_load_is_logged_once_and_the_python_runs(fmu_dir, s
     assert len(runs["without"]) == 2, runs
     assert sorted(line.split(":")[0] for line in runs["without"]) == ["hydroarm.fmu.controller", "hydroarm.fmu.plant"]
     assert all(line.endswith("/x86_64-linux/hydroarm_kernel.so not found") for line in runs["without"]), runs
+
+
+def test_every_fmu_that_integrates_the_model_packs_every_targets_kernel(fmu_dir):
+    """FMI 2.0 and 3.0: the FMUs that pack native_kernel.py carry the kernel of each of the three
+    targets, the very library the build makes from this model; the others carry none."""
+    from fmu_build.builder import RECIPES, packed_modules
+    from fmu_build.kernel_build import KERNEL_DIR, build_kernel, kernel_file_name, uses_kernel
+    from fmu_build.native_shim import TARGETS
+
+    users = {recipe.model_identifier for recipe in RECIPES if uses_kernel(packed_modules(recipe))}
+    assert users == {"HydraulicArm", "SlidingModeController"}
+    libraries = {name: build_kernel(target).read_bytes() for name, target in TARGETS.items()}
+    for folder in (fmu_dir, fmu_dir / "fmi3"):
+        for recipe in RECIPES:
+            with zipfile.ZipFile(folder / f"{recipe.model_identifier}.fmu") as z:
+                kernels = {item: z.read(item) for item in z.namelist() if f"/plant_fmu/{KERNEL_DIR}/" in item}
+            if recipe.model_identifier not in users:
+                assert kernels == {}, (folder.name, recipe.model_identifier)
+                continue
+            for name, target in TARGETS.items():
+                found = [item for item in kernels if item.startswith("resources/")
+                         and item.endswith(f"/plant_fmu/{KERNEL_DIR}/{name}/{kernel_file_name(target)}")]
+                assert len(found) == 1, (folder.name, recipe.model_identifier, name, sorted(kernels))
+                assert kernels[found[0]] == libraries[name], (folder.name, recipe.model_identifier, name)
+            assert len(kernels) == len(TARGETS)
+
+
+def test_a_build_that_cannot_make_a_targets_kernel_stops(fmu_dir, tmp_path, monkeypatch):
+    """No FMU ships without one of its platforms' kernels: pack_kernel raises, naming the target,
+    and leaves the FMU as it was."""
+    from fmu_build import kernel_build
+    from fmu_build.native_shim import NativeShimError
+
+    built = kernel_build.build_kernel
+
+    def no_aarch64(target=None, dest=None):
+        if target is not None and target.name == "aarch64-linux":
+            raise NativeShimError("no C compiler found for aarch64-linux")
+        return built(target, dest)
+
+    monkeypatch.setattr(kernel_build, "build_kernel", no_aarch64)
+    fmu = tmp_path / "HydraulicArm.fmu"
+    shutil.copy(fmu_dir / "HydraulicArm.fmu", fmu)
+    before = fmu.read_bytes()
+    with zipfile.ZipFile(fmu) as z:
+        vendor = next(item.split("/")[1] for item in z.namelist() if item.endswith("/plant_fmu/native_kernel.py"))
+    with pytest.raises(NativeShimError, match=r"^HydraulicArm.fmu: the native kernel for aarch64-linux cannot be built "
+                                              r"\(no C compiler found for aarch64-linux\); the FMU would run the Python"):
+        kernel_build.pack_kernel(fmu, vendor)
+    assert fmu.read_bytes() == before

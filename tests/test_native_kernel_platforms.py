@@ -6,6 +6,7 @@ tested here: bit equality on Windows, which needs a Windows CPython (docs/perfor
 "Windows")."""
 import math
 import random
+import re
 import struct
 import subprocess
 
@@ -117,3 +118,28 @@ def test_windows_kernel_loads_and_runs_under_wine_with_the_ucrts_math(tmp_path):
         n = 5 if kind == "p" else len(wanted)
         assert values[:n] == pytest.approx(wanted[:n], rel=1e-6, abs=1e-9), kind
     print(f"under wine: {equal} of {len(expected)} answers bit-equal to the x86-64 Linux Python")
+
+
+def _glibc_versions(library: bytes) -> set:
+    """Every GLIBC_x.y a library's bytes name: a superset of the versions its symbols need (each
+    needed version's name is a string of .dynstr), so a bound on it is a bound on those."""
+    return {tuple(int(part) for part in m.group(1).split(b".")) for m in re.finditer(rb"GLIBC_([0-9]+(?:\.[0-9]+)+)", library)}
+
+
+def test_a_zig_built_x86_64_kernel_needs_no_glibc_newer_than_2_17(tmp_path, monkeypatch):
+    """The x86-64 Linux kernel as a machine without a system compiler builds it (the ziglang
+    package's clang) loads on glibc 2.17: without the baseline the same build links
+    pow@GLIBC_2.29 (the control, which shows the check can fail)."""
+    from fmu_build import kernel_build
+    from fmu_build.native_shim import zig_cc
+
+    target = TARGETS["x86_64-linux"]
+    monkeypatch.setattr(kernel_build, "find_c_compiler", zig_cc)
+    assert kernel_build._compiler(target)[-2:] == ["-target", "x86_64-linux-gnu.2.17"]
+    built = kernel_build.build_kernel(target, dest=tmp_path / "kernel.so")
+    versions = _glibc_versions(built.read_bytes())
+    assert (2, 2, 5) in versions and max(versions) <= (2, 17), sorted(versions)
+    monkeypatch.setitem(kernel_build._ZIG_TARGETS, "x86_64-linux", "x86_64-linux-gnu")
+    unversioned = _glibc_versions(kernel_build.build_kernel(target, dest=tmp_path / "unversioned.so").read_bytes())
+    assert max(unversioned) == (2, 29), sorted(unversioned)
+    native_kernel.Kernel(str(built))  # and it loads here
