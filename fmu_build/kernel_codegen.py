@@ -177,6 +177,17 @@ class _Function:
                 return [f"{pad}{target.id} = {value};"]
             if isinstance(target, ast.Tuple) and all(isinstance(e, ast.Name) for e in target.elts):
                 names = [e.id for e in target.elts]
+                if isinstance(stmt.value, ast.Call) and isinstance(stmt.value.func, ast.Name):
+                    kind, nested = self.kind_of(stmt.value.func.id)
+                    if kind == "kernel" and nested.inner_kind == "tuple":
+                        if nested.width != len(names):
+                            self.fail(stmt, f"unpacking {stmt.value.func.id}'s {nested.width} values into {len(names)} names")
+                        call = self.call(stmt.value, assigned, out="ret")
+                        for name in names:
+                            self._declare(name, 0, stmt)
+                        assigned.update(names)
+                        return [f"{pad}{{", f"{pad}    double ret[{len(names)}];", f"{pad}    {call};",
+                                *[f"{pad}    {name} = ret[{k}];" for k, name in enumerate(names)], f"{pad}}}"]
                 if isinstance(stmt.value, ast.Name) and stmt.value.id in self.args and stmt.value.id in self.arrays:
                     for name in names:
                         self._declare(name, 0, stmt)
@@ -343,7 +354,9 @@ class _Function:
             return self.call(node, assigned)
         self.fail(node, f"the expression {type(node).__name__}")
 
-    def call(self, node, assigned) -> str:
+    def call(self, node, assigned, out=None) -> str:
+        """A call's C expression; ``out``: the array a tuple-valued function writes its values to
+        (only as the right-hand side of a tuple assignment)."""
         if node.keywords or not isinstance(node.func, ast.Name):
             self.fail(node, "this call (plain calls of a name with positional arguments only)")
         args = [self.expr(a, assigned) for a in node.args]
@@ -365,7 +378,10 @@ class _Function:
         if kind == "kernel":
             if len(args) != len(target.args):
                 self.fail(node, f"{name} with {len(args)} arguments")
-            return f"{target.c_name}(P, st, {', '.join(args)})"
+            if (target.inner_kind == "tuple") != (out is not None):
+                self.fail(node, f"{name}, which returns {'a tuple' if out is None else 'a number'}, used as "
+                                f"{'a number' if out is None else 'a tuple'}")
+            return f"{target.c_name}(P, st, {', '.join(args + ([out] if out else []))})"
         self.fail(node, f"a call of {name!r} (not a math function of the closure, abs, min, max or a factory-made function)")
 
 
@@ -410,7 +426,14 @@ class _Translator:
         if bound_as not in self.functions:
             factory, inner = self.inner_def(factory_name)
             fn = _Function(self, factory, inner, f"k_{inner.name}", bound_as + ".")
-            fn.inner_kind = "scalar"
+            # A function that returns a tuple writes it to an array its caller hands it (and may
+            # only be unpacked into names); one that returns a number returns a double.
+            widths = {len(node.value.elts) if isinstance(node.value, ast.Tuple) else 0
+                      for node in ast.walk(inner) if isinstance(node, ast.Return)}
+            if len(widths) != 1:
+                self.fail(inner, f"{inner.name} returning values of different widths")
+            fn.width = widths.pop()
+            fn.inner_kind = "tuple" if fn.width else "scalar"
             fn.flag_slot = self.slot(bound_as + " is not None")
             self.functions[bound_as] = fn
             fn.body = fn.translate({})
@@ -461,8 +484,8 @@ def generate(model_source: str | None = None, filename: str = "plant_fmu/arm_mod
                                                f"double {u2}, double *out)"))
     if switch is not None and t.details is None:
         t.fail(inner, "a switch without a details dict")
-    nested = [_c_function(fn, fn.body, f"double {fn.c_name}(const double *P, int *st, "
-                                         + ", ".join(f"double {a}" for a in fn.args) + ")")
+    nested = [_c_function(fn, fn.body, f"{'void' if fn.width else 'double'} {fn.c_name}(const double *P, int *st, "
+                                         + ", ".join([f"double {a}" for a in fn.args] + (["double *out"] if fn.width else [])) + ")")
               for fn in t.functions.values()]
     solver = ast.parse(SOLVER_SOURCE.read_text(), "plant_fmu/ode_solvers.py")
     namespace = {}

@@ -65,17 +65,33 @@ def default_parameters() -> dict:
     return {spec.name: spec.start for spec in PARAMETERS + INITIAL_STATE}
 
 
+def make_cylinder_kinematics(params: dict, retracted: float = None):
+    """Return kinematics(theta) -> (y in m, dy/dtheta in m/rad, x in m) at arm angle theta (rad):
+    eq. (6)'s cylinder length, the lever arm of its force about the pivot, and the piston
+    position from the retracted end, x = y - y_retracted (not clamped). The one home of eq. (6):
+    the right-hand side, the RK4 step bounds and cylinder_geometry call it. ``retracted``: the
+    retracted length (m), default retracted_length(params) (which passes its own, to find it)."""
+    l, l0, alpha = params["l"], params["l0"], params["alpha"]
+    ll0_2 = 2.0 * l * l0
+    ll0 = l * l0
+    ysq = l * l + l0 * l0
+    y_min = retracted_length(params) if retracted is None else retracted
+    sqrt, cos, sin = math.sqrt, math.cos, math.sin
+
+    def cylinder_kinematics(theta):
+        phase = theta + alpha
+        y = sqrt(ysq - ll0_2 * cos(phase))
+        return y, ll0 * sin(phase) / y, y - y_min
+
+    return cylinder_kinematics
+
+
 def cylinder_geometry(params: dict, theta: float) -> tuple:
     """(y in m, dy/dtheta in m/rad, d2y/dtheta2 in m/rad2) at arm angle theta (rad), eq. (6):
     the cylinder length, the lever arm of its force about the pivot, and that lever's slope
     (which the controller's derivative of the desired load pressure needs)."""
-    l, l0 = params["l"], params["l0"]
-    ll0 = l * l0
-    phase = theta + params["alpha"]
-    cos_phase = math.cos(phase)
-    y = math.sqrt(l * l + l0 * l0 - 2.0 * ll0 * cos_phase)
-    lever = ll0 * math.sin(phase) / y
-    return y, lever, (ll0 * cos_phase - lever * lever) / y
+    y, lever, _ = make_cylinder_kinematics(params, 0.0)(theta)
+    return y, lever, (params["l"] * params["l0"] * math.cos(theta + params["alpha"]) - lever * lever) / y
 
 
 def cylinder_length(params: dict, theta: float) -> float:
@@ -95,7 +111,7 @@ def cylinder_lever_derivative(params: dict, theta: float) -> float:
 
 def retracted_length(params: dict) -> float:
     """Cylinder length y (m) at piston position x = 0: the stroke is centred on theta_mid_stroke."""
-    return cylinder_length(params, params["theta_mid_stroke"]) - 0.5 * params["L0"]
+    return make_cylinder_kinematics(params, 0.0)(params["theta_mid_stroke"])[0] - 0.5 * params["L0"]
 
 
 def piston_position(params: dict, theta: float) -> float:
@@ -110,11 +126,87 @@ def piston_position(params: dict, theta: float) -> float:
 MIN_VOLUME_FRACTION = 0.1
 
 
+def make_chamber_volumes(params: dict):
+    """Return volumes(x) -> (V1, V2) in m3, eq. (12), at piston position x (m, not clamped: past a
+    stop a chamber shrinks below V0), each held at or above MIN_VOLUME_FRACTION V0 (a NaN volume
+    too). The one home of eq. (12)'s volumes: the right-hand side, the RK4 step bounds and
+    chamber_volumes call it."""
+    V0, A1, A2, L0 = params["V0"], params["A1"], params["A2"], params["L0"]
+    V_floor = MIN_VOLUME_FRACTION * V0
+
+    def volumes(x):
+        V1 = V0 + A1 * x
+        V2 = V0 + A2 * (L0 - x)
+        return (V1 if V1 > V_floor else V_floor), (V2 if V2 > V_floor else V_floor)
+
+    return volumes
+
+
 def chamber_volumes(params: dict, x: float) -> tuple:
-    """(V1, V2) in m3, eq. (12), at piston position x (m, not clamped: past a stop a chamber
-    shrinks below V0), each held at or above MIN_VOLUME_FRACTION V0."""
-    V0, floor = params["V0"], MIN_VOLUME_FRACTION * params["V0"]
-    return max(V0 + params["A1"] * x, floor), max(V0 + params["A2"] * (params["L0"] - x), floor)
+    """(V1, V2) in m3 at piston position x (m): make_chamber_volumes's."""
+    return make_chamber_volumes(params)(x)
+
+
+def make_orifice(params: dict):
+    """Return orifice(dp) -> the root term g (Pa^0.5) of the servo valve's orifice flow
+    q = kq g x_spool, eq. (11), across the pressure drop dp (Pa): a signed square root (the flow
+    reverses, rather than becoming NaN, when a pressure leaves [Pr, Ps]), linear below p_laminar
+    so that the slope stays finite at dp = 0."""
+    p_lam = params["p_laminar"]
+    inv_sqrt_p_lam = 1.0 / math.sqrt(p_lam)
+    sqrt = math.sqrt
+
+    def orifice(dp):
+        return sqrt(dp) if dp >= p_lam else (-sqrt(-dp) if dp <= -p_lam else dp * inv_sqrt_p_lam)
+
+    return orifice
+
+
+def make_arm_acceleration(params: dict):
+    """Return arm_acceleration(theta, lever, cylinder_force, friction, tau_ext) -> the arm's
+    angular acceleration (rad/s2), eq. (14b): the cylinder's force (N, the oil's and the end
+    stop's) on its lever (m/rad), less gravity at theta (rad) and the friction torque (N.m), plus
+    the external torque tau_ext (N.m), over the inertia C1."""
+    C1, C2 = inertia_and_gravity(params)
+    inv_C1 = 1.0 / C1
+    cos = math.cos
+
+    def arm_acceleration(theta, lever, cylinder_force, friction, tau_ext):
+        return (cylinder_force * lever - C2 * cos(theta) - friction + tau_ext) * inv_C1
+
+    return arm_acceleration
+
+
+def make_chamber_inflows(params: dict):
+    """Return inflows(q1, q2, y_dot, p1, p2) -> (net inflow of chamber 1, of chamber 2, relief
+    flow) in m3/s: continuity, eq. (12), of the valve's flows q1 (into chamber 1) and q2 (out of
+    chamber 2) (m3/s), the piston's velocity y_dot (m/s), the internal leakage at the chamber
+    pressures p1, p2 (Pa) and the relief valves, one per chamber to tank (closed up to the
+    setting, then linear: docs/model.md); the relief flow is the two valves' sum."""
+    A1, A2, Clm = params["A1"], params["A2"], params["Clm"]
+    p_relief, k_relief = relief_setting(params), relief_gain(params)
+
+    def chamber_inflows(q1, q2, y_dot, p1, p2):
+        leak = Clm * (p1 - p2)
+        # Closed, the 0.0 taken off below changes no bit.
+        q_relief1 = k_relief * (p1 - p_relief) if p1 > p_relief else 0.0
+        q_relief2 = k_relief * (p2 - p_relief) if p2 > p_relief else 0.0
+        return q1 - A1 * y_dot - leak - q_relief1, A2 * y_dot - q2 + leak - q_relief2, q_relief1 + q_relief2
+
+    return chamber_inflows
+
+
+def make_pressure_rate(params: dict):
+    """Return pressure_rate(beta, V, inflow, p) -> dp/dt (Pa/s) of a chamber of volume V (m3) at
+    pressure p (Pa) with the bulk modulus beta (Pa) and the net oil inflow (m3/s), eq. (12), held
+    at 0 at the cavitation floor p_vapor while the chamber would expand further."""
+    p_vapor = params["p_vapor"]
+
+    def pressure_rate(beta, V, inflow, p):
+        rate = beta / V * inflow
+        return 0.0 if p <= p_vapor and rate < 0.0 else rate
+
+    return pressure_rate
 
 
 def inertia_and_gravity(params: dict) -> tuple:
@@ -300,33 +392,25 @@ def make_derivatives(params: dict):
     The constants are bound once as closure locals because f is the innermost loop of every run.
     With details=True f returns (derivatives, dict of the intermediate quantities) instead.
     """
-    l, l0, alpha = params["l"], params["l0"], params["alpha"]
-    ll0_2 = 2.0 * l * l0
-    ll0 = l * l0
-    ysq = l * l + l0 * l0
-    C1, C2 = inertia_and_gravity(params)
-    inv_C1 = 1.0 / C1
+    kinematics = make_cylinder_kinematics(params)
+    volumes = make_chamber_volumes(params)
+    orifice = make_orifice(params)
+    arm_acceleration = make_arm_acceleration(params)
+    inflows = make_chamber_inflows(params)
+    pressure_rate = make_pressure_rate(params)
     b1, b2, w_coulomb = params["b1"], params["b2"], params["omega_coulomb"]
-    Ps, Pr, p_vapor = params["Ps"], params["Pr"], params["p_vapor"]
-    beta, A1, A2, V0, L0 = params["beta_e"], params["A1"], params["A2"], params["V0"], params["L0"]
-    Clm, kq, K_I, inv_tau_v = params["Clm"], params["kq"], params["K_I"], 1.0 / params["tau_v"]
-    p_lam = params["p_laminar"]
-    inv_sqrt_p_lam = 1.0 / math.sqrt(p_lam)
+    Ps, Pr = params["Ps"], params["Pr"]
+    beta, A1, A2, L0 = params["beta_e"], params["A1"], params["A2"], params["L0"]
+    kq, K_I, inv_tau_v = params["kq"], params["K_I"], 1.0 / params["tau_v"]
     k_stop, c_stop = params["k_stop"], params["c_stop"]
-    p_relief, k_relief = relief_setting(params), relief_gain(params)
     # None without entrained air: then both chambers use beta_e itself (the numbers of the plant
     # before air was modelled, bit for bit, at the cost of one test per call).
     bulk_modulus = make_effective_bulk_modulus(params)
-    V_floor = MIN_VOLUME_FRACTION * V0
-    y_min = retracted_length(params)
-    sqrt, cos, sin, tanh = math.sqrt, math.cos, math.sin, math.tanh
+    tanh = math.tanh
 
     def derivatives(state, i_valve, tau_ext, details=False):
         theta, omega, p1, p2, xv = state
-        phase = theta + alpha
-        y = sqrt(ysq - ll0_2 * cos(phase))
-        lever = ll0 * sin(phase) / y
-        x = y - y_min
+        y, lever, x = kinematics(theta)
         y_dot = lever * omega
         # End stops: a stiff spring-damper pushing the piston back into the stroke (no sticking).
         if x < 0.0:
@@ -339,44 +423,25 @@ def make_derivatives(params: dict):
             f_stop = 0.0
         # The piston moves with the rod, past a stop too: the chambers see every bit of its
         # motion, so the oil force does no work that the oil does not pay for (docs/model.md).
-        V1 = V0 + A1 * x
-        V2 = V0 + A2 * (L0 - x)
-        V1 = V1 if V1 > V_floor else V_floor
-        V2 = V2 if V2 > V_floor else V_floor
-        # Orifice flows, eq. (11): signed square root (the flow reverses, rather than becoming
-        # NaN, when a pressure leaves [Pr, Ps]), linear below p_laminar so that the slope stays
-        # finite at dp = 0. Written out, not called: this is the innermost loop of every run.
+        V1, V2 = volumes(x)
+        # Orifice flows, eq. (11), across the drops the spool's direction opens.
         if xv >= 0.0:
             dp1, dp2 = Ps - p1, p2 - Pr
         else:
             dp1, dp2 = p1 - Pr, Ps - p2
-        g1 = sqrt(dp1) if dp1 >= p_lam else (-sqrt(-dp1) if dp1 <= -p_lam else dp1 * inv_sqrt_p_lam)
-        g2 = sqrt(dp2) if dp2 >= p_lam else (-sqrt(-dp2) if dp2 <= -p_lam else dp2 * inv_sqrt_p_lam)
-        q1 = kq * g1 * xv
-        q2 = kq * g2 * xv
+        q1 = kq * orifice(dp1) * xv
+        q2 = kq * orifice(dp2) * xv
         force = p1 * A1 - p2 * A2
         friction = b1 * tanh(omega / w_coulomb) + b2 * omega
-        omega_dot = ((force + f_stop) * lever - C2 * cos(theta) - friction + tau_ext) * inv_C1
-        leak = Clm * (p1 - p2)
-        # The relief valves, one per chamber to tank: closed up to p_relief, then a linear
-        # characteristic (docs/model.md). Closed, the 0.0 taken off below changes no bit.
-        q_relief1 = k_relief * (p1 - p_relief) if p1 > p_relief else 0.0
-        q_relief2 = k_relief * (p2 - p_relief) if p2 > p_relief else 0.0
-        # Net oil flow into each chamber: continuity, eq. (12), with the piston velocity y'
-        # (x = y - y_retracted), less the relief valves'.
-        inflow1 = q1 - A1 * y_dot - leak - q_relief1
-        inflow2 = A2 * y_dot - q2 + leak - q_relief2
+        omega_dot = arm_acceleration(theta, lever, force + f_stop, friction, tau_ext)
+        # Net oil flow into each chamber, eq. (12), with the piston velocity y' (x = y - y_retracted).
+        inflow1, inflow2, q_relief = inflows(q1, q2, y_dot, p1, p2)
         if bulk_modulus is None:
-            p1_dot = beta / V1 * inflow1
-            p2_dot = beta / V2 * inflow2
+            beta1, beta2 = beta, beta
         else:  # entrained air: each chamber's bulk modulus at its own pressure
-            p1_dot = bulk_modulus(p1) / V1 * inflow1
-            p2_dot = bulk_modulus(p2) / V2 * inflow2
-        # Cavitation floor: the pressure stops at p_vapor while the chamber would expand further.
-        if p1 <= p_vapor and p1_dot < 0.0:
-            p1_dot = 0.0
-        if p2 <= p_vapor and p2_dot < 0.0:
-            p2_dot = 0.0
+            beta1, beta2 = bulk_modulus(p1), bulk_modulus(p2)
+        p1_dot = pressure_rate(beta1, V1, inflow1, p1)
+        p2_dot = pressure_rate(beta2, V2, inflow2, p2)
         xv_dot = (K_I * i_valve - xv) * inv_tau_v
         rates = (omega, omega_dot, p1_dot, p2_dot, xv_dot)
         if not details:
@@ -384,7 +449,7 @@ def make_derivatives(params: dict):
         return rates, {
             "y_cyl": y, "x_cyl": x, "lever": lever, "q1": q1, "q2": q2, "force": force,
             "p_load": p1 - A2 / A1 * p2, "V1": V1, "V2": V2, "friction": friction, "f_stop": f_stop,
-            "q_relief": q_relief1 + q_relief2,
+            "q_relief": q_relief,
         }
 
     return derivatives
@@ -432,10 +497,8 @@ def make_rk4_mode_bounds(params: dict):
     bulk_modulus = make_effective_bulk_modulus(params)
     beta_e = params["beta_e"]
     valve = RK4_REAL_LIMIT * params["tau_v"]
-    y_min, V0 = retracted_length(params), params["V0"]
-    V_floor = MIN_VOLUME_FRACTION * V0
-    ll0, ysq, alpha = params["l"] * params["l0"], params["l"] ** 2 + params["l0"] ** 2, params["alpha"]
-    sqrt, cos, sin = math.sqrt, math.cos, math.sin
+    kinematics, volumes = make_cylinder_kinematics(params), make_chamber_volumes(params)
+    sqrt = math.sqrt
 
     def chamber(beta, V, p, dp, xv):
         slope = laminar_slope if abs(dp) < p_lam else 0.5 / math.sqrt(abs(dp))
@@ -444,12 +507,8 @@ def make_rk4_mode_bounds(params: dict):
 
     def bounds(state):
         theta, omega, p1, p2, xv = state
-        # eq. (6) and eq. (12), as in chamber_volumes, written out: this runs at every step
-        phase = theta + alpha
-        y = sqrt(ysq - 2.0 * ll0 * cos(phase))
-        lever = ll0 * sin(phase) / y
-        x = y - y_min
-        V1, V2 = max(V0 + A1 * x, V_floor), max(V0 + A2 * (L0 - x), V_floor)
+        _, lever, x = kinematics(theta)
+        V1, V2 = volumes(x)
         beta1 = beta_e if bulk_modulus is None else bulk_modulus(p1)
         beta2 = beta_e if bulk_modulus is None else bulk_modulus(p2)
         stiffness = beta1 * A1 * A1 / V1 + beta2 * A2 * A2 / V2 + (k_stop if (x < 0.0 or x > L0) else 0.0)

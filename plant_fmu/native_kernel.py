@@ -192,8 +192,10 @@ class Kernel:
 
     def _limits(self, derivatives):
         """(P, p_vapor Pa, relief setting Pa) of the right-hand side ``derivatives``: the clamp's
-        floor (arm_model.clamp_to_floor's p_vapor) and the relief's setting are its own."""
-        return self.parameters(derivatives), float(_lookup(derivatives, "p_vapor")), float(_lookup(derivatives, "p_relief"))
+        floor (arm_model.clamp_to_floor's p_vapor) and the relief's setting are its own (those of
+        the pressure rate and the chamber inflows it calls)."""
+        P = self.parameters(derivatives)
+        return P, float(_lookup(_lookup(derivatives, "pressure_rate"), "p_vapor")), float(_lookup(_lookup(derivatives, "inflows"), "p_relief"))
 
     def dopri5(self, derivatives, rtol, floors, published=(), max_steps=100000):
         """step(state, h, h_try, i_valve, tau_ext) -> (state, h_next, accepted, rejected,

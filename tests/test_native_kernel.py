@@ -309,16 +309,19 @@ def _model_with(line_after: str, inserted: str) -> tuple:
     ("x = exp(x)", "a call of 'exp'"),
     ("x = state[0]", "the expression Subscript"),
     ("x = max(x, 0.0) if undefined_name > 0.0 else x", "the name 'undefined_name'"),
+    ("x = volumes(x)", "volumes, which returns a tuple, used as a number"),
+    ("a, b, c = volumes(x)", "unpacking volumes's 2 values into 3 names"),
+    ("a, b = orifice(x)", "this assignment target"),
 ])
 def test_code_outside_the_subset_is_refused_naming_the_line(inserted, what):
-    source, line = _model_with("        x = y - y_min", inserted)
+    source, line = _model_with("        y, lever, x = kinematics(theta)", inserted)
     with pytest.raises(kernel_codegen.TranslationError) as error:
         kernel_codegen.generate(source)
     assert f"plant_fmu/arm_model.py:{line}: {what}" in str(error.value)
 
 
 def test_a_name_read_before_it_is_assigned_on_some_path_is_refused():
-    source, line = _model_with("        x = y - y_min", "if x > 0.0:\n            early = 1.0\n        x = early")
+    source, line = _model_with("        y, lever, x = kinematics(theta)", "if x > 0.0:\n            early = 1.0\n        x = early")
     with pytest.raises(kernel_codegen.TranslationError, match=r"'early' may be read before it is assigned"):
         kernel_codegen.generate(source)
 
@@ -327,6 +330,6 @@ def test_the_generated_c_keeps_pythons_operations():
     """The operators Python evaluates, in its grouping: a left-to-right sum stays one, a power is
     hk_pow, a conditional expression a C conditional, a division hk_div (Python's raise)."""
     c = kernel_codegen.generate().source
-    assert "inflow1 = (((q1 - (P[" in c  # q1 - A1 * y_dot - leak - q_relief1, grouped from the left
+    assert "out[0] = (((q1 - (P[" in c  # q1 - A1 * y_dot - leak - q_relief1, grouped from the left
     assert "hk_pow(hk_div(P[" in c  # eps * (P_ATM / p_abs) ** inv_n
     assert "f_stop = ((f_stop > 0x0.0p+0) ? f_stop : 0x0.0p+0);" in c
