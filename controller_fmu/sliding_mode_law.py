@@ -108,8 +108,6 @@ GAINS = (
 
 # The law and the predictor are built anew when the estimate has moved by more than this (0.5 %).
 _REBUILD_LOG_BETA = 0.005
-# Keeps the orifice square roots real when a measured pressure leaves [Pr, Ps].
-_MIN_ORIFICE_DP = 1e3  # Pa
 
 
 def default_parameters() -> dict:
@@ -185,7 +183,7 @@ def _law_with_gains(params: dict, Tc: float):
     C1, C2 = arm_model.inertia_and_gravity(params)
     A1, A2 = params["A1"], params["A2"]
     ratio = A2 / A1
-    beta, Clm, L0 = params["beta_e"], params["Clm"], params["L0"]
+    beta, L0 = params["beta_e"], params["L0"]
     Ps, Pr = params["Ps"], params["Pr"]
     flow_gain = beta * params["kq"] * params["K_I"]  # times g/V: load-pressure rate (Pa/s) per mA
     w1, w2, w3, lam, K, phi = (params[k] for k in ("w1", "w2", "w3", "lam", "K", "phi"))
@@ -194,6 +192,13 @@ def _law_with_gains(params: dict, Tc: float):
     y_min = arm_model.retracted_length(params)
     geometry = arm_model.cylinder_geometry
     chamber_volumes = arm_model.chamber_volumes
+    # The plant's own equations (arm_model) on the law's model values: the arm's acceleration
+    # (eq. 14b), the chamber flows and pressure rates (eq. 12), the orifice with its laminar band (eq. 11).
+    plant_model = model_parameters(params)
+    arm_acceleration = arm_model.make_arm_acceleration(plant_model)
+    chamber_inflows = arm_model.make_chamber_inflows(plant_model)
+    pressure_rate = arm_model.make_pressure_rate(plant_model)
+    orifice = arm_model.make_orifice(plant_model)
     surface_start = params["integrator_init"] == "surface"
     accel_from_pressure = params["accel_model"] == "pressure"
     K_I = params["K_I"]
@@ -211,7 +216,7 @@ def _law_with_gains(params: dict, Tc: float):
     lag_gain = 1.0 + c * (1.0 / (1.0 - m) - 1.0)
     lag_memory = c * m / (1.0 - m) / lag_gain  # so that lag_gain * lag_memory = c m / (1 - m)
     flow_lead = flow_lead_time(params, Tc)
-    sqrt, cos, sin = math.sqrt, math.cos, math.sin
+    cos, sin = math.cos, math.sin
 
     if switching == "sign":
         def sw(s):
@@ -254,17 +259,17 @@ def _law_with_gains(params: dict, Tc: float):
         s = e_c_dot + lam * e_c
         # Nominal drift of the arm acceleration and of the load-pressure rate (valve closed).
         if accel_from_pressure:
-            accel = (-C2 * cos(theta) + A1 * J * p1 - A2 * J * p2 + tau_est) / C1
+            accel = arm_acceleration(theta, J, p1 * A1 - p2 * A2, 0.0, tau_est)  # friction: in tau_est
         else:
             # The arm taken on its reference's acceleration, but for the gravity difference: the
             # measured load pressure is fed back through w3 e3 only (docs/controller.md section 7).
             accel = alpha_d + C2 * (cos(theta_d) - cos(theta)) / C1
-        leak = Clm * (p1 - p2)
         # The flow the piston's motion asks is that of the arm's velocity when the held current's
         # flow arrives (flow_lead later: docs/controller.md section 9), taken along the reference.
         omega_flow = omega + flow_lead * alpha_d
-        p1_rate = beta / V1 * (-A1 * J * omega_flow - leak)
-        p2_rate = beta / V2 * (A2 * J * omega_flow + leak)
+        inflow1, inflow2, _ = chamber_inflows(0.0, 0.0, J * omega_flow, p1, p2)
+        p1_rate = pressure_rate(beta, V1, inflow1, p1)
+        p2_rate = pressure_rate(beta, V2, inflow2, p2)
         drift = (w1 * (accel - alpha_d) + w2 * e1_dot + w3 * ((p1_rate - ratio * p2_rate) - p_load_ref_dot)
                  + lam * e_c_dot)
         # ds/dt = drift + w3 * b * I, with b of eq. (21) depending on the flow direction.
@@ -272,12 +277,12 @@ def _law_with_gains(params: dict, Tc: float):
         v_sw = -K * sw(s) / w3
         v = v_eq + v_sw
         if v >= 0.0:
-            g1 = sqrt(max(Ps - p1, _MIN_ORIFICE_DP))
-            g2 = sqrt(max(p2 - Pr, _MIN_ORIFICE_DP))
+            g1, g2 = orifice(Ps - p1), orifice(p2 - Pr)
         else:
-            g1 = sqrt(max(p1 - Pr, _MIN_ORIFICE_DP))
-            g2 = sqrt(max(Ps - p2, _MIN_ORIFICE_DP))
+            g1, g2 = orifice(p1 - Pr), orifice(Ps - p2)
         b = flow_gain * (g1 / V1 + ratio * g2 / V2)
+        if b == 0.0:  # both drops 0 (as p1 = Ps, p2 = Pr extending): no current moves s, so v asks none
+            b = math.inf
         # first_order: choose I so that the lagging spool's mean position over the period is the
         # one the static law wants; the part of that mean already set by the spool's present
         # position is credited to i_eq.

@@ -66,13 +66,21 @@ def chamber_volumes_in_stroke(p, theta):
     return p["V0"] + p["A1"] * x, p["V0"] + p["A2"] * (p["L0"] - x)
 
 
+def orifice_root(dp, p_laminar=1e4):
+    """The plant's orifice term of eq. (11) (docs/model.md): sqrt(dp), -sqrt(-dp) for a reversed
+    drop, dp / sqrt(p_laminar) within the laminar band |dp| < p_laminar (the plant's default 1e4 Pa)."""
+    if abs(dp) < p_laminar:
+        return dp / math.sqrt(p_laminar)
+    return math.copysign(math.sqrt(abs(dp)), dp)
+
+
 def flow_gain_b(p, theta, p1, p2, v_positive):
     """b of eq. (21): the load-pressure rate per mA for the flow direction of the command."""
     V1, V2 = chamber_volumes_in_stroke(p, theta)
     if v_positive:
-        g1, g2 = math.sqrt(max(p["Ps"] - p1, 1e3)), math.sqrt(max(p2 - p["Pr"], 1e3))
+        g1, g2 = orifice_root(p["Ps"] - p1), orifice_root(p2 - p["Pr"])
     else:
-        g1, g2 = math.sqrt(max(p1 - p["Pr"], 1e3)), math.sqrt(max(p["Ps"] - p2, 1e3))
+        g1, g2 = orifice_root(p1 - p["Pr"]), orifice_root(p["Ps"] - p2)
     return p["beta_e"] * p["kq"] * p["K_I"] * (g1 / V1 + p["A2"] / p["A1"] * g2 / V2)
 
 
@@ -213,10 +221,12 @@ def test_volumes_stay_in_the_stroke_when_the_measured_angle_leaves_it():
         assert out["i_sw"] == pytest.approx(-p["K"] / (p["w3"] * b), rel=1e-12)
 
 
-@pytest.mark.parametrize("p1, p2", [(320e5, 220e5), (120e5, -1e5), (-1e5, 220e5), (120e5, 330e5)])
-def test_orifice_openings_are_floored_when_a_pressure_leaves_the_supply_range(p1, p2):
-    """A measured pressure past Ps or Pr: the orifice term is sqrt(1e3 Pa), not NaN (both
-    directions: s = +-2 phi picks the direction; a tank pressure Pr > 0 enters p2 - Pr, p1 - Pr)."""
+@pytest.mark.parametrize("p1, p2", [(320e5, 220e5), (120e5, -1e5), (-1e5, 220e5), (120e5, 330e5), (315e5 - 4e3, 220e5),
+                                    (120e5, 2e5 + 3e3)])
+def test_orifice_terms_are_the_plants_when_a_pressure_leaves_the_supply_range(p1, p2):
+    """A measured pressure past Ps or Pr: the orifice term is the plant's, a reversed root (the
+    flow runs back), and within p_laminar of a drop of 0 the laminar band's line, not a floor
+    (both directions: s = +-2 phi picks the direction; a tank pressure Pr > 0 enters p2 - Pr, p1 - Pr)."""
     p = smc(Pr=2e5)
     meas = (20.0 * DEG, 0.0, p1, p2)
     ref = (20.0 * DEG, 0.0, 0.0, 0.0)
@@ -225,6 +235,21 @@ def test_orifice_openings_are_floored_when_a_pressure_leaves_the_supply_range(p1
         i, _, out = sliding_mode_law.make_law(p, TC)(ref, meas, integrals, 0.0, False, 0.0)
         b = flow_gain_b(p, meas[0], p1, p2, v_positive=i >= 0.0)
         assert out["i_sw"] == pytest.approx(-p["K"] * math.copysign(1.0, s_target) / (p["w3"] * b), rel=1e-12)
+
+
+def test_where_no_current_moves_s_the_law_asks_none():
+    """p1 = Ps and p2 = Pr with the command extending: both orifice drops are 0, b = 0, and the
+    law's v gives no current (not a division by zero); retracting, the drops are whole again."""
+    p = smc(Pr=2e5)
+    meas = (20.0 * DEG, 0.0, p["Ps"], p["Pr"])
+    ref = (20.0 * DEG, 0.0, 0.0, 0.0)
+    assert flow_gain_b(p, meas[0], p["Ps"], p["Pr"], v_positive=True) == 0.0
+    integrals = (int_e1_for(p, ref, meas, 0.0, 0.0, -2.0 * p["phi"]), 0.0)  # s < 0: v_sw > 0, extending
+    i, _, out = sliding_mode_law.make_law(p, TC)(ref, meas, integrals, 0.0, False, 0.0)
+    assert i == 0.0 and out["i_sw"] == 0.0
+    integrals = (int_e1_for(p, ref, meas, 0.0, 0.0, 2.0 * p["phi"]), 0.0)
+    i, _, out = sliding_mode_law.make_law(p, TC)(ref, meas, integrals, 0.0, False, 0.0)
+    assert i < 0.0 and out["i_sw"] == pytest.approx(-p["K"] / (p["w3"] * flow_gain_b(p, meas[0], p["Ps"], p["Pr"], False)), rel=1e-12)
 
 
 def test_flow_direction_is_chosen_by_the_sign_of_the_whole_command():
