@@ -99,10 +99,8 @@ def reference_current(plant=None, shape="sine", t_end=10.0, dt=2e-5, p2_start=No
     C1, C2 = arm_model.inertia_and_gravity(p)
     A1, A2, beta, kq, Clm = p["A1"], p["A2"], p["beta_e"], p["kq"], p["Clm"]
     ratio = A2 / A1
-    Ps, Pr, plam = p["Ps"], p["Pr"], p["p_laminar"]
-
-    def orifice(dp):
-        return math.sqrt(dp) if dp >= plam else (-math.sqrt(-dp) if dp <= -plam else dp / math.sqrt(plam))
+    Ps, Pr = p["Ps"], p["Pr"]
+    orifice = arm_model.make_orifice(p)  # the plant's, with its laminar band
 
     def p_load(t):
         th, om, al, _ = ref(t)
