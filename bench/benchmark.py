@@ -198,14 +198,12 @@ def plant_step_costs(stop_time, repeat) -> dict:
 
 
 def kernel_comparison(table, repeat, stop_time) -> None:
-    """The rows of the native kernel: plant doStep and the whole sine per macro step, native
-    against python (ratios of runs side by side), the monolithic loop on the same kernel, and
-    the per-step cost of each FMU's doStep and of the master (the rest of the loop)."""
+    """The rows of the native kernel: plant doStep (its physics alone, and the HydraulicArm FMU's
+    whole fmi2DoStep) and the whole sine per macro step, native against python (ratios of runs
+    side by side), the monolithic loop on the same kernel, and the per-step cost of each FMU's
+    doStep and of the master (the rest of the loop)."""
     steps = int(round(stop_time / STEP))
     plant = plant_step_costs(stop_time, repeat)
-    table.add("plant doStep physics, native kernel (advance + published)", f"{med(plant['native']) * 1e6:.1f} us")
-    table.add("plant doStep physics, python kernel", f"{med(plant['python']) * 1e6:.1f} us")
-    table.add("  plant doStep: python / native", f"{median_ratio(plant, 'python', 'native'):.1f}x", ">= 6x")
     # The fixed cost of a run (a one-step run: load, instantiate, initialize, free) is taken out
     # of each co-simulation, so that what is compared is the cost of a macro step.
     times = interleaved({"native": lambda: cosim(stop_time), "python": lambda: cosim(stop_time, **PYTHON_KERNEL),
@@ -215,6 +213,23 @@ def kernel_comparison(table, repeat, stop_time) -> None:
     per_step = {"native": [(a - b) / steps for a, b in zip(times["native"], times["setup"])],
                 "python": [(a - b) / steps for a, b in zip(times["python"], times["setup_python"])],
                 "mono": [a / steps for a in times["mono"]], "mono_python": [a / steps for a in times["mono_python"]]}
+    # Each FMU's fmi2DoStep timed around the call, the two kernels' runs interleaved.
+    kernels = {"native": {}, "python": PYTHON_KERNEL}
+    setup = {"native": med(times["setup"]), "python": med(times["setup_python"])}
+    per_fmu, totals = {label: {} for label in kernels}, {label: [] for label in kernels}
+    for _ in range(repeat):
+        for label, overrides in kernels.items():
+            with DoStepTimer() as timer:
+                totals[label].append(timed(lambda: cosim(stop_time, **overrides))[0] - setup[label])
+            for who, seconds in timer.seconds.items():
+                per_fmu[label].setdefault(who, []).append(seconds / timer.calls[who])
+    plant_fmu = {label: per_fmu[label]["HydraulicArm"] for label in kernels}
+    table.add("plant doStep physics, native kernel (advance + published)", f"{med(plant['native']) * 1e6:.1f} us")
+    table.add("plant doStep physics, python kernel", f"{med(plant['python']) * 1e6:.1f} us")
+    table.add("  plant doStep physics: python / native", f"{median_ratio(plant, 'python', 'native'):.1f}x", ">= 6x")
+    table.add("  plant FMU doStep (HydraulicArm's fmi2DoStep in the sine): python / native",
+              f"{median_ratio(plant_fmu, 'python', 'native'):.1f}x ({med(plant_fmu['python']) * 1e6:.1f} / "
+              f"{med(plant_fmu['native']) * 1e6:.1f} us)")
     table.add("sine per macro step, native kernel (3 FMUs, dopri5 rtol 1e-6; a 1-step run's cost taken out)",
               f"{med(per_step['native']) * 1e6:.1f} us")
     table.add("sine per macro step, python kernel", f"{med(per_step['python']) * 1e6:.1f} us")
@@ -225,16 +240,9 @@ def kernel_comparison(table, repeat, stop_time) -> None:
     table.add("  co-simulation / monolithic per macro step, both native", f"{median_ratio(per_step, 'native', 'mono'):.2f}")
     table.add("  FMI crossing per macro step (cosim - mono, native)",
               f"{statistics.median(a - b for a, b in zip(per_step['native'], per_step['mono'])) * 1e6:.1f} us")
-    for label, controller_plant in (("native", {}), ("python", PYTHON_KERNEL)):
-        per_fmu, totals = {}, []
-        setup = med(times["setup" if label == "native" else "setup_python"])
-        for _ in range(repeat):
-            with DoStepTimer() as timer:
-                totals.append(timed(lambda: cosim(stop_time, **controller_plant))[0] - setup)
-            for who, seconds in timer.seconds.items():
-                per_fmu.setdefault(who, []).append(seconds / timer.calls[who])
-        parts = ", ".join(f"{who} {med(values) * 1e6:.1f}" for who, values in sorted(per_fmu.items()))
-        master = med(totals) / steps - sum(med(values) for values in per_fmu.values())
+    for label in kernels:
+        parts = ", ".join(f"{who} {med(values) * 1e6:.1f}" for who, values in sorted(per_fmu[label].items()))
+        master = med(totals[label]) / steps - sum(med(values) for values in per_fmu[label].values())
         table.add(f"  per-step cost with the {label} kernel: doStep of each FMU; master (the rest)",
                   f"{parts}; master {master * 1e6:.1f} us")
 
