@@ -1,5 +1,6 @@
 """The closed loop on aarch64 bit for bit (issue 25): plant, SMC and trajectory, on both paper
-scenarios in Gauss-Seidel, the sine in Jacobi and on an aerated real-oil point, run by our C master
+scenarios in Gauss-Seidel and in Jacobi and on the three real-oil points of
+tests/test_native_kernel_fmus.py, run by our C master
 (tests/data/fmi2_closed_loop_host.c, which makes the orchestrator's FMI calls in its order:
 orchestrator.core.algorithm.calls_of_a_point) with the FMUs' aarch64-linux layer and kernel under
 `qemu-aarch64 -L /` and Debian's arm64 CPython. Every column of every row has the float64 bits of
@@ -113,11 +114,13 @@ def differences(run, columns, rows) -> list:
     return out
 
 
-# (scenario, algorithm, plant values): both paper scenarios in Gauss-Seidel, the sine in Jacobi
-# too, and the sine on the first real-oil point of tests/test_native_kernel_fmus.py (seed 25:
-# beta_e 3.11e9 Pa, 0.93 % air, so the air's branch of the model runs)
+# (scenario, algorithm, plant values): both paper scenarios in Gauss-Seidel and in Jacobi, and the
+# three real-oil points of tests/test_native_kernel_fmus.py (seed 25; the first is beta_e 3.11e9 Pa
+# with 0.93 % air, so the air's branch of the model runs), point k on the sine for even k and on
+# the step for odd k, as there.
 CASES = {"sine": ("sine", "gauss-seidel", {}), "step": ("step", "gauss-seidel", {}), "sine-jacobi": ("sine", "jacobi", {}),
-         "real-oil": ("sine", "gauss-seidel", latin_hypercube(3, 25)[0])}
+         "step-jacobi": ("step", "jacobi", {}),
+         **{f"real-oil-{k}": (("sine", "step")[k % 2], "gauss-seidel", point) for k, point in enumerate(latin_hypercube(3, 25))}}
 KERNELS = {"native": {}, "python": PYTHON}
 
 
