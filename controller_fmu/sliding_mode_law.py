@@ -276,12 +276,15 @@ def _law_with_gains(params: dict, Tc: float):
         v_eq = -drift / w3
         v_sw = -K * sw(s) / w3
         v = v_eq + v_sw
+        # The plant's orifice, but a drop past 0 (a pressure beyond Ps or Pr) counted as 0: b is the
+        # law's control gain, and the reaching condition needs its sign known. With the signed
+        # root the unblended 15 deg step stalled 25.5 deg off (docs/controller.md section 2).
         if v >= 0.0:
-            g1, g2 = orifice(Ps - p1), orifice(p2 - Pr)
+            g1, g2 = orifice(max(Ps - p1, 0.0)), orifice(max(p2 - Pr, 0.0))
         else:
-            g1, g2 = orifice(p1 - Pr), orifice(Ps - p2)
+            g1, g2 = orifice(max(p1 - Pr, 0.0)), orifice(max(Ps - p2, 0.0))
         b = flow_gain * (g1 / V1 + ratio * g2 / V2)
-        if b == 0.0:  # both drops 0 (as p1 = Ps, p2 = Pr extending): no current moves s, so v asks none
+        if b == 0.0:  # both drops at or past 0 (as p1 = Ps, p2 = Pr extending): no current moves s, v asks none
             b = math.inf
         # first_order: choose I so that the lagging spool's mean position over the period is the
         # one the static law wants; the part of that mean already set by the spool's present

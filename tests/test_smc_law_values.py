@@ -75,12 +75,13 @@ def orifice_root(dp, p_laminar=1e4):
 
 
 def flow_gain_b(p, theta, p1, p2, v_positive):
-    """b of eq. (21): the load-pressure rate per mA for the flow direction of the command."""
+    """b of eq. (21): the load-pressure rate per mA for the flow direction of the command, a drop
+    past 0 counted as 0 (docs/controller.md section 2)."""
     V1, V2 = chamber_volumes_in_stroke(p, theta)
     if v_positive:
-        g1, g2 = orifice_root(p["Ps"] - p1), orifice_root(p2 - p["Pr"])
+        g1, g2 = orifice_root(max(p["Ps"] - p1, 0.0)), orifice_root(max(p2 - p["Pr"], 0.0))
     else:
-        g1, g2 = orifice_root(p1 - p["Pr"]), orifice_root(p["Ps"] - p2)
+        g1, g2 = orifice_root(max(p1 - p["Pr"], 0.0)), orifice_root(max(p["Ps"] - p2, 0.0))
     return p["beta_e"] * p["kq"] * p["K_I"] * (g1 / V1 + p["A2"] / p["A1"] * g2 / V2)
 
 
@@ -224,8 +225,8 @@ def test_volumes_stay_in_the_stroke_when_the_measured_angle_leaves_it():
 @pytest.mark.parametrize("p1, p2", [(320e5, 220e5), (120e5, -1e5), (-1e5, 220e5), (120e5, 330e5), (315e5 - 4e3, 220e5),
                                     (120e5, 2e5 + 3e3)])
 def test_orifice_terms_are_the_plants_when_a_pressure_leaves_the_supply_range(p1, p2):
-    """A measured pressure past Ps or Pr: the orifice term is the plant's, a reversed root (the
-    flow runs back), and within p_laminar of a drop of 0 the laminar band's line, not a floor
+    """A measured pressure past Ps or Pr: that orifice's term is 0 (its drop counted as 0, not
+    reversed, and no 1e3 Pa floor), and within p_laminar of a drop of 0 the plant's laminar line
     (both directions: s = +-2 phi picks the direction; a tank pressure Pr > 0 enters p2 - Pr, p1 - Pr)."""
     p = smc(Pr=2e5)
     meas = (20.0 * DEG, 0.0, p1, p2)
