@@ -35,7 +35,7 @@ import math
 from pathlib import Path
 from typing import NamedTuple
 
-from plant_fmu import arm_switches
+from plant_fmu import arm_switches, native_kernel
 
 REPO = Path(__file__).resolve().parent.parent
 MODEL_SOURCE = REPO / "plant_fmu" / "arm_model.py"
@@ -72,7 +72,7 @@ class GeneratedKernel(NamedTuple):
     parameter_names: tuple  # the order of the constants array P
     detail_names: tuple    # the order of the values after the five rates in the details variant
     indicator_names: tuple  # (label, scale key) of each event indicator of k_indicators, in order
-    digest: str            # sha256 of the model's and the solvers' source, in the C as a string
+    digest: str            # native_kernel.source_digest of the model and the solvers, in the C as a string
 
 
 def _literal(value: float) -> str:
@@ -188,6 +188,17 @@ class _Function:
                 return [f"{pad}{target.id} = {value};"]
             if isinstance(target, ast.Tuple) and all(isinstance(e, ast.Name) for e in target.elts):
                 names = [e.id for e in target.elts]
+                if isinstance(stmt.value, ast.Call) and isinstance(stmt.value.func, ast.Name):
+                    kind, nested = self.kind_of(stmt.value.func.id)
+                    if kind == "kernel" and nested.inner_kind == "tuple":
+                        if nested.width != len(names):
+                            self.fail(stmt, f"unpacking {stmt.value.func.id}'s {nested.width} values into {len(names)} names")
+                        call = self.call(stmt.value, assigned, out="ret")
+                        for name in names:
+                            self._declare(name, 0, stmt)
+                        assigned.update(names)
+                        return [f"{pad}{{", f"{pad}    double ret[{len(names)}];", f"{pad}    {call};",
+                                *[f"{pad}    {name} = ret[{k}];" for k, name in enumerate(names)], f"{pad}}}"]
                 if isinstance(stmt.value, ast.Name) and stmt.value.id in self.args and stmt.value.id in self.arrays:
                     for name in names:
                         self._declare(name, 0, stmt)
@@ -364,7 +375,9 @@ class _Function:
             return self.call(node, assigned)
         self.fail(node, f"the expression {type(node).__name__}")
 
-    def call(self, node, assigned) -> str:
+    def call(self, node, assigned, out=None) -> str:
+        """A call's C expression; ``out``: the array a tuple-valued function writes its values to
+        (only as the right-hand side of a tuple assignment)."""
         if node.keywords or not isinstance(node.func, ast.Name):
             self.fail(node, "this call (plain calls of a name with positional arguments only)")
         args = [self.expr(a, assigned) for a in node.args]
@@ -386,6 +399,10 @@ class _Function:
         if kind == "kernel":
             if len(args) != len(target.args):
                 self.fail(node, f"{name} with {len(args)} arguments")
+            if (target.inner_kind == "tuple") != (out is not None):
+                self.fail(node, f"{name}, which returns {'a tuple' if out is None else 'a number'}, used as "
+                                f"{'a number' if out is None else 'a tuple'}")
+            args = args + ([out] if out else [])
             if self.indicators is not None:
                 # Each call site has its own indicators of the called function's comparisons.
                 base = len(self.indicators)
@@ -436,7 +453,14 @@ class _Translator:
         if bound_as not in self.functions:
             factory, inner = self.inner_def(factory_name)
             fn = _Function(self, factory, inner, f"k_{inner.name}", bound_as + ".")
-            fn.inner_kind = "scalar"
+            # A function that returns a tuple writes it to an array its caller hands it (and may
+            # only be unpacked into names); one that returns a number returns a double.
+            widths = {len(node.value.elts) if isinstance(node.value, ast.Tuple) else 0
+                      for node in ast.walk(inner) if isinstance(node, ast.Return)}
+            if len(widths) != 1:
+                self.fail(inner, f"{inner.name} returning values of different widths")
+            fn.width = widths.pop()
+            fn.inner_kind = "tuple" if fn.width else "scalar"
             fn.flag_slot = self.slot(bound_as + " is not None")
             self.functions[bound_as] = fn
             fn.z_body = fn.translate({}, indicators=True)
@@ -463,8 +487,8 @@ def _c_function(fn: _Function, body: list, signature: str) -> str:
 
 
 def model_digest() -> str:
-    digest = hashlib.sha256(MODEL_SOURCE.read_bytes() + b"\0" + SOLVER_SOURCE.read_bytes())
-    return digest.hexdigest()[:16]
+    """The digest the loader checks the library against (native_kernel.source_digest)."""
+    return native_kernel.source_digest(MODEL_SOURCE.read_bytes(), SOLVER_SOURCE.read_bytes())
 
 
 def generate(model_source: str | None = None, filename: str = "plant_fmu/arm_model.py") -> GeneratedKernel:
@@ -500,9 +524,11 @@ def generate(model_source: str | None = None, filename: str = "plant_fmu/arm_mod
                                            f"double {u1}, double {u2}, double *out, double *z)"))
     nested = []
     for fn in t.functions.values():
-        arguments = ", ".join(f"double {a}" for a in fn.args)
-        nested.append(_c_function(fn, fn.body, f"double {fn.c_name}(const double *P, int *st, {arguments})"))
-        nested.append(_c_function(fn, fn.z_body, f"double {fn.c_name}__z(const double *P, int *st, {arguments}, double *z)"))
+        # A tuple-valued function writes its values to the array its caller hands it (out).
+        returns = "void" if fn.width else "double"
+        arguments = ", ".join([f"double {a}" for a in fn.args] + (["double *out"] if fn.width else []))
+        nested.append(_c_function(fn, fn.body, f"{returns} {fn.c_name}(const double *P, int *st, {arguments})"))
+        nested.append(_c_function(fn, fn.z_body, f"{returns} {fn.c_name}__z(const double *P, int *st, {arguments}, double *z)"))
     solver = ast.parse(SOLVER_SOURCE.read_text(), "plant_fmu/ode_solvers.py")
     namespace = {}
     for node in solver.body:

@@ -25,7 +25,8 @@ RHS_STATES = len(arm_model.STATE_NAMES)
 # so a pressure's is 1e7 Pa * rtol, an angle's 1 rad * rtol; the spool's 1e-3 m is its travel at 2 mA.
 NOMINALS = (1.0, 1.0, 1e7, 1e7, 1e-3, 1.0, 1.0)
 # The chambers' states and, for each, the labels of its floor switch and of its unclamped rate's.
-CHAMBERS = ((2, "p1 <= p_vapor", "p1_dot < 0.0"), (3, "p2 <= p_vapor", "p2_dot < 0.0"))
+CHAMBERS = ((2, "pressure_rate(beta1, V1, inflow1, p1): p <= p_vapor", "pressure_rate(beta1, V1, inflow1, p1): rate < 0.0"),
+            (3, "pressure_rate(beta2, V2, inflow2, p2): p <= p_vapor", "pressure_rate(beta2, V2, inflow2, p2): rate < 0.0"))
 # While a chamber is held, its floor indicator reads this (on the floor's side: no sign change).
 HELD_FLOOR_INDICATOR = -1.0
 # A held chamber is released where its unclamped rate exceeds this fraction of the rate's scale

@@ -93,11 +93,14 @@ def switch_scales(params: dict) -> dict:
     x (m) the stroke L0; f_stop (N) the cylinder's largest force (Ps - Pr) A1; V1, V2 (m3) the
     dead volume V0; xv (m) the spool's travel at the controllers' current limit
     K_I RELIEF_SIZING_CURRENT_MA; the pressures and pressure drops (Pa) the supply's Ps - Pr;
-    p1_dot, p2_dot (Pa/s) that pressure over the valve's time constant tau_v."""
+    p1_dot, p2_dot, rate (Pa/s) that pressure over the valve's time constant tau_v."""
     pressure = params["Ps"] - params["Pr"]
     return {
         "x": params["L0"], "f_stop": pressure * params["A1"], "V1": params["V0"], "V2": params["V0"],
         "xv": params["K_I"] * arm_model.RELIEF_SIZING_CURRENT_MA, "dp1": pressure, "dp2": pressure,
         "p1": pressure, "p2": pressure, "p": pressure,
         "p1_dot": pressure / params["tau_v"], "p2_dot": pressure / params["tau_v"],
+        # The names inside the model's shared helpers (arm_model: orifice, pressure_rate), whose
+        # comparisons are switches at each call site.
+        "dp": pressure, "rate": pressure / params["tau_v"],
     }

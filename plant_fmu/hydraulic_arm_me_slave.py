@@ -41,7 +41,8 @@ _OPERATORS = {"<=": "le", ">=": "ge", "<": "lt", ">": "gt", "==": "eq", "!=": "n
 
 def indicator_variable_name(label: str) -> str:
     """A structured name (FMI 2.0 2.2.9) for the indicator of a switch label: "x < 0.0" ->
-    "switch.x_lt_0", "bulk_modulus(p1): p > p_floor" -> "switch.bulk_modulus_p1.p_gt_p_floor"."""
+    "switch.x_lt_0", "bulk_modulus(p1): p > p_floor" -> "switch.bulk_modulus_p1.p_gt_p_floor",
+    "orifice(dp1): dp >= p_lam" -> "switch.orifice_dp1.dp_ge_p_lam"."""
     call, _, comparison = label.rpartition(": ")
     words = []
     for token in comparison.split():
@@ -50,7 +51,7 @@ def indicator_variable_name(label: str) -> str:
         words.append(token)
     name = "_".join(words)
     if call:
-        name = call.replace("(", "_").replace(")", "") + "." + name
+        name = call.replace("(", "_").replace(")", "").replace(", ", "_") + "." + name
     return "switch." + name
 
 

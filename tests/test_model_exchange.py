@@ -32,9 +32,9 @@ def test_the_kernel_indicators_are_the_switches_read_from_the_model():
     # every switch the issue names is there: stops and their force clamps, each relief, the
     # cavitation floor and its rate, the volume floors, the air's pressure floor, the laminar
     # band and the valve's sign
-    for label in ("x < 0.0", "f_stop > 0.0", "x > L0", "f_stop < 0.0", "p1 > p_relief", "p2 > p_relief",
-                  "p1 <= p_vapor", "p1_dot < 0.0", "p2 <= p_vapor", "p2_dot < 0.0", "V1 > V_floor", "V2 > V_floor",
-                  "bulk_modulus(p1): p > p_floor", "bulk_modulus(p2): p > p_floor", "dp1 >= p_lam", "dp1 <= -p_lam",
+    for label in ("x < 0.0", "f_stop > 0.0", "x > L0", "f_stop < 0.0", "inflows(q1, q2, y_dot, p1, p2): p1 > p_relief", "inflows(q1, q2, y_dot, p1, p2): p2 > p_relief",
+                  "pressure_rate(beta1, V1, inflow1, p1): p <= p_vapor", "pressure_rate(beta1, V1, inflow1, p1): rate < 0.0", "pressure_rate(beta2, V2, inflow2, p2): p <= p_vapor", "pressure_rate(beta2, V2, inflow2, p2): rate < 0.0", "volumes(x): V1 > V_floor", "volumes(x): V2 > V_floor",
+                  "bulk_modulus(p1): p > p_floor", "bulk_modulus(p2): p > p_floor", "orifice(dp1): dp >= p_lam", "orifice(dp1): dp <= -p_lam",
                   "xv >= 0.0"):
         assert label in labels
 
@@ -75,12 +75,12 @@ def test_raw_indicators_are_left_minus_right_worked_out_by_hand():
     assert math.isnan(z["x > L0"])  # the elif branch is not reached inside the low stop
     assert z["xv >= 0.0"] == -1e-3
     # xv < 0: dp1 = p1 - Pr, dp2 = Ps - p2
-    assert z["dp1 >= p_lam"] == pytest.approx(2e6 - 0.0 - 1e4)
-    assert z["dp2 >= p_lam"] == pytest.approx(315e5 - 3e7 - 1e4)
-    assert z["p2 > p_relief"] == pytest.approx(3e7 - 1.1 * 315e5)
-    assert z["p1 <= p_vapor"] == pytest.approx(2e6 + 1e5)
-    assert math.isnan(z["p1_dot < 0.0"])  # the `and`'s right side: p1 is above the floor
-    assert z["V1 > V_floor"] == pytest.approx(5e-4 + 0.002 * -1e-3 - 5e-5, rel=1e-9)
+    assert z["orifice(dp1): dp >= p_lam"] == pytest.approx(2e6 - 0.0 - 1e4)
+    assert z["orifice(dp2): dp >= p_lam"] == pytest.approx(315e5 - 3e7 - 1e4)
+    assert z["inflows(q1, q2, y_dot, p1, p2): p2 > p_relief"] == pytest.approx(3e7 - 1.1 * 315e5)
+    assert z["pressure_rate(beta1, V1, inflow1, p1): p <= p_vapor"] == pytest.approx(2e6 + 1e5)
+    assert math.isnan(z["pressure_rate(beta1, V1, inflow1, p1): rate < 0.0"])  # the `and`'s right side: p1 is above the floor
+    assert z["volumes(x): V1 > V_floor"] == pytest.approx(5e-4 + 0.002 * -1e-3 - 5e-5, rel=1e-9)
     assert rates == kernel.details(P, state, -2.0, 0.0)[0]  # the rates of the same call: hk_rates's
 
 
@@ -90,8 +90,8 @@ def test_scales_make_each_indicator_about_one():
     by_key = arm_switches.switch_scales(params)
     assert by_key["x"] == 1.0 and by_key["p1"] == 315e5 and by_key["f_stop"] == pytest.approx(315e5 * 0.002)
     assert by_key["p1_dot"] == pytest.approx(315e5 / 0.0025)
-    assert [arm_switches.switches()[k].label for k in floors] == ["p1 <= p_vapor", "p2 <= p_vapor"]
-    assert [arm_switches.switches()[k].label for k in rates] == ["p1_dot < 0.0", "p2_dot < 0.0"]
+    assert [arm_switches.switches()[k].label for k in floors] == ["pressure_rate(beta1, V1, inflow1, p1): p <= p_vapor", "pressure_rate(beta2, V2, inflow2, p2): p <= p_vapor"]
+    assert [arm_switches.switches()[k].label for k in rates] == ["pressure_rate(beta1, V1, inflow1, p1): rate < 0.0", "pressure_rate(beta2, V2, inflow2, p2): rate < 0.0"]
 
 
 # --- the cavitation mode (pure) ----------------------------------------------------------------
@@ -100,8 +100,8 @@ def _raw_with_rates(p1_dot, p2_dot):
 
     def raw_at(state):
         raw = [math.nan] * len(labels)
-        raw[labels.index("p1_dot < 0.0")] = p1_dot
-        raw[labels.index("p2_dot < 0.0")] = p2_dot
+        raw[labels.index("pressure_rate(beta1, V1, inflow1, p1): rate < 0.0")] = p1_dot
+        raw[labels.index("pressure_rate(beta2, V2, inflow2, p2): rate < 0.0")] = p2_dot
         return None, raw
     return raw_at
 
