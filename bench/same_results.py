@@ -14,23 +14,30 @@ import subprocess
 import sys
 from pathlib import Path
 
-# (case, scenario, --set overrides): the paper's two scenarios, the Python prediction, a torque
-# disturbance (the torque observer at work), soft oil (the bulk-modulus estimate rebuilds the law)
-# and the paper's law.
+# (case, scenario, --set overrides, controller FMU in the FMU folder or None for the SMC): the
+# paper's two scenarios, the Python prediction, a torque disturbance (the torque observer at work),
+# soft oil (the bulk-modulus estimate rebuilds the law) and the paper's law; the PID on the same
+# scenarios, for a change to what the two laws share (the bulk-modulus estimate, the spool's lag).
 CASES = (
-    ("sine", "scenarios/sine.toml", ()),
-    ("step", "scenarios/step.toml", ()),
-    ("sine_kernel_python", "scenarios/sine.toml", ("controller.kernel=python",)),
-    ("sine_disturbance", "scenarios/sine_disturbance.toml", ()),
-    ("step_beta_1p5e9", "scenarios/step_beta_1p5e9.toml", ()),
-    ("step_paper_law", "scenarios/step_paper_law.toml", ()),
+    ("sine", "scenarios/sine.toml", (), None),
+    ("step", "scenarios/step.toml", (), None),
+    ("sine_kernel_python", "scenarios/sine.toml", ("controller.kernel=python",), None),
+    ("sine_disturbance", "scenarios/sine_disturbance.toml", (), None),
+    ("step_beta_1p5e9", "scenarios/step_beta_1p5e9.toml", (), None),
+    ("step_paper_law", "scenarios/step_paper_law.toml", (), None),
+    ("pid_sine", "scenarios/sine.toml", (), "PIDController.fmu"),
+    ("pid_step", "scenarios/step.toml", (), "PIDController.fmu"),
+    ("pid_sine_disturbance", "scenarios/sine_disturbance.toml", (), "PIDController.fmu"),
+    ("pid_step_beta_1p5e9", "scenarios/step_beta_1p5e9.toml", (), "PIDController.fmu"),
 )
 
 
 def record(folder: Path, fmu_dir: str) -> None:
-    for case, scenario, overrides in CASES:
+    for case, scenario, overrides, controller in CASES:
         command = [sys.executable, "-m", "orchestrator.cli", "simulate", scenario, "--fmu-dir", fmu_dir,
                    "--out", str(folder / case)]
+        if controller is not None:
+            command += ["--controller", str(Path(fmu_dir) / controller)]
         for override in overrides:
             command += ["--set", override]
         subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
@@ -46,7 +53,7 @@ def _columns(path: Path) -> dict:
 def differences(before: Path, after: Path) -> list:
     """One line per column of a case that differs (or is missing), naming its first differing row."""
     found = []
-    for case, _, _ in CASES:
+    for case, _, _, _ in CASES:
         old, new = _columns(before / case / "results.csv"), _columns(after / case / "results.csv")
         if old.keys() != new.keys():
             found.append(f"{case}: columns {sorted(old.keys() ^ new.keys())} in one run only")
