@@ -9,8 +9,25 @@ much the period excited the pressures against how much the recent periods did (a
 never below dp_scale^2), and projected on [beta_min, beta_max]:
 the projection is what keeps the law's bounds honest from the first sample (the adaptive robust
 control of Bin Yao: a robust law designed for the bounds, an adaptation that only improves it).
+
+The settings both laws take for it (SETTINGS, check_settings) are written here once.
 """
 import math
+
+from slave_support.specs import ParameterError, VariableSpec
+
+SETTINGS = (
+    VariableSpec("beta_adaptation", "parameter", "", 0.3, "Share of the log-error of the bulk-modulus estimate removed per well-excited sample (it starts at beta_e, and the gain rule's gains follow it); 0 keeps it at beta_e", "nonnegative"),
+    VariableSpec("beta_memory", "parameter", "s", 0.1, "Time over which the bulk-modulus estimate remembers how strongly recent periods excited the pressures: a period excited far less than those barely moves it", "positive"),
+    VariableSpec("dp_excitation", "parameter", "Pa", 1e5, "Predicted pressure change over a period below which the period barely moves the bulk-modulus estimate", "positive"),
+)
+
+
+def check_settings(params: dict) -> None:
+    """Raise ParameterError where beta_adaptation exceeds 1 (a step past the measured ratio); the
+    specs of SETTINGS check the rest."""
+    if params["beta_adaptation"] > 1.0:
+        raise ParameterError("beta_adaptation", params["beta_adaptation"], "must lie in [0, 1]")
 
 # The measured-to-predicted ratio one sample may move the estimate towards (a period in which the
 # model missed something else, a cavitating chamber or an end stop, then costs at most this).

@@ -39,7 +39,7 @@ theta(t + Tc) = theta + Tc omega, and keeps the other measurements.
 """
 import math
 
-from controller_fmu.bulk_modulus_estimate import BulkModulusEstimate
+from controller_fmu import bulk_modulus_estimate
 from plant_fmu import arm_model
 from slave_support.specs import ParameterError, VariableSpec, validate_values
 
@@ -77,9 +77,7 @@ MODEL = (
     VariableSpec("M", "parameter", "kg", 22.0, "PID's plant model: payload mass at the arm tip (gain rule and feed-forward)", "nonnegative"),
     VariableSpec("beta_e", "parameter", "Pa", 1e9, "PID's plant model: bulk modulus the gain rule starts from and never schedules below (the soft end of real oil by default); with beta_adaptation = 0 the oil the gains are designed for", "positive"),
     VariableSpec("beta_e_max", "parameter", "Pa", 30e9, "PID's plant model: the stiffest oil the loop must stay stable on (caps the pressure feedback and the bulk-modulus estimate, gain rule)", "positive"),
-    VariableSpec("beta_adaptation", "parameter", "", 0.3, "Share of the log-error of the bulk-modulus estimate removed per well-excited sample, on which the gain rule is scheduled (bulk_modulus_estimate); 0 keeps the gains at beta_e", "nonnegative"),
-    VariableSpec("beta_memory", "parameter", "s", 0.1, "Time over which the bulk-modulus estimate remembers how strongly recent periods excited the pressures: a period excited far less than those barely moves it", "positive"),
-    VariableSpec("dp_excitation", "parameter", "Pa", 1e5, "Predicted pressure change over a period below which the period barely moves the bulk-modulus estimate", "positive"),
+    *bulk_modulus_estimate.SETTINGS,
 )
 # The gains are built on the estimate rounded to this step in ln(beta): 2 %, far below the factor
 # the rule's gain margin allows, and a rebuild every few samples at most while the estimate moves.
@@ -173,8 +171,7 @@ def resolve_gains(params: dict, Tc: float) -> dict:
 
 def validate_parameters(params: dict, Tc: float) -> None:
     validate_values(MODEL + GAINS, params)
-    if params["beta_adaptation"] > 1.0:
-        raise ParameterError("beta_adaptation", params["beta_adaptation"], "must lie in [0, 1]")
+    bulk_modulus_estimate.check_settings(params)
     if params["beta_e_max"] < params["beta_e"]:
         raise ParameterError("beta_e_max", params["beta_e_max"], f"must not be below the design oil's beta_e = {params['beta_e']!r} Pa (it is the stiffest oil the loop must hold on)")
     if params["anti_windup"] == "back_calculation" and params["Tt"] < Tc:
@@ -220,10 +217,10 @@ class PIDController:
         # The estimate: the plant's continuity equations with the PID's model at 1 Pa of bulk
         # modulus (every term of dp/dt scales with beta_e, no air), times beta_hat.
         self._pressure_rates_per_beta = arm_model.make_derivatives(dict(self.model, beta_e=1.0, air_fraction=0.0))
-        self._estimate = BulkModulusEstimate(full, Tc, full["beta_e"], full["beta_e_max"],
-                                             arm_model.hydraulic_natural_frequency(self.model, 1.0))
+        self._estimate = bulk_modulus_estimate.BulkModulusEstimate(full, Tc, full["beta_e"], full["beta_e_max"],
+                                                                   arm_model.hydraulic_natural_frequency(self.model, 1.0))
         # The period's mean spool position is x_inf + (x_0 - x_inf) * this (first-order lag, held current).
-        self._spool_mean_share = self.model["tau_v"] / Tc * (1.0 - math.exp(-Tc / self.model["tau_v"]))
+        self._spool_mean_share = self.model["tau_v"] / Tc * (1.0 - arm_model.spool_decay(self.model, Tc))
         self.state = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, full["beta_e"], 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def _schedule(self, beta):

@@ -38,8 +38,7 @@ Added by issue 18 (docs/controller.md section 7), so that the law holds on real 
 import math
 from typing import NamedTuple
 
-from controller_fmu import smc_gain_rule
-from controller_fmu.bulk_modulus_estimate import updated_log_bulk_modulus
+from controller_fmu import bulk_modulus_estimate, smc_gain_rule
 from controller_fmu.controller_interface import extrapolate_reference
 from controller_fmu.startup_profiles import StartupMove
 from controller_fmu.torque_observer import residual_to_torque, updated_torque_estimate
@@ -99,11 +98,9 @@ GAINS = (
     VariableSpec("startup_derating", "parameter", "", 0.8, "Share in (0, 1] of the steady-metering acceleration bounds the pressure-limited start-up uses (the rest for compressibility, valve lag and the loop's transient)", "positive"),
     VariableSpec("predictor_substeps", "parameter", "", 4, "RK4 steps of the one-period prediction with the controller's model", "positive"),
     VariableSpec("kernel", "parameter", "", "native", "native: the one-period prediction in one call of the plant's C kernel, bit for bit the Python's (docs/performance.md); python: the Python RK4. Where the native kernel cannot load, the FMU logs it once and runs the Python", "choice", native_kernel.KERNELS),
-    VariableSpec("beta_adaptation", "parameter", "", 0.3, "Share of the log-error of the bulk-modulus estimate removed per well-excited sample (beta_e is then the initial estimate); 0 keeps beta_e fixed", "nonnegative"),
+    *bulk_modulus_estimate.SETTINGS,
     VariableSpec("beta_e_min", "parameter", "Pa", 2e8, "Lower bound of the bulk-modulus estimate (oil with entrained air at low pressure)", "positive"),
     VariableSpec("beta_e_max", "parameter", "Pa", 5e10, "Upper bound of the bulk-modulus estimate", "positive"),
-    VariableSpec("dp_excitation", "parameter", "Pa", 1e5, "Predicted pressure change over a period below which the period barely moves the bulk-modulus estimate", "positive"),
-    VariableSpec("beta_memory", "parameter", "s", 0.1, "Time over which the bulk-modulus estimate remembers how strongly recent periods excited the pressures: a period excited far less than those barely moves it", "positive"),
 )
 
 # The law and the predictor are built anew when the estimate has moved by more than this (0.5 %).
@@ -131,8 +128,7 @@ def validate_parameters(params: dict) -> None:
         raise ParameterError("predictor_substeps", substeps, "must be a whole number in [1, 1000]")
     if params["startup_derating"] > 1.0:
         raise ParameterError("startup_derating", params["startup_derating"], "must lie in (0, 1]")
-    if params["beta_adaptation"] > 1.0:
-        raise ParameterError("beta_adaptation", params["beta_adaptation"], "must lie in [0, 1]")
+    bulk_modulus_estimate.check_settings(params)
     if not params["beta_e_min"] < params["beta_e_max"]:
         raise ParameterError("beta_e_min", params["beta_e_min"], f"must be below beta_e_max = {params['beta_e_max']!r} Pa")
     if not params["beta_e_min"] <= params["beta_e"] <= params["beta_e_max"]:
@@ -159,7 +155,7 @@ def make_law(params: dict, Tc: float):
     this sample (changed only by the 'surface' start on the first sample); the caller advances
     them by e * Tc after the sample, which makes the integrals forward-Euler sums of the samples.
     x_spool_est (m) is the controller's own estimate of the spool position at this sample (see
-    spool_estimate_after), used by valve_model = first_order; Tc (s) is the sample period;
+    arm_model.spool_after_held_current), used by valve_model = first_order; Tc (s) is the sample period;
     tau_est (N.m) is the lumped external torque on the arm the law compensates (0: the paper's law).
     Gains left at 0 come from the gain rule at the model's beta_e (smc_gain_rule.resolve_gains).
     """
@@ -197,7 +193,7 @@ def _law_with_gains(params: dict, Tc: float):
     surface_start = params["integrator_init"] == "surface"
     accel_from_pressure = params["accel_model"] == "pressure"
     K_I = params["K_I"]
-    lag_decay = math.exp(-Tc / params["tau_v"])
+    lag_decay = arm_model.spool_decay(params, Tc)
     # The spool over one period, x(t) = x0 e^(-t/tau) + K_I I (1 - e^(-t/tau)), is on target either
     # on average over the period (first_order) or at its end (first_order_end): with m the weight
     # of x0 in that figure, K_I I = (x_target - m x0) / (1 - m). valve_comp blends with static.
@@ -347,18 +343,6 @@ def make_predictor(params: dict, Tc: float):
     return python_predict
 
 
-def spool_decay(params: dict, Tc: float) -> float:
-    """The share (1) of the spool's offset from its target left after one period Tc (s): the
-    first-order valve's exp(-Tc / tau_v)."""
-    return math.exp(-Tc / params["tau_v"])
-
-
-def spool_estimate_after(x_spool_est: float, i_valve: float, K_I: float, decay: float) -> float:
-    """The controller's spool-position estimate (m) one period after applying i_valve (mA) from
-    x_spool_est (m), K_I (m/mA) the valve's gain and decay = spool_decay(...)."""
-    return x_spool_est * decay + K_I * i_valve * (1.0 - decay)
-
-
 class SmcState(NamedTuple):
     """The sliding-mode controller's state between two samples, as the FMU saves and restores it
     (getFMUstate, serialization: the fields in this order, as floats).
@@ -437,19 +421,14 @@ class SlidingModeController:
         self.required_timing = "same_instant" if params["preset"] == "paper" else None
         self.Tc = Tc
         C1, _ = arm_model.inertia_and_gravity(self.params)
-        self._spool_decay = spool_decay(self.params, Tc)
+        self._spool_decay = arm_model.spool_decay(self.params, Tc)
         self._residual_to_torque = residual_to_torque(C1, Tc, self.params["tau_obs"])  # N.m per rad/s
         self._tau_max = self.params["tau_est_max"]
         self._pressure_gain = self.params["pressure_gain"]
         self.startup_move = StartupMove(self.params, Tc, smc_gain_rule.REACHING_PER_SAMPLE)
-        self._beta_gain = self.params["beta_adaptation"]
-        self._dp_scale = self.params["dp_excitation"]
-        self._memory_decay = math.exp(-Tc / self.params["beta_memory"])
-        self._log_beta_bounds = (math.log(self.params["beta_e_min"]), math.log(self.params["beta_e_max"]))
-        # (omega_h Tc)^2 per Pa of the estimate: the estimate's gain is cut by 1/(omega_h Tc)^2 where
-        # the oil column swings within a period (omega_h Tc > 1), since the pressure change over a
-        # period is then set by the swing more than by beta_e (docs/controller.md section 7.2).
-        self._swing_per_beta = (arm_model.hydraulic_natural_frequency(self.params, 1.0) * Tc) ** 2
+        self._estimate = bulk_modulus_estimate.BulkModulusEstimate(
+            self.params, Tc, self.params["beta_e_min"], self.params["beta_e_max"],
+            arm_model.hydraulic_natural_frequency(self.params, 1.0))
         self._built_beta = None
         self.gains = None  # the gains in force (given or from the rule at the estimate), by name
         self._build(self.params["beta_e"])
@@ -551,23 +530,19 @@ class SlidingModeController:
         predicted = self.predict(estimated, x_spool_est, i_applied, tau_est)
         # tuple.__new__ rather than SmcState(...): the generated __new__'s binding of 17 arguments
         # costs about a microsecond, 4 % of this step.
-        self._state = _new_state(SmcState, (int_e1, int_e3, spool_estimate_after(x_spool_est, i_applied, self.params["K_I"], self._spool_decay),
+        self._state = _new_state(SmcState, (int_e1, int_e3, arm_model.spool_after_held_current(self.params, x_spool_est, i_applied, Tc, self._spool_decay),
                                              state.samples + 1.0, tau_est, predicted[1], predicted[2], predicted[3], e0,
                                              e0_dot, t0, extrapolate_reference(ref, Tc)[0], beta,
                                              predicted[2] - estimated[2], predicted[3] - estimated[3], a0, information))
         return predicted[:4]
 
     def _bulk_modulus_update(self, estimated):
-        """beta_hat (Pa) after this sample: the measured pressure change over the last period
-        against the one the model predicted (bulk_modulus_estimate)."""
+        """(beta_hat Pa, information Pa^2) after this sample: the measured pressure change over the
+        last period against the one the model predicted (bulk_modulus_estimate.BulkModulusEstimate)."""
         state = self._state
         beta = state.beta_hat
-        if state.samples == 0.0 or self._beta_gain == 0.0:
+        if state.samples == 0.0 or self._estimate.gain == 0.0:
             return beta, state.information
         p1_pred, p2_pred, dp1_pred, dp2_pred = state.p1_pred, state.p2_pred, state.dp1_pred, state.dp2_pred
         dp_measured = (estimated[2] - (p1_pred - dp1_pred), estimated[3] - (p2_pred - dp2_pred))
-        reliability = 1.0 / max(1.0, self._swing_per_beta * beta)
-        log_beta, information = updated_log_bulk_modulus(math.log(beta), state.information, dp_measured, (dp1_pred, dp2_pred),
-                                                         self._beta_gain, reliability, self._dp_scale, self._memory_decay,
-                                                         *self._log_beta_bounds)
-        return math.exp(log_beta), information
+        return self._estimate.updated(beta, state.information, dp_measured, (dp1_pred, dp2_pred))

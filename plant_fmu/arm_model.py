@@ -178,10 +178,18 @@ def hydraulic_natural_frequency(params: dict, beta_e: float) -> float:
     return math.sqrt(hydraulic_stiffness(params, beta_e) / C1)
 
 
-def spool_after_held_current(params: dict, x_spool: float, i_valve: float, dt: float) -> float:
+def spool_decay(params: dict, dt: float) -> float:
+    """The share (1) of the spool's offset from its target left after dt (s): the servo valve's
+    first-order lag, exp(-dt / tau_v)."""
+    return math.exp(-dt / params["tau_v"])
+
+
+def spool_after_held_current(params: dict, x_spool: float, i_valve: float, dt: float, decay: float = None) -> float:
     """The spool position (m) dt (s) after x_spool (m) with i_valve (mA) held: the servo valve's
-    first-order lag, dx/dt = (K_I i_valve - x) / tau_v, solved exactly."""
-    decay = math.exp(-dt / params["tau_v"])
+    first-order lag, dx/dt = (K_I i_valve - x) / tau_v, solved exactly. decay = spool_decay(params,
+    dt) where the caller keeps it (a controller stepping by one period), else computed here."""
+    if decay is None:
+        decay = spool_decay(params, dt)
     return x_spool * decay + params["K_I"] * i_valve * (1.0 - decay)
 
 

@@ -12,8 +12,9 @@ import pytest
 from known_losses import known_loss
 
 from controller_fmu import pid_law, sliding_mode_law, smc_gain_rule
-from controller_fmu.bulk_modulus_estimate import MAX_RATIO_PER_SAMPLE, BulkModulusEstimate, updated_log_bulk_modulus
+from controller_fmu.bulk_modulus_estimate import MAX_RATIO_PER_SAMPLE, SETTINGS, BulkModulusEstimate, check_settings, updated_log_bulk_modulus
 from plant_fmu import arm_model
+from slave_support.specs import ParameterError
 
 TC = 0.005
 J_MID = 0.98 * 0.85 * math.sin(math.radians(122.5)) / math.sqrt(0.98 ** 2 + 0.85 ** 2 - 2 * 0.98 * 0.85 * math.cos(math.radians(122.5)))
@@ -189,6 +190,20 @@ def test_the_estimate_as_a_controller_runs_it_takes_its_reliability_from_the_swi
     bounded = BulkModulusEstimate(dict(settings, beta_adaptation=1.0), TC, 1e9, 6e9, 0.0)
     assert bounded.updated(5e9, 0.0, (4e5, 4e5), (1e5, 1e5))[0] == pytest.approx(6e9, rel=1e-12)
     assert BulkModulusEstimate(dict(settings, beta_adaptation=0.0), TC, 2e8, 5e10, 0.0).gain == 0.0
+
+
+def test_the_estimates_settings_are_the_same_specs_in_both_laws_and_adaptation_stops_at_one():
+    """bulk_modulus_estimate.SETTINGS is each law's spec of beta_adaptation, beta_memory and
+    dp_excitation (one home); a share of 1 removes the whole log-error and is accepted, anything
+    above overshoots the measured ratio and is refused naming the variable and the value."""
+    smc_specs = {spec.name: spec for spec in sliding_mode_law.GAINS}
+    pid_specs = {spec.name: spec for spec in pid_law.PIDController.PARAMETERS}
+    for spec in SETTINGS:
+        assert smc_specs[spec.name] is spec and pid_specs[spec.name] is spec
+    check_settings({"beta_adaptation": 1.0})
+    with pytest.raises(ParameterError) as info:
+        check_settings({"beta_adaptation": 1.0000001})
+    assert (info.value.name, info.value.value) == ("beta_adaptation", 1.0000001) and "[0, 1]" in str(info.value)
 
 
 def test_the_spool_after_a_held_current_by_hand():

@@ -378,9 +378,14 @@ def test_model_parameters_are_the_controllers_own_without_friction():
 
 
 def test_spool_estimate_after_one_period():
+    """The SMC's spool estimate one period Tc = 5 ms on: with tau_v 2 ms the decay is e^-2.5, and
+    -5 mA at K_I 4e-4 m/mA asks for -2 mm; the period's decay kept by the caller gives the same."""
     p = smc(tau_v=0.002, K_I=4e-4)
     decay = math.exp(-2.5)
-    assert sliding_mode_law.spool_estimate_after(1e-3, -5.0, p["K_I"], sliding_mode_law.spool_decay(p, TC)) == pytest.approx(1e-3 * decay - 2e-3 * (1.0 - decay), rel=1e-12)
+    assert arm_model.spool_decay(p, TC) == pytest.approx(decay, rel=1e-12)
+    by_hand = 1e-3 * decay - 2e-3 * (1.0 - decay)
+    assert arm_model.spool_after_held_current(p, 1e-3, -5.0, TC, arm_model.spool_decay(p, TC)) == pytest.approx(by_hand, rel=1e-12)
+    assert arm_model.spool_after_held_current(p, 1e-3, -5.0, TC) == pytest.approx(by_hand, rel=1e-12)
 
 
 def test_torque_estimate_update_by_hand():
