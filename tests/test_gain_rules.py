@@ -203,7 +203,8 @@ def test_the_estimates_settings_are_the_same_specs_in_both_laws_and_adaptation_s
     check_settings({"beta_adaptation": 1.0})
     with pytest.raises(ParameterError) as info:
         check_settings({"beta_adaptation": 1.0000001})
-    assert (info.value.name, info.value.value) == ("beta_adaptation", 1.0000001) and "must lie in [0, 1]" in str(info.value)
+    assert (info.value.name, info.value.value) == ("beta_adaptation", 1.0000001)
+    assert str(info.value) == "beta_adaptation = 1.0000001: must lie in [0, 1]"
 
 
 def test_the_spool_after_a_held_current_by_hand():
