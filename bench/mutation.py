@@ -67,6 +67,9 @@ TARGETS = {
               "tests/test_control_laws.py",
               # the law's wiring of the bulk-modulus estimate and the gain rebuild (issue 18)
               "tests/test_gain_rules.py",
+              # the PID's schedule on the estimate: one update from the continuity equations, the
+              # schedule's step, the first sample, beta_adaptation's check, by hand
+              "tests/test_pid_schedule_values.py",
               # the prediction's paths: its softened relief by hand, the kernel parameter, a step the kernel
               # hands back, the native kernel bit for bit against the Python, a kernel that cannot load
               "tests/test_smc_prediction_paths.py",
