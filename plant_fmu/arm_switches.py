@@ -70,11 +70,16 @@ def _comparisons(node, nested: dict, factories: dict, prefix: str, out: list) ->
         _comparisons(child, nested, factories, prefix, out)
 
 
+# The model's source, read once at import: a copy of this package imported from an FMU's
+# extracted resources stays in sys.modules after that folder is removed, and must still answer.
+with open(arm_model.__file__, encoding="utf-8") as _model_file:
+    _MODEL_SOURCE = _model_file.read()
+
+
 def switches(source: str = None) -> tuple:
     """Every Switch of the right-hand side (arm_model.py's, or the model ``source``), in order."""
     if source is None:
-        with open(arm_model.__file__, encoding="utf-8") as f:
-            source = f.read()
+        source = _MODEL_SOURCE
     tree = ast.parse(source)
     factories = {node.name: node for node in tree.body if isinstance(node, ast.FunctionDef)}
     factory = factories[RIGHT_HAND_SIDE_FACTORY]

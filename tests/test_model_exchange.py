@@ -3,6 +3,7 @@ derivatives and event indicators against values worked out by hand, its errors, 
 trajectories against the co-simulation FMU's under the same piecewise-constant current
 (docs/interop.md, "Model Exchange"; docs/model.md, "Switches and events")."""
 import ctypes
+from pathlib import Path
 import math
 
 import numpy as np
@@ -331,3 +332,29 @@ def test_carries_the_binaries_and_kernels_of_every_platform(fmu_dir, me_fmus, ve
         kernels = {n.split("/")[-2] for n in me.namelist() if "/kernel/" in n}
         assert binaries == set(folders) == {n.split("/")[1] for n in cs.namelist() if n.startswith("binaries/") and n.count("/") == 2}
         assert kernels == {"x86_64-linux", "aarch64-linux", "x86_64-windows"}
+
+
+def test_the_switches_still_answer_once_the_folder_they_were_imported_from_is_gone(tmp_path):
+    """An FMU's packed plant_fmu, imported into this process from its extracted resources, stays
+    in sys.modules after the extraction folder is removed (the store's clean-up): a later build
+    that imports the ME slave in the same process (pythonfmu reads its variables that way) gets
+    that copy, whose switches must not need its source file any more."""
+    import importlib
+    import shutil
+    import sys
+
+    package = tmp_path / "_vendored_switch_probe"
+    shutil.copytree(Path(arm_switches.__file__).parent, package / "plant_fmu")
+    (package / "__init__.py").write_text("")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        for name in ("plant_fmu.arm_model", "plant_fmu.arm_switches"):
+            text = (package / (name.replace(".", "/") + ".py")).read_text()
+            (package / (name.replace(".", "/") + ".py")).write_text(text.replace("from plant_fmu import", "from _vendored_switch_probe.plant_fmu import"))
+        vendored = importlib.import_module("_vendored_switch_probe.plant_fmu.arm_switches")
+        shutil.rmtree(package)
+        assert vendored.switches() == arm_switches.switches()
+    finally:
+        sys.path.remove(str(tmp_path))
+        for name in [n for n in sys.modules if n.startswith("_vendored_switch_probe")]:
+            del sys.modules[name]

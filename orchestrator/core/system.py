@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import extract, platform, read_model_description, sharedLibraryExtension
 from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage)
 from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave, _FMU3, platform_tuple
@@ -40,10 +40,14 @@ _FMI2_LOG_HANDLERS = {}  # componentEnvironment (int) -> log_message(status, mes
 _FMI2_ENVIRONMENTS = itertools.count(1)
 
 
-def _dispatch_fmi2_message(environment, _instance, status, _category, message):
+def _dispatch_fmi2_message(environment, instance, status, category, message):
     handler = _FMI2_LOG_HANDLERS.get(environment)
     if handler is not None:
         handler(status, message)
+    else:
+        # An instance the process made without us (fmpy's own defaults, e.g. simulate_fmu): the
+        # proxy is the process's one, so print as fmpy's default logger would have, never drop it.
+        printLogMessage(environment, instance, status, category, message)
 
 
 _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_fmi2_message)

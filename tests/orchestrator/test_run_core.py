@@ -253,3 +253,26 @@ def test_an_fmu_is_extracted_with_what_runs_here_only(fmu_dir):
         members = set(archive.namelist())
     assert "binaries/win64/HydraulicArm.dll" in members
     assert extracted == {m for m in members if m == "modelDescription.xml" or m.startswith(("resources/", "binaries/linux64/"))}
+
+
+def test_an_fmu_instantiated_without_us_still_prints_its_messages_after_our_master_ran(fmu_dir, capfd):
+    """fmpy's logger proxy is one per process: once our master has handed it its dispatcher, an
+    FMI 2.0 instance made with fmpy's default callbacks (simulate_fmu, a user's own script) must
+    still print its messages as fmpy's default logger does, not have them dropped."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    simulate(scenario_from_dict({"run": {"stop_time": 0.01}}), fmus={"plant": fmu_dir / "HydraulicArm.fmu"})
+    capfd.readouterr()
+    path = fmu_dir / "HydraulicArm.fmu"
+    md = read_model_description(path)
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="HydraulicArm", instanceName="theirs")
+    slave.instantiate(loggingOn=True)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([next(v.valueReference for v in md.modelVariables if v.name == "beta_e")], [-1.0])
+    with pytest.raises(Exception):
+        slave.exitInitializationMode()
+    slave.freeInstance()
+    text = "".join(capfd.readouterr())
+    assert "beta_e" in text and "-1" in text, text
