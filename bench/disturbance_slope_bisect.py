@@ -14,7 +14,13 @@ Run it against another commit's tree by putting that tree first on the path, e.g
     PYTHONPATH=/tmp/tree_C python /path/to/disturbance_slope_bisect.py --label C
 
 It finds the loop where the commit keeps it (bench/monolithic.py, before 4cbe246
-orchestrator/core/monolithic.py). With --scenarios it prints instead the paper scenarios'
+orchestrator/core/monolithic.py). Every first-parent commit of main, one line each:
+
+    for c in $(git log --first-parent --reverse --format=%h 28993c1^..88c121d); do
+      mkdir -p /tmp/hb/$c && git archive $c | tar -x -C /tmp/hb/$c
+      PYTHONPATH=/tmp/hb/$c python bench/disturbance_slope_bisect.py --label $c; done
+
+With --scenarios it prints instead the paper scenarios'
 max |e| after 0.5 s (sine 10 s, step 5 s) of the SMC.
 """
 import argparse
