@@ -79,13 +79,14 @@ def test_a_kernel_that_cannot_load_is_logged_once_and_the_python_runs(fmu_dir, s
 
 def test_every_fmu_that_integrates_the_model_packs_every_targets_kernel(fmu_dir):
     """FMI 2.0 and 3.0: the FMUs that pack native_kernel.py carry the kernel of each of the three
-    targets, the very library the build makes from this model; the others carry none."""
+    targets, the very library the build makes from this model (the Model Exchange plant too:
+    its layer calls the kernel for the derivatives and indicators); the others carry none."""
     from fmu_build.builder import RECIPES, packed_modules
     from fmu_build.kernel_build import KERNEL_DIR, build_kernel, kernel_file_name, uses_kernel
     from fmu_build.native_shim import TARGETS
 
     users = {recipe.model_identifier for recipe in RECIPES if uses_kernel(packed_modules(recipe))}
-    assert users == {"HydraulicArm", "SlidingModeController"}
+    assert users == {"HydraulicArm", "HydraulicArmME", "SlidingModeController"}
     libraries = {name: build_kernel(target).read_bytes() for name, target in TARGETS.items()}
     for folder in (fmu_dir, fmu_dir / "fmi3"):
         for recipe in RECIPES:
