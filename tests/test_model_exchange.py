@@ -5,6 +5,7 @@ trajectories against the co-simulation FMU's under the same piecewise-constant c
 import ctypes
 from pathlib import Path
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -271,22 +272,72 @@ def cs_theta(fmu, current):
     return np.array(theta)
 
 
-def me_theta(fmu, current):
+def _recording(model_class):
+    """fmpy's ME model class that counts its event entries (fmi2EnterEventMode / fmi3EnterEventMode)
+    and records the event indicators each time it enters Continuous-Time Mode (after
+    initialization and after each event iteration: on the side each indicator then is)."""
+
+    class Recording(model_class):
+        def __init__(self, nz, **kwargs):
+            super().__init__(**kwargs)
+            self.nz, self.event_entries, self.indicators = nz, 0, []
+
+        def enterEventMode(self):
+            self.event_entries += 1
+            return super().enterEventMode()
+
+        def enterContinuousTimeMode(self):
+            status = super().enterContinuousTimeMode()
+            z = (ctypes.c_double * self.nz)()
+            self.getEventIndicators(z, self.nz)
+            self.indicators.append(list(z))
+            return status
+
+    Recording.__name__ = model_class.__name__ + "Recording"  # fmpy binds fmi2* / fmi3* by the class name's prefix
+    return Recording
+
+
+class MeRun(NamedTuple):
+    theta: np.ndarray  # rad, at each communication point
+    event_entries: int  # fmpy's enterEventMode calls
+    indicators: np.ndarray  # (entries into Continuous-Time Mode, indicators): each row at one entry
+
+
+def me_run(fmu, current) -> MeRun:
     """theta at the same points from fmpy's CVode at relative tolerance 1e-8 over the Model
-    Exchange FMU, the current held over each step (a time event at each step's start)."""
+    Exchange FMU, the current held over each step (a time event at each step's start), with
+    the event entries and the indicators after each event."""
     n = len(current)
     rows = [(0.0, current[0])]
     for k in range(1, n):
         rows += [(k * STEP, current[k - 1]), (k * STEP, current[k])]
     rows.append((n * STEP, current[-1]))
     signal = np.array(rows, dtype=[("time", float), ("i_valve", float)])
+    md = read_model_description(fmu)
+    model_class = FMU2Model if md.fmiVersion == "2.0" else FMU3Model
+    model = _recording(model_class)(md.numberOfEventIndicators, guid=md.guid, unzipDirectory=extract(fmu),
+                                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="me")
+    model.instantiate()
     result = simulate_fmu(fmu, fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-8, stop_time=n * STEP,
                           output_interval=STEP, input=signal, output=["theta"], apply_default_start_values=False,
-                          start_values={"tau_ext": 0.0})
+                          start_values={"tau_ext": 0.0}, fmu_instance=model, model_description=md)
+    model.freeInstance()
     points = np.arange(n + 1) * STEP
     # the last row at each point: after the time event there
     last = [np.nonzero(np.abs(result["time"] - t) < 1e-12)[0][-1] for t in points]
-    return result["theta"][last]
+    return MeRun(result["theta"][last], model.event_entries, np.array(model.indicators))
+
+
+def me_theta(fmu, current):
+    """theta at the communication points of me_run."""
+    return me_run(fmu, current).theta
+
+
+def crossed(run: MeRun) -> set:
+    """The labels of the switches whose indicator was seen on both sides over the run."""
+    labels = [s.label for s in arm_switches.switches()]
+    return {labels[k] for k in range(len(labels))
+            if np.any(run.indicators[:, k] > 0.0) and np.any(run.indicators[:, k] < 0.0)}
 
 
 def held(levels, n):
@@ -303,23 +354,41 @@ def test_me_follows_cs_on_small_pulses(fmu_dir, me_fmus, version):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
 @pytest.mark.parametrize("scenario", ["sine", "step"])
-def test_me_follows_cs_on_the_recorded_current_of_a_paper_scenario(fmu_dir, me_fmus, scenarios_dir, scenario):
+def test_me_follows_cs_on_the_recorded_current_of_a_paper_scenario(fmu_dir, me_fmus, scenarios_dir, scenario, version):
     from orchestrator.core.simulation import simulate
     run = simulate(scenarios_dir / f"{scenario}.toml", fmu_dir=fmu_dir)
     current = list(run.result["controller.i_valve"][:-1])
     cs = cs_theta(fmu_dir / "HydraulicArm.fmu", current)
     assert np.array_equal(cs, run.result["plant.theta"])  # the open loop replays the closed loop's plant
-    assert np.max(np.abs(me_theta(me_fmus["2.0"], current) - cs)) <= 1e-6  # measured 1.4e-8 (sine), 5.0e-9 (step)
+    assert np.max(np.abs(me_theta(me_fmus[version], current) - cs)) <= 1e-6  # measured 1.4e-8 (sine), 5.0e-9 (step)
 
 
+RELIEF_P1 = "inflows(q1, q2, y_dot, p1, p2): p1 > p_relief"
+FLOOR_P1 = "pressure_rate(beta1, V1, inflow1, p1): p <= p_vapor"
+FLOOR_P2 = "pressure_rate(beta2, V2, inflow2, p2): p <= p_vapor"
+
+
+# Each run: the switches it must cross (an indicator that never changes sign there means the
+# FMU does not report that switch), and a bound on fmpy's event entries: 199 are the current's
+# time events; measured 223 (+40 mA), 215 (-60 mA), 248 (+-200 mA) with CVode at 1e-8, in both
+# versions (tests/test_model_exchange.py's me_run). A chattering mode (the cavitation floor
+# without its hold: 122 745 entries on +-200 mA) goes far past it.
 @pytest.mark.slow
-@pytest.mark.parametrize("levels, what", [({0.2: 40.0}, "relief"), ({0.2: -60.0}, "the low end stop"),
-                                          ({0.2: 200.0, 0.6: -200.0}, "stops, relief and the cavitation floor")])
-def test_me_follows_cs_through_the_switches(fmu_dir, me_fmus, levels, what):
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("levels, what, must_cross, max_entries", [
+    ({0.2: 40.0}, "relief", {RELIEF_P1, FLOOR_P2}, 300),
+    ({0.2: -60.0}, "the low end stop", {"x < 0.0", FLOOR_P1}, 300),
+    ({0.2: 200.0, 0.6: -200.0}, "stops, relief and the cavitation floor",
+     {"x < 0.0", "x > L0", "f_stop > 0.0", RELIEF_P1, FLOOR_P1, FLOOR_P2}, 300)])
+def test_me_follows_cs_through_the_switches(fmu_dir, me_fmus, levels, what, must_cross, max_entries, version):
     current = held({0.0: 0.0, **levels}, 200)
-    gap = np.max(np.abs(me_theta(me_fmus["2.0"], current) - cs_theta(fmu_dir / "HydraulicArm.fmu", current)))
-    assert gap <= 1e-5, what
+    run = me_run(me_fmus[version], current)
+    gap = np.max(np.abs(run.theta - cs_theta(fmu_dir / "HydraulicArm.fmu", current)))
+    assert gap <= 1e-5, what  # measured 2.3e-6, 1.4e-6, 1.5e-6 rad
+    assert must_cross <= crossed(run), f"{what}: never crossed {sorted(must_cross - crossed(run))}"
+    assert run.event_entries <= max_entries, what
 
 
 @pytest.mark.parametrize("version, folders", [("2.0", ("linux64", "aarch64-linux", "win64")),
