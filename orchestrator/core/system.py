@@ -254,8 +254,13 @@ class Component:
         if interface not in INTERFACES:
             raise SystemConfigError(f"{name}: interface {interface!r} is not one of {', '.join(INTERFACES)}")
         if interface_description(md, interface) is None:
-            other = "model-exchange" if interface == "co-simulation" else "co-simulation"
-            hint = f" (it declares {other} only: --{name}-interface {other})" if name == "plant" else ""
+            # Only `hydroarm simulate` has --plant-interface, and only it runs a model-exchange plant
+            # (compare and sweep run co-simulation plants, the exports refuse model-exchange).
+            hints = {"co-simulation": " (it declares model-exchange only: run it with hydroarm simulate "
+                                      "--plant-interface model-exchange; compare, sweep and the exports need a "
+                                      "co-simulation plant such as HydraulicArm.fmu)",
+                     "model-exchange": " (it declares co-simulation only: run it with --plant-interface co-simulation)"}
+            hint = hints[interface] if name == "plant" else ""
             raise SystemConfigError(f"{name}: {Path(path).name} declares no {interface} interface{hint}")
         return cls(name, Path(path), unzip_dir, md, sha, {v.name: v for v in md.modelVariables}, interface=interface)
 

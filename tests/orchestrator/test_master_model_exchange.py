@@ -127,8 +127,11 @@ def test_an_fmu_failing_inside_cvode_stops_the_run_with_its_message(ball_fmu, ca
 
 def test_an_fmu_without_the_interface_is_refused_in_one_line(ball_fmu):
     with pytest.raises(SystemConfigError, match=rf"^plant: {ball_fmu.name} declares no co-simulation interface "
-                                                r"\(it declares model-exchange only: --plant-interface model-exchange\)$"):
+                                                r"\(it declares model-exchange only: run it with hydroarm simulate "
+                                                r"--plant-interface model-exchange; compare, sweep and the exports "
+                                                r"need a co-simulation plant such as HydraulicArm.fmu\)$"):
         Component.load("plant", ball_fmu)
+
 
 
 def test_a_bad_tolerance_is_refused(ball_fmu):
