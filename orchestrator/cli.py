@@ -90,9 +90,10 @@ def cmd_info(args):
     if not path.is_file():
         raise CliError(f"FMU not found: {path}")
     try:
-        print(fmu_info(str(path), causalities=["input", "output", "parameter"]))
+        text = fmu_info(str(path), causalities=["input", "output", "parameter"])
     except Exception as error:  # fmpy raises plain exceptions for unreadable archives
         raise CliError(f"{path}: not a readable FMU ({error})") from None
+    print(text)  # outside the try: a closed pipe (`| head`) is not the FMU's fault
 
 
 def _lazy(module: str, function: str):
@@ -258,7 +259,20 @@ def main(argv=None) -> int:
             print(file=sys.stderr)  # end the progress bar's line (and the terminal's ^C)
         print(f"hydroarm {args.command}: {str(interrupt) or 'interrupted'}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader went away (`hydroarm info F | head`): nothing to say to it
+        _silence_stdout()
+        return EXIT_FAILED
     return 0
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's flush at exit does not fail on the
+    closed pipe again (the Python documentation's recipe for SIGPIPE)."""
+    import os
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # a stdout without a descriptor (captured): nothing to flush
+        pass
 
 
 def console_main() -> None:

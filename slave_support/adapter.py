@@ -102,7 +102,9 @@ class SpecSlave(Fmi2Slave):
             setter = setters.get(vr)
             if setter is None and vr in self._real_getters:
                 name = self.vars[vr].name
-                self.report_error(f"{name} is an {self.specs[name].causality}: it cannot be set ({value!r} rejected)")
+                causality = self.specs[name].causality
+                article = "an" if causality[0] in "aeiou" else "a"
+                self.report_error(f"{name} is {article} {causality}: it cannot be set ({value!r} rejected)")
             elif setter is None:
                 super().set_real([vr], [value])  # pythonfmu's TypeError for a reference that is not a Real
             else:

@@ -427,3 +427,66 @@ def test_the_switches_still_answer_once_the_folder_they_were_imported_from_is_go
         sys.path.remove(str(tmp_path))
         for name in [n for n in sys.modules if n.startswith("_vendored_switch_probe")]:
             del sys.modules[name]
+
+
+# --- the calls in the wrong state (docs/interop.md, "Model Exchange") ----------------------------
+def test_calls_in_the_wrong_state_are_refused_and_the_getters_the_standard_allows_answer(me_fmus, capfd):
+    """FMI 2.0 section 3.2.3's table: NewDiscreteStates only in Event Mode, CompletedIntegratorStep
+    only in Continuous-Time Mode, the ME calls not before initialization; after fmi2Terminate the
+    states, nominals, derivatives and event indicators may still be read, nothing else."""
+    from fmpy.fmi1 import FMICallException
+    md, model, vr, _ = _me_instance(me_fmus["2.0"], name="order")
+    with pytest.raises(FMICallException):
+        _get(model, "getDerivatives")  # Instantiated
+    model.setupExperiment(startTime=0.0)
+    model.enterInitializationMode()
+    model.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        model.completedIntegratorStep()  # Event Mode
+    model.newDiscreteStates()
+    model.enterContinuousTimeMode()
+    with pytest.raises(FMICallException):
+        model.newDiscreteStates()  # Continuous-Time Mode
+    x, dx = _get(model, "getContinuousStates"), _get(model, "getDerivatives")
+    z = _get(model, "getEventIndicators", md.numberOfEventIndicators)
+    model.terminate()
+    assert _get(model, "getContinuousStates") == x and _get(model, "getDerivatives") == dx
+    assert _get(model, "getEventIndicators", md.numberOfEventIndicators) == z
+    assert _get(model, "getNominalsOfContinuousStates") == list(arm_model_exchange.NOMINALS)
+    assert model.getReal([vr["theta"]])[0] == x[0]
+    with pytest.raises(FMICallException):
+        model.setContinuousStates((ctypes.c_double * 7)(*x), 7)  # not after terminate
+    with pytest.raises(FMICallException):
+        model.enterEventMode()
+    model.freeInstance()
+    text = "".join(capfd.readouterr())
+    assert "fmi2GetDerivatives is not allowed now: the instance is not initialized" in text
+    assert "fmi2CompletedIntegratorStep is not allowed now: the instance is in event mode" in text
+    assert "fmi2NewDiscreteStates is not allowed now: the instance is in continuous-time mode" in text
+    assert "fmi2SetContinuousStates is not allowed now: the instance is terminated" in text
+    assert "fmi2EnterEventMode is not allowed now: the instance is terminated" in text
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_a_local_is_not_settable_and_the_message_says_so(me_fmus, version, capfd):
+    md, model, vr, _ = _me_instance(me_fmus[version], version=version, name="local")
+    from fmpy.fmi1 import FMICallException
+    setter = model.setReal if version == "2.0" else model.setFloat64
+    if version == "2.0":
+        model.setupExperiment(startTime=0.0)
+    model.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        setter([vr["der(theta)"]], [1.0])
+    model.freeInstance()
+    assert "der(theta) is a local: it cannot be set (1.0 rejected)" in "".join(capfd.readouterr())
+
+
+def test_a_bad_parameter_fails_the_fmi3_exit_of_initialization_naming_it(me_fmus, capfd):
+    from fmpy.fmi1 import FMICallException
+    md, model, vr, _ = _me_instance(me_fmus["3.0"], version="3.0", name="bad3")
+    model.enterInitializationMode()
+    model.setFloat64([vr["beta_e"]], [-1.0])
+    with pytest.raises(FMICallException):
+        model.exitInitializationMode()
+    model.freeInstance()
+    assert "beta_e" in "".join(capfd.readouterr())

@@ -141,14 +141,19 @@ LayerStatus slave_me_fetch_plan(Instance *s, const char *function)
     return LAYER_OK;
 }
 
+/* A bit of `modes` beyond the MeModes': the call is also allowed once terminated (FMI 2.0 section
+ * 3.2.3's table: the state, nominal, derivative and indicator getters are). */
+#define ME_AFTER_TERMINATE (1u << 8)
+
 /* The call may go on: an instance for Model Exchange, initialized, in one of the modes `modes`
- * (a bit per MeMode). Else logged. */
+ * (a bit per MeMode), or terminated where `modes` has ME_AFTER_TERMINATE. Else logged. */
 static int me_allows(Instance *s, const char *function, unsigned modes)
 {
     if (!s->model_exchange) {
         slave_instance_logf(s, LAYER_ERROR, "%s: this instance was instantiated for co-simulation", function);
         return 0;
     }
+    if (s->phase == PHASE_TERMINATED && (modes & ME_AFTER_TERMINATE) && s->me_plan != NULL) return 1;
     if (s->phase == PHASE_TERMINATED) {
         slave_instance_logf(s, LAYER_ERROR, "%s is not allowed now: the instance is terminated (reset it to run again)",
                             function);
@@ -169,6 +174,7 @@ static int me_allows(Instance *s, const char *function, unsigned modes)
         LEAVE();                            \
     }
 #define BOTH_MODES ((1u << ME_EVENT_MODE) | (1u << ME_CONTINUOUS_TIME))
+#define GETTER_MODES (BOTH_MODES | ME_AFTER_TERMINATE)
 #define CHECK_SIZE(function, n, expected, what)                                                          \
     if ((n) != (size_t)(expected)) {                                                                     \
         slave_instance_logf(s, LAYER_ERROR, "%s: %s %zu, but this FMU has %d", function, what, (size_t)(n), \
@@ -287,7 +293,7 @@ static LayerStatus copy_out(Instance *s, const char *function, const double *fro
 LayerStatus layer_me_get_states(void *c, const char *function, double x[], size_t nx)
 {
     ENTER(c, function, 0);
-    ME_REQUIRE(function, BOTH_MODES);
+    ME_REQUIRE(function, GETTER_MODES);
     status = copy_out(s, function, s->me_plan->states, x, nx, (size_t)s->me_plan->n_states, "states");
     LEAVE();
 }
@@ -295,7 +301,7 @@ LayerStatus layer_me_get_states(void *c, const char *function, double x[], size_
 LayerStatus layer_me_get_nominals(void *c, const char *function, double x[], size_t nx)
 {
     ENTER(c, function, 0);
-    ME_REQUIRE(function, BOTH_MODES);
+    ME_REQUIRE(function, GETTER_MODES);
     status = copy_out(s, function, s->me_plan->nominals, x, nx, (size_t)s->me_plan->n_states, "nominals");
     LEAVE();
 }
@@ -320,7 +326,7 @@ LayerStatus layer_me_get_derivatives(void *c, const char *function, double dx[],
     double u[2], out[ME_MAX_STATES];
     size_t i;
     ENTER(c, function, 0);
-    ME_REQUIRE(function, BOTH_MODES);
+    ME_REQUIRE(function, GETTER_MODES);
     plan = s->me_plan;
     CHECK_SIZE(function, nx, plan->n_states, "asked for derivatives of");
     if (nx > 0 && dx == NULL) {
@@ -362,7 +368,7 @@ LayerStatus layer_me_get_event_indicators(void *c, const char *function, double 
     double u[2], rates[ME_MAX_STATES], raw[ME_MAX_INDICATORS];
     size_t k;
     ENTER(c, function, 0);
-    ME_REQUIRE(function, BOTH_MODES);
+    ME_REQUIRE(function, GETTER_MODES);
     plan = s->me_plan;
     CHECK_SIZE(function, nz, plan->n_indicators, "asked for event indicators:");
     if (nz > 0 && z == NULL) {

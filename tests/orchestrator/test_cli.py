@@ -145,6 +145,16 @@ def test_info(fmu_dir, capsys, tmp_path):
     assert code == 1 and "FMU not found" in err
 
 
+def test_info_into_a_closed_pipe_is_not_called_an_unreadable_fmu(fmu_dir):
+    """`hydroarm info F | head`: the reader closes the pipe before the listing is written."""
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "info", str(fmu_dir / "HydraulicArm.fmu")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the command has imported fmpy, let alone printed
+    err = proc.stderr.read().decode()
+    assert proc.wait() == 1
+    assert "not a readable FMU" not in err and "Traceback" not in err and "BrokenPipe" not in err, err
+
+
 def test_console_script_runs(tmp_path):
     exe = Path(sys.executable).parent / "hydroarm"
     if not exe.exists():
