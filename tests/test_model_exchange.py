@@ -490,3 +490,18 @@ def test_a_bad_parameter_fails_the_fmi3_exit_of_initialization_naming_it(me_fmus
         model.exitInitializationMode()
     model.freeInstance()
     assert "beta_e" in "".join(capfd.readouterr())
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_hydroarm_validate_smoke_tests_the_plant_as_model_exchange(me_fmus, version, monkeypatch):
+    """`hydroarm validate` integrates one step of the ME plant through the master's integrator
+    (orchestrator/exchange/validation.py): clean as built, and a failing step is its finding."""
+    from orchestrator.core import model_exchange
+    from orchestrator.exchange.validation import smoke_test_problems
+    assert smoke_test_problems(me_fmus[version], "model-exchange") == []
+
+    def failing(self, time_ref, step):
+        raise model_exchange.IntegrationFailed("probe")
+    monkeypatch.setattr(model_exchange.ModelExchangeIntegrator, "advance", failing)
+    problems = smoke_test_problems(me_fmus[version], "model-exchange")
+    assert len(problems) == 1 and problems[0].startswith("simulation smoke test failed (model-exchange): probe"), problems
