@@ -118,6 +118,36 @@ class HydraulicArmME(SpecSlave):
         """(number of continuous states, number of event indicators), as the modelDescription declares."""
         return len(STATE_NAMES), len(INDICATORS)
 
+    # --- before the exit of initialization (no plan yet; FMI 2.0 section 3.2.3 allows these) ------
+    def _params_now(self) -> dict:
+        params = {name: self.values[name] for name in self._model_names}
+        arm_model.validate_parameters(params)
+        return params
+
+    def fmi2_me_initial_states(self):
+        """Initialization Mode: the states the exit of initialization starts from, by the values
+        set so far (before the exit's cavitation update, which moves none at a valid start)."""
+        return list(arm_model.initial_state(self._params_now())) + [0.0, 0.0]
+
+    def fmi2_me_nominals(self):
+        """Instantiated: the states' nominal values (constants)."""
+        return list(arm_model_exchange.NOMINALS)
+
+    def fmi2_me_initial_indicators(self):
+        """Initialization Mode: the event indicators at fmi2_me_initial_states, scaled as after the
+        exit (no cavitation mode set yet)."""
+        params = self._params_now()
+        derivatives = arm_model.make_derivatives(params)
+        kernel = native_kernel.load()
+        state = arm_model.initial_state(params)
+        done = kernel.indicators(kernel.parameters(derivatives), state, *self._inputs())
+        if done is None:  # where Python would raise: let it, with its own message
+            derivatives(state, *self._inputs())
+            raise ValueError(f"the right-hand side has no value at the state {list(state)!r}")
+        scales, _, _ = arm_model_exchange.indicator_layout(SWITCHES, params)
+        n = len(SWITCHES)
+        return arm_model_exchange.scaled_indicators(done[1], scales, [math.nan] * n, [0.0] * n)
+
     def _inputs(self):
         return self.values["i_valve"], self.values["tau_ext"]
 

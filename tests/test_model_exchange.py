@@ -505,3 +505,27 @@ def test_hydroarm_validate_smoke_tests_the_plant_as_model_exchange(me_fmus, vers
     monkeypatch.setattr(model_exchange.ModelExchangeIntegrator, "advance", failing)
     problems = smoke_test_problems(me_fmus[version], "model-exchange")
     assert len(problems) == 1 and problems[0].startswith("simulation smoke test failed (model-exchange): probe"), problems
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_states_indicators_and_nominals_answer_before_the_exit_of_initialization(me_fmus, version):
+    """FMI 2.0 section 3.2.3 (and FMI 3.0's state machine): the nominals in Instantiated, the
+    states and event indicators in Initialization Mode, equal to those right after the exit."""
+    md, model, vr, _ = _me_instance(me_fmus[version], version=version, name="early")
+    nz = md.numberOfEventIndicators
+    get_dx = "getDerivatives" if version == "2.0" else "getContinuousStateDerivatives"
+    get_x = "getContinuousStates"
+    assert _get(model, "getNominalsOfContinuousStates") == list(arm_model_exchange.NOMINALS)
+    if version == "2.0":
+        model.setupExperiment(startTime=0.0)
+    model.enterInitializationMode()
+    setter = model.setReal if version == "2.0" else model.setFloat64
+    setter([vr["i_valve"], vr["theta0"]], [2.0, 20 * DEG])
+    x_init, z_init = _get(model, get_x), _get(model, "getEventIndicators", nz)
+    assert x_init[0] == pytest.approx(20 * DEG, rel=1e-15) and x_init[5:] == [0.0, 0.0]
+    model.exitInitializationMode()
+    assert _get(model, get_x) == x_init
+    assert _get(model, "getEventIndicators", nz) == z_init
+    assert len(_get(model, get_dx)) == 7
+    model.terminate()
+    model.freeInstance()

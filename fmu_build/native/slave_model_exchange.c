@@ -238,6 +238,31 @@ static int me_call_for_numbers(Instance *s, const char *function, const char *na
     return 0;
 }
 
+/* Before the exit of initialization there is no plan, yet FMI 2.0 section 3.2.3 lets a host read
+ * the states and event indicators in Initialization Mode and the nominals in Instantiated: the
+ * slave's method `name` computes them (n of them, `which` of fmi2_me_sizes: 0 states, 1 indicators). */
+static LayerStatus me_before_plan(Instance *s, const char *function, const char *name, double *out, size_t n, int which)
+{
+    double sizes[2];
+    if (me_call_for_numbers(s, function, "fmi2_me_sizes", sizes, 2) != 0) return LAYER_ERROR;
+    if (n != (size_t)sizes[which]) {
+        slave_instance_logf(s, LAYER_ERROR, "%s: asked for %zu %s, but this FMU has %d", function, n,
+                            which == 0 ? "states" : "event indicators", (int)sizes[which]);
+        return LAYER_ERROR;
+    }
+    if (n > 0 && out == NULL) {
+        slave_instance_logf(s, LAYER_ERROR, "%s: NULL array for %zu values", function, n);
+        return LAYER_ERROR;
+    }
+    return me_call_for_numbers(s, function, name, out, (Py_ssize_t)n) == 0 ? LAYER_OK : LAYER_ERROR;
+}
+
+#define ME_BEFORE_PLAN(in_phase, name, out, n, which)                                      \
+    if (s->model_exchange && s->me_plan == NULL && s->phase == (in_phase)) {             \
+        status = me_before_plan(s, function, name, out, n, which);                       \
+        LEAVE();                                                                         \
+    }
+
 LayerStatus layer_me_set_time(void *c, const char *function, double time)
 {
     ENTER(c, function, 0);
@@ -293,6 +318,7 @@ static LayerStatus copy_out(Instance *s, const char *function, const double *fro
 LayerStatus layer_me_get_states(void *c, const char *function, double x[], size_t nx)
 {
     ENTER(c, function, 0);
+    ME_BEFORE_PLAN(PHASE_INITIALIZATION, "fmi2_me_initial_states", x, nx, 0);
     ME_REQUIRE(function, GETTER_MODES);
     status = copy_out(s, function, s->me_plan->states, x, nx, (size_t)s->me_plan->n_states, "states");
     LEAVE();
@@ -301,6 +327,7 @@ LayerStatus layer_me_get_states(void *c, const char *function, double x[], size_
 LayerStatus layer_me_get_nominals(void *c, const char *function, double x[], size_t nx)
 {
     ENTER(c, function, 0);
+    ME_BEFORE_PLAN(PHASE_INSTANTIATED, "fmi2_me_nominals", x, nx, 0);
     ME_REQUIRE(function, GETTER_MODES);
     status = copy_out(s, function, s->me_plan->nominals, x, nx, (size_t)s->me_plan->n_states, "nominals");
     LEAVE();
@@ -368,6 +395,7 @@ LayerStatus layer_me_get_event_indicators(void *c, const char *function, double 
     double u[2], rates[ME_MAX_STATES], raw[ME_MAX_INDICATORS];
     size_t k;
     ENTER(c, function, 0);
+    ME_BEFORE_PLAN(PHASE_INITIALIZATION, "fmi2_me_initial_indicators", z, nz, 1);
     ME_REQUIRE(function, GETTER_MODES);
     plan = s->me_plan;
     CHECK_SIZE(function, nz, plan->n_indicators, "asked for event indicators:");
