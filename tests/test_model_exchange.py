@@ -489,7 +489,7 @@ def test_a_bad_parameter_fails_the_fmi3_exit_of_initialization_naming_it(me_fmus
     with pytest.raises(FMICallException):
         model.exitInitializationMode()
     model.freeInstance()
-    assert "beta_e" in "".join(capfd.readouterr())
+    assert "initialization failed: beta_e = -1.0: must be positive" in "".join(capfd.readouterr())
 
 
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
