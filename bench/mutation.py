@@ -75,7 +75,9 @@ TARGETS = {
               "tests/test_smc_prediction_paths.py",
               "tests/test_native_kernel.py::test_smc_prediction_bit_for_bit",
               "tests/test_native_kernel.py::test_a_kernel_that_cannot_load_says_why_and_the_python_runs",
-              "tests/test_relief_sizing.py::test_the_controllers_prediction_stays_stable_above_the_relief_setting"]),
+              "tests/test_relief_sizing.py::test_the_controllers_prediction_stays_stable_above_the_relief_setting",
+              # the interface's refusal of a current that is not finite, its message
+              "tests/test_user_controller.py::test_the_interface_refuses_a_current_that_is_not_finite"]),
 }
 # The targets whose tests run with tests/conftest.py: its session fixture builds the native kernel from
 # plant_fmu/arm_model.py, which these targets leave unmutated (the translator refuses mutmut's

@@ -94,6 +94,18 @@ def test_hydraulic_mode_past_the_end_stop_adds_its_stiffness():
     assert bounds((-27.0 * DEG, 0.0, 150e5, 150e5, 0.0))["hydraulic"] == pytest.approx(2.706e-3, rel=1e-3)
 
 
+def test_hydraulic_mode_past_the_extended_stop_adds_its_stiffness():
+    """A 0.4 m stroke (L0 below the 0.85 m base-joint distance l0, so that the stop is read from
+    L0: the nominal 1 m stroke's extended end lies past the geometry's reach, y <= l + l0 = 1.83 m).
+    y_retracted = 1.605628 - 0.2 = 1.405628 m. theta = 65.6 deg: phase 165.6 deg, y = sqrt(1.6829 +
+    1.666 * 0.968583) = 1.815643 m, x = 0.410015 m (past the stop at 0.4 m), lever = 0.833 *
+    0.248690 / 1.815643 = 0.114097 m; V1 = 1.320030e-3, V2 = 5e-4 - 1.0015e-5 = 4.89985e-4 m3:
+    K = 15e9 (4e-6 / V1 + 1e-6 / V2) + k_stop 1e8 = 7.60667e7 + 1e8 = 1.760667e8 N/m, omega_n^2 =
+    1.760667e8 * 0.0130181 / 114.667 = 19988.9, h <= 2 sqrt(2) / 141.38 = 20.006 ms (30.44 ms
+    without the stop's stiffness)."""
+    assert bounds((65.6 * DEG, 0.0, 150e5, 150e5, 0.0), L0=0.4)["hydraulic"] == pytest.approx(20.006e-3, rel=1e-4)
+
+
 def test_orifice_mode_with_the_spool_reversed_and_a_tank_pressure():
     """Pr = 5 bar. x_v = +0.01: the rod side drains to tank across p2 - Pr = 5e3 Pa (laminar):
     1.5e13 * (1.537e-5 * 0.01 / 100 + 2e-12) = 23085 1/s, h <= 0.12064 ms. x_v = -0.01: the head
