@@ -246,7 +246,8 @@ def test_the_soft_oil_estimate_stays_within_its_floor_and_converges_by_two_secon
     assert abs(error[-1]) < 0.025
 
 
-def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
+@pytest.mark.parametrize("samples", [1.0, 5.0])  # 1: the second sample, the first with a prediction to check
+def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous(samples):
     """One sample whose pressures changed half as much as predicted (both chambers, 20 bar
     predicted, no recent excitation): the weight is w = 8e12 Pa^2 / (omega_h Tc)^2 (the swing cut at
     15e9, omega_h Tc = 1.515) against the prior dp_excitation^2 = 1e10 Pa^2, so ln beta_hat moves by
@@ -257,7 +258,7 @@ def test_a_moved_estimate_rebuilds_the_gains_and_keeps_e_c_continuous():
     ref, meas = (0.40, 0.1, 0.0, 0.0), (0.39, 0.08, 120e5, 220e5)
     dp_pred = (20e5, -20e5)
     p_before = (meas[2] - 10e5, meas[3] + 10e5)  # measured change: half the predicted one
-    ctrl.state = ctrl.state._replace(samples=5.0, p1_pred=p_before[0] + dp_pred[0], p2_pred=p_before[1] + dp_pred[1],
+    ctrl.state = ctrl.state._replace(samples=samples, p1_pred=p_before[0] + dp_pred[0], p2_pred=p_before[1] + dp_pred[1],
                                      dp1_pred=dp_pred[0], dp2_pred=dp_pred[1], int_e1=2e-3, int_e3=3e4)
     before = dict(ctrl.gains)
     _, out = ctrl.compute(ref, meas)
