@@ -40,8 +40,8 @@ def test_a_listed_survivors_line_still_exists(target, survivor):
         f"run `python -m bench.mutation {target}` again and update docs/testing.md")
 
 
-# A module as mutmut sees it, and one of its survivors: the line is twice in the file (as 28 of
-# the 212 recorded lines are), once in each function.
+# A module as mutmut sees it, and one of its survivors: the line is twice in the file (as 26 of
+# the 312 recorded lines are), once in each function.
 MODULE = """\
 import math
 
