@@ -262,7 +262,7 @@ def test_an_fmu_instantiated_without_us_still_prints_its_messages_after_our_mast
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    simulate(scenario_from_dict({"run": {"stop_time": 0.01}}), fmus={"plant": fmu_dir / "HydraulicArm.fmu"})
+    simulate(scenario_from_dict({"run": {"stop_time": 0.01}}), fmu_dir=fmu_dir)
     capfd.readouterr()
     path = fmu_dir / "HydraulicArm.fmu"
     md = read_model_description(path)
