@@ -59,6 +59,42 @@ static void host_log(void *data, const char *instance_name, LayerStatus status, 
 /* ------------------------------------------------------------------------------------------ */
 FMI3_Export const char *fmi3GetVersion(void) { return fmi3Version; }
 
+/* The host record an instance logs through, or NULL (out_of_memory logged) without memory. */
+static Host *new_host(fmi3String instanceName, fmi3InstanceEnvironment instanceEnvironment,
+                      fmi3LogMessageCallback logMessage, const char *out_of_memory)
+{
+    Host *host = malloc(sizeof *host);
+    if (host == NULL) {
+        Host stack_host = {instanceEnvironment, logMessage};
+        host_log(&stack_host, instanceName, LAYER_ERROR, "logStatusError", out_of_memory);
+        return NULL;
+    }
+    host->environment = instanceEnvironment;
+    host->log_message = logMessage;
+    return host;
+}
+
+/* Both interfaces' instantiation through the layer; model_exchange: the core refuses a slave
+   that does not offer the interface asked for. */
+static fmi3Instance instantiate_interface(Host *host, const char *function, fmi3String instanceName,
+                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                          int model_exchange)
+{
+    LayerInstantiation args;
+    args.function = function;
+    args.instance_name = instanceName;
+    args.resource_location = resourcePath;
+    args.resource_argument = "resourcePath";
+    args.resource_location_is_path = 1;
+    args.visible = visible;
+    args.logging_on = loggingOn;
+    args.logger = host_log;
+    args.host = host;
+    args.independent_variable_file = INDEPENDENT_VARIABLE_FILE;
+    args.model_exchange = model_exchange;
+    return layer_instantiate(&args);
+}
+
 FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
                                                      fmi3String resourcePath, fmi3Boolean visible,
                                                      fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
@@ -69,38 +105,21 @@ FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fm
                                                      fmi3LogMessageCallback logMessage,
                                                      fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    LayerInstantiation args;
     Host *host;
     (void)instantiationToken; /* pythonfmu's GUIDs are per build; the host checks them against the XML */
     (void)earlyReturnAllowed; /* allowed, never done: DoStep always completes its step */
     (void)requiredIntermediateVariables, (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
 
-    host = malloc(sizeof *host);
-    if (host == NULL) {
-        Host stack_host = {instanceEnvironment, logMessage};
-        host_log(&stack_host, instanceName, LAYER_ERROR, "logStatusError", "fmi3InstantiateCoSimulation: out of memory");
+    host = new_host(instanceName, instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: out of memory");
+    if (host == NULL)
         return NULL;
-    }
-    host->environment = instanceEnvironment;
-    host->log_message = logMessage;
     if (eventModeUsed) {
         host_log(host, instanceName, LAYER_ERROR, "logStatusError",
                  "fmi3InstantiateCoSimulation: eventModeUsed must be false (this FMU has hasEventMode=\"false\")");
         free(host);
         return NULL;
     }
-    args.function = "fmi3InstantiateCoSimulation";
-    args.instance_name = instanceName;
-    args.resource_location = resourcePath;
-    args.resource_argument = "resourcePath";
-    args.resource_location_is_path = 1;
-    args.visible = visible;
-    args.logging_on = loggingOn;
-    args.logger = host_log;
-    args.host = host;
-    args.independent_variable_file = INDEPENDENT_VARIABLE_FILE;
-    args.model_exchange = 0;
-    return layer_instantiate(&args);
+    return instantiate_interface(host, "fmi3InstantiateCoSimulation", instanceName, resourcePath, visible, loggingOn, 0);
 }
 
 FMI3_Export fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -108,28 +127,12 @@ FMI3_Export fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, f
                                                       fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
                                                       fmi3LogMessageCallback logMessage)
 {
-    LayerInstantiation args;
-    Host *host = malloc(sizeof *host);
+    Host *host;
     (void)instantiationToken; /* pythonfmu's GUIDs are per build; the host checks them against the XML */
-    if (host == NULL) {
-        Host stack_host = {instanceEnvironment, logMessage};
-        host_log(&stack_host, instanceName, LAYER_ERROR, "logStatusError", "fmi3InstantiateModelExchange: out of memory");
+    host = new_host(instanceName, instanceEnvironment, logMessage, "fmi3InstantiateModelExchange: out of memory");
+    if (host == NULL)
         return NULL;
-    }
-    host->environment = instanceEnvironment;
-    host->log_message = logMessage;
-    args.function = "fmi3InstantiateModelExchange";
-    args.instance_name = instanceName;
-    args.resource_location = resourcePath;
-    args.resource_argument = "resourcePath";
-    args.resource_location_is_path = 1;
-    args.visible = visible;
-    args.logging_on = loggingOn;
-    args.logger = host_log;
-    args.host = host;
-    args.independent_variable_file = INDEPENDENT_VARIABLE_FILE;
-    args.model_exchange = 1; /* the core refuses a slave that does not offer it */
-    return layer_instantiate(&args);
+    return instantiate_interface(host, "fmi3InstantiateModelExchange", instanceName, resourcePath, visible, loggingOn, 1);
 }
 
 FMI3_Export fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
